@@ -1,0 +1,1 @@
+"""Control: the MPPI trajectory optimiser, the task objective and design evaluation."""

@@ -1,0 +1,1 @@
+"""Designs: robots built from design graphs, design files, and MJCF/URDF export."""

@@ -1,0 +1,37 @@
+"""User-facing errors.
+
+Every error a user can cause (a bad file, a bad argument) is a subclass of ``GlsoError``. The command
+line prints its message on one line and exits non-zero; library callers can catch it.
+"""
+
+from __future__ import annotations
+
+
+class GlsoError(Exception):
+    """Base class of errors caused by user input."""
+
+
+class GrammarError(GlsoError):
+    """A grammar file or rule is malformed."""
+
+
+class DerivationError(GlsoError):
+    """A rule sequence cannot be applied."""
+
+
+class DesignError(GlsoError):
+    """A design file is malformed or a design cannot be built."""
+
+
+class SimulationError(GlsoError):
+    """A design cannot be simulated with the requested settings."""
+
+
+def located(path: object, line: int | None, column: int | None, message: str) -> str:
+    """Format ``path:line:column: message`` (parts that are None are left out)."""
+    where = str(path)
+    if line is not None:
+        where += f":{line}"
+        if column is not None:
+            where += f":{column}"
+    return f"{where}: {message}"

@@ -1,0 +1,1 @@
+"""Graph grammars: design graphs, rewrite rules, grammar files and derivations."""

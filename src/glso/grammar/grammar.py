@@ -1,0 +1,58 @@
+"""A grammar: an ordered list of rules plus the start graph's label.
+
+Rule indices are positions in ``rules``; a rule sequence (list of indices, each applied at its first
+applicable match) therefore identifies a design for a given grammar. ``content_hash`` identifies the
+grammar's semantics (rules, attributes, order), independent of the file format it was read from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+from glso.grammar.graph import Graph, Node, NodeAttrs
+from glso.grammar.rules import Rule
+
+
+@dataclass(frozen=True)
+class Grammar:
+    name: str
+    rules: tuple[Rule, ...]
+    start_label: str = "robot"
+    source: str = ""  # where it was read from (a path, or "default")
+    _hash: list[str] = field(default_factory=list, repr=False, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.rules)
+
+    def start_graph(self) -> Graph:
+        """One nonterminal node named after the start label (RoboGrammar: ``robot``)."""
+        return Graph([Node(self.start_label, NodeAttrs(label=self.start_label))], [], "")
+
+    def rule_index(self, name: str) -> int:
+        for i, rule in enumerate(self.rules):
+            if rule.name == name:
+                return i
+        raise KeyError(name)
+
+    @property
+    def content_hash(self) -> str:
+        """SHA-256 (hex, first 16 digits) over the start label and every rule's graphs, in order."""
+        if not self._hash:
+            h = hashlib.sha256()
+            h.update(f"start={self.start_label}\n".encode())
+            for rule in self.rules:
+                h.update(_rule_text(rule).encode())
+            self._hash.append(h.hexdigest()[:16])
+        return self._hash[0]
+
+
+def _rule_text(rule: Rule) -> str:
+    lines = [f"rule {rule.name}"]
+    for side, graph in (("L", rule.lhs), ("R", rule.rhs)):
+        for node in graph.nodes:
+            lines.append(f"{side} node {node.name} {node.attrs!r}")
+        for edge in graph.edges:
+            lines.append(f"{side} edge {edge.tail}->{edge.head} {edge.attrs!r}")
+    lines.append(f"common {rule.common_nodes!r} {rule.common_edges!r}")
+    return "\n".join(lines) + "\n"

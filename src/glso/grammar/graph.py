@@ -1,0 +1,144 @@
+"""Design graphs: labelled multigraphs of link nodes and joint edges.
+
+The attribute sets, their defaults and their meaning follow RoboGrammar (see the project's grammar
+documentation, ``docs/grammar.md``). A graph is an ordered list of nodes and an ordered list of edges;
+the order is part of the semantics because rule matching, robot building and DOF order all depend on
+it. Nodes and edges are immutable values so graphs can share them after a rewrite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from enum import Enum
+from typing import NamedTuple
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]  # (w, x, y, z)
+
+
+class Shape(Enum):
+    """Collision shape of a link. ``NONE`` marks a nonterminal node."""
+
+    NONE = "none"
+    CAPSULE = "capsule"
+    CYLINDER = "cylinder"
+
+
+class JointType(Enum):
+    """Joint joining a child link to its parent. ``NONE`` marks a nonterminal edge."""
+
+    NONE = "none"
+    FREE = "free"
+    HINGE = "hinge"
+    FIXED = "fixed"
+
+
+class ControlMode(Enum):
+    """How a hinge's motor interprets its input: a position target or a velocity target."""
+
+    POSITION = "position"
+    VELOCITY = "velocity"
+
+
+IDENTITY_QUAT: Quat = (1.0, 0.0, 0.0, 0.0)
+
+
+def axis_angle_to_quat(ax: float, ay: float, az: float, degrees: float) -> Quat:
+    """Quaternion (w, x, y, z) of a rotation by ``degrees`` about the axis, as RoboGrammar builds it.
+
+    Like the original (Eigen's AngleAxis) the axis is *not* normalised.
+    """
+    half = math.radians(degrees) / 2.0
+    s = math.sin(half)
+    return (math.cos(half), ax * s, ay * s, az * s)
+
+
+@dataclass(frozen=True, slots=True)
+class NodeAttrs:
+    """Attributes of a node (a link, or a nonterminal placeholder while ``shape`` is NONE)."""
+
+    label: str = ""
+    shape: Shape = Shape.NONE
+    length: float = 1.0
+    radius: float = 0.05
+    density: float = 1.0  # mass per unit length, kg/m
+    friction: float = 0.9
+    base: bool = False
+    color: Vec3 = (0.45, 0.5, 0.55)
+    require_label: str = ""
+
+    def replace(self, **changes: object) -> NodeAttrs:
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True, slots=True)
+class EdgeAttrs:
+    """Attributes of an edge (a joint, or a nonterminal placeholder while ``type`` is NONE)."""
+
+    id: str = ""
+    label: str = ""
+    type: JointType = JointType.NONE
+    offset: float = 1.0  # joint position along the parent link, 0 = start, 1 = end
+    joint_rot: Quat = IDENTITY_QUAT  # rotation parent -> child frame, as RoboGrammar's joint_rot
+    joint_axis: Vec3 = (0.0, 0.0, 1.0)  # hinge axis in the child frame
+    kp: float = 0.01
+    kd: float = 0.5
+    torque: float = 1.0
+    limits: tuple[float, float] = (0.0, 0.0)  # radians; parsed, unused (as in the original)
+    control_mode: ControlMode = ControlMode.POSITION
+    scale: float = 1.0  # parsed, unused (as in the original)
+    mirror: bool = False
+    color: Vec3 = (1.0, 0.5, 0.3)
+    require_label: str = ""
+
+    def replace(self, **changes: object) -> EdgeAttrs:
+        return replace(self, **changes)
+
+
+DEFAULT_NODE_ATTRS = NodeAttrs()
+DEFAULT_EDGE_ATTRS = EdgeAttrs()
+NODE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(NodeAttrs))
+EDGE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EdgeAttrs))
+
+
+class Node(NamedTuple):
+    name: str
+    attrs: NodeAttrs
+
+
+class Edge(NamedTuple):
+    """A directed edge: ``tail`` is the parent node index, ``head`` the child node index."""
+
+    tail: int
+    head: int
+    attrs: EdgeAttrs
+
+
+@dataclass(slots=True)
+class Graph:
+    """An ordered multigraph. ``name`` is the rule name for rule graphs, free-form otherwise."""
+
+    nodes: list[Node] = field(default_factory=list)
+    edges: list[Edge] = field(default_factory=list)
+    name: str = ""
+
+    def is_terminal(self) -> bool:
+        """True when no node has shape NONE and no edge has joint type NONE (labels do not count)."""
+        return not any(n.attrs.shape is Shape.NONE for n in self.nodes) and not any(
+            e.attrs.type is JointType.NONE for e in self.edges
+        )
+
+    def node_index(self, name: str) -> int:
+        for i, node in enumerate(self.nodes):
+            if node.name == name:
+                return i
+        raise KeyError(name)
+
+    def copy(self) -> Graph:
+        return Graph(list(self.nodes), list(self.edges), self.name)
+
+
+def start_graph() -> Graph:
+    """The derivation start graph: one nonterminal node ``robot`` labelled ``robot``."""
+    return Graph([Node("robot", NodeAttrs(label="robot"))], [], "")

@@ -1,0 +1,1 @@
+"""Simulation: MuJoCo models of robots on terrains, presimulation and rendering."""
