@@ -90,9 +90,7 @@ def make_rule(name: str, nodes: list[RuleNode], edges: list[RuleEdge]) -> Rule:
     for edge in edges:
         where = f"rule {name!r}: edge {edge.tail} -> {edge.head}"
         if edge.in_lhs and edge.in_rhs:
-            raise GrammarError(
-                f"{where} is in both L and R; use two edges with the same id instead"
-            )
+            raise GrammarError(f"{where} is in both L and R; use two edges with the same id instead")
         if not edge.in_lhs and not edge.in_rhs:
             raise GrammarError(f"{where} is in neither L nor R")
         side, index, ids, label = (

@@ -1,0 +1,108 @@
+"""Derivations: rule sequences applied from the start graph, and random derivation.
+
+A rule sequence identifies a design: every rule is applied at its first applicable match, as in all of
+RoboGrammar's and GLSO's search code.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from glso.errors import DerivationError
+from glso.grammar.grammar import Grammar
+from glso.grammar.graph import Graph
+from glso.grammar.rewrite import TargetIndex, apply_rule, first_applicable_match
+
+#: RoboGrammar's and GLSO's maximum rule-sequence length (``-d 40``).
+MAX_DEPTH = 40
+
+
+@dataclass(frozen=True, slots=True)
+class Derivation:
+    """A rule sequence and the graph it derives."""
+
+    rules: tuple[int, ...]
+    graph: Graph
+
+
+def apply_step(grammar: Grammar, graph: Graph, rule_index: int) -> Graph | None:
+    """Apply rule ``rule_index`` at its first applicable match; None if it has none."""
+    rule = grammar.rules[rule_index]
+    match = first_applicable_match(rule, graph)
+    if match is None:
+        return None
+    return apply_rule(rule, graph, match)
+
+
+def derive(grammar: Grammar, rules: Sequence[int], start: Graph | None = None) -> Graph:
+    """Apply a rule sequence from the start graph. Raises DerivationError naming a bad step."""
+    graph = grammar.start_graph() if start is None else start
+    for step, rule_index in enumerate(rules):
+        if not 0 <= rule_index < len(grammar.rules):
+            raise DerivationError(
+                f"step {step}: rule index {rule_index} is out of range "
+                f"(the grammar has rules 0..{len(grammar.rules) - 1})"
+            )
+        result = apply_step(grammar, graph, rule_index)
+        if result is None:
+            raise DerivationError(
+                f"step {step}: rule {rule_index} ({grammar.rules[rule_index].name}) has no applicable match"
+            )
+        graph = result
+    return graph
+
+
+def available(grammar: Grammar, graph: Graph) -> list[tuple[int, Graph]]:
+    """Every applicable rule with the graph it yields (rule order)."""
+    index = TargetIndex(graph)
+    out = []
+    for i, rule in enumerate(grammar.rules):
+        match = first_applicable_match(rule, graph, index)
+        if match is not None:
+            out.append((i, apply_rule(rule, graph, match)))
+    return out
+
+
+def available_rule_indices(grammar: Grammar, graph: Graph) -> list[int]:
+    """Indices of the rules with at least one applicable match in ``graph``."""
+    index = TargetIndex(graph)
+    return [
+        i for i, rule in enumerate(grammar.rules) if first_applicable_match(rule, graph, index) is not None
+    ]
+
+
+def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
+    """One random derivation attempt: pick uniformly among applicable rules, apply at the first
+    match; stop when the graph is terminal, no rule applies, or ``max_depth`` rules were applied.
+    The result may be non-terminal."""
+    graph = grammar.start_graph()
+    rules: list[int] = []
+    while len(rules) < max_depth and not graph.is_terminal():
+        index = TargetIndex(graph)
+        options = []
+        for i, rule in enumerate(grammar.rules):
+            match = first_applicable_match(rule, graph, index)
+            if match is not None:
+                options.append((i, rule, match))
+        if not options:
+            break
+        i, rule, match = options[rng.randrange(len(options))]
+        graph = apply_rule(rule, graph, match)
+        rules.append(i)
+    return Derivation(tuple(rules), graph)
+
+
+def random_derivation(
+    grammar: Grammar,
+    rng: random.Random,
+    max_depth: int = MAX_DEPTH,
+    max_tries: int = 100_000,
+) -> Derivation:
+    """A random terminal design: random walks, restarted from scratch until one ends terminal."""
+    for _ in range(max_tries):
+        derivation = random_walk(grammar, rng, max_depth)
+        if derivation.graph.is_terminal():
+            return derivation
+    raise DerivationError(f"no terminal design in {max_tries} random derivations of depth <= {max_depth}")

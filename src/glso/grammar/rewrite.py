@@ -1,0 +1,291 @@
+"""Rule matching and application with RoboGrammar's exact semantics.
+
+Matching (``find_matches``): injective maps from the rule's L nodes to target nodes, assigned in L order,
+each tried against target nodes in ascending index order, so matches come out in lexicographic order of
+the target-index tuple. A pattern node with ``require_label`` needs a target node with that ``label``; a
+pattern edge needs at least one target edge in the same direction between the mapped nodes (with the
+required label, if any). Matches are not induced. Each pattern edge maps to the list of *all* target
+edges that pass its test.
+
+Applicability (``is_applicable``) is the dangling condition: every target edge touching a node the rule
+deletes must itself be matched by an L edge.
+
+Application (``apply_rule``) builds the result in this order, which later first-match choices, link
+order and DOF order depend on: unmatched target nodes; common nodes (target copies, updated with the
+rule node's non-default attributes); new R nodes; unmatched target edges; matched target edges of common
+edges, moved to the R endpoints with their own attributes; new R edges.
+
+The candidate pruning below (label index, adjacency) only skips target nodes that the plain scan would
+reject, so the result and its order are exactly those of the exhaustive backtracking search.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from glso.grammar.graph import DEFAULT_NODE_ATTRS, NODE_ATTR_NAMES, Edge, Graph, Node, NodeAttrs
+from glso.grammar.rules import Rule
+
+
+@dataclass(frozen=True, slots=True)
+class Match:
+    """A match of a rule's L graph: ``nodes[i]`` is the target node of L node ``i``; ``edges[m]`` the
+    target edge indices matched by L edge ``m``."""
+
+    nodes: tuple[int, ...]
+    edges: tuple[tuple[int, ...], ...]
+
+
+class TargetIndex:
+    """Lookup tables over a target graph, shared by all rules matched against it."""
+
+    __slots__ = ("by_label", "edge_label_heads", "edge_label_tails", "graph", "in_edges", "out_edges")
+
+    def __init__(self, graph: Graph) -> None:
+        self.graph = graph
+        n = len(graph.nodes)
+        self.by_label: dict[str, list[int]] = {}
+        for i, node in enumerate(graph.nodes):
+            self.by_label.setdefault(node.attrs.label, []).append(i)
+        self.out_edges: list[list[int]] = [[] for _ in range(n)]
+        self.in_edges: list[list[int]] = [[] for _ in range(n)]
+        tails: dict[str, set[int]] = {}
+        heads: dict[str, set[int]] = {}
+        for m, edge in enumerate(graph.edges):
+            self.out_edges[edge.tail].append(m)
+            self.in_edges[edge.head].append(m)
+            tails.setdefault(edge.attrs.label, set()).add(edge.tail)
+            heads.setdefault(edge.attrs.label, set()).add(edge.head)
+        self.edge_label_tails = {k: sorted(v) for k, v in tails.items()}
+        self.edge_label_heads = {k: sorted(v) for k, v in heads.items()}
+
+
+@dataclass(frozen=True, slots=True)
+class _EdgeCheck:
+    """A pattern edge to test when its later endpoint is assigned."""
+
+    edge: int  # pattern edge index
+    other: int  # the already-assigned (or same) pattern node
+    outgoing: bool  # True: the node being assigned is the tail
+    label: str  # required target edge label ("" = any)
+
+
+class CompiledPattern:
+    """A rule's L graph prepared for fast matching."""
+
+    __slots__ = ("checks", "edge_ends", "edge_labels", "hints", "labels", "removed", "size")
+
+    def __init__(self, lhs: Graph, removed: tuple[int, ...] = ()) -> None:
+        self.size = len(lhs.nodes)
+        self.removed = removed  # L nodes whose targets the rule deletes
+        self.labels = [node.attrs.require_label for node in lhs.nodes]
+        self.checks: list[list[_EdgeCheck]] = [[] for _ in range(self.size)]
+        self.edge_ends = [(e.tail, e.head) for e in lhs.edges]
+        self.edge_labels = [e.attrs.require_label for e in lhs.edges]
+        # Candidate hints: (kind, label) used to restrict target nodes for an unlabelled node.
+        self.hints: list[tuple[str, str] | None] = [None] * self.size
+        for m, edge in enumerate(lhs.edges):
+            label = edge.attrs.require_label
+            # RoboGrammar tests an edge at node i when i is its head and tail <= i, or its tail and
+            # head <= i (the head test first, so a self-loop is tested once, as incoming).
+            i = max(edge.tail, edge.head)
+            if edge.head == i:
+                self.checks[i].append(_EdgeCheck(m, edge.tail, False, label))
+            else:
+                self.checks[i].append(_EdgeCheck(m, edge.head, True, label))
+        for i in range(self.size):
+            if self.labels[i] or any(c.other < i for c in self.checks[i]):
+                continue
+            for m, (tail, head) in enumerate(self.edge_ends):
+                label = self.edge_labels[m]
+                if label and tail == i:
+                    self.hints[i] = ("tail", label)
+                    break
+                if label and head == i:
+                    self.hints[i] = ("head", label)
+                    break
+
+    def _candidates(self, i: int, assigned: list[int], index: TargetIndex) -> list[int] | range:
+        label = self.labels[i]
+        if label:
+            return index.by_label.get(label, ())  # type: ignore[return-value]
+        for check in self.checks[i]:
+            if check.other < i:
+                j = assigned[check.other]
+                graph = index.graph
+                if check.outgoing:  # i is the tail; candidates are tails of edges into j
+                    return sorted({graph.edges[m].tail for m in index.in_edges[j]})
+                return sorted({graph.edges[m].head for m in index.out_edges[j]})
+        hint = self.hints[i]
+        if hint is not None:
+            kind, edge_label = hint
+            table = index.edge_label_tails if kind == "tail" else index.edge_label_heads
+            return table.get(edge_label, ())  # type: ignore[return-value]
+        return range(len(index.graph.nodes))
+
+    def _edges_ok(self, i: int, j: int, assigned: list[int], index: TargetIndex) -> bool:
+        graph = index.graph
+        for check in self.checks[i]:
+            k = j if check.other == i else assigned[check.other]
+            if check.outgoing:
+                candidates, end = index.out_edges[j], k
+                if not any(
+                    graph.edges[m].head == end
+                    and (not check.label or graph.edges[m].attrs.label == check.label)
+                    for m in candidates
+                ):
+                    return False
+            else:
+                candidates, end = index.in_edges[j], k
+                if not any(
+                    graph.edges[m].tail == end
+                    and (not check.label or graph.edges[m].attrs.label == check.label)
+                    for m in candidates
+                ):
+                    return False
+        return True
+
+    def node_matches(self, index: TargetIndex) -> Iterator[tuple[int, ...]]:
+        """Yield node mappings in lexicographic order of the target-index tuple."""
+        assigned: list[int] = []
+        size = self.size
+
+        def extend(i: int) -> Iterator[tuple[int, ...]]:
+            for j in self._candidates(i, assigned, index):
+                if j in assigned:
+                    continue
+                if not self._edges_ok(i, j, assigned, index):
+                    continue
+                assigned.append(j)
+                if i + 1 == size:
+                    yield tuple(assigned)
+                else:
+                    yield from extend(i + 1)
+                assigned.pop()
+
+        yield from extend(0)
+
+    def edge_mapping(self, nodes: tuple[int, ...], index: TargetIndex) -> tuple[tuple[int, ...], ...]:
+        graph = index.graph
+        result = []
+        for (tail, head), label in zip(self.edge_ends, self.edge_labels, strict=True):
+            jt, jh = nodes[tail], nodes[head]
+            result.append(
+                tuple(
+                    m
+                    for m in index.out_edges[jt]
+                    if graph.edges[m].head == jh and (not label or graph.edges[m].attrs.label == label)
+                )
+            )
+        return tuple(result)
+
+
+_compiled: dict[int, tuple[Rule, CompiledPattern]] = {}
+
+
+def compiled_pattern(rule: Rule) -> CompiledPattern:
+    """The cached compiled L pattern of a rule."""
+    entry = _compiled.get(id(rule))
+    if entry is None or entry[0] is not rule:
+        entry = (rule, CompiledPattern(rule.lhs, rule.lhs_only_nodes))
+        _compiled[id(rule)] = entry
+    return entry[1]
+
+
+def find_matches(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Iterator[Match]:
+    """All matches of the rule's L graph in ``target``, in lexicographic order (not only applicable)."""
+    pattern = compiled_pattern(rule)
+    index = index or TargetIndex(target)
+    for nodes in pattern.node_matches(index):
+        yield Match(nodes, pattern.edge_mapping(nodes, index))
+
+
+def is_applicable(rule: Rule, match: Match, index: TargetIndex) -> bool:
+    """The dangling condition: no unmatched target edge may touch a node the rule deletes."""
+    removed = {match.nodes[i] for i in compiled_pattern(rule).removed}
+    if not removed:
+        return True
+    matched = {m for edges in match.edges for m in edges}
+    for j in removed:
+        for m in index.in_edges[j]:
+            if m not in matched:
+                return False
+        for m in index.out_edges[j]:
+            if m not in matched:
+                return False
+    return True
+
+
+def applicable_matches(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Iterator[Match]:
+    index = index or TargetIndex(target)
+    for match in find_matches(rule, target, index):
+        if is_applicable(rule, match, index):
+            yield match
+
+
+def first_applicable_match(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Match | None:
+    """The match every search applies a rule at, or None if the rule is not applicable."""
+    return next(applicable_matches(rule, target, index), None)
+
+
+def available_rules(rules: tuple[Rule, ...] | list[Rule], target: Graph) -> list[int]:
+    """Indices of the rules that have at least one applicable match in ``target``."""
+    index = TargetIndex(target)
+    return [i for i, rule in enumerate(rules) if first_applicable_match(rule, target, index)]
+
+
+def _updated_common_node(target_node: Node, rule_attrs: NodeAttrs) -> Node:
+    attrs = target_node.attrs
+    changes = {
+        name: value
+        for name in NODE_ATTR_NAMES
+        if (value := getattr(rule_attrs, name)) != getattr(DEFAULT_NODE_ATTRS, name)
+    }
+    if rule_attrs.require_label:
+        changes["label"] = rule_attrs.label
+    changes["require_label"] = ""
+    return Node(target_node.name, attrs.replace(**changes))
+
+
+def apply_rule(rule: Rule, target: Graph, match: Match) -> Graph:
+    """Rewrite ``target`` with ``rule`` at ``match`` (which must be applicable)."""
+    n_target = len(target.nodes)
+    target_to_result = [-1] * n_target
+    rhs_to_result = [-1] * len(rule.rhs.nodes)
+    nodes: list[Node] = []
+
+    in_lhs = set(match.nodes)
+    for i, node in enumerate(target.nodes):
+        if i not in in_lhs:
+            target_to_result[i] = len(nodes)
+            nodes.append(node)
+    for lhs_i, rhs_i in rule.common_nodes:
+        j = match.nodes[lhs_i]
+        target_to_result[j] = len(nodes)
+        rhs_to_result[rhs_i] = len(nodes)
+        nodes.append(_updated_common_node(target.nodes[j], rule.rhs.nodes[rhs_i].attrs))
+    common_rhs = {rhs_i for _, rhs_i in rule.common_nodes}
+    for i, node in enumerate(rule.rhs.nodes):
+        if i not in common_rhs:
+            rhs_to_result[i] = len(nodes)
+            nodes.append(node)
+
+    edges: list[Edge] = []
+    matched = {m for group in match.edges for m in group}
+    for m, edge in enumerate(target.edges):
+        if m not in matched:
+            tail, head = target_to_result[edge.tail], target_to_result[edge.head]
+            if tail < 0 or head < 0:
+                raise ValueError(f"rule {rule.name!r}: the match leaves a dangling edge")
+            edges.append(Edge(tail, head, edge.attrs))
+    for lhs_m, rhs_m in rule.common_edges:
+        r_edge = rule.rhs.edges[rhs_m]
+        tail, head = rhs_to_result[r_edge.tail], rhs_to_result[r_edge.head]
+        for m in match.edges[lhs_m]:
+            edges.append(Edge(tail, head, target.edges[m].attrs))
+    common_rhs_edges = {rhs_m for _, rhs_m in rule.common_edges}
+    for m, edge in enumerate(rule.rhs.edges):
+        if m not in common_rhs_edges:
+            edges.append(Edge(rhs_to_result[edge.tail], rhs_to_result[edge.head], edge.attrs))
+    return Graph(nodes, edges, target.name)
