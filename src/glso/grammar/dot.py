@@ -1,0 +1,559 @@
+"""Reader for RoboGrammar's ``.dot`` grammar files.
+
+A grammar file is a sequence of Graphviz graphs; each ``digraph NAME { ... }`` is one rewrite rule whose
+subgraphs ``L`` and ``R`` hold the left- and right-hand sides. This module is a small hand-written
+tokenizer plus a recursive-descent parser for the Graphviz subset RoboGrammar understands, with
+RoboGrammar's semantics:
+
+* several graphs per file, in order; keywords (``graph digraph strict subgraph node edge``) are
+  case-insensitive; ``strict`` is accepted and ignored;
+* ids are bare identifiers, numerals or double-quoted strings. Inside a quoted string ``\\"`` does not
+  end the string, but escapes are **not** processed: the value keeps the backslash (as RoboGrammar);
+* comments ``// ...``, ``# ...`` and ``/* ... */``;
+* ``->`` and ``--`` are the same operator; the left operand is always the tail (parent);
+* ``node [...]`` / ``edge [...]`` set defaults for the current (sub)graph scope; a subgraph copies its
+  parent's defaults when it opens; graph attributes are parsed and discarded;
+* nodes are identified by name: every mention starts from the node's current attributes and applies
+  the new attribute list on top, so a node's L and R mentions merge into one attribute set; every
+  mention adds the node to every subgraph currently open (so nodes inside a subgraph nested in ``L``
+  are in ``L``);
+* edge chains ``a -> b -> c [attrs]`` and subgraph operands (``{a b} -> c``: an edge from every node
+  mentioned in the block); every edge is added to every subgraph currently open;
+* node order is the order of first mention, edge order is file order.
+
+Unlike RoboGrammar, which silently drops a graph that fails to parse (and every graph after it), any
+syntax error or bad attribute value raises :class:`~glso.errors.GrammarError` with a one-line message
+``path:line:col: what is wrong``. Unknown attribute keys are ignored, as in the original, but one
+:class:`GrammarWarning` per file lists them. Ports (``a:p``) and HTML strings (``<...>``) are rejected
+with a clear error.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from glso.errors import GrammarError, located
+from glso.grammar.grammar import Grammar
+from glso.grammar.graph import (
+    ControlMode,
+    EdgeAttrs,
+    JointType,
+    NodeAttrs,
+    Shape,
+    axis_angle_to_quat,
+)
+from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
+
+__all__ = ["GrammarWarning", "parse_dot", "read_dot"]
+
+
+class GrammarWarning(UserWarning):
+    """A grammar file contains something that is ignored (for example unknown attribute keys)."""
+
+
+KEYWORDS = frozenset({"graph", "digraph", "strict", "subgraph", "node", "edge"})
+
+
+def read_dot(path: str | Path) -> Grammar:
+    """Read a RoboGrammar ``.dot`` grammar file. The grammar is named after the file stem."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise GrammarError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise GrammarError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    except OSError as exc:
+        raise GrammarError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return parse_dot(text, path=str(path))
+
+
+def parse_dot(text: str, path: str = "<string>") -> Grammar:
+    """Parse the text of a ``.dot`` grammar; ``path`` is used in messages and for the grammar name."""
+    parser = _Parser(text, path)
+    rules = parser.parse_file()
+    if parser.unknown:
+        listed = ", ".join(f"{key!r} (line {line})" for key, line in parser.unknown.items())
+        warnings.warn(f"{path}: ignored unknown attribute key(s): {listed}", GrammarWarning, stacklevel=2)
+    name = Path(path).stem if path and not path.startswith("<") else path.strip("<>")
+    return Grammar(name, tuple(rules), source=path)
+
+
+# --------------------------------------------------------------------------------------------------
+# Tokenizer
+
+_NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
+
+
+@dataclass(frozen=True, slots=True)
+class _Tok:
+    kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "eof"
+    text: str  # for "str": the content between the quotes, escapes kept as written
+    line: int
+    col: int
+
+    def is_kw(self, word: str) -> bool:
+        return self.kind == "id" and self.text.lower() == word
+
+    @property
+    def is_id(self) -> bool:
+        return self.kind in ("id", "num", "str") and not (self.kind == "id" and self.text.lower() in KEYWORDS)
+
+    def describe(self) -> str:
+        if self.kind == "eof":
+            return "end of file"
+        if self.kind == "str":
+            return f'string "{self.text}"'
+        return f"'{self.text}'"
+
+
+def _is_id_start(ch: str) -> bool:
+    return ch == "_" or ("a" <= ch <= "z") or ("A" <= ch <= "Z") or ord(ch) >= 0x80
+
+
+def _is_id_char(ch: str) -> bool:
+    return _is_id_start(ch) or "0" <= ch <= "9"
+
+
+def _tokenize(text: str, path: str) -> list[_Tok]:
+    toks: list[_Tok] = []
+    i, n = 0, len(text)
+    line, line_start = 1, 0
+
+    def err(pos: int, ln: int, ls: int, msg: str) -> GrammarError:
+        return GrammarError(located(path, ln, pos - ls + 1, msg))
+
+    while i < n:
+        ch = text[i]
+        col = i - line_start + 1
+        if ch == "\n":
+            line += 1
+            line_start = i + 1
+            i += 1
+        elif ch in " \t\r\f\v":
+            i += 1
+        elif ch == "#" or text.startswith("//", i):
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+        elif text.startswith("/*", i):
+            j = text.find("*/", i + 2)
+            if j < 0:
+                raise err(i, line, line_start, "unterminated /* comment")
+            for k in range(i, j):
+                if text[k] == "\n":
+                    line += 1
+                    line_start = k + 1
+            i = j + 2
+        elif ch == '"':
+            start_line, start_ls, j = line, line_start, i + 1
+            while True:
+                if j >= n:
+                    raise err(i, start_line, start_ls, "unterminated quoted string")
+                if text.startswith('\\"', j):
+                    j += 2
+                    continue
+                c = text[j]
+                if c == '"':
+                    break
+                if c == "\n":
+                    line += 1
+                    line_start = j + 1
+                j += 1
+            toks.append(_Tok("str", text[i + 1 : j], start_line, i - start_ls + 1))
+            i = j + 1
+        elif text.startswith("->", i) or text.startswith("--", i):
+            toks.append(_Tok("op", text[i : i + 2], line, col))
+            i += 2
+        elif ch == "-" or ch == "." or "0" <= ch <= "9":
+            m = _NUMERAL.match(text, i)
+            if m is None:
+                raise err(i, line, line_start, f"unexpected character {ch!r}")
+            j = m.end()
+            if j < n and (_is_id_char(text[j]) or text[j] == "."):
+                raise err(i, line, line_start, f"bad numeral {text[i : j + 1]!r}")
+            toks.append(_Tok("num", m.group(), line, col))
+            i = j
+        elif _is_id_start(ch):
+            j = i + 1
+            while j < n and _is_id_char(text[j]):
+                j += 1
+            toks.append(_Tok("id", text[i:j], line, col))
+            i = j
+        elif ch in "{}[]=;,:":
+            toks.append(_Tok("op", ch, line, col))
+            i += 1
+        elif ch == "<":
+            raise err(i, line, line_start, "HTML strings (<...>) are not supported")
+        else:
+            raise err(i, line, line_start, f"unexpected character {ch!r}")
+    toks.append(_Tok("eof", "", line, i - line_start + 1))
+    return toks
+
+
+# --------------------------------------------------------------------------------------------------
+# Attribute conversion
+
+
+@dataclass(frozen=True, slots=True)
+class _Item:
+    """One ``key = value`` of an attribute list, with the positions of both."""
+
+    key: str
+    value: str
+    key_tok: _Tok
+    value_tok: _Tok
+
+
+_FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NODE_FLOATS = frozenset({"length", "radius", "density", "friction"})
+_EDGE_FLOATS = frozenset({"offset", "kp", "kd", "torque", "scale"})
+_SHAPES = {"capsule": Shape.CAPSULE, "cylinder": Shape.CYLINDER}
+_JOINT_TYPES = {t.value: t for t in JointType}
+_CONTROL_MODES = {m.value: m for m in ControlMode}
+_TRUE = frozenset({"true", "yes", "1"})
+_FALSE = frozenset({"false", "no", "0"})
+
+NODE_KEYS = frozenset({"label", "require_label", "shape", "base", "color"} | _NODE_FLOATS)
+EDGE_KEYS = frozenset(
+    {"id", "label", "require_label", "type", "axis_angle", "joint_axis", "limits"}
+    | {"control_mode", "mirror", "color"}
+    | _EDGE_FLOATS
+)
+
+
+class _BadValue(Exception):
+    pass
+
+
+def _floats(value: str, count: int, what: str) -> tuple[float, ...]:
+    parts = value.split()
+    if len(parts) != count:
+        raise _BadValue(f"expected {count} numbers ({what}), got {value!r}")
+    return tuple(_float(p) for p in parts)
+
+
+def _float(value: str) -> float:
+    # Like a C++ stream read: leading whitespace skipped, a decimal number with optional exponent.
+    # Unlike a stream read, trailing garbage is an error rather than ignored.
+    s = value.strip()
+    if not _FLOAT.fullmatch(s):
+        raise _BadValue(f"expected a number, got {value!r}")
+    return float(s)
+
+
+def _bool(value: str) -> bool:
+    s = value.strip()
+    if s in _TRUE:
+        return True
+    if s in _FALSE:
+        return False
+    raise _BadValue(f"expected a boolean (true/yes/1 or false/no/0), got {value!r}")
+
+
+def _choice(value: str, table: dict, what: str):
+    try:
+        return table[value]
+    except KeyError:
+        expected = ", ".join(table)
+        raise _BadValue(f"unknown {what} {value!r} (expected one of: {expected})") from None
+
+
+def _node_change(key: str, value: str) -> dict[str, object]:
+    if key in ("label", "require_label"):
+        return {key: value}
+    if key in _NODE_FLOATS:
+        return {key: _float(value)}
+    if key == "shape":
+        return {"shape": _choice(value, _SHAPES, "shape")}
+    if key == "base":
+        return {"base": _bool(value)}
+    if key == "color":
+        return {"color": _floats(value, 3, "r g b")}
+    raise AssertionError(key)
+
+
+def _edge_change(key: str, value: str) -> dict[str, object]:
+    if key in ("id", "label", "require_label"):
+        return {key: value}
+    if key in _EDGE_FLOATS:
+        return {key: _float(value)}
+    if key == "type":
+        return {"type": _choice(value, _JOINT_TYPES, "joint type")}
+    if key == "control_mode":
+        return {"control_mode": _choice(value, _CONTROL_MODES, "control mode")}
+    if key == "mirror":
+        return {"mirror": _bool(value)}
+    if key == "axis_angle":
+        ax, ay, az, deg = _floats(value, 4, "axis x y z and angle in degrees")
+        return {"joint_rot": axis_angle_to_quat(ax, ay, az, deg)}
+    if key == "joint_axis":
+        return {"joint_axis": _floats(value, 3, "x y z")}
+    if key == "color":
+        return {"color": _floats(value, 3, "r g b")}
+    if key == "limits":
+        lo, hi = _floats(value, 2, "lower and upper limit in degrees")
+        return {"limits": (math.radians(lo), math.radians(hi))}
+    raise AssertionError(key)
+
+
+# --------------------------------------------------------------------------------------------------
+# Parser
+
+
+@dataclass(slots=True)
+class _Scope:
+    name: str | None  # None for the root graph and anonymous subgraphs
+    node_defaults: NodeAttrs
+    edge_defaults: EdgeAttrs
+    members: dict[str, None] = field(default_factory=dict)  # nodes mentioned in this block, ordered
+
+
+@dataclass(slots=True)
+class _NodeState:
+    attrs: NodeAttrs
+    in_lhs: bool = False
+    in_rhs: bool = False
+
+
+@dataclass(slots=True)
+class _EdgeState:
+    tail: str
+    head: str
+    attrs: EdgeAttrs
+    in_lhs: bool
+    in_rhs: bool
+
+
+class _Parser:
+    def __init__(self, text: str, path: str) -> None:
+        self.path = path
+        self.toks = _tokenize(text, path)
+        self.pos = 0
+        self.unknown: dict[str, int] = {}  # unknown attribute key -> first line
+        # per-graph state
+        self.nodes: dict[str, _NodeState] = {}
+        self.edges: list[_EdgeState] = []
+        self.scopes: list[_Scope] = []
+        self.subgraph_names: set[str] = set()
+
+    # -- token helpers ---------------------------------------------------------------------------
+
+    def peek(self, ahead: int = 0) -> _Tok:
+        return self.toks[min(self.pos + ahead, len(self.toks) - 1)]
+
+    def next(self) -> _Tok:
+        tok = self.toks[self.pos]
+        if tok.kind != "eof":
+            self.pos += 1
+        return tok
+
+    def error(self, tok: _Tok, msg: str) -> GrammarError:
+        return GrammarError(located(self.path, tok.line, tok.col, msg))
+
+    def at_op(self, text: str) -> bool:
+        tok = self.peek()
+        return tok.kind == "op" and tok.text == text
+
+    def expect_op(self, text: str, context: str) -> _Tok:
+        tok = self.next()
+        if tok.kind != "op" or tok.text != text:
+            raise self.error(tok, f"expected '{text}' {context}, found {tok.describe()}")
+        return tok
+
+    def expect_id(self, context: str) -> _Tok:
+        tok = self.next()
+        if not tok.is_id:
+            raise self.error(tok, f"expected {context}, found {tok.describe()}")
+        return tok
+
+    # -- file and graphs -------------------------------------------------------------------------
+
+    def parse_file(self) -> list[Rule]:
+        rules: list[Rule] = []
+        while self.peek().kind != "eof":
+            rules.append(self.parse_graph())
+        if not rules:
+            raise GrammarError(located(self.path, None, None, "no graphs (rules) found"))
+        return rules
+
+    def parse_graph(self) -> Rule:
+        first = self.next()
+        kw = first
+        if kw.is_kw("strict"):
+            kw = self.next()
+        if not (kw.is_kw("digraph") or kw.is_kw("graph")):
+            raise self.error(kw, f"expected 'digraph', found {kw.describe()}")
+        name_tok = self.peek()
+        if not name_tok.is_id:
+            raise self.error(name_tok, f"expected a rule name after '{kw.text}'")
+        self.next()
+        self.nodes, self.edges, self.subgraph_names = {}, [], set()
+        self.scopes = [_Scope(None, NodeAttrs(), EdgeAttrs())]
+        self.expect_op("{", f"after graph name {name_tok.text!r}")
+        self.parse_stmt_list()
+        self.expect_op("}", "to close the graph")  # parse_stmt_list stops only at '}' or errors
+        return self.build_rule(name_tok.text, first)
+
+    def build_rule(self, name: str, at: _Tok) -> Rule:
+        for side in ("L", "R"):
+            if side not in self.subgraph_names:
+                raise self.error(at, f"rule {name!r} has no subgraph {side}")
+        nodes = [RuleNode(n, s.attrs, s.in_lhs, s.in_rhs) for n, s in self.nodes.items()]
+        edges = [RuleEdge(e.tail, e.head, e.attrs, e.in_lhs, e.in_rhs) for e in self.edges]
+        try:
+            return make_rule(name, nodes, edges)
+        except GrammarError as exc:
+            raise self.error(at, str(exc)) from None
+
+    # -- statements ------------------------------------------------------------------------------
+
+    def parse_stmt_list(self) -> None:
+        while True:
+            tok = self.peek()
+            if tok.kind == "op" and tok.text == "}":
+                return
+            if tok.kind == "eof":
+                raise self.error(tok, "unexpected end of file, expected '}'")
+            self.parse_stmt()
+            if self.at_op(";"):
+                self.next()
+
+    def parse_stmt(self) -> None:
+        tok = self.peek()
+        if tok.is_kw("graph") or tok.is_kw("node") or tok.is_kw("edge"):
+            self.next()
+            if not self.at_op("["):
+                raise self.error(self.peek(), f"expected '[' after '{tok.text}'")
+            items = self.parse_attr_lists()
+            kind = tok.text.lower()
+            scope = self.scopes[-1]
+            if kind == "node":
+                scope.node_defaults = self.apply_node(scope.node_defaults, items)
+            elif kind == "edge":
+                scope.edge_defaults = self.apply_edge(scope.edge_defaults, items)
+            return  # graph attributes are discarded
+        if tok.is_kw("subgraph") or (tok.kind == "op" and tok.text == "{"):
+            operand = self.parse_subgraph()
+            if self.at_edge_op():
+                self.parse_edge_rest(operand)
+            return
+        if tok.is_id:
+            if self.peek(1).kind == "op" and self.peek(1).text == "=":
+                self.next()
+                self.next()
+                self.expect_id("a value after '='")
+                return  # a graph attribute: discarded
+            name = self.parse_node_id()
+            if self.at_edge_op():
+                self.parse_edge_rest([name])
+                return
+            items = self.parse_attr_lists() if self.at_op("[") else []
+            state = self.nodes[name]
+            state.attrs = self.apply_node(state.attrs, items)
+            return
+        raise self.error(tok, f"expected a statement, found {tok.describe()}")
+
+    def at_edge_op(self) -> bool:
+        tok = self.peek()
+        return tok.kind == "op" and tok.text in ("->", "--")
+
+    def parse_node_id(self) -> str:
+        tok = self.next()
+        if self.at_op(":"):
+            raise self.error(self.peek(), "ports (node:port) are not supported")
+        self.mention(tok.text)
+        return tok.text
+
+    def mention(self, name: str) -> None:
+        state = self.nodes.get(name)
+        if state is None:
+            state = self.nodes[name] = _NodeState(self.scopes[-1].node_defaults)
+        for scope in self.scopes[1:]:
+            scope.members.setdefault(name, None)
+            if scope.name == "L":
+                state.in_lhs = True
+            elif scope.name == "R":
+                state.in_rhs = True
+
+    def parse_subgraph(self) -> list[str]:
+        """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order."""
+        name: str | None = None
+        if self.peek().is_kw("subgraph"):
+            self.next()
+            if self.peek().is_id:
+                name = self.next().text
+                self.subgraph_names.add(name)
+        parent = self.scopes[-1]
+        self.expect_op("{", "to open the subgraph")
+        scope = _Scope(name, parent.node_defaults, parent.edge_defaults)
+        self.scopes.append(scope)
+        self.parse_stmt_list()
+        self.expect_op("}", "to close the subgraph")
+        self.scopes.pop()
+        return list(scope.members)
+
+    def parse_edge_rest(self, first: list[str]) -> None:
+        operands = [first]
+        while self.at_edge_op():
+            self.next()
+            tok = self.peek()
+            if tok.is_kw("subgraph") or (tok.kind == "op" and tok.text == "{"):
+                operands.append(self.parse_subgraph())
+            elif tok.is_id:
+                operands.append([self.parse_node_id()])
+            else:
+                raise self.error(tok, f"expected a node or subgraph after '->', found {tok.describe()}")
+        items = self.parse_attr_lists() if self.at_op("[") else []
+        attrs = self.apply_edge(self.scopes[-1].edge_defaults, items)
+        in_lhs = any(s.name == "L" for s in self.scopes[1:])
+        in_rhs = any(s.name == "R" for s in self.scopes[1:])
+        for tails, heads in itertools.pairwise(operands):
+            for tail in tails:
+                for head in heads:
+                    self.edges.append(_EdgeState(tail, head, attrs, in_lhs, in_rhs))
+
+    # -- attributes ------------------------------------------------------------------------------
+
+    def parse_attr_lists(self) -> list[_Item]:
+        items: list[_Item] = []
+        while self.at_op("["):
+            self.next()
+            while not self.at_op("]"):
+                key_tok = self.peek()
+                if key_tok.kind == "eof":
+                    raise self.error(key_tok, "unexpected end of file, expected ']'")
+                key_tok = self.expect_id("an attribute name or ']'")
+                self.expect_op("=", f"after attribute name {key_tok.text!r}")
+                value_tok = self.expect_id(f"a value for attribute {key_tok.text!r}")
+                items.append(_Item(key_tok.text, value_tok.text, key_tok, value_tok))
+                if self.at_op(";") or self.at_op(","):
+                    self.next()
+            self.next()
+        return items
+
+    def apply_node(self, attrs: NodeAttrs, items: list[_Item]) -> NodeAttrs:
+        for item in items:
+            if item.key not in NODE_KEYS:
+                self.unknown.setdefault(item.key, item.key_tok.line)
+                continue
+            try:
+                attrs = replace(attrs, **_node_change(item.key, item.value))
+            except _BadValue as exc:
+                raise self.error(item.value_tok, f"node attribute {item.key!r}: {exc}") from None
+        return attrs
+
+    def apply_edge(self, attrs: EdgeAttrs, items: list[_Item]) -> EdgeAttrs:
+        for item in items:
+            if item.key not in EDGE_KEYS:
+                self.unknown.setdefault(item.key, item.key_tok.line)
+                continue
+            try:
+                attrs = replace(attrs, **_edge_change(item.key, item.value))
+            except _BadValue as exc:
+                raise self.error(item.value_tok, f"edge attribute {item.key!r}: {exc}") from None
+        return attrs

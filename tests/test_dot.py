@@ -1,0 +1,421 @@
+"""Tests of the RoboGrammar ``.dot`` reader (glso.grammar.dot)."""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from pathlib import Path
+
+import pytest
+
+from glso.errors import GrammarError
+from glso.grammar.dot import GrammarWarning, parse_dot, read_dot
+from glso.grammar.graph import ControlMode, EdgeAttrs, JointType, NodeAttrs, Shape
+
+GRAMMARS = Path(__file__).resolve().parents[2] / "shared" / "grammars"
+APR30 = GRAMMARS / "grammar_apr30.dot"
+APR24 = GRAMMARS / "grammar_apr24.dot"
+needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")
+
+C45 = math.cos(math.pi / 4)
+S45 = math.sin(math.pi / 4)
+
+
+def rule_text(body: str, name: str = "r") -> str:
+    return f"digraph {name} {{\n{body}\n}}\n"
+
+
+def one_rule(body: str):
+    return parse_dot(rule_text(body)).rules[0]
+
+
+def error_at(text: str) -> str:
+    with pytest.raises(GrammarError) as info:
+        parse_dot(text, path="g.dot")
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+# --------------------------------------------------------------------------------------------------
+# The shared grammars
+
+
+@needs_grammars
+def test_apr30_rules_and_order():
+    g = read_dot(APR30)
+    assert g.name == "grammar_apr30"
+    assert len(g) == 20
+    names = [r.name for r in g.rules]
+    assert names[:5] == [
+        "make_robot",
+        "append_body",
+        "make_body_with_legs",
+        "make_body_without_legs",
+        "append_limb_link",
+    ]
+    assert names[-1] == "make_backwards_lift_limb_joint"
+
+
+@needs_grammars
+def test_apr30_make_body_with_legs():
+    rule = read_dot(APR30).rules[2]
+    assert rule.name == "make_body_with_legs"
+    assert [n.name for n in rule.lhs.nodes] == ["body"]
+    assert [n.name for n in rule.rhs.nodes] == ["body", "limb_mount", "limb_link", "limb"]
+    body = rule.rhs.nodes[0].attrs
+    # L mention (require_label) and R mention (shape, ...) merge into one attribute set
+    assert body == NodeAttrs(
+        shape=Shape.CAPSULE, length=0.15, radius=0.045, density=3.0, require_label="body"
+    )
+    assert rule.lhs.nodes[0].attrs == body
+    assert rule.common_nodes == ((0, 0),)
+    first, second, joint, plain = rule.rhs.edges
+    assert (first.tail, first.head) == (0, 1) and (second.tail, second.head) == (0, 1)
+    assert not first.attrs.mirror and second.attrs.mirror
+    for e in (first, second):
+        assert e.attrs.type is JointType.FIXED
+        assert e.attrs.offset == 0.5
+        assert e.attrs.joint_rot == pytest.approx((C45, 0.0, S45, 0.0))
+    assert joint.attrs.label == "limb_joint" and joint.attrs.type is JointType.NONE
+    assert plain.attrs == EdgeAttrs()
+
+
+@needs_grammars
+def test_apr30_common_edges_and_joint_rules():
+    g = read_dot(APR30)
+    append_body = g.rules[1]
+    assert [n.name for n in append_body.lhs.nodes] == ["tail", "parent"]
+    assert [n.name for n in append_body.rhs.nodes] == ["tail", "parent", "body"]
+    assert append_body.common_edges == ((0, 0),)
+    assert append_body.lhs.nodes[0].attrs.label == "tail"
+    assert append_body.lhs.nodes[0].attrs.require_label == "tail"
+    left_roll = g.rules[14].rhs.edges[0].attrs
+    assert left_roll.type is JointType.HINGE
+    assert left_roll.joint_axis == (1.0, 0.0, 0.0)
+    assert left_roll.joint_rot == pytest.approx((C45, 0.0, -S45, 0.0))
+    swing = g.rules[12].rhs.edges[0].attrs
+    assert swing.color == (0.0, 0.5, 0.0)
+    end_head = g.rules[7]
+    assert [n.name for n in end_head.lhs.nodes] == ["head", "child"]
+    assert [n.name for n in end_head.rhs.nodes] == ["child"]
+
+
+@needs_grammars
+def test_apr24_node_replacement_rules():
+    g = read_dot(APR24)
+    assert len(g) == 20
+    for index in (2, 3, 8, 9):
+        rule = g.rules[index]
+        assert len(rule.common_edges) == 2, rule.name
+        lhs_ids = [rule.lhs.edges[i].attrs.id for i, _ in rule.common_edges]
+        assert lhs_ids == ["parent_edges", "child_edges"]
+    rule = g.rules[2]
+    assert [n.name for n in rule.rhs.nodes] == [
+        "parent",
+        "child",
+        "body_link",
+        "limb_mount",
+        "limb_link",
+        "limb",
+    ]
+    assert rule.lhs_only_nodes == (0,)
+
+
+# --------------------------------------------------------------------------------------------------
+# Syntax
+
+
+def test_several_graphs_in_file_order():
+    text = "".join(rule_text("subgraph L { a } subgraph R { a }", f"rule{i}") for i in range(3))
+    g = parse_dot(text, path="dir/my_grammar.dot")
+    assert [r.name for r in g.rules] == ["rule0", "rule1", "rule2"]
+    assert g.name == "my_grammar"
+    assert g.source == "dir/my_grammar.dot"
+
+
+def test_keywords_case_insensitive_and_strict():
+    text = "STRICT DiGraph r { SubGraph L { Node [label=x]; a } subgraph R { a; EDGE [kp=2] } }"
+    rule = parse_dot(text).rules[0]
+    assert rule.lhs.nodes[0].attrs.label == "x"
+    text = "graph r { subgraph L { a -- b } subgraph R { a b } }"
+    rule = parse_dot(text).rules[0]
+    assert [(e.tail, e.head) for e in rule.lhs.edges] == [(0, 1)]
+
+
+def test_comments_and_quoted_ids():
+    text = """
+    // line comment
+    # hash comment
+    /* block
+       comment */ digraph "quoted name" {
+      subgraph "L" { "node one" [require_label="a \\"b\\" c"]; 12; -3.5 /* inline */ }
+      subgraph R { "node one" -> 12 [label="x//y#z"] }
+    }
+    """
+    rule = parse_dot(text).rules[0]
+    assert rule.name == "quoted name"
+    assert [n.name for n in rule.lhs.nodes] == ["node one", "12", "-3.5"]
+    # \" does not end the string and is not unescaped
+    assert rule.lhs.nodes[0].attrs.require_label == 'a \\"b\\" c'
+    assert rule.rhs.edges[0].attrs.label == "x//y#z"
+
+
+def test_dash_dash_keeps_written_direction():
+    rule = one_rule("subgraph L { b } subgraph R { b -- a; a -> b }")
+    assert [n.name for n in rule.rhs.nodes] == ["b", "a"]
+    assert [(e.tail, e.head) for e in rule.rhs.edges] == [(0, 1), (1, 0)]
+
+
+def test_attribute_lists_separators_and_blocks():
+    rule = one_rule(
+        "subgraph L { a } subgraph R { a [shape=capsule; length=2, radius=0.1 density=4][base=yes] }"
+    )
+    attrs = rule.rhs.nodes[0].attrs
+    assert attrs.shape is Shape.CAPSULE
+    assert (attrs.length, attrs.radius, attrs.density, attrs.base) == (2.0, 0.1, 4.0, True)
+
+
+def test_graph_attributes_discarded():
+    rule = one_rule('rankdir=LR; graph [size="7"]; subgraph L { color=red; a } subgraph R { a }')
+    assert rule.lhs.nodes[0].attrs == NodeAttrs()
+
+
+def test_defaults_scoping():
+    rule = one_rule(
+        """
+        node [radius=0.2]
+        edge [kp=3]
+        subgraph L { node [length=5]; a -> b }
+        subgraph R { a; c; a -> c; edge [kd=7]; c -> a }
+        d2 [label=top]
+        subgraph R { d2 }
+        """
+    )
+    by_name = {n.name: n.attrs for n in rule.rhs.nodes}
+    lhs = {n.name: n.attrs for n in rule.lhs.nodes}
+    # inner defaults apply only inside L; the nested scope copied the parent's radius default
+    assert lhs["a"].length == 5.0 and lhs["a"].radius == 0.2
+    assert by_name["c"].length == 1.0 and by_name["c"].radius == 0.2
+    assert by_name["d2"].radius == 0.2 and by_name["d2"].label == "top"
+    assert rule.lhs.edges[0].attrs.kp == 3.0
+    ac, ca = rule.rhs.edges
+    assert (ac.attrs.kp, ac.attrs.kd) == (3.0, 0.5)
+    assert (ca.attrs.kp, ca.attrs.kd) == (3.0, 7.0)
+
+
+def test_defaults_apply_only_to_new_nodes():
+    rule = one_rule("subgraph L { a [length=2] } subgraph R { node [length=9]; a; b }")
+    assert rule.rhs.nodes[0].attrs.length == 2.0
+    assert rule.rhs.nodes[1].attrs.length == 9.0
+
+
+def test_attribute_accumulation_across_mentions():
+    rule = one_rule(
+        """
+        subgraph L { a [require_label=x, length=2] }
+        subgraph R { a [shape=cylinder]; a [length=3] }
+        a [label=y]
+        """
+    )
+    attrs = rule.lhs.nodes[0].attrs
+    assert attrs == NodeAttrs(label="y", require_label="x", shape=Shape.CYLINDER, length=3.0)
+    assert rule.rhs.nodes[0].attrs == attrs
+    assert rule.common_nodes == ((0, 0),)
+
+
+def test_edge_chain_shares_attributes():
+    rule = one_rule("subgraph L { x } subgraph R { x; a -> b -> c [type=hinge, kp=2] }")
+    assert [n.name for n in rule.rhs.nodes] == ["x", "a", "b", "c"]
+    assert [(e.tail, e.head) for e in rule.rhs.edges] == [(1, 2), (2, 3)]
+    assert all(e.attrs.type is JointType.HINGE and e.attrs.kp == 2.0 for e in rule.rhs.edges)
+
+
+def test_subgraph_operands():
+    rule = one_rule("subgraph L { x } subgraph R { x -> { a b } -> subgraph s { c -> d } }")
+    names = [n.name for n in rule.rhs.nodes]
+    assert names == ["x", "a", "b", "c", "d"]
+    pairs = [(names[e.tail], names[e.head]) for e in rule.rhs.edges]
+    # the edge inside the operand is created first (it is a complete statement)
+    assert pairs == [
+        ("c", "d"),
+        ("x", "a"),
+        ("x", "b"),
+        ("a", "c"),
+        ("a", "d"),
+        ("b", "c"),
+        ("b", "d"),
+    ]
+
+
+def test_nested_subgraphs_count_as_their_side():
+    rule = one_rule("subgraph L { subgraph inner { a -> b } } subgraph R { { a } b }")
+    assert [n.name for n in rule.lhs.nodes] == ["a", "b"]
+    assert [n.name for n in rule.rhs.nodes] == ["a", "b"]
+    assert len(rule.lhs.edges) == 1 and not rule.rhs.edges
+
+
+def test_node_order_first_appearance_and_edge_file_order():
+    rule = one_rule("subgraph L { c -> a } subgraph R { b -> a; c; a -> c }")
+    assert [n.name for n in rule.rhs.nodes] == ["c", "a", "b"]
+    assert [(e.tail, e.head) for e in rule.rhs.edges] == [(2, 1), (1, 0)]
+
+
+def test_all_attribute_conversions():
+    rule = one_rule(
+        """
+        subgraph L { a [require_label=r] }
+        subgraph R {
+          a [label=l, shape=cylinder, length="1e-1", radius=.5, density="+2.", friction=0.25,
+             base=1, color="0.1 0.2 0.3"]
+          a -> b [id=i, label=el, type=free, offset=0, axis_angle="1 0 0 180",
+                  joint_axis="0 1 0", kp=1, kd=2, torque=3, limits="-90 45",
+                  control_mode=velocity, scale=2.5, mirror=no, color="1 1 1", require_label=q]
+        }
+        """
+    )
+    n = rule.rhs.nodes[0].attrs
+    assert n == NodeAttrs(
+        label="l",
+        shape=Shape.CYLINDER,
+        length=0.1,
+        radius=0.5,
+        density=2.0,
+        friction=0.25,
+        base=True,
+        color=(0.1, 0.2, 0.3),
+        require_label="r",
+    )
+    e = rule.rhs.edges[0].attrs
+    assert e.joint_rot == pytest.approx((0.0, 1.0, 0.0, 0.0), abs=1e-15)
+    assert e.limits == (math.radians(-90), math.radians(45))
+    assert e.replace(joint_rot=(1.0, 0.0, 0.0, 0.0), limits=(0.0, 0.0)) == EdgeAttrs(
+        id="i",
+        label="el",
+        type=JointType.FREE,
+        offset=0.0,
+        joint_axis=(0.0, 1.0, 0.0),
+        kp=1.0,
+        kd=2.0,
+        torque=3.0,
+        control_mode=ControlMode.VELOCITY,
+        scale=2.5,
+        mirror=False,
+        color=(1.0, 1.0, 1.0),
+        require_label="q",
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [("true", True), ("yes", True), ("1", True), ("false", False), ("no", False), ("0", False)],
+)
+def test_booleans(text, value):
+    rule = one_rule(f"subgraph L {{ a }} subgraph R {{ a -> b [mirror={text}] }}")
+    assert rule.rhs.edges[0].attrs.mirror is value
+
+
+def test_unknown_keys_warn_once_per_file():
+    text = rule_text("subgraph L { a [foo=1] }\nsubgraph R { a -> b [bar=2, foo=3] }") * 2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        g = parse_dot(text, path="w.dot")
+    assert len(g) == 2
+    ours = [w for w in caught if issubclass(w.category, GrammarWarning)]
+    assert len(ours) == 1
+    message = str(ours[0].message)
+    assert message.startswith("w.dot: ")
+    assert "'foo' (line 2)" in message and "'bar' (line 3)" in message
+
+
+def test_no_warning_for_known_keys():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        one_rule("subgraph L { a [label=x] } subgraph R { a }")
+
+
+def test_shape_is_a_node_key_only():
+    with pytest.warns(GrammarWarning, match="'shape'"):
+        one_rule("subgraph L { a } subgraph R { a -> b [shape=capsule] }")
+
+
+# --------------------------------------------------------------------------------------------------
+# Errors: one line, path:line:col
+
+
+@pytest.mark.parametrize(
+    ("text", "where", "what"),
+    [
+        ("digraph r {\n  subgraph L { a [shape=box] }\n}", "2:25", "unknown shape 'box'"),
+        ("digraph r {\n  subgraph L { a [length=abc] }\n}", "2:26", "expected a number"),
+        ('digraph r {\n  subgraph L { a [length="1 2"] }\n}', "2:26", "expected a number"),
+        ('digraph r {\n subgraph L { a -> b [joint_axis="1 0"] }}', "2:34", "expected 3 numbers"),
+        ('digraph r {\n subgraph L { a -> b [axis_angle="1 0 0"] }}', "2:34", "expected 4"),
+        ('digraph r {\n subgraph L { a -> b [limits="1 2 3"] }}', "2:30", "expected 2 numbers"),
+        ("digraph r {\n subgraph L { a -> b [type=ball] }}", "2:28", "unknown joint type"),
+        ("digraph r {\n subgraph L { a -> b [mirror=maybe] }}", "2:30", "expected a boolean"),
+        ("digraph r {\n subgraph L { a -> b [control_mode=torque] }}", "2:36", "control mode"),
+        ("digraph r {\n node [base=2] }", "2:13", "expected a boolean"),
+        ("digraph r {\n subgraph L { a:p -> b } }", "2:16", "ports"),
+        ("digraph r {\n subgraph L { a [label=<b>] } }", "2:24", "HTML strings"),
+        ('digraph r {\n subgraph L { a [label="oops] } }', "2:24", "unterminated quoted"),
+        ("digraph r {\n /* never closed", "2:2", "unterminated /* comment"),
+        ("digraph r {\n subgraph L { a -> } }", "2:20", "expected a node or subgraph"),
+        ("digraph r {\n subgraph L { a [label] } }", "2:23", "expected '='"),
+        ("digraph r {\n subgraph L { a [label=] } }", "2:24", "expected a value"),
+        ("digraph r {\n subgraph L { a }\n", "3:1", "unexpected end of file"),
+        ("digraph r {\n subgraph L { a [x=1 } }", "2:22", "expected an attribute name"),
+        ("digraph r {\n subgraph L { = } }", "2:15", "expected a statement"),
+        ("digraph r {\n subgraph L { 1abc } }", "2:15", "bad numeral"),
+        ("digraph r {\n subgraph L { a @ } }", "2:17", "unexpected character '@'"),
+        ("digraph r {\n subgraph L { a } subgraph R { a } }\nnode r { }", "3:1", "expected 'digraph'"),
+        ("digraph {\n}", "1:9", "expected a rule name"),
+        ("digraph r ;", "1:11", "expected '{'"),
+    ],
+)
+def test_syntax_and_value_errors(text, where, what):
+    message = error_at(text)
+    assert message.startswith(f"g.dot:{where}: "), message
+    assert what in message, message
+
+
+def test_error_in_later_graph_is_not_silently_dropped():
+    good = rule_text("subgraph L { a } subgraph R { a }")
+    message = error_at(good + "digraph bad {\n subgraph L { a [radius=x] } }")
+    assert re.match(r"g\.dot:5:25: ", message), message
+
+
+@pytest.mark.parametrize(
+    ("body", "what"),
+    [
+        ("subgraph L { a } subgraph R { a } b", "'b' is in neither L nor R"),
+        ("subgraph L { a -> b } subgraph R { a b } subgraph L { subgraph R { a -> b } }", "both"),
+        ("subgraph L { a -> b [id=x]; a -> b [id=x] } subgraph R { a b }", "used twice"),
+        ("subgraph L { } subgraph R { a }", "L has no nodes"),
+        ("subgraph L { a } a -> a", "no subgraph R"),
+        ("subgraph R { a }", "no subgraph L"),
+        ("subgraph L { a } subgraph R { a } a -> a", "neither L nor R"),
+    ],
+)
+def test_rule_errors_located_at_digraph(body, what):
+    message = error_at("\n\n  " + rule_text(body, "bad"))
+    assert message.startswith("g.dot:3:3: "), message
+    assert what in message, message
+
+
+def test_empty_file_is_an_error():
+    assert error_at("// nothing here\n") == "g.dot: no graphs (rules) found"
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(GrammarError, match="no such file"):
+        read_dot(tmp_path / "absent.dot")
+
+
+def test_read_dot_from_file(tmp_path):
+    path = tmp_path / "tiny.dot"
+    path.write_text(rule_text("subgraph L { a [require_label=robot] } subgraph R { a [shape=capsule] }"))
+    g = read_dot(path)
+    assert g.name == "tiny" and g.source == str(path)
+    assert g.rules[0].rhs.nodes[0].attrs.shape is Shape.CAPSULE
