@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from glso.errors import DerivationError
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
-from glso.grammar.rewrite import TargetIndex, apply_rule, first_applicable_match
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns, first_applicable_match
 
 #: RoboGrammar's and GLSO's maximum rule-sequence length (``-d 40``).
 MAX_DEPTH = 40
@@ -79,17 +79,19 @@ def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH
     The result may be non-terminal."""
     graph = grammar.start_graph()
     rules: list[int] = []
+    patterns = compiled_patterns(grammar.rules)
     while len(rules) < max_depth and not graph.is_terminal():
         index = TargetIndex(graph)
         options = []
-        for i, rule in enumerate(grammar.rules):
-            match = first_applicable_match(rule, graph, index)
-            if match is not None:
-                options.append((i, rule, match))
+        for i, pattern in enumerate(patterns):
+            nodes = pattern.first_applicable_nodes(index)
+            if nodes is not None:
+                options.append((i, nodes))
         if not options:
             break
-        i, rule, match = options[rng.randrange(len(options))]
-        graph = apply_rule(rule, graph, match)
+        i, nodes = options[rng.randrange(len(options))]
+        match = Match(nodes, patterns[i].edge_mapping(nodes, index))
+        graph = apply_rule(grammar.rules[i], graph, match)
         rules.append(i)
     return Derivation(tuple(rules), graph)
 

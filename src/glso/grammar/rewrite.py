@@ -74,7 +74,17 @@ class _EdgeCheck:
 class CompiledPattern:
     """A rule's L graph prepared for fast matching."""
 
-    __slots__ = ("checks", "edge_ends", "edge_labels", "hints", "labels", "removed", "size")
+    __slots__ = (
+        "checks",
+        "edge_ends",
+        "edge_labels",
+        "hints",
+        "labels",
+        "needed_edge_labels",
+        "needed_node_labels",
+        "removed",
+        "size",
+    )
 
     def __init__(self, lhs: Graph, removed: tuple[int, ...] = ()) -> None:
         self.size = len(lhs.nodes)
@@ -83,6 +93,9 @@ class CompiledPattern:
         self.checks: list[list[_EdgeCheck]] = [[] for _ in range(self.size)]
         self.edge_ends = [(e.tail, e.head) for e in lhs.edges]
         self.edge_labels = [e.attrs.require_label for e in lhs.edges]
+        # Labels that must be present in the target at all: a cheap test that rejects most rules.
+        self.needed_node_labels = frozenset(x for x in self.labels if x)
+        self.needed_edge_labels = frozenset(x for x in self.edge_labels if x)
         # Candidate hints: (kind, label) used to restrict target nodes for an unlabelled node.
         self.hints: list[tuple[str, str] | None] = [None] * self.size
         for m, edge in enumerate(lhs.edges):
@@ -105,6 +118,43 @@ class CompiledPattern:
                 if label and head == i:
                     self.hints[i] = ("head", label)
                     break
+
+    def may_match(self, index: TargetIndex) -> bool:
+        """False when a required node or edge label is absent from the target (so no match exists)."""
+        return index.by_label.keys() >= self.needed_node_labels and (
+            index.edge_label_tails.keys() >= self.needed_edge_labels
+        )
+
+    def first_applicable(self, index: TargetIndex) -> Match | None:
+        """The first match (lexicographic order) that satisfies the dangling condition."""
+        nodes = self.first_applicable_nodes(index)
+        return None if nodes is None else Match(nodes, self.edge_mapping(nodes, index))
+
+    def first_applicable_nodes(self, index: TargetIndex) -> tuple[int, ...] | None:
+        """Node mapping of ``first_applicable`` (cheaper: edges are mapped only when needed)."""
+        if not self.may_match(index):
+            return None
+        return self._search(0, [], index)
+
+    def _search(self, i: int, assigned: list[int], index: TargetIndex) -> tuple[int, ...] | None:
+        # Plain recursion (no generators): this is the innermost loop of every derivation.
+        last = i + 1 == self.size
+        for j in self._candidates(i, assigned, index):
+            if j in assigned or not self._edges_ok(i, j, assigned, index):
+                continue
+            assigned.append(j)
+            if last:
+                nodes = tuple(assigned)
+                if not self.removed or _no_dangling(
+                    self.removed, Match(nodes, self.edge_mapping(nodes, index)), index
+                ):
+                    return nodes
+            else:
+                found = self._search(i + 1, assigned, index)
+                if found is not None:
+                    return found
+            assigned.pop()
+        return None
 
     def _candidates(self, i: int, assigned: list[int], index: TargetIndex) -> list[int] | range:
         label = self.labels[i]
@@ -203,7 +253,11 @@ def find_matches(rule: Rule, target: Graph, index: TargetIndex | None = None) ->
 
 def is_applicable(rule: Rule, match: Match, index: TargetIndex) -> bool:
     """The dangling condition: no unmatched target edge may touch a node the rule deletes."""
-    removed = {match.nodes[i] for i in compiled_pattern(rule).removed}
+    return _no_dangling(compiled_pattern(rule).removed, match, index)
+
+
+def _no_dangling(removed_lhs: tuple[int, ...], match: Match, index: TargetIndex) -> bool:
+    removed = {match.nodes[i] for i in removed_lhs}
     if not removed:
         return True
     matched = {m for edges in match.edges for m in edges}
@@ -226,7 +280,11 @@ def applicable_matches(rule: Rule, target: Graph, index: TargetIndex | None = No
 
 def first_applicable_match(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Match | None:
     """The match every search applies a rule at, or None if the rule is not applicable."""
-    return next(applicable_matches(rule, target, index), None)
+    return compiled_pattern(rule).first_applicable(index or TargetIndex(target))
+
+
+def compiled_patterns(rules: tuple[Rule, ...] | list[Rule]) -> list[CompiledPattern]:
+    return [compiled_pattern(rule) for rule in rules]
 
 
 def available_rules(rules: tuple[Rule, ...] | list[Rule], target: Graph) -> list[int]:

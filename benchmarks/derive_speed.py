@@ -1,0 +1,50 @@
+"""Random derivations + robot builds per second on one core (issue: design space; goal >= 1,000/s).
+
+Usage: python benchmarks/derive_speed.py [--grammar FILE] [--seconds S] [--seed N]
+
+Each unit of work is one random terminal design (uniform rule choice among applicable rules, first
+match, depth <= 40, restarts included) followed by a mass-normalised robot build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import random
+import time
+
+from glso.design.robot import build_robot
+from glso.grammar.derive import random_derivation
+from glso.grammar.loader import load_grammar
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grammar", default=None, help="grammar file (default: shipped grammar)")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    grammar = load_grammar(args.grammar)
+    rng = random.Random(args.seed)
+    for _ in range(50):  # warm-up (pattern compilation, caches)
+        build_robot(random_derivation(grammar, rng).graph)
+    count = links = rules = 0
+    start = time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < args.seconds:
+        d = random_derivation(grammar, rng)
+        robot = build_robot(d.graph)
+        count += 1
+        links += len(robot.links)
+        rules += len(d.rules)
+    print(f"grammar: {grammar.name} ({len(grammar.rules)} rules)")
+    print(f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()}")
+    print(f"designs: {count} in {elapsed:.2f} s on one core")
+    print(f"mean links per design: {links / count:.1f}, mean rules per design: {rules / count:.1f}")
+    print(f"derivations + builds per second: {count / elapsed:.0f}")
+
+
+if __name__ == "__main__":
+    main()
