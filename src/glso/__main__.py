@@ -1,0 +1,5 @@
+"""``python -m glso`` runs the command line."""
+
+from glso.cli import main
+
+main()

@@ -1,0 +1,94 @@
+"""Design files: JSON round trip, provenance, validation errors naming the field."""
+
+from __future__ import annotations
+
+import json
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from glso.design.design_file import (
+    design_from_graph,
+    design_to_dict,
+    dumps_design,
+    load_design,
+    loads_design,
+    save_design,
+)
+from glso.errors import DesignError
+from glso.grammar.derive import random_derivation, random_walk
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), partial=st.booleans())
+def test_round_trip_preserves_graph_and_hash(apr30, seed, partial):
+    rng = random.Random(seed)
+    d = random_walk(apr30, rng, max_depth=8) if partial else random_derivation(apr30, rng)
+    design = design_from_graph(d.graph, apr30, d.rules)
+    back = loads_design(dumps_design(design))
+    assert back.graph.nodes == d.graph.nodes
+    assert back.graph.edges == d.graph.edges
+    assert back.rules == d.rules
+    assert back.hash == design.hash
+    assert back.grammar_hash == apr30.content_hash
+
+
+def test_file_is_readable_and_names_components(apr30, tmp_path):
+    d = random_derivation(apr30, random.Random(2))
+    path = save_design(design_from_graph(d.graph, apr30, d.rules), tmp_path / "d.json")
+    data = json.loads(path.read_text())
+    assert data["format"] == "glso-design" and data["version"] == 1
+    assert data["grammar"]["name"] == "grammar_apr30"
+    body = next(n for n in data["nodes"] if n["radius"] == 0.045)
+    assert body["component"].startswith("make_body_with")
+    assert body["shape"] == "capsule"
+    assert all("type" in e and "component" in e for e in data["edges"])
+    assert '"joint_rot": [' in path.read_text()  # vectors on one line
+    assert load_design(path).graph.nodes == d.graph.nodes
+
+
+def _base(apr30):
+    d = random_derivation(apr30, random.Random(4))
+    return design_to_dict(design_from_graph(d.graph, apr30, d.rules))
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d.update(format="other"), "format: expected 'glso-design'"),
+        (lambda d: d.update(version=7), "version: unsupported version 7"),
+        (lambda d: d.update(bogus=1), "bogus: unknown field"),
+        (lambda d: d["nodes"][0].update(shape="sphere"), "nodes[0].shape: expected one of none, capsule"),
+        (lambda d: d["nodes"][1].update(length="long"), 'nodes[1].length: expected a number, got "long"'),
+        (lambda d: d["nodes"][0].update(colour=[1, 2, 3]), "nodes[0].colour: unknown field"),
+        (lambda d: d["edges"][0].update(head=99), "edges[0].head: node index 99 out of range"),
+        (lambda d: d["edges"][0].update(joint_axis=[1, 0]), "edges[0].joint_axis: expected a list of 3"),
+        (lambda d: d["edges"][0].update(type="ball"), "edges[0].type: expected one of none, free, hinge"),
+        (lambda d: d["edges"][0].update(mirror="yes"), "edges[0].mirror: expected true or false"),
+        (lambda d: d.update(nodes=[]), "nodes: expected a non-empty list"),
+        (lambda d: d.update(rules=["a"]), "rules: expected a list of rule indices"),
+    ],
+)
+def test_bad_fields_are_named(apr30, mutate, message):
+    data = _base(apr30)
+    mutate(data)
+    with pytest.raises(DesignError) as info:
+        loads_design(json.dumps(data), "d.json")
+    assert str(info.value).startswith("d.json: ")
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_cycles_and_bad_json_are_rejected(apr30, tmp_path):
+    data = _base(apr30)
+    data["edges"].append({"tail": data["edges"][0]["head"], "head": data["edges"][0]["tail"]})
+    with pytest.raises(DesignError, match="directed cycle"):
+        loads_design(json.dumps(data), "d.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "glso-design",\n  "version": 1,,}')
+    with pytest.raises(DesignError, match=r"bad.json:2:\d+: invalid JSON"):
+        load_design(bad)
+    with pytest.raises(DesignError, match="no such file"):
+        load_design(tmp_path / "missing.json")
