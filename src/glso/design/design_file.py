@@ -1,6 +1,6 @@
 """Design files: a design graph as readable, versioned JSON, with its provenance.
 
-Format ``glso-design`` version 1 (documented in ``docs/design-format.md``)::
+Format ``glso-design`` version 1 (documented in ``docs/designs.md``)::
 
     {
       "format": "glso-design", "version": 1,

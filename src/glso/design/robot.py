@@ -2,7 +2,7 @@
 
 A robot is a list of links in breadth-first order from the root. Link ``i`` hangs from link
 ``links[i].parent`` (``-1`` for the root) by a joint described in the parent's link frame. A link lies
-along its local +x axis, from its joint pivot (x = 0) to x = length; see ``docs/robots.md`` for frames.
+along its local +x axis, from its joint pivot (x = 0) to x = length; see ``docs/designs.md``.
 """
 
 from __future__ import annotations

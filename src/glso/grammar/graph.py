@@ -1,7 +1,7 @@
 """Design graphs: labelled multigraphs of link nodes and joint edges.
 
 The attribute sets, their defaults and their meaning follow RoboGrammar (see the project's grammar
-documentation, ``docs/grammar.md``). A graph is an ordered list of nodes and an ordered list of edges;
+documentation, ``docs/grammar-format.md``). A graph is an ordered list of nodes and an ordered list of edges;
 the order is part of the semantics because rule matching, robot building and DOF order all depend on
 it. Nodes and edges are immutable values so graphs can share them after a rewrite.
 """
