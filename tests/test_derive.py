@@ -66,3 +66,21 @@ def test_both_shared_grammars_derive_1000_designs(request, name):
         assert robot.is_complete()
         links.append(len(robot.links))
     assert max(links) > 10  # the grammar reaches legged designs
+
+
+def test_default_grammar_builds_the_same_robots_as_apr30(apr30):
+    from glso.design.canonical import robot_hash
+    from glso.grammar.loader import load_grammar
+
+    default = load_grammar(None)
+    assert [r.name for r in default.rules] == [r.name for r in apr30.rules]
+    rng = random.Random(2024)
+    for _ in range(300):
+        d = random_derivation(apr30, rng)
+        ours = derive(default, d.rules)
+        assert [n.attrs for n in ours.nodes] == [n.attrs for n in d.graph.nodes]
+        assert [(e.tail, e.head, e.attrs) for e in ours.edges] == [
+            (e.tail, e.head, e.attrs) for e in d.graph.edges
+        ]
+        assert robot_hash(build_robot(ours)) == robot_hash(build_robot(d.graph))
+        assert build_robot(ours).links == build_robot(d.graph).links
