@@ -1,0 +1,245 @@
+"""Evaluation commands: evaluate (MPPI on a task), replay (saved inputs, open-loop), render (a still)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from glso.errors import GlsoError, SimulationError
+
+from .app import app
+
+DesignArg = Annotated[Path, typer.Argument(help="Design file (JSON, see `glso derive`).")]
+TaskOpt = Annotated[
+    str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped or hill.")
+]
+TerrainSeedOpt = Annotated[
+    int, typer.Option("--terrain-seed", help="Seed of the task's random terrain (default 0).")
+]
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def _load(design: Path) -> Any:
+    from glso.control.evaluate import as_robot
+
+    return as_robot(design)
+
+
+def _check_task(task: str, terrain_seed: int):
+    from glso.control.task import get_task
+
+    return get_task(task, terrain_seed)
+
+
+def _check_video(path: Path | None) -> None:
+    if path is not None and path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise GlsoError(f"--video: {path}: expected a .mp4 or .gif file name")
+
+
+def _write_video(robot: Any, task: Any, inputs: Any, path: Path) -> float:
+    """Replay ``inputs`` while filming them with the tracking camera; returns the replayed reward.
+
+    One frame per control step (16 physics steps = 1/15 s), written at 15 frames/s: real time. The
+    replay is the exact open-loop replay, so the filmed episode is the evaluated one.
+    """
+    from glso.control.evaluate import replay_episode_of
+    from glso.sim import render
+
+    fps = 1.0 / (task.interval * task.time_step)
+    frames: list[Any] = []
+
+    def on_step(model: Any, data: Any, j: int) -> None:
+        if not frames:
+            frames.append(render.Frames(model))
+            frames.append(render.VideoWriter(path, fps=fps))
+        frames[1].append(frames[0].render(data))
+
+    try:
+        episode, _ = replay_episode_of(robot, task, inputs, on_step=on_step)
+    finally:
+        for item in reversed(frames):
+            item.close()
+    return episode.score
+
+
+@app.command("evaluate")
+def evaluate_cmd(
+    design: DesignArg,
+    task: TaskOpt,
+    fidelity: Annotated[
+        str, typer.Option("--fidelity", "-f", help="paper (RoboGrammar's schedule), fast or smoke.")
+    ] = "paper",
+    seed: Annotated[int, typer.Option("--seed", "-s", help="MPPI seed.")] = 0,
+    threads: Annotated[
+        int | None, typer.Option("--threads", "-j", help="Rollout threads (default: all CPUs).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    video: Annotated[
+        Path | None, typer.Option("--video", help="Write a video of the episode (.mp4 or .gif).")
+    ] = None,
+    save_inputs: Annotated[
+        Path | None,
+        typer.Option("--save-inputs", help="Save the executed inputs (dof x steps) as .npy."),
+    ] = None,
+    invalid_policy: Annotated[
+        str,
+        typer.Option(
+            "--invalid-policy",
+            help="reject (reward null for invalid designs) or glso (3.8 self-collision, 4.0 blow-up).",
+        ),
+    ] = "reject",
+    terrain_seed: TerrainSeedOpt = 0,
+) -> None:
+    """Optimise a design's gait with MPPI on a task and report its score."""
+    import numpy as np
+
+    from glso.control.evaluate import evaluate
+    from glso.control.fidelity import get_fidelity
+
+    fid = get_fidelity(fidelity)
+    the_task = _check_task(task, terrain_seed)
+    _check_video(video)
+    if threads is not None and threads < 1:
+        raise GlsoError("--threads must be at least 1")
+    robot = _load(design)
+    if as_json:
+        result = evaluate(robot, the_task, fid, seed, threads, invalid_policy)
+    else:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        with Progress(
+            TextColumn(f"[bold]{design.name}[/] on {the_task.name} ({fid.name})"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total} control steps"),
+            TimeElapsedColumn(),
+            transient=True,
+            console=Console(stderr=True),
+        ) as bar:
+            job = bar.add_task("mppi", total=fid.params(the_task).episode_len)
+
+            def progress(done: int, total: int) -> None:
+                bar.update(job, completed=done, total=total)
+
+            result = evaluate(robot, the_task, fid, seed, threads, invalid_policy, progress=progress)
+    if save_inputs is not None and result.inputs is not None:
+        save_inputs.parent.mkdir(parents=True, exist_ok=True)
+        np.save(save_inputs, result.inputs)
+    if video is not None and result.inputs is not None:
+        _write_video(robot, the_task, result.inputs, video)
+    if as_json:
+        out = result.to_dict()
+        out["design"] = str(design)
+        if save_inputs is not None and result.inputs is not None:
+            out["inputs"] = str(save_inputs)
+        if video is not None and result.inputs is not None:
+            out["video"] = str(video)
+        print(json.dumps(out))
+        return
+    if result.valid:
+        verdict = f"reward {result.reward:.4f}"
+    else:
+        shown = "none" if result.reward is None else f"{result.reward:.4f}"
+        verdict = f"invalid ({result.reason}), reward {shown}"
+    print(
+        f"{design.name} on {result.task} [{result.fidelity}, seed {result.seed}]: {verdict}; "
+        f"{result.seconds:.1f} s, {result.physics_steps:,} physics steps, "
+        f"{result.threads} thread(s)"
+    )
+    if save_inputs is not None and result.inputs is not None:
+        print(f"inputs ({result.inputs.shape[0]} x {result.inputs.shape[1]}) saved to {save_inputs}")
+    if video is not None and result.inputs is not None:
+        print(f"video written to {video}")
+
+
+def _load_inputs(path: Path):
+    import numpy as np
+
+    if not path.exists():
+        raise GlsoError(f"{path}: no such file")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise GlsoError(f"{path}: not a .npy input array ({exc})") from None
+
+
+@app.command("replay")
+def replay_cmd(
+    design: DesignArg,
+    task: TaskOpt,
+    inputs: Annotated[
+        Path, typer.Option("--inputs", "-i", help="Inputs saved by `glso evaluate --save-inputs`.")
+    ],
+    video: Annotated[
+        Path | None, typer.Option("--video", help="Write a video of the replay (.mp4 or .gif).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    terrain_seed: TerrainSeedOpt = 0,
+) -> None:
+    """Re-run a saved input sequence open-loop and report its reward."""
+    import time
+
+    from glso.control.evaluate import check_inputs, replay_episode_of
+
+    the_task = _check_task(task, terrain_seed)
+    _check_video(video)
+    arr = _load_inputs(inputs)
+    robot = _load(design)
+    check_inputs(arr, robot.n_dofs)
+    start = time.perf_counter()
+    if video is not None:
+        reward = _write_video(robot, the_task, arr, video)
+        steps = arr.shape[1] * the_task.interval
+        stable = reward == reward
+    else:
+        episode, _ = replay_episode_of(robot, the_task, arr)
+        reward, steps, stable = episode.score, episode.physics_steps, episode.stable
+    seconds = time.perf_counter() - start
+    if as_json:
+        out = {
+            "design": str(design),
+            "task": the_task.name,
+            "reward": reward if reward == reward else None,
+            "stable": bool(stable),
+            "control_steps": int(arr.shape[1]),
+            "physics_steps": int(steps),
+            "seconds": round(seconds, 4),
+        }
+        if video is not None:
+            out["video"] = str(video)
+        print(json.dumps(out))
+        return
+    print(
+        f"{design.name} on {the_task.name}: replayed {arr.shape[1]} control steps, "
+        f"reward {reward:.4f}{'' if stable else ' (unstable)'}"
+    )
+    if video is not None:
+        print(f"video written to {video}")
+
+
+@app.command("render")
+def render_cmd(
+    design: DesignArg,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Image file (.png).")],
+    task: Annotated[
+        str | None, typer.Option("--task", "-t", help="Show the design on this task's terrain.")
+    ] = None,
+    terrain_seed: TerrainSeedOpt = 0,
+) -> None:
+    """Render a still image of a design at rest."""
+    from glso.control.evaluate import prepare
+    from glso.sim import render
+
+    if output.suffix.lower() != ".png":
+        raise GlsoError(f"-o: {output}: expected a .png file name")
+    robot = _load(design)
+    the_task = _check_task(task or "flat", terrain_seed)
+    prepared = prepare(robot, the_task, build_self_colliding=True)
+    if prepared.sim is None:
+        raise SimulationError("the design cannot be built")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    render.render_still(prepared.sim, None, output)
+    print(f"wrote {output}")

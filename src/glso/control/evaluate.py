@@ -1,0 +1,350 @@
+"""Design evaluation: presimulation, one MPPI episode on a task, and the invalid-design policies.
+
+``evaluate`` follows RoboGrammar's ``simulate`` + ``RobotDesignEnv.get_result`` (reference §5.5,
+§7.1-7.2):
+
+1. presimulate: place the robot (front-most point at x = 0, lowest point on the ground) and test the
+   rest pose for self-collision; a self-colliding design is invalid (reason ``"self_collision"``);
+2. run one MPPI episode from that placement on the task's terrain; the score is the mean per-step
+   reward of the executed episode;
+3. a simulation that blows up (MuJoCo detects a non-finite/huge state and resets it, or a reward is
+   not finite) or whose score exceeds the task's ``result_bound`` (10) is invalid (``"unstable"``).
+
+Invalid designs never raise. Two policies decide their reported reward:
+
+* ``"reject"`` (RoboGrammar's search code): ``reward`` is ``None``;
+* ``"glso"`` (GLSO's Bayesian optimisation): ``reward`` is 3.8 for self-collision and 4.0 for a
+  blow-up, still marked ``valid = False`` with the reason.
+
+``replay`` re-runs a saved ``dof x n`` input sequence open-loop on the same model and returns its
+mean per-step reward; for the inputs an evaluation saved it equals that evaluation's score exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from glso.design.mjcf import MotorModel, install_mujoco_warning_handler
+from glso.design.robot import Robot, build_robot
+from glso.errors import SimulationError
+
+from .fidelity import Fidelity, get_fidelity
+from .mppi import (
+    Episode,
+    RewardFn,
+    default_threads,
+    linear_sensor_reward,
+    replay_episode,
+    run_episode,
+)
+from .task import Task, get_task
+
+#: Rewards GLSO's Bayesian optimisation assigns to invalid designs.
+GLSO_INVALID_REWARD = {"self_collision": 3.8, "unstable": 4.0}
+INVALID_POLICIES = ("reject", "glso")
+
+#: A hook that may modify the compiled model before simulation (tests, calibration).
+ModelHook = Callable[[mujoco.MjModel], None]
+
+
+@dataclass
+class EvalResult:
+    """The outcome of one design evaluation."""
+
+    task: str
+    fidelity: str
+    reward: float | None  # the reported reward (see the invalid policy)
+    valid: bool
+    reason: str | None  # None, "self_collision" or "unstable"
+    seconds: float
+    physics_steps: int
+    inputs: np.ndarray | None  # executed inputs, dof x control steps (None: not simulated)
+    score: float | None = None  # the raw episode mean, even when invalid
+    seed: int = 0
+    threads: int = 1
+    terrain_seed: int = 0
+    invalid_policy: str = "reject"
+    n_dofs: int = 0
+    control_steps: int = 0
+    rewards: np.ndarray | None = field(default=None, repr=False)  # per physics step
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (no arrays)."""
+
+        def num(x: float | None) -> float | None:
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {
+            "task": self.task,
+            "fidelity": self.fidelity,
+            "reward": num(self.reward),
+            "valid": self.valid,
+            "reason": self.reason,
+            "seconds": round(self.seconds, 4),
+            "physics_steps": int(self.physics_steps),
+            "score": num(self.score),
+            "seed": self.seed,
+            "threads": self.threads,
+            "terrain_seed": self.terrain_seed,
+            "invalid_policy": self.invalid_policy,
+            "n_dofs": self.n_dofs,
+            "control_steps": self.control_steps,
+        }
+
+
+# -- building -------------------------------------------------------------------------------------
+
+
+def as_robot(design: Any) -> Robot:
+    """A ``Robot`` from a Robot, a ``Design`` (anything with ``.graph``), a graph or a design path."""
+    if isinstance(design, Robot):
+        return design
+    if isinstance(design, str | os.PathLike):
+        from glso.design.design_file import load_design
+
+        design = load_design(Path(design))
+    graph = getattr(design, "graph", design)
+    return build_robot(graph)
+
+
+@dataclass
+class Prepared:
+    """A robot placed on a task: the compiled model (None for a self-colliding design)."""
+
+    robot: Robot
+    task: Task
+    self_collision: bool
+    sim: Any = None  # glso.sim.model.SimModel
+    reward_fn: RewardFn | None = None
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.sim.model
+
+    def make_data(self) -> mujoco.MjData:
+        return self.sim.make_data()
+
+
+def task_reward(task: Task) -> RewardFn:
+    """The task's dot-product objective as a vectorised function of sensor data."""
+    from glso.sim.model import reward_weights
+
+    return linear_sensor_reward(
+        reward_weights(task.base_dir_weight, task.base_up_weight, task.base_vel_weight)
+    )
+
+
+def prepare(
+    design: Any,
+    task: Task | str,
+    *,
+    motor: MotorModel | None = None,
+    options: Any = None,
+    model_hook: ModelHook | None = None,
+    build_self_colliding: bool = False,
+) -> Prepared:
+    """Presimulate ``design`` and compile it on the task's terrain.
+
+    A self-colliding design is not compiled unless ``build_self_colliding`` (rendering) is set.
+    """
+    from glso.sim.model import build_model
+    from glso.sim.presim import presimulate
+
+    install_mujoco_warning_handler()
+    robot = as_robot(design)
+    task = get_task(task)
+    presim = presimulate(robot, motor=motor, options=options)
+    prepared = Prepared(robot=robot, task=task, self_collision=presim.self_collision)
+    if presim.self_collision and not build_self_colliding:
+        return prepared
+    sim = build_model(
+        robot,
+        task.terrain,
+        init_pos=presim.init_pos,
+        seed=task.terrain_seed,
+        motor=motor,
+        options=options,
+    )
+    if model_hook is not None:
+        model_hook(sim.model)
+    prepared.sim = sim
+    prepared.reward_fn = task_reward(task)
+    return prepared
+
+
+# -- evaluation -----------------------------------------------------------------------------------
+
+
+def _invalid(reason: str, policy: str) -> float | None:
+    return GLSO_INVALID_REWARD[reason] if policy == "glso" else None
+
+
+def evaluate(
+    design: Any,
+    task: Task | str,
+    fidelity: str | Fidelity = "paper",
+    seed: int = 0,
+    threads: int | None = None,
+    invalid_policy: str = "reject",
+    *,
+    terrain_seed: int | None = None,
+    motor: MotorModel | None = None,
+    options: Any = None,
+    model_hook: ModelHook | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> EvalResult:
+    """Evaluate a design (``Robot``, ``Design``, graph or design path) on a task with MPPI.
+
+    ``seed`` seeds the optimiser (RoboGrammar's ``opt_seed``); the same seed and thread count give
+    bit-identical results. ``threads`` defaults to the CPUs available. ``progress(done, total)`` is
+    called after every control step.
+    """
+    if invalid_policy not in INVALID_POLICIES:
+        raise SimulationError(
+            f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
+        )
+    start = time.perf_counter()
+    task = get_task(task, terrain_seed)
+    fid = get_fidelity(fidelity)
+    params = fid.params(task)
+    nthread = default_threads() if threads is None else max(1, int(threads))
+    prepared = prepare(design, task, motor=motor, options=options, model_hook=model_hook)
+    common = dict(
+        task=task.name,
+        fidelity=fid.name,
+        seed=int(seed),
+        threads=nthread,
+        terrain_seed=task.terrain_seed,
+        invalid_policy=invalid_policy,
+        n_dofs=prepared.robot.n_dofs,
+    )
+    if prepared.self_collision:
+        return EvalResult(
+            reward=_invalid("self_collision", invalid_policy),
+            valid=False,
+            reason="self_collision",
+            seconds=time.perf_counter() - start,
+            physics_steps=1,
+            inputs=None,
+            **common,
+        )
+    model = prepared.model
+    data = prepared.make_data()
+    if model.nu == 0:
+        # Nothing to optimise: every sample is the same (empty) input; just run the episode.
+        zero = np.zeros((0, params.episode_len))
+        episode = replay_episode(model, data, prepared.reward_fn, zero, params.interval)
+        if progress is not None:
+            progress(params.episode_len, params.episode_len)
+    else:
+        episode = run_episode(
+            model,
+            data,
+            prepared.reward_fn,
+            params,
+            seed=int(seed),
+            nthread=nthread,
+            progress=progress,
+        )
+    return _result(episode, task, invalid_policy, time.perf_counter() - start, common)
+
+
+def _result(episode: Episode, task: Task, policy: str, seconds: float, common: dict[str, Any]) -> EvalResult:
+    score = episode.score
+    stable = episode.stable and math.isfinite(score) and score <= task.result_bound
+    reason = None if stable else "unstable"
+    return EvalResult(
+        reward=score if stable else _invalid("unstable", policy),
+        valid=stable,
+        reason=reason,
+        seconds=seconds,
+        physics_steps=episode.physics_steps,
+        inputs=episode.inputs,
+        score=score if math.isfinite(score) else None,
+        control_steps=episode.inputs.shape[1],
+        rewards=episode.rewards,
+        **common,
+    )
+
+
+def check_inputs(inputs: Any, n_dofs: int) -> np.ndarray:
+    """Validate a saved input sequence: a finite ``dof x n`` array of floats."""
+    try:
+        arr = np.asarray(inputs, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise SimulationError(f"inputs are not a numeric array ({exc})") from None
+    if arr.ndim != 2 or arr.shape[0] != n_dofs:
+        raise SimulationError(f"inputs have shape {arr.shape}; this design needs ({n_dofs}, control steps)")
+    if not np.isfinite(arr).all():
+        raise SimulationError("inputs contain non-finite values")
+    return arr
+
+
+def replay_episode_of(
+    design: Any,
+    task: Task | str,
+    inputs: Any,
+    *,
+    terrain_seed: int | None = None,
+    motor: MotorModel | None = None,
+    options: Any = None,
+    model_hook: ModelHook | None = None,
+    on_step: Callable[[mujoco.MjModel, mujoco.MjData, int], None] | None = None,
+) -> tuple[Episode, Prepared]:
+    """Replay ``inputs`` open-loop; ``on_step(model, data, j)`` runs after each control step."""
+    task = get_task(task, terrain_seed)
+    prepared = prepare(design, task, motor=motor, options=options, model_hook=model_hook)
+    if prepared.self_collision:
+        raise SimulationError("the design self-collides at rest; it has no episode to replay")
+    arr = check_inputs(inputs, prepared.robot.n_dofs)
+    data = prepared.make_data()
+    if on_step is None:
+        episode = replay_episode(prepared.model, data, prepared.reward_fn, arr, task.interval)
+        return episode, prepared
+    # Step column by column so the caller can look at every control step (e.g. video frames).
+    parts = []
+    rewards = []
+    stable = True
+    on_step(prepared.model, data, -1)
+    for j in range(arr.shape[1]):
+        ep = replay_episode(prepared.model, data, prepared.reward_fn, arr[:, j : j + 1], task.interval)
+        parts.append(ep.inputs)
+        rewards.append(ep.rewards)
+        on_step(prepared.model, data, j)
+        if not ep.stable:
+            stable = False
+            break
+    done = np.concatenate(parts, axis=1) if parts else arr[:, :0]
+    rew = np.concatenate(rewards) if rewards else np.zeros(0)
+    episode = Episode(done, rew, stable, rew.size, 0)
+    return episode, prepared
+
+
+def replay(design: Any, task: Task | str, inputs: Any, **kwargs: Any) -> float:
+    """Mean per-step reward of ``inputs`` run open-loop (equals the saving evaluation's score)."""
+    episode, _ = replay_episode_of(design, task, inputs, **kwargs)
+    return episode.score
+
+
+__all__ = [
+    "GLSO_INVALID_REWARD",
+    "INVALID_POLICIES",
+    "EvalResult",
+    "Prepared",
+    "as_robot",
+    "check_inputs",
+    "evaluate",
+    "prepare",
+    "replay",
+    "replay_episode_of",
+    "task_reward",
+]
