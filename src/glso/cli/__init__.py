@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 import click
 
@@ -22,8 +23,13 @@ def _register_commands() -> None:
             importlib.import_module(f"{__name__}.{info.name}")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``glso`` console script."""
+    warnings.showwarning = _show_warning  # one line per warning, no source excerpt
     _register_commands()
     try:
         app(args=argv, prog_name="glso", standalone_mode=False)
