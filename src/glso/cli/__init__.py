@@ -23,7 +23,7 @@ def _register_commands() -> None:
             importlib.import_module(f"{__name__}.{info.name}")
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
