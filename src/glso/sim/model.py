@@ -48,7 +48,7 @@ from glso.sim.terrain import Terrain, make_terrain
 #: Names of the leading sensors, in sensordata order (3 values each).
 BASE_SENSORS: tuple[str, ...] = ("base_xaxis", "base_yaxis", "base_vel")
 N_BASE_SENSORDATA = 9
-TERRAIN_RGBA = (0.62, 0.6, 0.55, 1.0)
+TERRAIN_MATERIAL = "terrain"
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,7 +164,7 @@ def add_terrain(doc: MjcfDocument, terrain: Terrain, parts: RobotParts) -> list[
             type="box",
             pos=fmt(*box.mj_centre),
             size=fmt(*box.mj_half_extents),
-            rgba=fmt(*TERRAIN_RGBA),
+            material=TERRAIN_MATERIAL,
         )
         _set_terrain_friction(geom, box.friction, parts)
     if terrain.heightfield is not None:
@@ -189,7 +189,7 @@ def add_terrain(doc: MjcfDocument, terrain: Terrain, parts: RobotParts) -> list[
             type="hfield",
             hfield="terrain_hfield",
             pos=fmt(*pos),
-            rgba=fmt(*TERRAIN_RGBA),
+            material=TERRAIN_MATERIAL,
         )
         _set_terrain_friction(geom, field_.friction, parts)
     if parts.friction.uniform is None:
@@ -217,8 +217,37 @@ def _set_terrain_friction(geom: ET.Element, friction: float, parts: RobotParts) 
 
 
 def _add_scenery(doc: MjcfDocument, options: SimOptions) -> None:
+    """Rendering-only assets: offscreen buffer size, light, sky and a checker texture on the terrain."""
     width, height = options.offscreen_size
-    ET.SubElement(doc.section("visual"), "global", offwidth=str(width), offheight=str(height))
+    visual = doc.section("visual")
+    ET.SubElement(visual, "global", offwidth=str(width), offheight=str(height))
+    ET.SubElement(visual, "headlight", ambient="0.35 0.35 0.35", diffuse="0.5 0.5 0.5")
+    asset = doc.section("asset")
+    ET.SubElement(
+        asset,
+        "texture",
+        name="sky",
+        type="skybox",
+        builtin="gradient",
+        rgb1="0.55 0.7 0.9",
+        rgb2="0.95 0.97 1",
+        width="64",
+        height="64",
+    )
+    ET.SubElement(
+        asset,
+        "texture",
+        name="checker",
+        type="2d",
+        builtin="checker",
+        rgb1="0.62 0.6 0.55",
+        rgb2="0.5 0.48 0.44",
+        width="64",
+        height="64",
+    )
+    ET.SubElement(
+        asset, "material", name=TERRAIN_MATERIAL, texture="checker", texrepeat="4 4", texuniform="true"
+    )
     ET.SubElement(
         doc.section("worldbody"),
         "light",
