@@ -64,8 +64,8 @@ def legged_graph(segments: int = 3, legged: tuple[int, ...] = (0, 2)) -> Graph:
         g.nodes += [Node(f"mount{s}", LIMB), Node(f"upper{s}", LIMB), Node(f"lower{s}", LIMB)]
         g.edges.append((s, mount, MOUNT_EDGE))
         g.edges.append((s, mount, MOUNT_EDGE.replace(mirror=True)))
-        g.edges.append((mount, upper, hinge(rot=axis_angle_to_quat(0, 0, 1, 120))))
-        g.edges.append((upper, lower, hinge(axis=(0.0, 1.0, 0.0))))
+        g.edges.append((mount, upper, hinge(rot=axis_angle_to_quat(0, 0, 1, 60))))
+        g.edges.append((upper, lower, hinge(rot=axis_angle_to_quat(0, 0, 1, 60))))
     from glso.grammar.graph import Edge
 
     g.edges = [Edge(*e) for e in g.edges]
@@ -375,3 +375,67 @@ def test_unfinished_designs_are_rejected():
         robot_to_mjcf(partial)
     with pytest.raises(SimulationError, match="zero hinge axis"):
         robot_to_mjcf(chain_robot(hinge(axis=(0.0, 0.0, 0.0))))
+
+
+# --- URDF ----------------------------------------------------------------------------------------
+
+
+def test_urdf_is_well_formed_with_one_link_per_link():
+    import xml.etree.ElementTree as ET
+
+    from glso.design.urdf import robot_to_urdf
+
+    robot = legged_robot()
+    root = ET.fromstring(robot_to_urdf(robot, "legged"))
+    assert root.tag == "robot" and root.get("name") == "legged"
+    links, joints = root.findall("link"), root.findall("joint")
+    assert len(links) == len(robot.links) and len(joints) == len(robot.links) - 1
+    kinds = [j.get("type") for j in joints]
+    assert kinds.count("continuous") == robot.n_dofs
+    assert kinds.count("fixed") == len(robot.links) - 1 - robot.n_dofs
+    body = links[0]
+    assert float(body.find("inertial/mass").get("value")) == pytest.approx(robot.links[0].mass)
+    assert body.find("inertial/origin").get("xyz") == "0.075 0.0 0.0"
+    shapes = [g[0].tag for g in body.findall("collision/geometry")]
+    assert shapes == ["cylinder", "sphere", "sphere"]  # capsule = cylinder + two end spheres
+    for joint in joints:
+        child = int(joint.find("child").get("link")[4:])
+        assert joint.find("parent").get("link") == f"link{robot.links[child].parent}"
+
+
+def test_rpy_round_trip():
+    from glso.design.urdf import matrix_to_rpy, rpy_to_matrix
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        mat = quat_to_mat(tuple(q / np.linalg.norm(q)))
+        assert np.allclose(rpy_to_matrix(matrix_to_rpy(mat)), mat)
+    lock = quat_to_mat(axis_angle_to_quat(0, 1, 0, 90))
+    assert np.allclose(rpy_to_matrix(matrix_to_rpy(lock)), lock)
+
+
+def test_urdf_frames_match_the_mjcf_in_pybullet(tmp_path: Path):
+    pybullet = pytest.importorskip("pybullet")
+    from glso.design.urdf import robot_to_urdf
+
+    robot = legged_robot()
+    path = tmp_path / "legged.urdf"
+    path.write_text(robot_to_urdf(robot))
+    model, data = compiled(robot)
+    origin, base = body_frame(model, data, 0)
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        uid = pybullet.loadURDF(str(path), useFixedBase=True, physicsClientId=client)
+        assert pybullet.getNumJoints(uid, physicsClientId=client) == len(robot.links) - 1
+        for j in range(len(robot.links) - 1):
+            link = int(pybullet.getJointInfo(uid, j, physicsClientId=client)[12].decode()[4:])
+            state = pybullet.getLinkState(uid, j, physicsClientId=client)
+            pos, rot = body_frame(model, data, link)
+            assert np.allclose(state[4], base.T @ (pos - origin), atol=1e-6)  # pybullet reports float32
+            x, y, z, w = state[5]
+            assert np.allclose(quat_to_mat((w, x, y, z)), base.T @ rot, atol=1e-6)  # pybullet reports float32
+            mass = pybullet.getDynamicsInfo(uid, j, physicsClientId=client)[0]
+            assert mass == pytest.approx(robot.links[link].mass)
+    finally:
+        pybullet.disconnect(client)
