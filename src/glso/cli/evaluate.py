@@ -45,7 +45,7 @@ def _write_video(robot: Any, task: Any, inputs: Any, path: Path) -> float:
     One frame per control step (16 physics steps = 1/15 s), written at 15 frames/s: real time. The
     replay is the exact open-loop replay, so the filmed episode is the evaluated one.
     """
-    from glso.control.evaluate import replay_episode_of
+    from glso.control.evaluate import quiet_mujoco_warnings, replay_episode_of
     from glso.sim import render
 
     fps = 1.0 / (task.interval * task.time_step)
@@ -58,7 +58,8 @@ def _write_video(robot: Any, task: Any, inputs: Any, path: Path) -> float:
         frames[1].append(frames[0].render(data))
 
     try:
-        episode, _ = replay_episode_of(robot, task, inputs, on_step=on_step)
+        with quiet_mujoco_warnings():
+            episode, _ = replay_episode_of(robot, task, inputs, on_step=on_step)
     finally:
         for item in reversed(frames):
             item.close()
@@ -182,7 +183,7 @@ def replay_cmd(
     """Re-run a saved input sequence open-loop and report its reward."""
     import time
 
-    from glso.control.evaluate import check_inputs, replay_episode_of
+    from glso.control.evaluate import check_inputs, quiet_mujoco_warnings, replay_episode_of
 
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
@@ -195,7 +196,8 @@ def replay_cmd(
         steps = arr.shape[1] * the_task.interval
         stable = reward == reward
     else:
-        episode, _ = replay_episode_of(robot, the_task, arr)
+        with quiet_mujoco_warnings():
+            episode, _ = replay_episode_of(robot, the_task, arr)
         reward, steps, stable = episode.score, episode.physics_steps, episode.stable
     seconds = time.perf_counter() - start
     if as_json:

@@ -22,6 +22,8 @@ mean per-step reward; for the inputs an evaluation saved it equals that evaluati
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import os
 import time
@@ -55,6 +57,34 @@ INVALID_POLICIES = ("reject", "glso")
 #: A hook that may modify the compiled model before simulation (tests, calibration).
 ModelHook = Callable[[mujoco.MjModel], None]
 
+#: The logger ``glso.design.mjcf`` routes MuJoCo's warnings to.
+MUJOCO_LOGGER = "glso.mujoco"
+
+
+class _WarningCounter(logging.Filter):
+    """Counts and drops MuJoCo warnings (sampled rollouts of bad gaits blow up routinely)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.count = 0
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        self.count += 1
+        return False
+
+
+@contextlib.contextmanager
+def quiet_mujoco_warnings():
+    """Drop MuJoCo warnings inside the block; yields the counter (``.count``)."""
+    install_mujoco_warning_handler()
+    logger = logging.getLogger(MUJOCO_LOGGER)
+    counter = _WarningCounter()
+    logger.addFilter(counter)
+    try:
+        yield counter
+    finally:
+        logger.removeFilter(counter)
+
 
 @dataclass
 class EvalResult:
@@ -75,6 +105,7 @@ class EvalResult:
     invalid_policy: str = "reject"
     n_dofs: int = 0
     control_steps: int = 0
+    mujoco_warnings: int = 0  # MuJoCo instability warnings seen (rollouts included)
     rewards: np.ndarray | None = field(default=None, repr=False)  # per physics step
 
     def to_dict(self) -> dict[str, Any]:
@@ -98,6 +129,7 @@ class EvalResult:
             "invalid_policy": self.invalid_policy,
             "n_dofs": self.n_dofs,
             "control_steps": self.control_steps,
+            "mujoco_warnings": self.mujoco_warnings,
         }
 
 
@@ -212,9 +244,29 @@ def evaluate(
         raise SimulationError(
             f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
         )
-    start = time.perf_counter()
     task = get_task(task, terrain_seed)
     fid = get_fidelity(fidelity)
+    with quiet_mujoco_warnings() as warnings:
+        result = _evaluate(
+            design, task, fid, seed, threads, invalid_policy, motor, options, model_hook, progress
+        )
+    result.mujoco_warnings = warnings.count
+    return result
+
+
+def _evaluate(
+    design: Any,
+    task: Task,
+    fid: Fidelity,
+    seed: int,
+    threads: int | None,
+    invalid_policy: str,
+    motor: MotorModel | None,
+    options: Any,
+    model_hook: ModelHook | None,
+    progress: Callable[[int, int], None] | None,
+) -> EvalResult:
+    start = time.perf_counter()
     params = fid.params(task)
     nthread = default_threads() if threads is None else max(1, int(threads))
     prepared = prepare(design, task, motor=motor, options=options, model_hook=model_hook)
@@ -331,7 +383,8 @@ def replay_episode_of(
 
 def replay(design: Any, task: Task | str, inputs: Any, **kwargs: Any) -> float:
     """Mean per-step reward of ``inputs`` run open-loop (equals the saving evaluation's score)."""
-    episode, _ = replay_episode_of(design, task, inputs, **kwargs)
+    with quiet_mujoco_warnings():
+        episode, _ = replay_episode_of(design, task, inputs, **kwargs)
     return episode.score
 
 
@@ -344,6 +397,7 @@ __all__ = [
     "check_inputs",
     "evaluate",
     "prepare",
+    "quiet_mujoco_warnings",
     "replay",
     "replay_episode_of",
     "task_reward",

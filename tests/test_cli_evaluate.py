@@ -1,0 +1,111 @@
+"""The evaluate, replay and render commands (smoke fidelity)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from glso.cli import main
+
+RIDGED = [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8]
+
+
+@pytest.fixture(scope="module")
+def design_path(tmp_path_factory):
+    from glso.design.design_file import design_from_graph, save_design
+    from glso.grammar.derive import derive
+    from glso.grammar.loader import load_grammar
+
+    grammar = load_grammar(None)
+    path = tmp_path_factory.mktemp("designs") / "ridged.json"
+    save_design(design_from_graph(derive(grammar, RIDGED), grammar, RIDGED), path)
+    return path
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    try:
+        main(list(argv))
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_evaluate_json_and_replay(capsys, design_path, tmp_path):
+    inputs = tmp_path / "inputs.npy"
+    code, out, _ = run(
+        capsys,
+        "evaluate", str(design_path), "--task", "flat", "--fidelity", "smoke",
+        "--seed", "2", "--threads", "2", "--json", "--save-inputs", str(inputs),
+    )  # fmt: skip
+    assert code == 0
+    result = json.loads(out)  # exactly one JSON object
+    for key in ("task", "fidelity", "reward", "valid", "reason", "seconds", "physics_steps"):
+        assert key in result
+    assert result["task"] == "flat" and result["fidelity"] == "smoke" and result["valid"]
+    saved = np.load(inputs)
+    assert saved.shape == (12, 8)
+    code, out, _ = run(
+        capsys, "replay", str(design_path), "--task", "flat", "--inputs", str(inputs), "--json"
+    )
+    assert code == 0
+    assert json.loads(out)["reward"] == result["reward"]
+
+
+def test_evaluate_human_summary(capsys, design_path):
+    code, out, _ = run(capsys, "evaluate", str(design_path), "-t", "ridged", "-f", "smoke", "-j", "1")
+    assert code == 0
+    assert "reward" in out and "ridged" in out and out.count("\n") == 1
+
+
+def test_videos_and_render(capsys, design_path, tmp_path):
+    pytest.importorskip("imageio")
+    from glso.sim.render import rendering_available
+
+    if not rendering_available():
+        pytest.skip("no headless OpenGL backend")
+    gif = tmp_path / "episode.gif"
+    inputs = tmp_path / "in.npy"
+    code, out, err = run(
+        capsys,
+        "evaluate", str(design_path), "--task", "flat", "--fidelity", "smoke", "--json",
+        "--video", str(gif), "--save-inputs", str(inputs),
+    )  # fmt: skip
+    assert code == 0, err
+    assert gif.stat().st_size > 0
+    mp4 = tmp_path / "replay.mp4"
+    code, out, err = run(
+        capsys, "replay", str(design_path), "--task", "flat", "--inputs", str(inputs),
+        "--video", str(mp4), "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    assert mp4.stat().st_size > 0 and json.loads(out)["reward"] is not None
+    png = tmp_path / "robot.png"
+    code, out, err = run(capsys, "render", str(design_path), "-o", str(png), "--task", "hill")
+    assert code == 0, err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["evaluate", "missing.json", "--task", "flat"], "no such file"),
+        (["evaluate", "{design}", "--task", "moon", "-f", "smoke"], "unknown task"),
+        (["evaluate", "{design}", "--task", "flat", "-f", "ultra"], "unknown fidelity"),
+        (["evaluate", "{design}", "--task", "flat", "--video", "x.avi"], ".mp4 or .gif"),
+        (["replay", "{design}", "--task", "flat", "--inputs", "{bad}"], "shape"),
+        (["replay", "{design}", "--task", "flat", "--inputs", "nothing.npy"], "no such file"),
+        (["render", "{design}", "-o", "robot.jpg"], ".png"),
+    ],
+)
+def test_bad_input_is_one_line_error(capsys, design_path, tmp_path, argv, message):
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros((3, 4)))
+    argv = [a.format(design=design_path, bad=bad) for a in argv]
+    code, _out, err = run(capsys, *argv)
+    assert code != 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
