@@ -43,6 +43,12 @@ def test_tracking_camera_follows_the_base(sim):
         moved = frames.render(data)
         assert frames.camera.type == mujoco.mjtCamera.mjCAMERA_TRACKING
         assert frames.camera.trackbodyid == sim.root_body
+        distance = frames.camera.distance
+    with render.Frames(sim.model, 96, 72) as bare:  # a bare MjModel: track body 1, same framing
+        bare.render(data)
+        assert bare.camera.trackbodyid == 1 == sim.root_body
+        assert bare.camera.distance == pytest.approx(distance)
+        assert distance < 3.0
     # the robot stays in the centre of the image
     assert np.abs(first[30:42, 42:54].astype(float) - moved[30:42, 42:54]).mean() < 40
 

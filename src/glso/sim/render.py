@@ -26,7 +26,7 @@ import numpy as np
 
 from glso.errors import SimulationError
 from glso.sim.model import SimModel, dot_product_reward
-from glso.sim.presim import robot_aabb
+from glso.sim.presim import geom_aabb
 
 HEADLESS_BACKENDS = ("egl", "osmesa")
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -110,12 +110,15 @@ def tracking_camera(model: mujoco.MjModel, body: int, view: CameraView, size: fl
     return camera
 
 
-def subject_size(sim: SimModel | mujoco.MjModel, data: mujoco.MjData) -> float:
-    """Diagonal of the robot's bounding box (a bare MjModel: MuJoCo's model extent)."""
-    if not isinstance(sim, SimModel):
-        return float(sim.stat.extent)
-    lower, upper = robot_aabb(sim, data)
-    return float(np.linalg.norm(np.subtract(upper, lower)))
+def subject_size(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> float:
+    """Diagonal of the bounding box of the geoms in the kinematic tree under body ``root``."""
+    geoms = [g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == root]
+    if root == 0 or not geoms:
+        return float(model.stat.extent)
+    boxes = [geom_aabb(model, data, g) for g in geoms]
+    lower = np.min([b[0] for b in boxes], axis=0)
+    upper = np.max([b[1] for b in boxes], axis=0)
+    return float(np.linalg.norm(upper - lower))
 
 
 class Frames:
@@ -128,7 +131,6 @@ class Frames:
         height: int = 480,
         view: CameraView | None = None,
     ) -> None:
-        self.sim = sim
         self.model, self.root = _model_of(sim)
         self.view = view or CameraView()
         self.renderer = make_renderer(self.model, width, height)
@@ -137,7 +139,9 @@ class Frames:
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """The frame of ``data``'s current state, (height, width, 3) uint8."""
         if self.camera is None:  # sized on the first frame
-            self.camera = tracking_camera(self.model, self.root, self.view, subject_size(self.sim, data))
+            self.camera = tracking_camera(
+                self.model, self.root, self.view, subject_size(self.model, data, self.root)
+            )
         self.renderer.update_scene(data, camera=self.camera)
         return self.renderer.render()
 
