@@ -1,0 +1,1 @@
+"""Design datasets: grammar-guided collection with contact features, random topologies, storage."""
