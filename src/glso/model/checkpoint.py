@@ -1,0 +1,145 @@
+"""Model files: training checkpoints and shipped models, with what they were trained for.
+
+A model file is a ``torch.save`` dictionary (loaded with ``weights_only=True``)::
+
+    {"format": "glso-vae", "version": 1,
+     "config": VAEConfig.to_dict(),            # architecture
+     "vocabulary": Vocabulary.to_dict(),       # the label table the model reads and writes
+     "grammar": {"name": ..., "hash": ...},    # content hash of the grammar the data came from (None: nogram)
+     "data": {"path": ..., "fingerprint": ..., "n": ..., "kind": "grammar" | "random"},
+     "holdout": [indices into the data file], "train": TrainConfig.to_dict(),
+     "step": int, "elapsed_s": float, "model": state_dict,
+     "optimizer": Adam state (checkpoints only), "eval": vae-eval metrics (shipped models), ...}
+
+Checkpoints are written atomically (a temporary file in the same folder, then ``os.replace``), so an
+interrupted run always leaves the previous checkpoint intact. ``export_model`` strips the optimizer state
+and can store the weights as float16 (a shipped model is under 20 MB).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from glso.errors import GlsoError
+from glso.model.vae import GraphVAE, VAEConfig
+
+FORMAT = "glso-vae"
+VERSION = 1
+#: The shipped default model inside the package.
+SHIPPED_MODEL = "data/default_vae.pt"
+
+
+class ModelError(GlsoError):
+    """A model file is missing, malformed, or does not fit the data or grammar it is used with."""
+
+
+@dataclass
+class LoadedModel:
+    model: GraphVAE
+    vocabulary: Any  # glso.design.encoding.Vocabulary
+    grammar_hash: str | None
+    path: Path
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def config(self) -> VAEConfig:
+        return self.model.config
+
+
+def save_atomic(obj: dict[str, Any], path: str | os.PathLike[str]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_model_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    path = Path(path)
+    if not path.exists():
+        raise ModelError(f"{path}: no such model file")
+    if path.is_dir():
+        raise ModelError(f"{path}: is a directory, expected a model file")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds for a foreign file
+        raise ModelError(f"{path}: not a glso model file ({type(exc).__name__})") from None
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise ModelError(f"{path}: not a glso model file (format is not {FORMAT!r})")
+    if int(obj.get("version", 0)) > VERSION:
+        raise ModelError(f"{path}: model file version {obj.get('version')} is newer than this glso reads")
+    return obj
+
+
+def shipped_model_path() -> Path | None:
+    p = resources.files("glso.model").joinpath(SHIPPED_MODEL)
+    path = Path(str(p))
+    return path if path.is_file() else None
+
+
+def resolve_model_path(path: str | os.PathLike[str] | None) -> Path:
+    if path is not None:
+        return Path(path)
+    shipped = shipped_model_path()
+    if shipped is None:
+        raise ModelError(
+            "no model given and no default model is shipped with this glso; train one with "
+            "`glso train --data FILE -o model.pt` and pass --model model.pt"
+        )
+    return shipped
+
+
+def load_model(path: str | os.PathLike[str] | None = None) -> LoadedModel:
+    """Load a model file (``None``: the shipped default model) in float32, eval mode."""
+    from glso.design.encoding import Vocabulary
+
+    p = resolve_model_path(path)
+    obj = read_model_file(p)
+    try:
+        config = VAEConfig.from_dict(obj["config"])
+        model = GraphVAE(config)
+        state = {k: v.float() if v.is_floating_point() else v for k, v in obj["model"].items()}
+        model.load_state_dict(state)
+        vocab = Vocabulary.from_dict(obj["vocabulary"]) if obj.get("vocabulary") else None
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise ModelError(f"{p}: malformed model file: {str(exc).splitlines()[0]}") from None
+    model.eval()
+    grammar = obj.get("grammar") or {}
+    meta = {k: v for k, v in obj.items() if k not in ("model", "optimizer")}
+    return LoadedModel(model, vocab, grammar.get("hash"), p, meta)
+
+
+def export_model(checkpoint: dict[str, Any], path: str | os.PathLike[str], half: bool = True) -> Path:
+    """Write a model file without the optimizer state (weights in float16 when ``half``)."""
+    out = {k: v for k, v in checkpoint.items() if k not in ("optimizer", "rng")}
+    out["model"] = {
+        k: (v.half() if half and v.is_floating_point() else v) for k, v in checkpoint["model"].items()
+    }
+    return save_atomic(out, path)
+
+
+def check_vocabulary(loaded: LoadedModel, vocab: Any, grammar_hash: str | None, what: str) -> None:
+    """Refuse ``what`` (data, a design) whose vocabulary or grammar the model was not trained for."""
+    if loaded.vocabulary is not None and vocab is not None and loaded.vocabulary.to_dict() != vocab.to_dict():
+        raise ModelError(
+            f"{loaded.path}: the model was trained for another vocabulary "
+            f"({loaded.vocabulary.size} labels) than {what} ({vocab.size} labels)"
+        )
+    if loaded.grammar_hash is not None and grammar_hash is not None and loaded.grammar_hash != grammar_hash:
+        raise ModelError(
+            f"{loaded.path}: the model was trained for grammar {loaded.grammar_hash}, "
+            f"not {what}'s grammar {grammar_hash}"
+        )

@@ -1,0 +1,376 @@
+"""Training the graph VAE: data, schedules, the loop, checkpoints and resume.
+
+Schedules are pure functions of the step, as the original computes them (reference §2.6):
+
+* learning rate ``lr * lr_decay ** (1 + step // lr_every)``: the original steps ``ExponentialLR(0.9)`` once
+  before training (so it starts at 0.9 lr) and then every 40,000 steps;
+* ``beta`` starts at ``beta0``; from step ``beta_warmup`` on it grows by ``beta_step`` every ``beta_every``
+  steps, capped at ``beta_max`` (original: 0 / 40,000 / 0.002 / 2,000 / 1.0).
+
+Data order: epoch ``e`` visits the training designs in the permutation drawn from ``(seed, e)`` in batches
+of ``batch`` (the last partial batch is kept, as the original); the latent noise of step ``s`` comes from
+a generator seeded with ``(seed, s)``. With the Adam state saved in the checkpoint, a resumed run therefore
+continues exactly as the uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from glso.model.batching import TreeInfo, make_batch, tree_info
+from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
+from glso.model.vae import GraphVAE, VAEConfig, autocast
+
+
+@dataclass
+class TrainingData:
+    """Encoded designs (and their contact vectors) ready for training or evaluation."""
+
+    trees: list[TreeInfo]
+    contacts: np.ndarray | None  # (N, 16) float32, None for data without contacts
+    vocabulary: Any  # glso.design.encoding.Vocabulary or None
+    grammar_hash: str | None
+    grammar_name: str | None = None
+    kind: str = "grammar"  # "grammar" or "random"
+    path: str = ""
+    fingerprint: str = ""
+    hashes: list[str] | None = None  # canonical design hashes (novelty of prior samples)
+
+    def __post_init__(self) -> None:
+        if not self.fingerprint:
+            self.fingerprint = fingerprint(self.trees)
+        if self.contacts is not None and len(self.contacts) != len(self.trees):
+            raise ModelError(f"{self.path}: {len(self.trees)} designs but {len(self.contacts)} contact rows")
+
+    def __len__(self) -> int:
+        return len(self.trees)
+
+    @property
+    def body_labels(self) -> tuple[int, ...]:
+        return body_labels(self.vocabulary)
+
+
+def fingerprint(trees: Sequence[TreeInfo]) -> str:
+    h = hashlib.sha256()
+    for t in trees:
+        h.update(t.parents.astype(np.int32).tobytes())
+        h.update(b"|")
+        h.update(t.labels.astype(np.int32).tobytes())
+        h.update(b";")
+    return h.hexdigest()[:16]
+
+
+def body_labels(vocab: Any) -> tuple[int, ...]:
+    """Labels whose link is a body segment (radius 0.045), from the vocabulary."""
+    if vocab is None:
+        return ()
+    from glso.design.robot import BODY_RADIUS
+
+    body = [k for k, a in enumerate(vocab.links) if math.isclose(a.radius, BODY_RADIUS, rel_tol=1e-6)]
+    return tuple(k * vocab.n_joints + j for k in body for j in range(vocab.n_joints))
+
+
+def data_from_arrays(
+    parents: Sequence[Sequence[int]],
+    labels: Sequence[Sequence[int]],
+    contacts: np.ndarray | None,
+    vocabulary: Any,
+    grammar_hash: str | None,
+    **kw: Any,
+) -> TrainingData:
+    trees = [tree_info(p, lab) for p, lab in zip(parents, labels, strict=True)]
+    c = None if contacts is None else np.asarray(contacts, dtype=np.float32).reshape(len(trees), -1)
+    return TrainingData(trees, c, vocabulary, grammar_hash, **kw)
+
+
+def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
+    """Read a dataset file written by ``glso collect`` (see ``glso.data.store``)."""
+    from glso.data import store
+
+    ds = store.load_dataset(path)
+    vocab = ds.vocabulary
+    kind = "random" if getattr(ds, "kind", "grammar") == "random" else "grammar"
+    return data_from_arrays(
+        ds.parents,
+        ds.labels,
+        ds.contacts if kind == "grammar" else None,
+        vocab,
+        ds.grammar_hash if kind == "grammar" else None,
+        grammar_name=getattr(ds, "grammar_name", None),
+        kind=kind,
+        path=str(path),
+        hashes=[f"{int(h):016x}" for h in ds.hashes],
+    )
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings; defaults are the original's (reference §6)."""
+
+    batch: int = 32
+    lr: float = 1e-3
+    lr_decay: float = 0.9
+    lr_every: int = 40_000
+    clip: float = 50.0
+    beta0: float = 0.0
+    beta_warmup: int = 40_000
+    beta_step: float = 0.002
+    beta_every: int = 2_000
+    beta_max: float = 1.0
+    gamma: float = 20.0
+    seed: int = 0
+    holdout: float = 0.05  # fraction of the data held out (at most holdout_max designs)
+    holdout_max: int = 2_000
+    bf16: bool = False
+    log_every: int = 50
+    checkpoint_every: int = 1_000
+    checkpoint_minutes: float = 5.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+    def lr_at(self, step: int) -> float:
+        return self.lr * self.lr_decay ** (1 + step // self.lr_every)
+
+    def beta_at(self, step: int) -> float:
+        """beta used by update ``step`` (0-based): increments after updates k = beta_every, 2 beta_every, ...
+        with k >= beta_warmup and k <= step."""
+        if step < 1 or self.beta_every <= 0:
+            return min(self.beta_max, self.beta0)
+        first = max(self.beta_warmup, self.beta_every)
+        first = math.ceil(first / self.beta_every) * self.beta_every
+        n = 0 if step < first else (step - first) // self.beta_every + 1
+        return min(self.beta_max, self.beta0 + n * self.beta_step)
+
+
+def split_holdout(n: int, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(train indices, held-out indices), drawn from the seed."""
+    k = min(cfg.holdout_max, round(cfg.holdout * n))
+    if n >= 2:
+        k = max(k, 1) if cfg.holdout > 0 else 0
+        k = min(k, n - 1)
+    else:
+        k = 0
+    perm = np.random.default_rng([cfg.seed, 0x401D]).permutation(n)
+    held = np.sort(perm[:k])
+    train = np.sort(perm[k:])
+    return train, held
+
+
+def batch_indices(train: np.ndarray, step: int, cfg: TrainConfig) -> np.ndarray:
+    per_epoch = math.ceil(len(train) / cfg.batch)
+    epoch, k = divmod(step, per_epoch)
+    perm = np.random.default_rng([cfg.seed, 0xE90C, epoch]).permutation(train)
+    return perm[k * cfg.batch : (k + 1) * cfg.batch]
+
+
+@dataclass
+class Meter:
+    sums: dict[str, float] = field(default_factory=dict)
+    n: int = 0
+
+    def add(self, values: dict[str, float]) -> None:
+        for k, v in values.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.n += 1
+
+    def mean(self) -> dict[str, float]:
+        return {k: v / max(1, self.n) for k, v in self.sums.items()}
+
+
+STAT_KEYS = ("loss", "label_loss", "stop_loss", "kl", "ppn", "label_acc", "stop_acc")
+
+
+def new_checkpoint(data: TrainingData, model: GraphVAE, cfg: TrainConfig, held: np.ndarray) -> dict[str, Any]:
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": model.config.to_dict(),
+        "vocabulary": data.vocabulary.to_dict() if data.vocabulary is not None else None,
+        "grammar": {"name": data.grammar_name, "hash": data.grammar_hash},
+        "data": {"path": data.path, "fingerprint": data.fingerprint, "n": len(data), "kind": data.kind},
+        "holdout": [int(i) for i in held],
+        "train": cfg.to_dict(),
+        "step": 0,
+        "elapsed_s": 0.0,
+    }
+
+
+def train(
+    data: TrainingData,
+    out: str | os.PathLike[str],
+    *,
+    model_config: VAEConfig | None = None,
+    cfg: TrainConfig | None = None,
+    steps: int | None = None,
+    minutes: float | None = None,
+    resume: bool = False,
+    log_path: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+    on_log: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) and write the checkpoint ``out``; returns the final checkpoint dictionary.
+
+    ``steps`` is the total number of updates (a resumed run continues up to it); ``minutes`` bounds the
+    wall time of this call. At least one of them must be given.
+    """
+    if steps is None and minutes is None:
+        raise ModelError("give --steps or --minutes")
+    out = Path(out)
+    log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
+    if resume and out.exists():
+        ckpt = read_model_file(out)
+        if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
+            raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
+        cfg = TrainConfig.from_dict(ckpt["train"])
+        model = GraphVAE(VAEConfig.from_dict(ckpt["config"]))
+        model.load_state_dict(ckpt["model"])
+        held = np.asarray(ckpt["holdout"], dtype=np.int64)
+        keep = np.ones(len(data), dtype=bool)
+        keep[held] = False
+        train_idx = np.flatnonzero(keep)
+    else:
+        cfg = cfg or TrainConfig()
+        mc = model_config or VAEConfig()
+        if data.vocabulary is not None:
+            mc = VAEConfig.from_dict({**mc.to_dict(), "vocab_size": data.vocabulary.size})
+            if not mc.body_labels:
+                mc = VAEConfig.from_dict({**mc.to_dict(), "body_labels": list(data.body_labels)})
+        if data.contacts is None or cfg.gamma == 0.0:
+            mc = VAEConfig.from_dict({**mc.to_dict(), "ppn": False})
+        torch.manual_seed(cfg.seed)
+        model = GraphVAE(mc)
+        train_idx, held = split_holdout(len(data), cfg)
+        ckpt = new_checkpoint(data, model, cfg, held)
+        if log_path.exists():
+            log_path.unlink()
+    if len(train_idx) == 0:
+        raise ModelError("no training designs (the data set is empty)")
+    max_label = max(int(t.labels.max()) for t in data.trees)
+    if max_label >= model.config.vocab_size:
+        raise ModelError(f"{data.path}: label {max_label} is outside the model's vocabulary")
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_at(0))
+    if resume and "optimizer" in ckpt:
+        optimizer.load_state_dict(ckpt["optimizer"])
+    step = int(ckpt["step"])
+    elapsed0 = float(ckpt["elapsed_s"])
+    contacts = torch.from_numpy(data.contacts) if data.contacts is not None else None
+    use_ppn = model.predictor is not None and contacts is not None
+
+    def save() -> None:
+        ckpt["model"] = model.state_dict()
+        ckpt["optimizer"] = optimizer.state_dict()
+        ckpt["step"] = step
+        ckpt["elapsed_s"] = elapsed0 + (time.monotonic() - t_start)
+        save_atomic(ckpt, out)
+
+    t_start = time.monotonic()
+    deadline = t_start + 60.0 * minutes if minutes is not None else math.inf
+    last_save = t_start
+    meter = Meter()
+    designs = 0
+    t_log = t_start
+    bar = _progress(progress, steps, minutes)
+    model.train()
+    try:
+        with bar as pb:
+            task = pb.add_task("training", total=None if steps is None else steps, completed=step)
+            while (steps is None or step < steps) and time.monotonic() < deadline:
+                idx = batch_indices(train_idx, step, cfg)
+                batch = make_batch([data.trees[i] for i in idx])
+                for g in optimizer.param_groups:
+                    g["lr"] = cfg.lr_at(step)
+                beta = cfg.beta_at(step)
+                gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
+                with autocast(cfg.bf16):
+                    res = model(
+                        batch,
+                        contacts[torch.from_numpy(idx)] if use_ppn else None,
+                        beta=beta,
+                        gamma=cfg.gamma,
+                        generator=gen,
+                    )
+                optimizer.zero_grad(set_to_none=True)
+                res["loss"].backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
+                optimizer.step()
+                step += 1
+                designs += len(idx)
+                meter.add({k: float(res[k].detach()) for k in STAT_KEYS})
+                pb.update(task, completed=step, description=_describe(meter.mean(), beta))
+                if step % cfg.log_every == 0 or (steps is not None and step == steps):
+                    now = time.monotonic()
+                    row = {
+                        "step": step,
+                        "time_s": round(elapsed0 + now - t_start, 2),
+                        **{k: round(v, 5) for k, v in meter.mean().items()},
+                        "beta": beta,
+                        "lr": cfg.lr_at(step - 1),
+                        "designs_per_s": round(designs / max(1e-9, now - t_log), 2),
+                    }
+                    with log_path.open("a") as f:
+                        f.write(json.dumps(row) + "\n")
+                    if on_log is not None:
+                        on_log(row)
+                    ckpt["last"] = row
+                    meter = Meter()
+                    designs = 0
+                    t_log = now
+                if (
+                    step % cfg.checkpoint_every == 0
+                    or time.monotonic() - last_save > 60 * cfg.checkpoint_minutes
+                ):
+                    save()
+                    last_save = time.monotonic()
+    except KeyboardInterrupt:
+        save()
+        raise
+    save()
+    return ckpt
+
+
+def _describe(m: dict[str, float], beta: float) -> str:
+    return (
+        f"loss {m.get('loss', 0):.3f} word {m.get('label_acc', 0):.3f} topo {m.get('stop_acc', 0):.3f} "
+        f"kl {m.get('kl', 0):.2f} ppn {m.get('ppn', 0):.4f} beta {beta:.3f}"
+    )
+
+
+class _NoBar:
+    def __enter__(self) -> _NoBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def add_task(self, *a: object, **k: object) -> int:
+        return 0
+
+    def update(self, *a: object, **k: object) -> None:
+        return None
+
+
+def _progress(enabled: bool, steps: int | None, minutes: float | None) -> Any:
+    if not enabled:
+        return _NoBar()
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    columns = [TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn()]
+    if steps is not None:
+        columns.insert(2, MofNCompleteColumn())
+    return Progress(*columns, transient=False)

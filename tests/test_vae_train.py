@@ -1,0 +1,143 @@
+"""Graph VAE training: schedules, loss decrease, checkpoints, resume, refusal of foreign data."""
+
+from __future__ import annotations
+
+import json
+import random
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from glso.model.checkpoint import ModelError, check_vocabulary, export_model, load_model, read_model_file
+from glso.model.train import TrainConfig, TrainingData, batch_indices, split_holdout, train
+from glso.model.vae import VAEConfig
+
+
+def make_data(n: int = 48, seed: int = 0, min_links: int = 3) -> TrainingData:
+    """Encoded random grammar designs with synthetic contact vectors (a stand-in for a collected file)."""
+    from glso.design.encoding import encode_robot, vocabulary_for_grammar
+    from glso.design.robot import build_robot
+    from glso.grammar.derive import random_derivation
+    from glso.grammar.loader import load_grammar
+    from glso.model.batching import tree_info
+
+    g = load_grammar(None)
+    vocab = vocabulary_for_grammar(g)
+    rng = random.Random(seed)
+    trees = []
+    while len(trees) < n:
+        parents, labels = encode_robot(build_robot(random_derivation(g, rng).graph), vocab)
+        if len(parents) >= min_links:
+            trees.append(tree_info(parents, labels))
+    contacts = np.stack([np.full(16, len(t.parents) / 10.0, dtype=np.float32) for t in trees])
+    return TrainingData(trees, contacts, vocab, g.content_hash, grammar_name=g.name, path="synthetic")
+
+
+TINY = VAEConfig(hidden=24, latent=6)
+FAST = TrainConfig(batch=8, lr=3e-3, log_every=5, checkpoint_every=10, beta_warmup=10, beta_every=5)
+
+
+def test_schedules_match_the_original():
+    cfg = TrainConfig()
+    assert cfg.lr_at(0) == pytest.approx(9e-4)
+    assert cfg.lr_at(39_999) == pytest.approx(9e-4)
+    assert cfg.lr_at(40_000) == pytest.approx(8.1e-4)
+    assert cfg.beta_at(0) == 0.0 and cfg.beta_at(40_000) == pytest.approx(0.002)
+    assert cfg.beta_at(39_999) == 0.0 and cfg.beta_at(41_999) == pytest.approx(0.002)
+    assert cfg.beta_at(42_000) == pytest.approx(0.004)
+    # ~0.36 at 400k (reference §2.6), 1.0 cap reached around 1.04M
+    assert cfg.beta_at(400_000) == pytest.approx(0.362, abs=1e-9)
+    assert cfg.beta_at(2_000_000) == 1.0
+
+
+def test_split_and_batch_order_are_seeded():
+    cfg = TrainConfig(batch=5, seed=3, holdout=0.1)
+    tr, held = split_holdout(100, cfg)
+    assert len(held) == 10 and len(np.intersect1d(tr, held)) == 0 and len(tr) + len(held) == 100
+    _, held2 = split_holdout(100, cfg)
+    assert np.array_equal(held, held2)
+    seen = np.concatenate([batch_indices(tr, s, cfg) for s in range(18)])
+    assert sorted(seen.tolist()) == sorted(tr.tolist())  # one epoch visits every training design once
+    assert not np.array_equal(batch_indices(tr, 0, cfg), batch_indices(tr, 18, cfg))
+
+
+def test_loss_decreases_on_a_small_dataset(tmp_path):
+    data = make_data(32)
+    rows = []
+    cfg = replace(FAST, lr=5e-3, beta_warmup=10_000, holdout=0.0)
+    train(data, tmp_path / "m.pt", model_config=TINY, cfg=cfg, steps=60, progress=False, on_log=rows.append)
+    assert rows[-1]["loss"] < 0.6 * rows[0]["loss"]
+    assert rows[-1]["label_acc"] > rows[0]["label_acc"]
+    lines = (tmp_path / "m.pt.metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 12 and json.loads(lines[-1])["step"] == 60
+
+
+def test_checkpoint_round_trip_and_export(tmp_path):
+    data = make_data(24)
+    ckpt = train(data, tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=6, progress=False)
+    obj = read_model_file(tmp_path / "m.pt")
+    assert obj["step"] == 6 and obj["data"]["fingerprint"] == data.fingerprint
+    assert obj["grammar"]["hash"] == data.grammar_hash and len(obj["holdout"]) >= 1
+    assert "optimizer" in obj
+    loaded = load_model(tmp_path / "m.pt")
+    assert loaded.config.hidden == 24 and loaded.vocabulary.to_dict() == data.vocabulary.to_dict()
+    for k, v in loaded.model.state_dict().items():
+        assert torch.equal(v, ckpt["model"][k]), k
+    export_model(obj, tmp_path / "small.pt", half=True)
+    small = read_model_file(tmp_path / "small.pt")
+    assert "optimizer" not in small and all(v.dtype != torch.float32 for v in small["model"].values())
+    half = load_model(tmp_path / "small.pt")
+    z = torch.zeros(1, 6)
+    assert half.model.decode(z, max_nodes=10)[0][0][0] == -1
+
+
+def test_resume_continues_identically(tmp_path):
+    data = make_data(24, seed=1)
+    full = train(data, tmp_path / "a.pt", model_config=TINY, cfg=FAST, steps=14, progress=False)
+    train(data, tmp_path / "b.pt", model_config=TINY, cfg=FAST, steps=8, progress=False)
+    resumed = train(data, tmp_path / "b.pt", steps=14, resume=True, progress=False)
+    assert resumed["step"] == 14
+    for k, v in full["model"].items():
+        assert torch.allclose(v, resumed["model"][k], atol=1e-6), k
+    # a resumed run appends to the metrics log
+    steps = [json.loads(x)["step"] for x in (tmp_path / "b.pt.metrics.jsonl").read_text().splitlines()]
+    assert steps == [5, 8, 10, 14]
+
+
+def test_resume_refuses_other_data(tmp_path):
+    train(make_data(16), tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=2, progress=False)
+    with pytest.raises(ModelError, match="other data"):
+        train(make_data(16, seed=5), tmp_path / "m.pt", steps=4, resume=True, progress=False)
+
+
+def test_model_refuses_a_foreign_vocabulary_or_grammar(tmp_path):
+    from glso.design.encoding import Vocabulary
+
+    data = make_data(16)
+    train(data, tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=2, progress=False)
+    loaded = load_model(tmp_path / "m.pt")
+    check_vocabulary(loaded, data.vocabulary, data.grammar_hash, "the data")  # fine
+    v = data.vocabulary
+    other = Vocabulary(v.links[:2], v.joints, v.link_names[:2], v.joint_names)
+    with pytest.raises(ModelError, match="vocabulary"):
+        check_vocabulary(loaded, other, data.grammar_hash, "the data")
+    with pytest.raises(ModelError, match="grammar"):
+        check_vocabulary(loaded, data.vocabulary, "0123456789abcdef", "the data")
+
+
+def test_not_a_model_file(tmp_path):
+    p = tmp_path / "x.pt"
+    p.write_text("hello")
+    with pytest.raises(ModelError, match="not a glso model"):
+        load_model(p)
+    with pytest.raises(ModelError, match="no such model"):
+        load_model(tmp_path / "missing.pt")
+
+
+def test_no_contacts_trains_without_ppn(tmp_path):
+    data = make_data(16)
+    data = TrainingData(data.trees, None, data.vocabulary, None, kind="random", path="r")
+    ckpt = train(data, tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=3, progress=False)
+    assert ckpt["config"]["ppn"] is False
