@@ -205,10 +205,23 @@ def new_checkpoint(data: TrainingData, model: GraphVAE, cfg: TrainConfig, held: 
         "grammar": {"name": data.grammar_name, "hash": data.grammar_hash},
         "data": {"path": data.path, "fingerprint": data.fingerprint, "n": len(data), "kind": data.kind},
         "holdout": [int(i) for i in held],
+        "train_hashes": _train_hashes(data, held),
         "train": cfg.to_dict(),
         "step": 0,
         "elapsed_s": 0.0,
     }
+
+
+def _train_hashes(data: TrainingData, held: np.ndarray) -> torch.Tensor | None:
+    """Distinct canonical hashes of the training designs (int64 bit patterns), for novelty."""
+    if data.hashes is None:
+        return None
+    keep = np.ones(len(data), dtype=bool)
+    keep[held] = False
+    values = np.unique(
+        np.array([int(h, 16) for h, k in zip(data.hashes, keep, strict=True) if k], dtype=np.uint64)
+    )
+    return torch.from_numpy(values.view(np.int64))
 
 
 def train(

@@ -1,0 +1,424 @@
+"""Graph VAE commands: train, vae-eval, encode, decode, plot-latent, interpolate."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from glso.errors import GlsoError
+
+from .app import app
+
+ModelOpt = Annotated[
+    Path | None,
+    typer.Option("--model", "-m", help="Model file; default: the model shipped with glso."),
+]
+DataOpt = Annotated[Path, typer.Option("--data", "-d", help="Dataset file (glso collect / glso dataset).")]
+
+
+def _load_data(path: Path):
+    from glso.model.train import load_training_data
+
+    return load_training_data(path)
+
+
+def _load_model(path: Path | None):
+    from glso.model.checkpoint import load_model
+
+    return load_model(path)
+
+
+@app.command("train")
+def train_cmd(
+    data: DataOpt,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Model/checkpoint file to write.")],
+    no_ppn: Annotated[bool, typer.Option("--no-ppn", help="No property predictor (nopred/nogram).")] = False,
+    hidden: Annotated[int, typer.Option("--hidden", min=1, help="Hidden size (GLSO: 450).")] = 450,
+    latent: Annotated[int, typer.Option("--latent", min=1, help="Latent size (GLSO: 28).")] = 28,
+    batch: Annotated[int, typer.Option("--batch", min=1, help="Designs per step (GLSO: 32).")] = 32,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, help="Total training steps.")] = None,
+    minutes: Annotated[
+        float | None, typer.Option("--minutes", min=0.0, help="Wall-clock budget of this run.")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed (init, split, data order, noise).")] = 0,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the checkpoint at -o.")] = False,
+    lr: Annotated[float, typer.Option("--lr", min=0.0, help="Adam learning rate.")] = 1e-3,
+    lr_every: Annotated[
+        int, typer.Option("--lr-every", min=1, help="LR x0.9 every this many steps.")
+    ] = 40_000,
+    beta_warmup: Annotated[int, typer.Option("--beta-warmup", min=0, help="KL ramp start step.")] = 40_000,
+    beta_every: Annotated[int, typer.Option("--beta-every", min=1, help="KL ramp period (steps).")] = 2_000,
+    beta_step: Annotated[float, typer.Option("--beta-step", min=0.0, help="KL weight increment.")] = 0.002,
+    beta_max: Annotated[float, typer.Option("--beta-max", min=0.0, help="KL weight cap.")] = 1.0,
+    gamma: Annotated[float, typer.Option("--gamma", min=0.0, help="PPN loss weight.")] = 20.0,
+    readout: Annotated[str, typer.Option("--readout", help="Graph readout: sum, average or root.")] = "sum",
+    holdout: Annotated[
+        float, typer.Option("--holdout", min=0.0, max=0.5, help="Held-out fraction (at most 2000).")
+    ] = 0.05,
+    bf16: Annotated[bool, typer.Option("--bf16", help="bfloat16 autocast on CPU.")] = False,
+    log: Annotated[
+        Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
+    from glso.model.encoder import READOUTS
+    from glso.model.train import TrainConfig, train
+    from glso.model.vae import VAEConfig
+
+    if steps is None and minutes is None:
+        raise GlsoError("give --steps N or --minutes M")
+    if steps is not None and minutes is not None:
+        raise GlsoError("give either --steps or --minutes, not both")
+    if readout not in READOUTS:
+        raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
+    if output.exists() and not resume:
+        raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
+    ds = _load_data(data)
+    cfg = TrainConfig(
+        batch=batch,
+        lr=lr,
+        lr_every=lr_every,
+        beta_warmup=beta_warmup,
+        beta_every=beta_every,
+        beta_step=beta_step,
+        beta_max=beta_max,
+        gamma=0.0 if no_ppn else gamma,
+        seed=seed,
+        holdout=holdout,
+        bf16=bf16,
+    )
+    mc = VAEConfig(hidden=hidden, latent=latent, readout=readout, ppn=not no_ppn)
+    ckpt = train(
+        ds,
+        output,
+        model_config=mc,
+        cfg=cfg,
+        steps=steps,
+        minutes=minutes,
+        resume=resume and output.exists(),
+        log_path=log,
+        progress=not quiet,
+    )
+    last = ckpt.get("last", {})
+    summary = ", ".join(f"{k} {last[k]:.3f}" for k in ("loss", "label_acc", "stop_acc") if k in last)
+    tail = f", {summary}" if summary else ""
+    print(f"wrote {output} (step {ckpt['step']}, {ckpt['elapsed_s'] / 60:.1f} min{tail})")
+
+
+@app.command("vae-eval")
+def vae_eval_cmd(
+    data: DataOpt,
+    model: ModelOpt = None,
+    n: Annotated[int, typer.Option("--n", "-n", min=1, help="Designs measured and prior samples.")] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the prior samples / subsample.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Reconstruction (held-out split of the model's own training file, else every design), prior
+    validity, uniqueness and novelty, PPN error."""
+    import numpy as np
+
+    from glso.model.checkpoint import check_vocabulary
+    from glso.model.metrics import evaluate
+
+    loaded = _load_model(model)
+    ds = _load_data(data)
+    check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
+    own = loaded.meta.get("data", {}).get("fingerprint") == ds.fingerprint
+    if own:
+        idx = np.asarray(loaded.meta.get("holdout", []), dtype=np.int64)
+        split = "held-out"
+        if len(idx) == 0:
+            raise GlsoError(f"{data}: the model was trained on every design of this file (no held-out split)")
+    else:
+        idx = np.arange(len(ds))
+        split = "all"
+    if len(idx) > n:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
+    train_hashes = _train_hashes(loaded, ds, own)
+    res = evaluate(
+        loaded,
+        [ds.trees[i] for i in idx],
+        hashes=[ds.hashes[i] for i in idx] if ds.hashes is not None else None,
+        contacts=ds.contacts[idx] if ds.contacts is not None else None,
+        train_hashes=train_hashes,
+        n_prior=n,
+        seed=seed,
+        split=split,
+    )
+    out = res.to_dict()
+    if as_json:
+        print(json.dumps(out, indent=2))
+        return
+    print(f"model {loaded.path}  data {data} ({split}, {res.n_designs} designs)")
+    print(f"  reconstruction  {res.reconstruction:.3f}")
+    print(f"  prior valid     {res.prior_valid:.3f}  ({res.n_prior} samples)")
+    print(f"  prior mean size {res.mean_nodes_prior:.1f} links")
+    print(f"  prior unique    {res.prior_unique:.3f}")
+    print(f"  prior novel     {res.prior_novel:.3f}")
+    if res.ppn_mse is not None:
+        print(f"  PPN MSE         {res.ppn_mse:.4f}")
+
+
+def _train_hashes(loaded: Any, ds: Any, own: bool) -> set[str]:
+    stored = loaded.meta.get("train_hashes")
+    if stored is not None:
+        return {f"{int(h) & 0xFFFFFFFFFFFFFFFF:016x}" for h in stored.tolist()}
+    if own and ds.hashes is not None:
+        held = set(int(i) for i in loaded.meta.get("holdout", []))
+        return {h for i, h in enumerate(ds.hashes) if i not in held}
+    return set()
+
+
+def _design_tree(loaded: Any, path: Path):
+    from glso.design.design_file import load_design
+    from glso.design.encoding import encode_robot
+    from glso.design.robot import build_robot
+    from glso.model.batching import tree_info
+    from glso.model.checkpoint import ModelError
+
+    design = load_design(path)
+    if design.grammar_hash and loaded.grammar_hash and design.grammar_hash != loaded.grammar_hash:
+        raise ModelError(
+            f"{path}: the design comes from grammar {design.grammar_hash}; "
+            f"the model was trained for grammar {loaded.grammar_hash}"
+        )
+    try:
+        parents, labels = encode_robot(build_robot(design.graph), loaded.vocabulary)
+    except GlsoError as exc:
+        raise ModelError(f"{path}: not in the model's vocabulary: {exc}") from None
+    return tree_info(parents, labels)
+
+
+@app.command("encode")
+def encode_cmd(
+    design: Annotated[Path, typer.Argument(help="Design JSON file.")],
+    model: ModelOpt = None,
+) -> None:
+    """Print a design's latent mean (space-separated, one line)."""
+    from glso.model.metrics import encode_means
+
+    loaded = _load_model(model)
+    mu = encode_means(loaded, [_design_tree(loaded, design)])[0]
+    print(" ".join(f"{v:.6g}" for v in mu))
+
+
+def _parse_z(text: str, latent: int):
+    import numpy as np
+
+    parts = text.replace(",", " ").split()
+    try:
+        z = np.array([float(p) for p in parts], dtype=np.float32)
+    except ValueError:
+        raise GlsoError("--z: expected space-separated numbers") from None
+    if len(z) != latent:
+        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(z)} numbers")
+    if not np.all(np.isfinite(z)):
+        raise GlsoError("--z: numbers must be finite")
+    return z
+
+
+def _save_decoded(loaded: Any, parents: Any, labels: Any, output: Path) -> Any:
+    from glso.design.design_file import design_from_graph, save_design
+    from glso.grammar.loader import default_grammar
+    from glso.model.metrics import tree_graph
+
+    graph = tree_graph(loaded, parents, labels)
+    g = default_grammar()
+    design = design_from_graph(graph, g if g.content_hash == loaded.grammar_hash else None)
+    save_design(design, output)
+    return design
+
+
+@app.command("decode")
+def decode_cmd(
+    z: Annotated[str, typer.Option("--z", help="Latent vector, space-separated.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Design JSON file to write.")],
+    model: ModelOpt = None,
+) -> None:
+    """Greedily decode a latent vector into a design file."""
+    loaded = _load_model(model)
+    vec = _parse_z(z, loaded.config.latent)
+    parents, labels = loaded.model.decode(vec[None, :])[0]
+    design = _save_decoded(loaded, parents, labels, output)
+    print(f"wrote {output} ({len(parents)} links, hash {design.hash})")
+
+
+def _limb_count(t: Any, body: set[int]) -> int:
+    return sum(
+        1 for i in range(1, t.size) if int(t.labels[i]) not in body and int(t.labels[t.parents[i]]) in body
+    )
+
+
+def _contact_count(row: Any) -> int:
+    pts = row.reshape(-1, 2)
+    return int(sum(1 for x, zz in pts if not (abs(x - 2.0) < 1e-6 and abs(zz) < 1e-6)))
+
+
+@app.command("plot-latent")
+def plot_latent_cmd(
+    data: DataOpt,
+    output: Annotated[Path, typer.Option("--output", "-o", help="Image file (.png).")],
+    model: ModelOpt = None,
+    color: Annotated[str, typer.Option("--color", help="legs, links or contacts.")] = "legs",
+    n: Annotated[int, typer.Option("--n", "-n", min=2, help="Designs plotted (random subset).")] = 5000,
+    seed: Annotated[int, typer.Option("--seed", help="Subset seed.")] = 0,
+) -> None:
+    """Latent means projected on their first two principal components, coloured by a property."""
+    import numpy as np
+
+    from glso.model.checkpoint import check_vocabulary
+    from glso.model.metrics import encode_means
+
+    if color not in ("legs", "links", "contacts"):
+        raise GlsoError(f"--color: expected legs, links or contacts, got {color!r}")
+    loaded = _load_model(model)
+    ds = _load_data(data)
+    check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
+    if color == "contacts" and ds.contacts is None:
+        raise GlsoError(f"{data}: has no contact features (--color contacts)")
+    idx = np.arange(len(ds))
+    if len(idx) > n:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
+    trees = [ds.trees[i] for i in idx]
+    mu = encode_means(loaded, trees)
+    centred = mu - mu.mean(0)
+    _, s, vt = np.linalg.svd(centred, full_matrices=False)
+    xy = centred @ vt[:2].T
+    explained = (s[:2] ** 2) / max(1e-12, float((s**2).sum()))
+    body = set(loaded.config.body_labels)
+    if color == "legs":
+        values = np.array([_limb_count(t, body) for t in trees])
+    elif color == "links":
+        values = np.array([t.size for t in trees])
+    else:
+        values = np.array([_contact_count(ds.contacts[i]) for i in idx])
+    _scatter(xy, values, color, explained, output)
+    print(f"wrote {output} ({len(idx)} designs)")
+
+
+def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=120)
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=6, cmap="viridis", alpha=0.8, linewidths=0)
+    fig.colorbar(sc, ax=ax, label=label)
+    ax.set_xlabel(f"PC 1 ({100 * explained[0]:.0f}% var.)")
+    ax.set_ylabel(f"PC 2 ({100 * explained[1]:.0f}% var.)")
+    ax.set_title("latent means")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(output)
+    plt.close(fig)
+
+
+@app.command("interpolate")
+def interpolate_cmd(
+    a: Annotated[Path, typer.Argument(help="First design JSON file.")],
+    b: Annotated[Path, typer.Argument(help="Second design JSON file.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Image strip (.png).")],
+    model: ModelOpt = None,
+    k: Annotated[int, typer.Option("--steps", "-k", min=2, help="Designs in the strip.")] = 7,
+    schematic: Annotated[bool, typer.Option("--schematic", help="Draw trees instead of rendering.")] = False,
+) -> None:
+    """Decode the straight line between two designs' latent means into a strip of images."""
+    import numpy as np
+
+    from glso.model.metrics import encode_means
+
+    if output.suffix.lower() != ".png":
+        raise GlsoError(f"-o: {output}: expected a .png file name")
+    loaded = _load_model(model)
+    mu = encode_means(loaded, [_design_tree(loaded, a), _design_tree(loaded, b)])
+    ts = np.linspace(0.0, 1.0, k, dtype=np.float32)
+    z = (1 - ts)[:, None] * mu[0] + ts[:, None] * mu[1]
+    trees = loaded.model.decode(z)
+    images = None if schematic else _render_trees(loaded, trees)
+    if images is None:
+        _draw_schematic(loaded, trees, ts, output)
+    else:
+        import imageio.v2 as imageio
+
+        output.parent.mkdir(parents=True, exist_ok=True)
+        imageio.imwrite(output, np.concatenate(images, axis=1))
+    print(f"wrote {output} ({k} designs)")
+
+
+def _render_trees(loaded: Any, trees: Any) -> list | None:
+    try:
+        import mujoco
+
+        from glso.control.evaluate import prepare
+        from glso.design.robot import build_robot
+        from glso.model.metrics import tree_graph
+        from glso.sim import render
+
+        if not render.rendering_available():
+            return None
+        images = []
+        for p, lab in trees:
+            prepared = prepare(build_robot(tree_graph(loaded, p, lab)), "flat", build_self_colliding=True)
+            if prepared.sim is None:
+                return None
+            data = mujoco.MjData(prepared.sim.model)
+            mujoco.mj_forward(prepared.sim.model, data)
+            with render.Frames(prepared.sim, 320, 240) as frames:
+                images.append(frames.render(data))
+        return images
+    except (GlsoError, ImportError, RuntimeError):
+        return None
+
+
+def _draw_schematic(loaded: Any, trees: Any, ts: Any, output: Path) -> None:
+    """Each tree drawn top-down from the root; body links thick, limbs thin, colour = link type."""
+    import matplotlib
+    import numpy as np
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    body = set(loaded.config.body_labels)
+    n_j = loaded.vocabulary.n_joints if loaded.vocabulary is not None else 1
+    fig, axes = plt.subplots(1, len(trees), figsize=(2.2 * len(trees), 2.6), dpi=110)
+    for ax, (p, lab), t in zip(np.atleast_1d(axes), trees, ts, strict=True):
+        x = _layout(p)
+        depth = [0] * len(p)
+        for i in range(1, len(p)):
+            depth[i] = depth[p[i]] + 1
+        for i in range(1, len(p)):
+            ax.plot([x[p[i]], x[i]], [-depth[p[i]], -depth[i]], color="0.5", lw=1, zorder=1)
+        colors = [plt.cm.tab10(int(lab_) // n_j) for lab_ in lab]
+        sizes = [60 if int(lab_) in body else 25 for lab_ in lab]
+        ax.scatter(x, [-d for d in depth], c=colors, s=sizes, zorder=2)
+        ax.set_title(f"t={t:.2f}, {len(p)} links", fontsize=8)
+        ax.axis("off")
+    fig.tight_layout()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output)
+    plt.close(fig)
+
+
+def _layout(parents: Any) -> list[float]:
+    kids: list[list[int]] = [[] for _ in parents]
+    for i in range(1, len(parents)):
+        kids[int(parents[i])].append(i)
+    x = [0.0] * len(parents)
+    counter = [0.0]
+
+    def place(v: int) -> None:
+        if not kids[v]:
+            x[v] = counter[0]
+            counter[0] += 1.0
+            return
+        for c in kids[v]:
+            place(c)
+        x[v] = sum(x[c] for c in kids[v]) / len(kids[v])
+
+    place(0)
+    return x

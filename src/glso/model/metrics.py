@@ -1,0 +1,149 @@
+"""VAE evaluation: reconstruction, prior validity, uniqueness and novelty, PPN error; encode/decode helpers.
+
+* ``reconstruction``: the fraction of designs whose greedy decode of the posterior mean builds the same
+  robot, i.e. has the same canonical hash (``glso.design.canonical``: sibling order does not matter);
+* ``prior_valid``: the fraction of greedy decodes of z ~ N(0, I) that build into a robot and pass
+  presimulation (no self-collision at rest, ``glso.sim.presim``);
+* ``prior_unique``: distinct canonical hashes among the valid prior decodes / valid prior decodes;
+* ``prior_novel``: the fraction of those distinct valid designs that are not in the training data;
+* ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from glso.model.batching import TreeInfo, make_batch, tree_info
+from glso.model.checkpoint import LoadedModel
+
+
+def encode_means(loaded: LoadedModel, trees: Sequence[TreeInfo], batch: int = 256) -> np.ndarray:
+    """Posterior means (n, latent)."""
+    out = []
+    with torch.no_grad():
+        for a in range(0, len(trees), batch):
+            out.append(loaded.model.encode_mean(make_batch(list(trees[a : a + batch]))))
+    if not out:
+        return np.zeros((0, loaded.config.latent), dtype=np.float32)
+    return np.concatenate(out).astype(np.float32)
+
+
+def decode_latents(
+    loaded: LoadedModel,
+    z: np.ndarray,
+    batch: int = 256,
+    greedy: bool = True,
+    generator: torch.Generator | None = None,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    z = np.asarray(z, dtype=np.float32).reshape(-1, loaded.config.latent)
+    for a in range(0, len(z), batch):
+        out.extend(loaded.model.decode(z[a : a + batch], greedy=greedy, generator=generator))
+    return out
+
+
+def tree_graph(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray):
+    from glso.design.encoding import decode_tree
+
+    if loaded.vocabulary is None:
+        raise ValueError("the model has no vocabulary")
+    return decode_tree(parents, labels, loaded.vocabulary)
+
+
+def tree_hash(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray) -> str:
+    from glso.design.canonical import robot_hash
+    from glso.design.robot import build_robot
+
+    return robot_hash(build_robot(tree_graph(loaded, parents, labels)))
+
+
+def is_valid(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray) -> tuple[bool, str | None]:
+    """(builds and passes presimulation, canonical hash or None)."""
+    from glso.design.canonical import robot_hash
+    from glso.design.robot import build_robot
+    from glso.errors import GlsoError
+    from glso.sim.presim import presimulate
+
+    try:
+        robot = build_robot(tree_graph(loaded, parents, labels))
+        h = robot_hash(robot)
+        ok = not presimulate(robot).self_collision
+    except (GlsoError, ValueError):
+        return False, None
+    return ok, h
+
+
+@dataclass
+class EvalResult:
+    reconstruction: float
+    prior_valid: float
+    prior_unique: float
+    prior_novel: float
+    ppn_mse: float | None
+    n_designs: int
+    n_prior: int
+    split: str
+    mean_nodes_prior: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def evaluate(
+    loaded: LoadedModel,
+    trees: Sequence[TreeInfo],
+    *,
+    hashes: Sequence[str] | None = None,
+    contacts: np.ndarray | None = None,
+    train_hashes: set[str] | None = None,
+    n_prior: int = 1000,
+    seed: int = 0,
+    split: str = "all",
+) -> EvalResult:
+    """All metrics; ``trees`` (with their ``hashes`` / ``contacts`` if known) are the designs measured."""
+    mu = encode_means(loaded, trees)
+    decoded = decode_latents(loaded, mu)
+    hits = 0
+    for i, ((p, lab), t) in enumerate(zip(decoded, trees, strict=True)):
+        target = hashes[i] if hashes is not None else tree_hash(loaded, t.parents, t.labels)
+        hits += tree_hash(loaded, p, lab) == target
+    recon = hits / max(1, len(trees))
+    ppn = None
+    if contacts is not None and loaded.model.predictor is not None and len(trees):
+        pred = loaded.model.predict_contacts(mu)
+        ppn = float(np.mean((pred - np.asarray(contacts, dtype=np.float32)) ** 2))
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((n_prior, loaded.config.latent)).astype(np.float32)
+    prior = decode_latents(loaded, z)
+    valid_hashes = []
+    for p, lab in prior:
+        ok, h = is_valid(loaded, p, lab)
+        if ok and h is not None:
+            valid_hashes.append(h)
+    distinct = set(valid_hashes)
+    novel = len(distinct - (train_hashes or set())) / max(1, len(distinct))
+    return EvalResult(
+        reconstruction=recon,
+        prior_valid=len(valid_hashes) / max(1, n_prior),
+        prior_unique=len(distinct) / max(1, len(valid_hashes)),
+        prior_novel=novel,
+        ppn_mse=ppn,
+        n_designs=len(trees),
+        n_prior=n_prior,
+        split=split,
+        mean_nodes_prior=float(np.mean([len(p) for p, _ in prior])) if prior else 0.0,
+    )
+
+
+def design_tree(loaded: LoadedModel, graph) -> TreeInfo:
+    """Encode a design graph with the model's vocabulary."""
+    from glso.design.encoding import encode_robot
+    from glso.design.robot import build_robot
+
+    parents, labels = encode_robot(build_robot(graph), loaded.vocabulary)
+    return tree_info(parents, labels)

@@ -1,0 +1,153 @@
+"""CLI smoke tests of the VAE commands on a tiny model: train, vae-eval, encode, decode, plot, interpolate."""
+
+from __future__ import annotations
+
+import json
+import random
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from glso.cli import _register_commands, app
+
+_register_commands()
+runner = CliRunner()
+
+
+def write_dataset(path, n=40, seed=0, grammar_hash=None):
+    from glso.data.store import from_records, save_dataset
+    from glso.design.canonical import robot_hash
+    from glso.design.encoding import encode_robot, vocabulary_for_grammar
+    from glso.design.robot import build_robot
+    from glso.grammar.derive import random_derivation
+    from glso.grammar.loader import load_grammar
+
+    g = load_grammar(None)
+    vocab = vocabulary_for_grammar(g)
+    rng = random.Random(seed)
+    trees, rules, hashes = [], [], []
+    while len(trees) < n:
+        d = random_derivation(g, rng)
+        robot = build_robot(d.graph)
+        if len(robot.links) < 4:
+            continue
+        trees.append(encode_robot(robot, vocab))
+        rules.append(d.rules)
+        hashes.append(robot_hash(robot))
+    contacts = np.tile(np.array([2.0, 0.0] * 8, dtype=np.float32), (n, 1))
+    meta = {
+        "kind": "grammar",
+        "vocabulary": vocab.to_dict(),
+        "grammar": {"name": g.name, "hash": grammar_hash or g.content_hash, "source": "default"},
+    }
+    save_dataset(from_records(trees, rules, hashes, contacts, meta), path)
+    return path
+
+
+def run(*args):
+    result = runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+    return result
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("vae")
+    data = write_dataset(tmp / "data.npz")
+    model = tmp / "model.pt"
+    r = run(
+        "train",
+        "--data",
+        data,
+        "-o",
+        model,
+        "--hidden",
+        16,
+        "--latent",
+        4,
+        "--batch",
+        8,
+        "--steps",
+        6,
+        "--seed",
+        1,
+        "--holdout",
+        0.2,
+        "--quiet",
+    )
+    assert r.exit_code == 0, r.output
+    return tmp, data, model
+
+
+def test_train_writes_a_checkpoint_and_log(trained):
+    tmp, data, model = trained
+    assert model.exists() and (tmp / "model.pt.metrics.jsonl").exists()
+    # an existing output needs --resume
+    from glso.errors import GlsoError
+
+    with pytest.raises(GlsoError, match="--resume"):
+        run("train", "--data", data, "-o", model, "--steps", 3, "--quiet")
+    r = run("train", "--data", data, "-o", model, "--steps", 8, "--resume", "--quiet")
+    assert r.exit_code == 0 and "step 8" in r.output
+
+
+def test_vae_eval_json(trained):
+    tmp, data, model = trained
+    r = run("vae-eval", "--data", data, "--model", model, "--n", 20, "--json")
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    for key in ("reconstruction", "prior_valid", "prior_unique", "prior_novel"):
+        assert 0.0 <= out[key] <= 1.0
+    assert out["split"] == "held-out" and out["n_designs"] == 8
+    other = write_dataset(tmp / "other.npz", n=12, seed=7)
+    out = json.loads(run("vae-eval", "--data", other, "--model", model, "--n", 5, "--json").output)
+    assert out["split"] == "all" and out["n_designs"] == 5
+
+
+def test_eval_refuses_data_from_another_grammar(trained):
+    from glso.model.checkpoint import ModelError
+
+    tmp, _, model = trained
+    foreign = write_dataset(tmp / "foreign.npz", n=5, grammar_hash="00000000deadbeef")
+    with pytest.raises(ModelError, match="grammar"):
+        run("vae-eval", "--data", foreign, "--model", model, "--n", 5)
+
+
+def test_encode_decode_round_trip(trained):
+    tmp, _, model = trained
+    r = run("sample", "--n", 2, "--seed", 3, "-o", tmp / "designs")
+    assert r.exit_code == 0
+    design = sorted((tmp / "designs").glob("*.json"))[0]
+    r = run("encode", design, "--model", model)
+    assert r.exit_code == 0, r.output
+    z = r.output.strip()
+    assert len(z.split()) == 4 and "\n" not in z
+    r = run("decode", "--z", z, "--model", model, "-o", tmp / "dec.json")
+    assert r.exit_code == 0, r.output
+    from glso.design.design_file import load_design
+
+    assert len(load_design(tmp / "dec.json").graph.nodes) >= 1
+    from glso.errors import GlsoError
+
+    with pytest.raises(GlsoError, match="4 dimensions"):
+        run("decode", "--z", "1 2", "--model", model, "-o", tmp / "x.json")
+
+
+def test_plot_and_interpolate(trained):
+    tmp, data, model = trained
+    for color in ("legs", "links", "contacts"):
+        r = run("plot-latent", "--data", data, "--model", model, "-o", tmp / f"{color}.png", "--color", color)
+        assert r.exit_code == 0, r.output
+        assert (tmp / f"{color}.png").stat().st_size > 1000
+    run("sample", "--n", 2, "--seed", 4, "-o", tmp / "pair")
+    a, b = sorted((tmp / "pair").glob("*.json"))
+    r = run("interpolate", a, b, "--model", model, "-o", tmp / "strip.png", "--steps", 3, "--schematic")
+    assert r.exit_code == 0, r.output
+    assert (tmp / "strip.png").stat().st_size > 1000
+
+
+def test_missing_model_is_a_clear_error(tmp_path):
+    from glso.model.checkpoint import ModelError
+
+    with pytest.raises(ModelError, match="no such model"):
+        run("encode", tmp_path / "x.json", "--model", tmp_path / "none.pt")
