@@ -1,0 +1,312 @@
+"""Rest-pose physics filters and contact features for grammar-guided data (GLSO's ``presimulate_contact``).
+
+For one built robot, ``RestSim.evaluate`` runs, in order:
+
+1. **Self-collision at rest** (RoboGrammar's ``presimulate``, as ``glso.sim.presim``): the robot at the
+   origin, joints at 0, one step under gravity with no terrain; rejected if any robot-robot contact
+   penetrates. A closed-form pre-check (capsule segment distances in the zero pose, over the pairs that
+   may collide, ``glso.design.mjcf.allowed_collision_pairs``) rejects designs that penetrate by more
+   than ``PRECHECK_MARGIN`` before any model is compiled; everything else is decided by MuJoCo.
+2. **Settling**: the same model, the robot placed as ``presimulate`` places it (front-most point at
+   x = 0, lowest point on the ground), on glso's ``flat`` terrain, stepped for ``settle_time`` with all
+   joint targets 0.
+3. **Ground contacts**: for every link touching the terrain, its deepest contact point; points higher
+   than ``ground_tol`` above the ground are dropped. In RoboGrammar's frame (y up) a point is (x, z) =
+   (x_mj, -y_mj).
+4. **Validity** (GLSO): at least ``min_contacts`` points, and none on the sagittal mid-line
+   (|z| < ``midline_tol`` while |x| > ``midline_tol``: a body or tail dragging on the ground).
+5. **Features**: the points sorted by x (ascending), at most ``max_contacts``, times ``scale``, unused
+   slots padded with ``pad``: a 2 x ``max_contacts`` = 16-vector (x0, z0, x1, z1, ...).
+
+One compiled model serves steps 1 and 2: for the presimulation step the terrain is moved 1 km down (so no
+robot-terrain contact exists), and the settle starts from the zero pose translated to the placement, which
+is exactly the model ``glso.sim.model.build_model`` compiles with ``init_pos`` (a free body's placement is
+its qpos). Scenery (lights, textures) is left out: it does not change the physics.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from glso.design.mjcf import (
+    PLACEMENT_QUAT,
+    SECTIONS,
+    MjcfDocument,
+    MotorModel,
+    add_robot,
+    allowed_collision_pairs,
+    compile_xml,
+    new_robot_document,
+    quat_conj,
+    quat_to_mat,
+)
+from glso.design.robot import Robot
+from glso.grammar.graph import Shape
+from glso.sim.model import TERRAIN_MATERIAL, SimOptions, add_terrain
+from glso.sim.presim import geom_aabb
+from glso.sim.terrain import Terrain, make_terrain
+
+#: Designs penetrating by more than this (m) in the zero pose are rejected without simulation.
+PRECHECK_MARGIN = 1e-6
+#: How far the terrain is moved away for the presimulation step (m).
+_AWAY = 1000.0
+#: GLSO settles for 10 Bullet steps of 1/24 s.
+GLSO_SETTLE_TIME = 10.0 / 24.0
+
+REJECT_REASONS: tuple[str, ...] = (
+    "nonterminal",
+    "too_few_links",
+    "self_collision",
+    "unstable",
+    "too_few_contacts",
+    "midline_contact",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class ContactConfig:
+    """Settling and contact-feature settings (defaults: GLSO's, see the module docstring)."""
+
+    terrain: str = "flat"
+    settle_time: float = GLSO_SETTLE_TIME
+    timestep: float = 1.0 / 120.0  # 50 steps; see docs/datasets.md for the choice
+    ground_tol: float = 0.01
+    midline_tol: float = 0.01
+    min_contacts: int = 4
+    max_contacts: int = 8
+    scale: float = 10.0
+    pad: tuple[float, float] = (2.0, 0.0)
+
+    @property
+    def steps(self) -> int:
+        return max(1, round(self.settle_time / self.timestep))
+
+    @property
+    def size(self) -> int:
+        return 2 * self.max_contacts
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["pad"] = list(self.pad)
+        out["steps"] = self.steps
+        out["simulated_time"] = self.steps * self.timestep
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class RestResult:
+    """Outcome of ``RestSim.evaluate``: ``reason`` is None for an accepted design."""
+
+    reason: str | None
+    points: np.ndarray  # (k, 2) ground contact points (x, z), RoboGrammar frame, unscaled, sorted by x
+    features: np.ndarray | None  # (16,) float32 when accepted
+
+
+# ----------------------------------------------------------------------------------------------
+# Closed-form zero-pose self-collision pre-check
+
+
+def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end points (n, 3) of every link's axis in the root frame, all joints at 0."""
+    n = len(robot.links)
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    rot[0] = np.eye(3)
+    pos[0] = 0.0
+    for i in range(1, n):
+        link = robot.links[i]
+        parent = robot.links[link.parent]
+        rot[i] = rot[link.parent] @ quat_to_mat(quat_conj(link.joint_rot))
+        pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
+    lengths = np.array([link.length for link in robot.links])
+    return pos, pos + rot[:, :, 0] * lengths[:, None]
+
+
+def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Closest distances between segments p1-q1 and p2-q2 (arrays (m, 3)), vectorised."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    denom = a * e - b * b
+    tiny = 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > tiny, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        t = np.where(e > tiny, (b * s + f) / e, 0.0)
+        # t outside [0, 1]: clamp it and recompute s
+        t_clamped = np.clip(t, 0.0, 1.0)
+        s = np.where(t != t_clamped, np.where(a > tiny, np.clip((b * t_clamped - c) / a, 0.0, 1.0), 0.0), s)
+    t = t_clamped
+    diff = (p1 + d1 * s[:, None]) - (p2 + d2 * t[:, None])
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+
+def clearly_self_colliding(robot: Robot, margin: float = PRECHECK_MARGIN) -> bool:
+    """True when two links that may collide interpenetrate by more than ``margin`` in the zero pose.
+
+    Only capsule robots are pre-checked (a False answer just means: ask the simulator).
+    """
+    if any(link.shape is not Shape.CAPSULE for link in robot.links):
+        return False
+    pairs = allowed_collision_pairs(robot)
+    if not pairs:
+        return False
+    start, end = zero_pose_segments(robot)
+    idx = np.array(pairs)
+    i, j = idx[:, 0], idx[:, 1]
+    radii = np.array([link.radius for link in robot.links])
+    dist = segment_distances(start[i], end[i], start[j], end[j])
+    return bool(np.any(dist < radii[i] + radii[j] - margin))
+
+
+# ----------------------------------------------------------------------------------------------
+# The MuJoCo part
+
+
+def _compact_xml(doc: MjcfDocument) -> str:
+    """``MjcfDocument.to_string`` without the pretty-printing (a third of the XML time)."""
+    root = ET.Element(doc.root.tag, doc.root.attrib)
+    for name in SECTIONS:
+        element = doc.section(name)
+        if len(element) or element.attrib:
+            root.append(element)
+    return ET.tostring(root, encoding="unicode")
+
+
+class RestSim:
+    """Evaluates robots with one reusable configuration (terrain and options built once)."""
+
+    def __init__(self, config: ContactConfig | None = None) -> None:
+        self.config = config or ContactConfig()
+        self.terrain: Terrain = make_terrain(self.config.terrain)
+        self.options = SimOptions(timestep=self.config.timestep)
+        self.motor = MotorModel(timestep=self.config.timestep)
+        self.presim_timestep = SimOptions().timestep  # presimulate's own step
+
+    def model_xml(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+        """Lean MJCF (no scenery): robot with root COM at the origin, facing +x, on the terrain."""
+        doc = new_robot_document("collect", self.motor)
+        self.options.apply(doc.section("option"))
+        ET.SubElement(doc.section("asset"), "material", name=TERRAIN_MATERIAL)
+        parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
+        terrain_geoms = add_terrain(doc, self.terrain, parts)
+        return _compact_xml(doc), parts.geoms, tuple(terrain_geoms)
+
+    def evaluate(self, robot: Robot) -> RestResult:
+        cfg = self.config
+        empty = np.zeros((0, 2))
+        if clearly_self_colliding(robot):
+            return RestResult("self_collision", empty, None)
+        xml, link_geom_names, terrain_names = self.model_xml(robot)
+        model = compile_xml(xml)
+        data = mujoco.MjData(model)
+
+        def gid(name: str) -> int:
+            return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name))
+
+        link_geoms = np.array([gid(g) for g in link_geom_names])
+        terrain_geoms = np.array([gid(g) for g in terrain_names])
+        # 1. presimulation: one step with the terrain out of reach
+        saved_pos = model.geom_pos[terrain_geoms].copy()
+        model.geom_pos[terrain_geoms, 2] -= _AWAY
+        model.opt.timestep = self.presim_timestep
+        mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)
+        if data.ncon and bool(np.any(data.contact.dist[: data.ncon] < 0.0)):
+            return RestResult("self_collision", empty, None)
+        lower = np.full(3, np.inf)
+        upper = np.full(3, -np.inf)
+        for g in link_geoms:
+            lo, hi = geom_aabb(model, data, int(g))
+            np.minimum(lower, lo, out=lower)
+            np.maximum(upper, hi, out=upper)
+        shift = np.array([-upper[0], 0.0, -lower[2]])
+        # 2. settle from the zero pose at the placement; terrain contacts are reported (without any
+        # force: margin = gap) up to ground_tol above the ground, like Bullet's manifold points
+        model.geom_pos[terrain_geoms] = saved_pos
+        model.geom_margin[terrain_geoms] = cfg.ground_tol
+        model.geom_gap[terrain_geoms] = cfg.ground_tol
+        model.opt.timestep = cfg.timestep
+        mujoco.mj_resetData(model, data)
+        data.qpos[0:3] += shift
+        data.ctrl[:] = 0.0
+        for _ in range(cfg.steps):
+            mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)
+        if not np.all(np.isfinite(data.qpos)):
+            return RestResult("unstable", empty, None)
+        points = self._ground_points(data, link_geoms, terrain_geoms)
+        # 4. validity
+        if len(points) < cfg.min_contacts:
+            return RestResult("too_few_contacts", points, None)
+        x, z = points[:, 0], points[:, 1]
+        if np.any((np.abs(z) < cfg.midline_tol) & (np.abs(x) > cfg.midline_tol)):
+            return RestResult("midline_contact", points, None)
+        return RestResult(None, points, self.features(points))
+
+    def _ground_points(
+        self, data: mujoco.MjData, link_geoms: np.ndarray, terrain_geoms: np.ndarray
+    ) -> np.ndarray:
+        """Deepest terrain contact per link, as RoboGrammar (x, z), sorted by x (then z)."""
+        ncon = data.ncon
+        if not ncon:
+            return np.zeros((0, 2))
+        geom = data.contact.geom[:ncon]
+        dist = data.contact.dist[:ncon]
+        pos = data.contact.pos[:ncon]
+        is_terrain = np.isin(geom, terrain_geoms)
+        robot_side = np.where(is_terrain[:, 0], geom[:, 1], geom[:, 0])
+        keep = is_terrain[:, 0] ^ is_terrain[:, 1]
+        keep &= np.isin(robot_side, link_geoms)
+        keep &= np.abs(pos[:, 2]) <= self.config.ground_tol
+        best: dict[int, int] = {}
+        for k in np.flatnonzero(keep):
+            g = int(robot_side[k])
+            if g not in best or dist[k] < dist[best[g]]:
+                best[g] = int(k)
+        if not best:
+            return np.zeros((0, 2))
+        chosen = pos[sorted(best.values())]
+        points = np.stack([chosen[:, 0], -chosen[:, 1]], axis=1) + 0.0
+        order = np.lexsort((points[:, 1], points[:, 0]))
+        return points[order]
+
+    def features(self, points: np.ndarray) -> np.ndarray:
+        """Sorted points -> the padded, scaled feature vector."""
+        cfg = self.config
+        out = np.empty((cfg.max_contacts, 2), dtype=np.float64)
+        out[:] = cfg.pad
+        k = min(len(points), cfg.max_contacts)
+        out[:k] = points[:k] * cfg.scale
+        return out.reshape(-1).astype(np.float32)
+
+
+def features_are_sorted(features: np.ndarray, config: ContactConfig | None = None) -> bool:
+    """Check a feature vector: real points sorted by x, then only padding."""
+    cfg = config or ContactConfig()
+    pts = np.asarray(features, dtype=np.float64).reshape(-1, 2)
+    pad = np.array(cfg.pad)
+    is_pad = np.all(np.isclose(pts, pad), axis=1)
+    k = int(np.argmax(is_pad)) if is_pad.any() else len(pts)
+    return bool(np.all(is_pad[k:]) and np.all(np.diff(pts[:k, 0]) >= 0) and math.isfinite(float(pts.sum())))
+
+
+__all__ = [
+    "GLSO_SETTLE_TIME",
+    "PRECHECK_MARGIN",
+    "REJECT_REASONS",
+    "ContactConfig",
+    "RestResult",
+    "RestSim",
+    "clearly_self_colliding",
+    "features_are_sorted",
+    "segment_distances",
+    "zero_pose_segments",
+]
