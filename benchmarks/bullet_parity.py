@@ -14,9 +14,11 @@ For each design (RoboGrammar's four README designs by default) an MPPI episode i
 * in glso's MuJoCo model, for a grid of ``MotorModel`` gain scales (kp_scale x kv_scale).
 
 It reports, per gain setting and averaged over designs, the distance between the two base (root
-COM) trajectories sampled after every control step (mean and final, metres, MuJoCo frame), the RMS
-joint-angle difference, and both simulators' scores of the same inputs. The best setting is the
-one with the smallest mean trajectory distance.
+COM) trajectories sampled after every control step (metres, MuJoCo frame) and the RMS joint-angle
+difference, over the first ``--short`` control steps (default 16, about 1 s) and over the whole
+episode, and both simulators' scores of the same inputs. Open-loop walking is chaotic (contacts),
+so whole-episode distances are dominated by divergence; the motor calibration is read from the
+short-horizon joint tracking.
 
 Usage: python benchmarks/bullet_parity.py [--designs ridged,flat,gap,frozen] [--json out.json]
 Needs ``pybullet`` (``pip install glso[bullet]``); exits with a message when it is missing.
@@ -58,8 +60,8 @@ DT = 1.0 / 240.0
 INTERVAL = 16
 #: RoboGrammar's placement: 180 degrees about y, as a pybullet (x, y, z, w) quaternion.
 PLACEMENT_XYZW = (0.0, 1.0, 0.0, 0.0)
-KP_SCALES = (0.25, 0.5, 1.0, 2.0, 4.0)
-KV_SCALES = (0.5, 1.0, 2.0)
+KP_SCALES = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+KV_SCALES = (0.5, 1.0, 2.0, 4.0)
 
 
 def rg_from_mj(v) -> np.ndarray:
@@ -67,8 +69,10 @@ def rg_from_mj(v) -> np.ndarray:
 
 
 def bullet_run(robot: Robot, init_pos_mj, inputs: np.ndarray):
-    """Run ``inputs`` open-loop in pybullet; per control step: base COM (MuJoCo frame), joint angles;
-    and the per-step DotProductObjective rewards."""
+    """Run ``inputs`` open-loop in pybullet.
+
+    Returns, per control step, the base COM (MuJoCo frame) and the joint angles, and the per-step
+    DotProductObjective rewards."""
     import pybullet as pb
 
     client = pb.connect(pb.DIRECT)
@@ -99,6 +103,13 @@ def bullet_run(robot: Robot, init_pos_mj, inputs: np.ndarray):
             physicsClientId=client,
         )
         Path(urdf).unlink()
+        # loadURDF places the root link frame; RoboGrammar places the root COM.
+        pb.resetBasePositionAndOrientation(
+            body, rg_from_mj(init_pos_mj).tolist(), PLACEMENT_XYZW, physicsClientId=client
+        )
+        start_com = RG_TO_MJ @ np.asarray(pb.getBasePositionAndOrientation(body, physicsClientId=client)[0])
+        if np.linalg.norm(start_com - np.asarray(init_pos_mj)) > 1e-9:
+            raise RuntimeError("pybullet did not put the root COM at the presimulated position")
         # pybullet link index of robot link i (joint names are joint{i}); the base is -1.
         index = {0: -1}
         for j in range(pb.getNumJoints(body, physicsClientId=client)):
@@ -180,6 +191,9 @@ def main() -> None:
     ap.add_argument("--designs", default=",".join(README), help="README designs to use")
     ap.add_argument("--fidelity", default="fast", help="fidelity of the episode giving the inputs")
     ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument(
+        "--short", type=int, default=16, help="control steps of the short-horizon metrics (1.07 s)"
+    )
     args = ap.parse_args()
     try:
         import pybullet  # noqa: F401
@@ -188,7 +202,8 @@ def main() -> None:
         sys.exit(0)
     grammar = load_grammar(None)
     grid = list(itertools.product(KP_SCALES, KV_SCALES))
-    table: dict[tuple[float, float], list[tuple[float, float, float, float]]] = {g: [] for g in grid}
+    table: dict[tuple[float, float], list[tuple[float, ...]]] = {g: [] for g in grid}
+    short = args.short
     bullet_scores = {}
     start = time.perf_counter()
     with quiet_mujoco_warnings():
@@ -207,29 +222,48 @@ def main() -> None:
             for kp, kv in grid:
                 g_com, g_ang, g_score, _ = glso_run(robot, inputs, MotorModel(kp_scale=kp, kv_scale=kv))
                 dist = np.linalg.norm(g_com - b_com, axis=1)
-                rms = float(np.sqrt(np.mean((g_ang - b_ang) ** 2)))
-                table[(kp, kv)].append((float(dist.mean()), float(dist[-1]), rms, g_score))
+                err = (g_ang - b_ang) ** 2
+                rms = float(np.sqrt(np.mean(err)))
+                table[(kp, kv)].append(
+                    (
+                        float(dist[:short].mean()),
+                        float(np.sqrt(np.mean(err[:short]))),
+                        float(dist.mean()),
+                        float(dist[-1]),
+                        rms,
+                        g_score,
+                    )
+                )
     print(f"\n(averaged over {len(bullet_scores)} designs, inputs from glso {args.fidelity} MPPI)")
-    print(" kp_scale kv_scale  mean dist [m]  final dist [m]  joint RMS [rad]  glso score")
+    print(
+        f" kp_scale kv_scale | first {short} control steps: dist [m] joint RMS [rad] |"
+        " whole episode: mean dist, final dist [m], joint RMS [rad] | glso score"
+    )
     rows = []
+    names = ("short_dist", "short_joint_rms", "mean_dist", "final_dist", "joint_rms", "glso_score")
     for (kp, kv), values in table.items():
         mean = np.mean(values, axis=0)
-        rows.append({"kp_scale": kp, "kv_scale": kv, "mean_dist": mean[0], "final_dist": mean[1],
-                     "joint_rms": mean[2], "glso_score": mean[3]})  # fmt: skip
-        print(f" {kp:8.2f} {kv:8.2f}  {mean[0]:13.4f}  {mean[1]:14.4f}  {mean[2]:15.4f}  {mean[3]:10.3f}")
-    best = min(rows, key=lambda r: r["mean_dist"])
-    best_joint = min(rows, key=lambda r: r["joint_rms"])
+        rows.append({"kp_scale": kp, "kv_scale": kv, **dict(zip(names, mean, strict=True))})
+        print(
+            f" {kp:8.2f} {kv:8.2f} | {mean[0]:8.4f} {mean[1]:8.4f} | "
+            f"{mean[2]:8.4f} {mean[3]:8.4f} {mean[4]:8.4f} | {mean[5]:6.3f}"
+        )
+    best = min(rows, key=lambda r: r["short_joint_rms"])
+    best_dist = min(rows, key=lambda r: r["short_dist"])
+    best_long = min(rows, key=lambda r: r["mean_dist"])
     print(
-        f"\nbest by trajectory distance: kp_scale {best['kp_scale']}, kv_scale {best['kv_scale']} "
-        f"(mean {best['mean_dist']:.4f} m); best by joint RMS: kp_scale {best_joint['kp_scale']}, "
-        f"kv_scale {best_joint['kv_scale']} ({best_joint['joint_rms']:.4f} rad); "
-        f"pybullet mean score {np.mean(list(bullet_scores.values())):.3f}; "
-        f"{time.perf_counter() - start:.0f} s"
+        f"\nbest by short-horizon joint RMS: kp_scale {best['kp_scale']}, kv_scale "
+        f"{best['kv_scale']} ({best['short_joint_rms']:.4f} rad, {best['short_dist']:.4f} m); "
+        f"by short-horizon distance: kp_scale {best_dist['kp_scale']}, kv_scale "
+        f"{best_dist['kv_scale']} ({best_dist['short_dist']:.4f} m); by whole-episode distance: "
+        f"kp_scale {best_long['kp_scale']}, kv_scale {best_long['kv_scale']} "
+        f"({best_long['mean_dist']:.4f} m); pybullet mean score "
+        f"{np.mean(list(bullet_scores.values())):.3f}; {time.perf_counter() - start:.0f} s"
     )
     if args.json:
         Path(args.json).write_text(
             json.dumps(
-                {"rows": rows, "bullet_scores": bullet_scores, "best": best, "best_joint": best_joint},
+                {"rows": rows, "bullet_scores": bullet_scores, "best": best, "best_dist": best_dist},
                 indent=2,
                 default=float,
             )
