@@ -64,7 +64,7 @@ def test_grammar_numbering_has_the_same_sets(grammar, vocab):
     plain = vocabulary_for_grammar(grammar, numbering="grammar")
     assert plain.numbering == "grammar" and plain.size == 42
     assert set(plain.links) == set(vocab.links) and set(plain.joints) == set(vocab.joints)
-    assert plain.link_names[0] == "make_body_with_legs/body"
+    assert plain.link_names[0] == "make_body_with_legs/body|make_body_without_legs/body"
     # plain variants first, in rule order
     assert plain.joint_names[:3] == ("make_body_with_legs", "make_fixed_body_joint", "make_roll_body_joint")
     assert all(name.endswith("(mirrored)") for name in plain.joint_names[10:])

@@ -421,10 +421,9 @@ def collect(
                 run_worker(job, report)
         elif pending:
             _run_processes(pending, report)
-        dataset = _merge(folder, spec, grammar, vocab, spec_dict)
-        save_dataset(dataset, output)
+        save_dataset(_merge(folder, spec, grammar, vocab, spec_dict), output)
     shutil.rmtree(folder, ignore_errors=True)
-    return dataset
+    return load_dataset(output)
 
 
 def _run_processes(jobs: list[WorkerJob], report: Callable[[int, int], None]) -> None:

@@ -339,7 +339,8 @@ class Vocabulary:
 
     ``links[k]`` are the node attributes a decoded link of type k gets; ``joints[j]`` the edge attributes
     (explicit, already mirrored, ``mirror = false``) of joint type j. ``link_names`` / ``joint_names``
-    say where each came from in the grammar (``rule/node``, ``rule`` or ``rule (mirrored)``).
+    say where each came from in the grammar (``rule/node``, ``rule`` or ``rule (mirrored)``; several
+    producers of the same attributes are joined with ``|``).
     """
 
     links: tuple[NodeAttrs, ...]
@@ -512,13 +513,16 @@ class Vocabulary:
 
 def derive_vocabulary(grammar: Grammar) -> Vocabulary:
     """The vocabulary in the grammar's own order (``numbering = "grammar"``, see module docstring)."""
-    links: dict[tuple, tuple[NodeAttrs, str]] = {}
+    links: dict[tuple, tuple[NodeAttrs, list[str]]] = {}
     for rule in grammar.rules:
         for node in rule.rhs.nodes:
             a = node.attrs
             if a.shape is not Shape.NONE:
                 key = (*_link_key(a.shape, a.length, a.radius, a.friction), _r(a.density))
-                links.setdefault(key, (_terminal_link(a), f"{rule.name}/{node.name}"))
+                entry = links.setdefault(key, (_terminal_link(a), []))
+                name = f"{rule.name}/{node.name}"
+                if name not in entry[1]:
+                    entry[1].append(name)
     names = _edge_component_names(grammar)
     joints: dict[tuple, tuple[EdgeAttrs, str]] = {}
     reachable = reachable_joints(grammar).joints
@@ -534,18 +538,21 @@ def derive_vocabulary(grammar: Grammar) -> Vocabulary:
     return Vocabulary(
         tuple(a for a, _ in links.values()),
         tuple(a for a, _ in joints.values()),
-        tuple(n for _, n in links.values()),
+        tuple("|".join(n) for _, n in links.values()),
         tuple(n for _, n in joints.values()),
         "grammar",
     )
 
 
 def _edge_component_names(grammar: Grammar) -> dict[EdgeAttrs, str]:
-    names: dict[EdgeAttrs, str] = {}
+    """Every rule that writes an attribute set, joined with ``|`` (e.g. both swing-joint rules)."""
+    names: dict[EdgeAttrs, list[str]] = {}
     for rule in grammar.rules:
         for edge in rule.rhs.edges:
-            names.setdefault(edge.attrs, rule.name)
-    return names
+            entry = names.setdefault(edge.attrs, [])
+            if rule.name not in entry:
+                entry.append(rule.name)
+    return {attrs: "|".join(n) for attrs, n in names.items()}
 
 
 def glso_order(vocab: Vocabulary) -> Vocabulary | None:

@@ -1,0 +1,98 @@
+"""``glso collect`` / ``glso dataset info|sample`` as a user runs them, bad input included."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from glso.cli import main
+from glso.data.store import load_dataset, read_npz, write_npz
+from glso.design.canonical import design_hash
+from glso.design.design_file import load_design
+from glso.design.mjcf import robot_to_mjcf
+from glso.design.robot import build_robot
+
+
+def run(args, capsys):
+    try:
+        main(args)
+        code = 0
+    except SystemExit as exc:
+        code = exc.code or 0
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def grammar_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "g.npz"
+    main(["collect", "--n", "6", "--seed", "3", "-o", str(path), "--workers", "1", "--chunk-size", "2"])
+    return path
+
+
+def test_collect_and_info_json(grammar_file, capsys):
+    code, out, _ = run(["dataset", "info", str(grammar_file), "--json"], capsys)
+    assert code == 0
+    info = json.loads(out)
+    for key in ("designs", "unique", "vocabulary", "has_contacts"):
+        assert key in info
+    assert info["designs"] == 6 and 1 <= info["unique"] <= 6
+    assert info["vocabulary"] == 42 and info["has_contacts"] is True
+    assert info["kind"] == "grammar" and len(info["label_histogram"]) == 42
+    assert sum(info["label_histogram"]) == sum(int(k) * v for k, v in info["node_count_histogram"].items())
+    assert list(info["rejections"])[:3] == ["nonterminal", "too_few_links", "self_collision"]
+    code, out, _ = run(["dataset", "info", str(grammar_file)], capsys)
+    assert code == 0 and "unique" in out and "rejections" in out and "too_few_links" in out
+
+
+def test_sample_back_to_design(grammar_file, tmp_path, capsys):
+    ds = load_dataset(grammar_file)
+    design = tmp_path / "d.json"
+    code, _, err = run(["dataset", "sample", str(grammar_file), "--index", "5", "-o", str(design)], capsys)
+    assert code == 0, err
+    loaded = load_design(design)
+    assert design_hash(loaded.graph) == ds.hash_hex(5)
+    assert loaded.rules == ds.rule_sequence(5)
+    mujoco.MjModel.from_xml_string(robot_to_mjcf(build_robot(loaded.graph)))
+
+
+def test_random_topology_cli(tmp_path, capsys):
+    path = tmp_path / "r.npz"
+    code, _, err = run(["collect", "--n", "50", "--seed", "1", "-o", str(path), "--random-topology"], capsys)
+    assert code == 0, err
+    code, out, _ = run(["dataset", "info", str(path), "--json"], capsys)
+    info = json.loads(out)
+    assert info["designs"] == 50 and info["has_contacts"] is False and info["kind"] == "random"
+    design = tmp_path / "r.json"
+    for index in (0, 49):
+        code, _, err = run(["dataset", "sample", str(path), "-i", str(index), "-o", str(design)], capsys)
+        assert code == 0, err
+
+
+def test_bad_input_one_line_errors(grammar_file, tmp_path, capsys):
+    out_json = str(tmp_path / "x.json")
+    cases = [
+        ["dataset", "info", str(tmp_path / "missing.npz")],
+        ["dataset", "sample", str(grammar_file), "--index", "6", "-o", out_json],
+        ["dataset", "sample", str(grammar_file), "--index", "-1", "-o", out_json],
+        ["collect", "--n", "0", "-o", str(tmp_path / "z.npz")],
+        ["collect", "--n", "2", "-o", str(tmp_path / "z.npz"), "--grammar", str(tmp_path / "nope.dot")],
+    ]
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    cases.append(["dataset", "info", str(tmp_path / "junk.npz")])
+    arrays = read_npz(grammar_file)
+    meta = json.loads(arrays["metadata"].tobytes())
+    meta["version"] = 99
+    arrays["metadata"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    write_npz(tmp_path / "v99.npz", arrays)
+    cases.append(["dataset", "info", str(tmp_path / "v99.npz")])
+    for args in cases:
+        code, _, err = run(args, capsys)
+        assert code == 2, args
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), (args, err)
+    assert "out of range" in run(cases[1], capsys)[2]
+    assert "version 99" in run(cases[-1], capsys)[2]
