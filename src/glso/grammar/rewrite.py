@@ -40,25 +40,40 @@ class Match:
 class TargetIndex:
     """Lookup tables over a target graph, shared by all rules matched against it."""
 
-    __slots__ = ("by_label", "edge_label_heads", "edge_label_tails", "graph", "in_edges", "out_edges")
+    __slots__ = ("_by_edge_label", "by_label", "edge_labels", "graph", "in_edges", "out_edges")
 
     def __init__(self, graph: Graph) -> None:
         self.graph = graph
         n = len(graph.nodes)
-        self.by_label: dict[str, list[int]] = {}
+        by_label: dict[str, list[int]] = {}
         for i, node in enumerate(graph.nodes):
-            self.by_label.setdefault(node.attrs.label, []).append(i)
-        self.out_edges: list[list[int]] = [[] for _ in range(n)]
-        self.in_edges: list[list[int]] = [[] for _ in range(n)]
-        tails: dict[str, set[int]] = {}
-        heads: dict[str, set[int]] = {}
-        for m, edge in enumerate(graph.edges):
-            self.out_edges[edge.tail].append(m)
-            self.in_edges[edge.head].append(m)
-            tails.setdefault(edge.attrs.label, set()).add(edge.tail)
-            heads.setdefault(edge.attrs.label, set()).add(edge.head)
-        self.edge_label_tails = {k: sorted(v) for k, v in tails.items()}
-        self.edge_label_heads = {k: sorted(v) for k, v in heads.items()}
+            label = node.attrs.label
+            if label in by_label:
+                by_label[label].append(i)
+            else:
+                by_label[label] = [i]
+        self.by_label = by_label
+        out_edges: list[list[int]] = [[] for _ in range(n)]
+        in_edges: list[list[int]] = [[] for _ in range(n)]
+        labels = set()
+        for m, (tail, head, attrs) in enumerate(graph.edges):
+            out_edges[tail].append(m)
+            in_edges[head].append(m)
+            labels.add(attrs.label)
+        self.out_edges = out_edges
+        self.in_edges = in_edges
+        self.edge_labels = labels
+        self._by_edge_label: dict[tuple[str, str], list[int]] | None = None
+
+    def edge_label_ends(self, kind: str, label: str) -> list[int]:
+        """Sorted tails (``kind == "tail"``) or heads of the edges labelled ``label`` (built lazily)."""
+        if self._by_edge_label is None:
+            ends: dict[tuple[str, str], set[int]] = {}
+            for tail, head, attrs in self.graph.edges:
+                ends.setdefault(("tail", attrs.label), set()).add(tail)
+                ends.setdefault(("head", attrs.label), set()).add(head)
+            self._by_edge_label = {k: sorted(v) for k, v in ends.items()}
+        return self._by_edge_label.get((kind, label), [])
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +137,7 @@ class CompiledPattern:
     def may_match(self, index: TargetIndex) -> bool:
         """False when a required node or edge label is absent from the target (so no match exists)."""
         return index.by_label.keys() >= self.needed_node_labels and (
-            index.edge_label_tails.keys() >= self.needed_edge_labels
+            index.edge_labels >= self.needed_edge_labels
         )
 
     def first_applicable(self, index: TargetIndex) -> Match | None:
@@ -169,9 +184,7 @@ class CompiledPattern:
                 return sorted({graph.edges[m].head for m in index.out_edges[j]})
         hint = self.hints[i]
         if hint is not None:
-            kind, edge_label = hint
-            table = index.edge_label_tails if kind == "tail" else index.edge_label_heads
-            return table.get(edge_label, ())  # type: ignore[return-value]
+            return index.edge_label_ends(*hint)
         return range(len(index.graph.nodes))
 
     def _edges_ok(self, i: int, j: int, assigned: list[int], index: TargetIndex) -> bool:
@@ -293,8 +306,20 @@ def available_rules(rules: tuple[Rule, ...] | list[Rule], target: Graph) -> list
     return [i for i, rule in enumerate(rules) if first_applicable_match(rule, target, index)]
 
 
+_common_updates: dict[tuple[NodeAttrs, NodeAttrs], NodeAttrs] = {}
+
+
 def _updated_common_node(target_node: Node, rule_attrs: NodeAttrs) -> Node:
-    attrs = target_node.attrs
+    key = (target_node.attrs, rule_attrs)
+    updated = _common_updates.get(key)
+    if updated is None:
+        updated = _common_update(target_node.attrs, rule_attrs)
+        if len(_common_updates) < 100_000:  # attribute sets are few; bound the memo anyway
+            _common_updates[key] = updated
+    return Node(target_node.name, updated)
+
+
+def _common_update(attrs: NodeAttrs, rule_attrs: NodeAttrs) -> NodeAttrs:
     changes = {
         name: value
         for name in NODE_ATTR_NAMES
@@ -303,7 +328,7 @@ def _updated_common_node(target_node: Node, rule_attrs: NodeAttrs) -> Node:
     if rule_attrs.require_label:
         changes["label"] = rule_attrs.label
     changes["require_label"] = ""
-    return Node(target_node.name, attrs.replace(**changes))
+    return attrs.replace(**changes)
 
 
 def apply_rule(rule: Rule, target: Graph, match: Match) -> Graph:
