@@ -62,6 +62,9 @@ def train_cmd(
     log: Annotated[
         Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
     ] = None,
+    threads: Annotated[
+        int | None, typer.Option("--threads", min=1, help="Torch CPU threads (default: torch's).")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
@@ -77,6 +80,10 @@ def train_cmd(
         raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
     if output.exists() and not resume:
         raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
     ds = _load_data(data)
     cfg = TrainConfig(
         batch=batch,
