@@ -6,7 +6,8 @@ fidelity) and evaluates the rest on ``flat`` with MPPI seed 0 at ``paper``, ``fa
 candidate ``fast8x`` (64 samples first, then 16; half horizon). Each design's result is appended to
 a JSON-lines log as soon as it is known (``--resume`` continues a log). At the end it prints the
 Spearman rank correlation of each cheap fidelity's scores with ``paper``'s over the designs valid at
-both, and the mean time of each fidelity.
+both (and over the designs that move, paper score more than 0.02 from the rest score 4.0), and the
+mean time of each fidelity. ``--resume`` on a complete log only prints the summary.
 
 Usage: python benchmarks/fast_vs_paper.py [--designs 30] [--log fast_vs_paper.jsonl] [--resume]
 This takes long (about 30 x 45 s on 2 cores): run it in the background with nohup.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import random
 import time
 from pathlib import Path
@@ -28,6 +30,9 @@ from glso.design.robot import build_robot
 from glso.grammar.derive import random_derivation
 from glso.grammar.loader import load_grammar
 from glso.sim.presim import presimulate
+
+#: Designs whose paper score is within this of 4.0 barely move (rest scores exactly 4.0).
+MOVING = 0.02
 
 CANDIDATES = {
     "fast": get_fidelity("fast"),
@@ -107,8 +112,13 @@ def main() -> None:
         pairs = [(r[name], r["paper"]) for r in rows if r[name] is not None and r["paper"] is not None]
         rho = spearman([p[0] for p in pairs], [p[1] for p in pairs])
         secs = np.mean([r[f"{name}_s"] for r in rows])
+        pearson = float(np.corrcoef(*zip(*pairs, strict=True))[0, 1]) if len(pairs) > 2 else math.nan
+        moving = [(a, b) for a, b in pairs if abs(b - 4.0) > MOVING]
+        rho_moving = spearman([p[0] for p in moving], [p[1] for p in moving])
         print(
-            f"{name}: Spearman rho vs paper {rho:.3f} over {len(pairs)} designs valid at both; "
+            f"{name}: Spearman rho vs paper {rho:.3f} over {len(pairs)} designs valid at both "
+            f"(Pearson {pearson:.3f}); rho {rho_moving:.3f} over the {len(moving)} designs whose paper "
+            f"score is more than {MOVING} from 4.0 (the rest stand still); "
             f"mean {secs:.1f} s per design ({paper_s / secs:.1f}x cheaper)"
         )
     stamp = time.strftime("%Y-%m-%d %H:%M")
