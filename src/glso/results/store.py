@@ -1,0 +1,601 @@
+"""The results store: one SQLite database per study, every evaluation of every run.
+
+Schema version 1 (``PRAGMA user_version`` and ``meta.schema_version``), documented in
+``docs/search.md``:
+
+* ``runs`` -- one row per run, unique on its identity ``key``: the canonical JSON of (method, task,
+  seed, fidelity, model, budget, options), where ``options`` holds only the options changed from the
+  method's defaults. ``status`` is ``running``, ``done`` or ``stalled``.
+* ``evaluations`` -- one row per record (``glso.search.base.Record``), primary key (run_id, step):
+  designs sent to the evaluator and repeats answered from the run's cache.
+
+The database runs in WAL mode; every record is written in its own transaction together with the
+run's ``updated_at``, so a process killed at any point (even ``kill -9``) leaves a prefix of whole
+records behind. Latent points are stored as JSON lists of floats, which round-trip float64 exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import sqlite3
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glso.errors import GlsoError
+
+SCHEMA_VERSION = 1
+DEFAULT_DB = Path("runs") / "glso.sqlite"
+STATUSES = ("running", "done", "stalled")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (
+    key TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    key TEXT NOT NULL UNIQUE,
+    method TEXT NOT NULL,
+    task TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    fidelity TEXT NOT NULL,
+    model TEXT NOT NULL,
+    budget INTEGER NOT NULL,
+    options TEXT NOT NULL,
+    resolved_options TEXT NOT NULL,
+    model_path TEXT,
+    invalid_policy TEXT NOT NULL,
+    counts_invalid INTEGER NOT NULL,
+    status TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL,
+    glso_version TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS evaluations (
+    run_id INTEGER NOT NULL REFERENCES runs(id) ON DELETE CASCADE,
+    step INTEGER NOT NULL,
+    eval_index INTEGER,
+    method TEXT NOT NULL,
+    task TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    fidelity TEXT NOT NULL,
+    latent TEXT,
+    design TEXT NOT NULL,
+    design_hash TEXT NOT NULL,
+    reward REAL,
+    valid INTEGER NOT NULL,
+    reason TEXT,
+    seconds REAL NOT NULL,
+    physics_steps INTEGER NOT NULL,
+    repeat INTEGER NOT NULL,
+    repeat_of INTEGER,
+    counted INTEGER NOT NULL,
+    mppi_seed INTEGER NOT NULL,
+    threads INTEGER NOT NULL,
+    info TEXT NOT NULL,
+    inputs BLOB,
+    created_at TEXT NOT NULL,
+    PRIMARY KEY (run_id, step)
+);
+CREATE INDEX IF NOT EXISTS evaluations_by_hash ON evaluations (run_id, design_hash);
+"""
+
+#: Columns of ``glso runs export`` (CSV order; JSON objects use the same names).
+EXPORT_COLUMNS = (
+    "run_id",
+    "step",
+    "eval_index",
+    "method",
+    "task",
+    "seed",
+    "fidelity",
+    "model",
+    "reward",
+    "valid",
+    "reason",
+    "design_hash",
+    "repeat",
+    "repeat_of",
+    "counted",
+    "seconds",
+    "physics_steps",
+    "mppi_seed",
+    "threads",
+    "latent",
+    "info",
+    "design",
+)
+
+
+_RECORD_COLUMNS = (
+    "step, eval_index, latent, design, design_hash, reward, valid, reason, seconds, physics_steps, "
+    "repeat, repeat_of, counted, mppi_seed, threads, info"
+)
+
+
+class StoreError(GlsoError):
+    """The results database cannot be opened or used."""
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime()) + "Z"
+
+
+def canonical_json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What identifies a run. ``options`` are the options changed from the method's defaults."""
+
+    method: str
+    task: str
+    seed: int
+    fidelity: str
+    model: str
+    budget: int
+    options: dict[str, Any]
+
+    @property
+    def key(self) -> str:
+        return canonical_json(
+            {
+                "method": self.method,
+                "task": self.task,
+                "seed": int(self.seed),
+                "fidelity": self.fidelity,
+                "model": self.model,
+                "budget": int(self.budget),
+                "options": self.options,
+            }
+        )
+
+
+@dataclass
+class RunInfo:
+    """A row of ``runs`` plus progress counts."""
+
+    id: int
+    key: str
+    method: str
+    task: str
+    seed: int
+    fidelity: str
+    model: str
+    budget: int
+    options: dict[str, Any]
+    resolved_options: dict[str, Any]
+    model_path: str | None
+    invalid_policy: str
+    counts_invalid: bool
+    status: str
+    created_at: str
+    updated_at: str
+    glso_version: str
+    n_records: int = 0
+    n_counted: int = 0
+    n_repeats: int = 0
+    best_reward: float | None = None
+
+    @property
+    def spec(self) -> RunSpec:
+        return RunSpec(
+            self.method, self.task, self.seed, self.fidelity, self.model, self.budget, self.options
+        )
+
+    @property
+    def label(self) -> str:
+        """A readable file-system name for the run, unique in its database."""
+        model = ""
+        if self.model:
+            model = "-" + "".join(c if c.isalnum() or c in "._" else "_" for c in self.model.split("@")[0])
+        opts = "-opts" if self.options else ""
+        return (
+            f"run{self.id}-{self.method}{model}-{self.task}-s{self.seed}-{self.fidelity}-n{self.budget}{opts}"
+        )
+
+    @property
+    def series(self) -> str:
+        """The curve this run belongs to in reports: method, plus model and changed options."""
+        name = self.method
+        if self.model:
+            name += f"[{self.model.split('@')[0]}]"
+        if self.options:
+            name += "(" + ",".join(f"{k}={v}" for k, v in sorted(self.options.items())) + ")"
+        return name
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "label": self.label,
+            "method": self.method,
+            "task": self.task,
+            "seed": self.seed,
+            "fidelity": self.fidelity,
+            "model": self.model,
+            "model_path": self.model_path,
+            "budget": self.budget,
+            "options": self.options,
+            "resolved_options": self.resolved_options,
+            "invalid_policy": self.invalid_policy,
+            "counts_invalid": self.counts_invalid,
+            "status": self.status,
+            "created_at": self.created_at,
+            "updated_at": self.updated_at,
+            "glso_version": self.glso_version,
+            "evaluations": self.n_counted,
+            "records": self.n_records,
+            "repeats": self.n_repeats,
+            "best_reward": self.best_reward,
+        }
+
+
+def _inputs_blob(inputs: np.ndarray | None) -> bytes | None:
+    if inputs is None:
+        return None
+    buffer = io.BytesIO()
+    np.save(buffer, np.asarray(inputs, dtype=np.float64), allow_pickle=False)
+    return buffer.getvalue()
+
+
+def _inputs_array(blob: bytes | None) -> np.ndarray | None:
+    if blob is None:
+        return None
+    return np.load(io.BytesIO(blob), allow_pickle=False)
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(float(x)) else float(x)
+
+
+class Store:
+    """A results database. Use as a context manager or call ``close``."""
+
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+        self.path = Path(path)
+        if not create and not self.path.exists():
+            raise StoreError(f"{self.path}: no such results database")
+        if self.path.exists() and self.path.is_dir():
+            raise StoreError(f"{self.path}: is a directory, not a results database")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+            self.conn.row_factory = sqlite3.Row
+            self.conn.execute("PRAGMA journal_mode=WAL")
+            self.conn.execute("PRAGMA synchronous=NORMAL")
+            self.conn.execute("PRAGMA foreign_keys=ON")
+            self._init_schema()
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: not a usable results database ({exc})") from None
+
+    # -- schema ------------------------------------------------------------------------------
+
+    def _init_schema(self) -> None:
+        version = self.conn.execute("PRAGMA user_version").fetchone()[0]
+        if version > SCHEMA_VERSION:
+            raise StoreError(
+                f"{self.path}: schema version {version} is newer than this glso supports ({SCHEMA_VERSION})"
+            )
+        if version == 0:
+            tables = {r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            if tables - {"meta", "runs", "evaluations", "sqlite_sequence"}:
+                raise StoreError(f"{self.path}: an SQLite database, but not a glso results database")
+            with self.transaction():
+                for statement in _SCHEMA.split(";"):
+                    if statement.strip():
+                        self.conn.execute(statement)
+                self.conn.execute(
+                    "INSERT OR REPLACE INTO meta (key, value) VALUES ('schema_version', ?)",
+                    (str(SCHEMA_VERSION),),
+                )
+                self.conn.execute(
+                    "INSERT OR IGNORE INTO meta (key, value) VALUES ('created_at', ?)", (_now(),)
+                )
+                self.conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    @contextlib.contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        self.conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield self.conn
+        except BaseException:
+            self.conn.execute("ROLLBACK")
+            raise
+        self.conn.execute("COMMIT")
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- runs --------------------------------------------------------------------------------
+
+    def _run_from_row(self, row: sqlite3.Row) -> RunInfo:
+        stats = self.conn.execute(
+            "SELECT COUNT(*), COALESCE(SUM(counted), 0), COALESCE(SUM(repeat), 0), "
+            "MAX(CASE WHEN counted = 1 AND valid = 1 THEN reward END) FROM evaluations WHERE run_id = ?",
+            (row["id"],),
+        ).fetchone()
+        return RunInfo(
+            id=row["id"],
+            key=row["key"],
+            method=row["method"],
+            task=row["task"],
+            seed=row["seed"],
+            fidelity=row["fidelity"],
+            model=row["model"],
+            budget=row["budget"],
+            options=json.loads(row["options"]),
+            resolved_options=json.loads(row["resolved_options"]),
+            model_path=row["model_path"],
+            invalid_policy=row["invalid_policy"],
+            counts_invalid=bool(row["counts_invalid"]),
+            status=row["status"],
+            created_at=row["created_at"],
+            updated_at=row["updated_at"],
+            glso_version=row["glso_version"],
+            n_records=int(stats[0]),
+            n_counted=int(stats[1]),
+            n_repeats=int(stats[2]),
+            best_reward=stats[3],
+        )
+
+    def find_run(self, spec: RunSpec) -> RunInfo | None:
+        row = self.conn.execute("SELECT * FROM runs WHERE key = ?", (spec.key,)).fetchone()
+        return None if row is None else self._run_from_row(row)
+
+    def open_run(
+        self,
+        spec: RunSpec,
+        *,
+        resolved_options: dict[str, Any],
+        invalid_policy: str,
+        counts_invalid: bool,
+        model_path: str | None = None,
+    ) -> tuple[RunInfo, bool]:
+        """The run with this identity, created if new; returns (run, created)."""
+        from glso import __version__
+
+        existing = self.find_run(spec)
+        if existing is not None:
+            return existing, False
+        now = _now()
+        with self.transaction() as conn:
+            conn.execute(
+                "INSERT OR IGNORE INTO runs (key, method, task, seed, fidelity, model, budget, options, "
+                "resolved_options, model_path, invalid_policy, counts_invalid, status, created_at, "
+                "updated_at, glso_version) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 'running', ?, ?, ?)",
+                (
+                    spec.key,
+                    spec.method,
+                    spec.task,
+                    int(spec.seed),
+                    spec.fidelity,
+                    spec.model,
+                    int(spec.budget),
+                    canonical_json(spec.options),
+                    canonical_json(resolved_options),
+                    model_path,
+                    invalid_policy,
+                    int(counts_invalid),
+                    now,
+                    now,
+                    __version__,
+                ),
+            )
+        run = self.find_run(spec)
+        assert run is not None
+        return run, True
+
+    def get_run(self, ref: str | int) -> RunInfo:
+        """A run by id (``3``) or label (``run3-random-flat-s0-fast-n100``)."""
+        text = str(ref).strip()
+        run_id: int | None = None
+        if text.isdigit():
+            run_id = int(text)
+        elif text.startswith("run") and text[3:].split("-", 1)[0].isdigit():
+            run_id = int(text[3:].split("-", 1)[0])
+        row = None
+        if run_id is not None:
+            row = self.conn.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        if row is None:
+            raise StoreError(f"{self.path}: no run {text!r} (see `glso runs list`)")
+        run = self._run_from_row(row)
+        if not text.isdigit() and run.label != text:
+            raise StoreError(f"{self.path}: no run {text!r} (run {run_id} is {run.label})")
+        return run
+
+    def list_runs(self) -> list[RunInfo]:
+        rows = self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()
+        return [self._run_from_row(r) for r in rows]
+
+    def set_status(self, run_id: int, status: str) -> None:
+        if status not in STATUSES:
+            raise ValueError(status)
+        with self.transaction() as conn:
+            conn.execute("UPDATE runs SET status = ?, updated_at = ? WHERE id = ?", (status, _now(), run_id))
+
+    # -- evaluations -------------------------------------------------------------------------
+
+    def append(self, run: RunInfo, record: Any) -> None:
+        """Write one record (a ``glso.search.base.Record``) in its own transaction."""
+        latent = None if record.latent is None else json.dumps([float(x) for x in record.latent])
+        now = _now()
+        try:
+            with self.transaction() as conn:
+                n = conn.execute("SELECT COUNT(*) FROM evaluations WHERE run_id = ?", (run.id,)).fetchone()[0]
+                if n != record.step:
+                    raise StoreError(
+                        f"{self.path}: run {run.id} has {n} records, cannot write step {record.step}; "
+                        "is another process running it?"
+                    )
+                conn.execute(
+                    "INSERT INTO evaluations (run_id, step, eval_index, method, task, seed, fidelity, "
+                    "latent, design, design_hash, reward, valid, reason, seconds, physics_steps, repeat, "
+                    "repeat_of, counted, mppi_seed, threads, info, inputs, created_at) "
+                    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        run.id,
+                        record.step,
+                        record.eval_index,
+                        run.method,
+                        run.task,
+                        run.seed,
+                        run.fidelity,
+                        latent,
+                        record.design_json,
+                        record.design_hash,
+                        _num(record.reward),
+                        int(bool(record.valid)),
+                        record.reason,
+                        float(record.seconds),
+                        int(record.physics_steps),
+                        int(bool(record.repeat)),
+                        record.repeat_of,
+                        int(bool(record.counted)),
+                        int(record.mppi_seed),
+                        int(record.threads),
+                        canonical_json(record.info),
+                        _inputs_blob(record.inputs),
+                        now,
+                    ),
+                )
+                conn.execute("UPDATE runs SET updated_at = ? WHERE id = ?", (now, run.id))
+        except sqlite3.IntegrityError as exc:
+            raise StoreError(
+                f"{self.path}: cannot write step {record.step} of run {run.id} ({exc}); "
+                "is another process running it?"
+            ) from None
+
+    def records(self, run_id: int, *, with_inputs: bool = False) -> list[Any]:
+        """The run's records in step order, as ``glso.search.base.Record`` objects."""
+        from glso.search.base import Record
+
+        cols = _RECORD_COLUMNS + (", inputs" if with_inputs else "")
+        rows = self.conn.execute(
+            f"SELECT {cols} FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
+        ).fetchall()
+        out = []
+        for row in rows:
+            out.append(
+                Record(
+                    step=row["step"],
+                    eval_index=row["eval_index"],
+                    latent=None if row["latent"] is None else np.asarray(json.loads(row["latent"]), float),
+                    design_json=row["design"],
+                    design_hash=row["design_hash"],
+                    reward=row["reward"],
+                    valid=bool(row["valid"]),
+                    reason=row["reason"],
+                    seconds=row["seconds"],
+                    physics_steps=row["physics_steps"],
+                    repeat=bool(row["repeat"]),
+                    repeat_of=row["repeat_of"],
+                    counted=bool(row["counted"]),
+                    mppi_seed=row["mppi_seed"],
+                    threads=row["threads"],
+                    info=json.loads(row["info"]),
+                    inputs=_inputs_array(row["inputs"]) if with_inputs else None,
+                )
+            )
+        return out
+
+    def inputs(self, run_id: int, step: int) -> np.ndarray | None:
+        row = self.conn.execute(
+            "SELECT inputs FROM evaluations WHERE run_id = ? AND step = ?", (run_id, step)
+        ).fetchone()
+        return None if row is None else _inputs_array(row[0])
+
+    def latent_rewards(self, run_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """Latent points and rewards of a run's evaluations that have both (for latent plots)."""
+        rows = self.conn.execute(
+            "SELECT latent, reward FROM evaluations WHERE run_id = ? AND latent IS NOT NULL "
+            "AND reward IS NOT NULL ORDER BY step",
+            (run_id,),
+        ).fetchall()
+        if not rows:
+            return np.zeros((0, 0)), np.zeros(0)
+        return np.asarray([json.loads(r[0]) for r in rows], float), np.asarray([r[1] for r in rows], float)
+
+    # -- export ------------------------------------------------------------------------------
+
+    def export_rows(self, run_id: int) -> list[dict[str, Any]]:
+        run = self.get_run(run_id)
+        rows = []
+        for rec in self.records(run_id):
+            rows.append(
+                {
+                    "run_id": run.id,
+                    "step": rec.step,
+                    "eval_index": rec.eval_index,
+                    "method": run.method,
+                    "task": run.task,
+                    "seed": run.seed,
+                    "fidelity": run.fidelity,
+                    "model": run.model,
+                    "reward": rec.reward,
+                    "valid": rec.valid,
+                    "reason": rec.reason,
+                    "design_hash": rec.design_hash,
+                    "repeat": rec.repeat,
+                    "repeat_of": rec.repeat_of,
+                    "counted": rec.counted,
+                    "seconds": rec.seconds,
+                    "physics_steps": rec.physics_steps,
+                    "mppi_seed": rec.mppi_seed,
+                    "threads": rec.threads,
+                    "latent": None if rec.latent is None else [float(x) for x in rec.latent],
+                    "info": rec.info,
+                    "design": json.loads(rec.design_json),
+                }
+            )
+        return rows
+
+    def export(self, ref: str | int, fmt: str) -> str:
+        """A run's records as CSV (one row per record, JSON-encoded nested fields) or JSON."""
+        run = self.get_run(ref)
+        rows = self.export_rows(run.id)
+        if fmt == "json":
+            return json.dumps({"run": run.to_dict(), "evaluations": rows}, indent=1) + "\n"
+        if fmt != "csv":
+            raise StoreError(f"unknown export format {fmt!r}; valid: csv, json")
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(EXPORT_COLUMNS)
+        for row in rows:
+            out = []
+            for col in EXPORT_COLUMNS:
+                value = row[col]
+                if col in ("latent", "info", "design") and value is not None:
+                    value = canonical_json(value)
+                elif isinstance(value, bool):
+                    value = int(value)
+                out.append("" if value is None else value)
+            writer.writerow(out)
+        return buffer.getvalue()
+
+
+__all__ = [
+    "DEFAULT_DB",
+    "EXPORT_COLUMNS",
+    "SCHEMA_VERSION",
+    "RunInfo",
+    "RunSpec",
+    "Store",
+    "StoreError",
+    "canonical_json",
+]

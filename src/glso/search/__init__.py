@@ -1,0 +1,78 @@
+"""Design search: the searcher interface, the built-in methods and the resumable runner.
+
+Built-in methods (``glso.search.base.get_method``):
+
+* ``glso`` -- GLSO's Bayesian optimisation in a VAE's latent space (``glso.search.latent_bo``);
+* ``random`` -- random grammar derivations (``glso.search.random_search``).
+
+Other methods register a ``MethodSpec`` with ``register_method``; nothing else needs to change.
+"""
+
+from __future__ import annotations
+
+from .base import (
+    Candidate,
+    LatentDecoder,
+    MethodSpec,
+    Record,
+    SearchContext,
+    Searcher,
+    SearchError,
+    get_method,
+    method_names,
+    register_method,
+)
+
+#: Options of the ``glso`` method and their defaults (reference §5; docs/search.md).
+GLSO_DEFAULTS = {
+    "init": 50,
+    "explore_every": 10,
+    "domain_reduction": True,
+    "bound": 3.0,
+    "xi": 0.01,
+    "noise": 1e-3,
+    "min_window": 0.5,
+    "gamma_osc": 0.7,
+    "gamma_pan": 1.0,
+    "eta": 0.9,
+    "n_warmup": 10000,
+    "n_starts": 10,
+    "gp_restarts": 5,
+}
+
+register_method(
+    MethodSpec(
+        name="glso",
+        factory="glso.search.latent_bo:make_searcher",
+        description="GLSO: Bayesian optimisation (GP + EI, domain reduction) in a VAE latent space",
+        invalid_policy="glso",
+        counts_invalid=True,
+        uses_model=True,
+        defaults=GLSO_DEFAULTS,
+    )
+)
+register_method(
+    MethodSpec(
+        name="random",
+        factory="glso.search.random_search:make_searcher",
+        description="random grammar derivations; invalid designs resampled (RoboGrammar)",
+        invalid_policy="reject",
+        counts_invalid=False,
+        uses_model=False,
+        defaults={"max_depth": 40},
+    )
+)
+
+__all__ = [
+    "GLSO_DEFAULTS",
+    "Candidate",
+    "LatentDecoder",
+    "MethodSpec",
+    "Record",
+    "SearchContext",
+    "SearchError",
+    "Searcher",
+    "get_method",
+    "method_names",
+    "register_method",
+]

@@ -1,0 +1,404 @@
+"""The experiment runner: ask, evaluate (or answer from the repeat cache), record, tell; resumable.
+
+Accounting (issue 6):
+
+* every design sent to the evaluator is a record; it is *counted* (uses one unit of budget) unless the
+  method resamples invalid designs (``counts_invalid=False``, random search) and it was invalid;
+* a design whose canonical hash was already evaluated in this run is not evaluated again: the record
+  copies the stored result, is flagged ``repeat`` (with ``repeat_of``) and is not counted;
+* the run stops when ``budget`` records are counted (status ``done``), or when ``max_stall``
+  consecutive records were not counted (status ``stalled``: a searcher that only proposes repeats or
+  invalid designs).
+
+Resume: the run's identity (method, task, seed, fidelity, model, budget, changed options) finds its
+row in the store; its records are loaded, a fresh searcher is rebuilt from them (``restore``) and the
+loop continues at the next step. The MPPI seed of step k is a function of (run seed, k), so a resumed
+run evaluates exactly what an uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glso.errors import GlsoError
+
+from .base import Candidate, MethodSpec, Record, SearchContext, SearchError, get_method
+
+#: Reward given under the ``glso`` policy to a decoded graph that cannot be built into a robot.
+BUILD_ERROR_REWARD = 3.8
+
+#: A run stops ("stalled") after this many consecutive records that do not count.
+DEFAULT_MAX_STALL = 250
+
+#: Evaluator signature: (graph, task, fidelity, seed, threads, invalid_policy) -> EvalResult.
+Evaluator = Callable[..., Any]
+
+
+def mppi_seed(seed: int, step: int) -> int:
+    """The MPPI seed of a run's step k: 31 bits from (run seed, k)."""
+    state = np.random.SeedSequence([int(seed), int(step), 0x0E7A1]).generate_state(1)[0]
+    return int(state) & 0x7FFFFFFF
+
+
+def default_evaluator(graph: Any, task: Any, fidelity: str, seed: int, threads: int | None, policy: str):
+    from glso.control.evaluate import evaluate
+
+    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy)
+
+
+@dataclass
+class RunConfig:
+    """A run to start or resume. ``model`` is the ``--model`` argument (methods that use one)."""
+
+    method: str
+    task: str
+    budget: int
+    seed: int = 0
+    fidelity: str = "paper"
+    model: str | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    threads: int | None = None
+
+
+@dataclass
+class RunResult:
+    run: Any  # glso.results.store.RunInfo
+    records: list[Record]
+    status: str
+    resumed_from: int  # records that were already stored when this call started
+    best: Record | None
+
+    @property
+    def n_counted(self) -> int:
+        return sum(r.counted for r in self.records)
+
+
+def best_record(records: list[Record]) -> Record | None:
+    """The counted record with the highest reward (valid designs first; earliest on ties)."""
+    best = None
+    for valid_only in (True, False):
+        for r in records:
+            if not r.counted or r.reward is None or (valid_only and not r.valid):
+                continue
+            if best is None or r.reward > best.reward:
+                best = r
+        if best is not None:
+            return best
+    return best
+
+
+class _Unbuildable:
+    """Design-file helpers for a graph that does not build into a robot."""
+
+    @staticmethod
+    def to_json(graph: Any, rules: Any, grammar: Any, digest: str) -> str:
+        from glso.design.design_file import Design, design_to_dict
+
+        class _Fixed(Design):
+            @property
+            def hash(self) -> str:  # type: ignore[override]
+                return digest
+
+        design = _Fixed(graph, tuple(rules) if rules is not None else None)
+        return json.dumps(design_to_dict(design), separators=(",", ":"))
+
+
+def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, str | None]:
+    """(compact design JSON, canonical hash, build error or None) of a candidate."""
+    from glso.design.design_file import design_from_graph, design_to_dict
+
+    try:
+        design = design_from_graph(candidate.graph, grammar, candidate.rules)
+        data = design_to_dict(design)
+        return json.dumps(data, separators=(",", ":")), data["hash"], None
+    except (GlsoError, ValueError, KeyError, IndexError, AssertionError) as exc:
+        digest = "x" + hashlib.sha256(repr(candidate.graph).encode()).hexdigest()[:15]
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, message
+
+
+class Runner:
+    """Runs (or resumes) one search run against a results store."""
+
+    def __init__(
+        self,
+        store: Any,
+        config: RunConfig,
+        *,
+        decoder: Any = None,
+        model_label: str | None = None,
+        evaluator: Evaluator | None = None,
+        on_record: Callable[[Record, int, Record | None], None] | None = None,
+        max_stall: int = DEFAULT_MAX_STALL,
+        grammar: Any = None,
+    ) -> None:
+        from glso.control.fidelity import get_fidelity
+        from glso.control.task import get_task
+        from glso.grammar.loader import load_grammar
+
+        if config.budget < 1:
+            raise SearchError("--budget must be at least 1")
+        if config.threads is not None and config.threads < 1:
+            raise SearchError("--threads must be at least 1")
+        self.store = store
+        self.config = config
+        self.spec: MethodSpec = get_method(config.method)
+        self.task = get_task(config.task)
+        self.fidelity = get_fidelity(config.fidelity).name
+        self.grammar = grammar if grammar is not None else load_grammar(None)
+        self.options = self.spec.resolve_options(config.options)
+        self.evaluator = evaluator or default_evaluator
+        self.on_record = on_record
+        self.max_stall = int(max_stall)
+        self.decoder = decoder
+        self.model_label = model_label or ""
+        self.model_path: str | None = None
+        if self.spec.uses_model and decoder is None:
+            from .latent_bo import resolve_decoder
+
+            self.decoder, self.model_label, self.model_path = resolve_decoder(config.model, self.grammar)
+        elif not self.spec.uses_model and config.model:
+            raise SearchError(f"method {self.spec.name!r} does not use a model; drop --model")
+        from glso.results.store import RunSpec
+
+        self.run_spec = RunSpec(
+            method=self.spec.name,
+            task=self.task.name,
+            seed=int(config.seed),
+            fidelity=self.fidelity,
+            model=self.model_label if self.spec.uses_model else "",
+            budget=int(config.budget),
+            options=self.spec.changed_options(self.options),
+        )
+
+    def context(self) -> SearchContext:
+        return SearchContext(
+            method=self.spec.name,
+            task=self.task,
+            seed=int(self.config.seed),
+            budget=int(self.config.budget),
+            grammar=self.grammar,
+            options=dict(self.options),
+            decoder=self.decoder,
+        )
+
+    def open(self):
+        """The run's store row (created if new) and its stored records."""
+        run, _ = self.store.open_run(
+            self.run_spec,
+            resolved_options=self.options,
+            invalid_policy=self.spec.invalid_policy,
+            counts_invalid=self.spec.counts_invalid,
+            model_path=self.model_path,
+        )
+        return run, self.store.records(run.id)
+
+    def _evaluate(self, candidate: Candidate, step: int, n_counted: int, cache: dict[str, Record]) -> Record:
+        design_json, digest, build_error = describe_candidate(candidate, self.grammar)
+        seed = mppi_seed(self.config.seed, step)
+        threads = self.config.threads
+        from glso.control.mppi import default_threads
+
+        nthreads = default_threads() if threads is None else int(threads)
+        latent = None if candidate.latent is None else np.asarray(candidate.latent, dtype=float)
+        info = dict(candidate.info)
+        if digest in cache:
+            first = cache[digest]
+            return Record(
+                step=step,
+                eval_index=None,
+                latent=latent,
+                design_json=design_json,
+                design_hash=digest,
+                reward=first.reward,
+                valid=first.valid,
+                reason=first.reason,
+                seconds=0.0,
+                physics_steps=0,
+                repeat=True,
+                repeat_of=first.step,
+                counted=False,
+                mppi_seed=seed,
+                threads=nthreads,
+                info=info,
+            )
+        start = time.perf_counter()
+        inputs = None
+        if build_error is not None:
+            reward = BUILD_ERROR_REWARD if self.spec.invalid_policy == "glso" else None
+            valid, reason, steps = False, "build_error", 0
+            info["error"] = build_error
+        else:
+            result = self.evaluator(
+                candidate.graph, self.task, self.fidelity, seed, nthreads, self.spec.invalid_policy
+            )
+            reward, valid, reason, steps = result.reward, result.valid, result.reason, result.physics_steps
+            inputs = result.inputs
+        seconds = time.perf_counter() - start
+        counted = bool(valid) or self.spec.counts_invalid
+        return Record(
+            step=step,
+            eval_index=n_counted + 1 if counted else None,
+            latent=latent,
+            design_json=design_json,
+            design_hash=digest,
+            reward=None if reward is None else float(reward),
+            valid=bool(valid),
+            reason=reason,
+            seconds=seconds,
+            physics_steps=int(steps),
+            repeat=False,
+            repeat_of=None,
+            counted=counted,
+            mppi_seed=seed,
+            threads=nthreads,
+            info=info,
+            inputs=inputs,
+        )
+
+    def run(self, max_new: int | None = None) -> RunResult:
+        """Run until the budget is used (or ``max_new`` new records were written)."""
+        run, records = self.open()
+        resumed_from = len(records)
+        searcher = self.spec.build(self.context())
+        searcher.restore(records)
+        cache: dict[str, Record] = {}
+        for r in records:
+            if not r.repeat:
+                cache.setdefault(r.design_hash, r)
+        n_counted = sum(r.counted for r in records)
+        stall = 0
+        for r in reversed(records):
+            if r.counted:
+                break
+            stall += 1
+        best = best_record(records)
+        status = run.status
+        written = 0
+        while n_counted < run.budget and stall < self.max_stall:
+            if max_new is not None and written >= max_new:
+                break
+            step = len(records)
+            candidate = searcher.ask()
+            record = self._evaluate(candidate, step, n_counted, cache)
+            self.store.append(run, record)
+            written += 1
+            record.inputs = None  # kept in the store only
+            records.append(record)
+            if not record.repeat:
+                cache.setdefault(record.design_hash, record)
+            searcher.tell(record)
+            if record.counted:
+                n_counted += 1
+                stall = 0
+            else:
+                stall += 1
+            best = best_record(records)
+            if self.on_record is not None:
+                self.on_record(record, n_counted, best)
+        if n_counted >= run.budget:
+            status = "done"
+        elif stall >= self.max_stall:
+            status = "stalled"
+            warnings.warn(
+                f"run {run.id} stalled: {stall} consecutive records did not count "
+                "(repeats or resampled invalid designs)",
+                stacklevel=2,
+            )
+        if status != run.status:
+            self.store.set_status(run.id, status)
+        run = self.store.get_run(run.id)
+        return RunResult(run, records, status, resumed_from, best)
+
+
+# -- the best design's files -----------------------------------------------------------------
+
+
+def best_design_files(
+    store: Any,
+    run: Any,
+    out_dir: str | Path,
+    *,
+    video: bool = True,
+    image: bool = False,
+    record: Record | None = None,
+) -> dict[str, Any]:
+    """Write the run's best design as ``best.json`` and ``best.xml`` (MJCF) under ``out_dir``, plus a
+    video of its gait (``best.mp4``, replaying the stored MPPI inputs) and optionally ``best.png``.
+
+    Returns the paths written and, under ``"warnings"``, why a video or image was skipped.
+    """
+    from glso.design.design_file import loads_design, save_design
+    from glso.design.mjcf import robot_to_mjcf
+    from glso.design.robot import build_robot
+
+    out = Path(out_dir)
+    records = store.records(run.id)
+    best = record or best_record(records)
+    result: dict[str, Any] = {"warnings": []}
+    if best is None:
+        result["warnings"].append("no evaluated design to write")
+        return result
+    out.mkdir(parents=True, exist_ok=True)
+    design = loads_design(best.design_json, f"<run {run.id} step {best.step}>")
+    result["record"] = best
+    result["json"] = save_design(design, out / "best.json")
+    try:
+        robot = build_robot(design.graph)
+    except (GlsoError, ValueError, KeyError, IndexError) as exc:
+        result["warnings"].append(f"best design cannot be built ({exc}); no MJCF or video")
+        return result
+    mjcf = out / "best.xml"
+    mjcf.write_text(robot_to_mjcf(robot, name=f"run{run.id}_step{best.step}"))
+    result["mjcf"] = mjcf
+    if not (video or image):
+        return result
+    from glso.sim import render
+
+    if not render.rendering_available():
+        result["warnings"].append("rendering is unavailable here (no headless OpenGL); video skipped")
+        return result
+    from glso.control.evaluate import prepare
+    from glso.control.task import get_task
+
+    task = get_task(run.task)
+    try:
+        prepared = prepare(robot, task, build_self_colliding=True)
+        if image:
+            result["image"] = render.render_still(prepared.sim, None, out / "best.png")
+        source = best if not best.repeat else records[best.repeat_of]
+        inputs = store.inputs(run.id, source.step)
+        if video:
+            if inputs is None or inputs.size == 0:
+                result["warnings"].append("the best design has no stored gait (not simulated); video skipped")
+            else:
+                prepared = prepare(robot, task, build_self_colliding=True)
+                video_result = render.record_controls(
+                    prepared.sim, inputs.T, out / "best.mp4", steps_per_control=task.interval
+                )
+                result["video"] = video_result.path
+    except GlsoError as exc:
+        result["warnings"].append(f"rendering failed ({exc}); video skipped")
+    return result
+
+
+__all__ = [
+    "BUILD_ERROR_REWARD",
+    "RunConfig",
+    "RunResult",
+    "Runner",
+    "best_design_files",
+    "best_record",
+    "default_evaluator",
+    "describe_candidate",
+    "mppi_seed",
+]
