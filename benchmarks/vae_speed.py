@@ -44,15 +44,17 @@ def designs(n: int, seed: int, min_links: int = 11):
 
 
 def time_training(model, trees, batch, steps, mode, bf16) -> dict:
+    """Median wall and CPU (process) seconds per optimizer step, batch building included."""
     from glso.model.batching import make_batch
     from glso.model.vae import autocast
 
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     contacts = torch.zeros(batch, 16)
-    times = []
+    times, cpu = [], []
     for s in range(steps + 1):  # the first step warms up
         idx = [(s * batch + i) % len(trees) for i in range(batch)]
         t0 = time.perf_counter()
+        c0 = time.process_time()
         b = make_batch([trees[i] for i in idx])
         with autocast(bf16):
             out = model(b, contacts, gamma=20.0, mode=mode)
@@ -62,8 +64,16 @@ def time_training(model, trees, batch, steps, mode, bf16) -> dict:
         opt.step()
         if s:
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
     t = float(np.median(times))
-    return {"s_per_step": round(t, 4), "steps_per_s": round(1 / t, 3), "designs_per_s": round(batch / t, 1)}
+    c = float(np.median(cpu))
+    return {
+        "s_per_step": round(t, 4),
+        "steps_per_s": round(1 / t, 3),
+        "designs_per_s": round(batch / t, 1),
+        "cpu_s_per_step": round(c, 4),
+        "designs_per_cpu_s": round(batch / c, 1),
+    }
 
 
 def main() -> None:
@@ -75,8 +85,11 @@ def main() -> None:
     ap.add_argument("--sync-steps", type=int, default=2)
     ap.add_argument("--decode", type=int, default=256, help="prior samples to decode")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
 
     from glso.model.batching import make_batch
     from glso.model.vae import GraphVAE, VAEConfig
@@ -102,8 +115,9 @@ def main() -> None:
     ):
         res[name] = time_training(model, trees, args.batch, steps, mode, bf16)
         print(name, res[name], flush=True)
-    res["speedup_levels"] = round(res["sync"]["s_per_step"] / res["levels"]["s_per_step"], 2)
-    res["speedup_levels_bf16"] = round(res["sync"]["s_per_step"] / res["levels_bf16"]["s_per_step"], 2)
+    for name in ("levels", "levels_bf16"):
+        res[f"speedup_{name}"] = round(res["sync"]["s_per_step"] / res[name]["s_per_step"], 2)
+        res[f"cpu_speedup_{name}"] = round(res["sync"]["cpu_s_per_step"] / res[name]["cpu_s_per_step"], 2)
     z = torch.randn(args.decode, args.latent, generator=torch.Generator().manual_seed(args.seed))
     model.eval()
     t0 = time.perf_counter()

@@ -120,6 +120,8 @@ def test_model_refuses_a_foreign_vocabulary_or_grammar(tmp_path):
     loaded = load_model(tmp_path / "m.pt")
     check_vocabulary(loaded, data.vocabulary, data.grammar_hash, "the data")  # fine
     v = data.vocabulary
+    renamed = Vocabulary(v.links, v.joints, tuple(f"{n}|x" for n in v.link_names), v.joint_names, v.numbering)
+    check_vocabulary(loaded, renamed, data.grammar_hash, "the data")  # names do not change what labels mean
     other = Vocabulary(v.links[:2], v.joints, v.link_names[:2], v.joint_names)
     with pytest.raises(ModelError, match="vocabulary"):
         check_vocabulary(loaded, other, data.grammar_hash, "the data")

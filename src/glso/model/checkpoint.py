@@ -131,9 +131,24 @@ def export_model(checkpoint: dict[str, Any], path: str | os.PathLike[str], half:
     return save_atomic(out, path)
 
 
+def vocabulary_key(vocab: Any) -> Any:
+    """The physical content of a vocabulary (names and colours left out): what the labels mean."""
+    d = vocab.to_dict()
+    drop = ("name", "color", "label")
+    return (
+        d["numbering"],
+        tuple(tuple(sorted((k, repr(v)) for k, v in e.items() if k not in drop)) for e in d["links"]),
+        tuple(tuple(sorted((k, repr(v)) for k, v in e.items() if k not in drop)) for e in d["joints"]),
+    )
+
+
 def check_vocabulary(loaded: LoadedModel, vocab: Any, grammar_hash: str | None, what: str) -> None:
     """Refuse ``what`` (data, a design) whose vocabulary or grammar the model was not trained for."""
-    if loaded.vocabulary is not None and vocab is not None and loaded.vocabulary.to_dict() != vocab.to_dict():
+    if (
+        loaded.vocabulary is not None
+        and vocab is not None
+        and vocabulary_key(loaded.vocabulary) != vocabulary_key(vocab)
+    ):
         raise ModelError(
             f"{loaded.path}: the model was trained for another vocabulary "
             f"({loaded.vocabulary.size} labels) than {what} ({vocab.size} labels)"
