@@ -1,9 +1,10 @@
 """Rank agreement of cheap fidelities with ``paper`` on random designs (issue 3).
 
 Draws random terminal designs from the default grammar (``random_derivation`` with
-``random.Random(base_seed + i)``), skips designs that self-collide at rest (invalid at every
-fidelity) and evaluates the rest on ``flat`` with MPPI seed 0 at ``paper``, ``fast`` and a cheaper
-candidate ``fast8x`` (64 samples first, then 16; half horizon). Each design's result is appended to
+``random.Random(base_seed + i)``), skips repeated robots (canonical design hash) and designs that
+self-collide at rest (invalid at every fidelity) and evaluates the rest on ``flat`` with MPPI
+seed 0 at ``paper``, ``fast`` and a cheaper candidate ``fast8x`` (64 samples first, then 16; half
+horizon). Each design's result is appended to
 a JSON-lines log as soon as it is known (``--resume`` continues a log). At the end it prints the
 Spearman rank correlation of each cheap fidelity's scores with ``paper``'s over the designs valid at
 both (and over the designs that move, paper score more than 0.02 from the rest score 4.0), and the
@@ -26,8 +27,9 @@ import numpy as np
 
 from glso.control.evaluate import evaluate
 from glso.control.fidelity import Fidelity, get_fidelity
+from glso.design.canonical import design_hash
 from glso.design.robot import build_robot
-from glso.grammar.derive import random_derivation
+from glso.grammar.derive import derive, random_derivation
 from glso.grammar.loader import load_grammar
 from glso.sim.presim import presimulate
 
@@ -74,21 +76,26 @@ def main() -> None:
         rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     elif log.exists():
         log.unlink()
-    done = {tuple(r["rules"]) for r in rows}
-    draw = len(rows) and max(r["draw"] for r in rows) + 1
+    for r in rows:  # logs from before hashes were recorded
+        r.setdefault("hash", design_hash(derive(grammar, r["rules"])))
+    draw = max((r["draw"] + 1 for r in rows), default=0)
+    rows = list({r["hash"]: r for r in reversed(rows)}.values())[::-1]  # first of each robot
+    done = {r["hash"] for r in rows}
     skipped = 0
     while len(rows) < args.designs:
         derivation = random_derivation(grammar, random.Random(args.base_seed + draw))
         draw += 1
-        if derivation.rules in done:
+        key = design_hash(derivation.graph)
+        if key in done:  # the same robot from another rule sequence
             continue
         robot = build_robot(derivation.graph)
         if robot.n_dofs == 0 or presimulate(robot).self_collision:
             skipped += 1
             continue
-        done.add(derivation.rules)
+        done.add(key)
         row = {
             "draw": draw - 1,
+            "hash": key,
             "rules": list(derivation.rules),
             "links": len(robot.links),
             "dofs": robot.n_dofs,
