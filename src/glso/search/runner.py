@@ -378,8 +378,10 @@ def best_design_files(
         source = best if not best.repeat else records[best.repeat_of]
         inputs = store.inputs(run.id, source.step)
         if video:
-            if inputs is None or inputs.size == 0:
+            if inputs is None:
                 result["warnings"].append("the best design has no stored gait (not simulated); video skipped")
+            elif inputs.size == 0:
+                result["warnings"].append("the best design has no actuated joints; video skipped")
             else:
                 prepared = prepare(robot, task, build_self_colliding=True)
                 video_result = render.record_controls(

@@ -1,0 +1,363 @@
+"""Search commands: optimize (run or resume a search), runs (list, export), report, demo."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from glso.errors import GlsoError
+
+from .app import app
+
+DEFAULT_DB = Path("runs") / "glso.sqlite"
+
+DbOpt = Annotated[Path, typer.Option("--db", help="Results database (SQLite).")]
+
+runs_app = typer.Typer(help="Inspect the runs in a results database.", no_args_is_help=True)
+app.add_typer(runs_app, name="runs")
+
+
+def _parse_sets(values: list[str] | None) -> dict[str, Any]:
+    options: dict[str, Any] = {}
+    for item in values or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise GlsoError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        options[key.strip()] = value
+    return options
+
+
+class _Progress:
+    """Live progress of a run: evaluations, best reward, rate and ETA (rich), or plain lines."""
+
+    def __init__(self, run: Any, done: int, budget: int, live: bool) -> None:
+        self.budget = budget
+        self.start_done = done
+        self.start = time.perf_counter()
+        self.best: float | None = run.best_reward
+        self.records = 0
+        self.live = live
+        self.bar = None
+        if live:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(
+                TextColumn(f"[bold]{run.label}[/]"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("evals  best {task.fields[best]}  {task.fields[rate]}  ETA"),
+                TimeRemainingColumn(),
+                transient=False,
+            )
+            self.job = self.bar.add_task("search", total=budget, completed=done, best=self._best(), rate="-")
+            self.bar.start()
+
+    def _best(self) -> str:
+        return "-" if self.best is None else f"{self.best:.4f}"
+
+    def rate(self, done: int) -> tuple[float, float | None]:
+        elapsed = time.perf_counter() - self.start
+        new = done - self.start_done
+        per_min = 60.0 * new / elapsed if elapsed > 0 else 0.0
+        eta = (self.budget - done) * elapsed / new if new > 0 else None
+        return per_min, eta
+
+    def __call__(self, record: Any, done: int, best: Any) -> None:
+        self.records += 1
+        if best is not None and best.reward is not None:
+            self.best = best.reward
+        per_min, eta = self.rate(done)
+        if self.bar is not None:
+            self.bar.update(self.job, completed=done, best=self._best(), rate=f"{per_min:.1f}/min")
+        elif record.counted and (done % 10 == 0 or done == self.budget):
+            eta_text = "-" if eta is None else f"{eta:.0f} s"
+            print(
+                f"  {done}/{self.budget} evaluations, best {self._best()}, {per_min:.1f}/min, ETA {eta_text}",
+                flush=True,
+            )
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def run_search(
+    *,
+    method: str,
+    task: str,
+    budget: int,
+    seed: int,
+    fidelity: str,
+    model: str | None,
+    db: Path,
+    threads: int | None,
+    options: dict[str, Any],
+    video: bool = True,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Run or resume a search and write its best design; the shared body of optimize and demo."""
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner, best_design_files
+
+    config = RunConfig(
+        method=method,
+        task=task,
+        budget=budget,
+        seed=seed,
+        fidelity=fidelity,
+        model=model,
+        options=options,
+        threads=threads,
+    )
+    with Store(db) as store:
+        runner = Runner(store, config)
+        existing = store.find_run(runner.run_spec)
+        done = 0 if existing is None else existing.n_counted
+        run, _ = runner.open()
+        if not quiet:
+            if existing is None:
+                print(f"run {run.id} ({run.label}) started in {db}")
+            elif done >= run.budget or run.status != "running":
+                print(f"run {run.id} ({run.label}) is already {run.status}: {done}/{run.budget} evaluations")
+            else:
+                print(f"run {run.id} ({run.label}): resuming after {done}/{run.budget} evaluations")
+        progress = _Progress(run, done, run.budget, live=not quiet and sys.stdout.isatty())
+        runner.on_record = progress if not quiet else None
+        try:
+            result = runner.run()
+        except KeyboardInterrupt:
+            progress.stop()
+            print(f"interrupted; rerun the same command to resume run {run.id}", file=sys.stderr)
+            raise typer.Exit(130) from None
+        finally:
+            progress.stop()
+        run = result.run
+        out_dir = Path(db).parent / run.label
+        files = best_design_files(store, run, out_dir, video=video)
+    return {"result": result, "run": run, "files": files, "out_dir": out_dir}
+
+
+def _print_outcome(outcome: dict[str, Any]) -> None:
+    result, run, files = outcome["result"], outcome["run"], outcome["files"]
+    seconds = sum(r.seconds for r in result.records)
+    repeats = sum(r.repeat for r in result.records)
+    uncounted = sum((not r.counted) and (not r.repeat) for r in result.records)
+    print(
+        f"run {run.id} {result.status}: {run.n_counted}/{run.budget} evaluations, "
+        f"{len(result.records)} records "
+        f"({repeats} repeats, {uncounted} resampled invalid), {seconds:.0f} s evaluating"
+    )
+    best = files.get("record")
+    if best is not None:
+        validity = "" if best.valid else f" (invalid: {best.reason})"
+        print(f"best reward {best.reward:.4f}{validity} at evaluation {best.eval_index} (step {best.step})")
+    for key, what in (("json", "design"), ("mjcf", "MJCF"), ("video", "video")):
+        if key in files:
+            print(f"  {what}: {files[key]}")
+    for warning in files.get("warnings", []):
+        print(f"warning: {warning}")
+
+
+@app.command("optimize")
+def optimize_cmd(
+    method: Annotated[str, typer.Option("--method", "-m", help="Search method: glso or random.")],
+    task: Annotated[
+        str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped, hill.")
+    ],
+    budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations (designs simulated) to spend.")],
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
+    fidelity: Annotated[str, typer.Option("--fidelity", "-f", help="paper, fast or smoke.")] = "paper",
+    model: Annotated[
+        str | None,
+        typer.Option(
+            "--model", help="VAE checkpoint for glso (default: the shipped model; toy: a stand-in)."
+        ),
+    ] = None,
+    db: DbOpt = DEFAULT_DB,
+    threads: Annotated[
+        int | None, typer.Option("--threads", "-j", help="MPPI rollout threads (default: all CPUs).")
+    ] = None,
+    domain_reduction: Annotated[
+        bool,
+        typer.Option("--domain-reduction/--no-domain-reduction", help="glso: sequential domain reduction."),
+    ] = True,
+    init: Annotated[
+        int | None, typer.Option("--init", help="glso: random initial points (default 50).")
+    ] = None,
+    sets: Annotated[
+        list[str] | None, typer.Option("--set", help="Method option KEY=VALUE (see docs/search.md).")
+    ] = None,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Film the best design's gait.")] = True,
+) -> None:
+    """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
+    from glso.search import get_method
+
+    spec = get_method(method)
+    options = _parse_sets(sets)
+    if spec.name == "glso":
+        if not domain_reduction:
+            options["domain_reduction"] = False
+        if init is not None:
+            options["init"] = init
+    elif not domain_reduction or init is not None:
+        raise GlsoError(f"--no-domain-reduction and --init apply to the glso method, not {spec.name}")
+    outcome = run_search(
+        method=spec.name,
+        task=task,
+        budget=budget,
+        seed=seed,
+        fidelity=fidelity,
+        model=model,
+        db=db,
+        threads=threads,
+        options=options,
+        video=video,
+    )
+    _print_outcome(outcome)
+
+
+@runs_app.command("list")
+def runs_list_cmd(
+    db: DbOpt = DEFAULT_DB,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
+) -> None:
+    """List the runs in a database with their progress and best reward."""
+    from glso.results.store import Store
+
+    with Store(db, create=False) as store:
+        runs = store.list_runs()
+    if as_json:
+        print(json.dumps([r.to_dict() for r in runs], indent=1))
+        return
+    if not runs:
+        print(f"{db}: no runs")
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=str(db))
+    for col in ("id", "method", "task", "seed", "fidelity", "model", "evals", "records", "best", "status"):
+        table.add_column(
+            col, justify="right" if col in ("id", "seed", "evals", "records", "best") else "left"
+        )
+    for r in runs:
+        best = "-" if r.best_reward is None else f"{r.best_reward:.4f}"
+        model = r.model.split("@")[0] if r.model else "-"
+        method = r.method + ("*" if r.options else "")
+        table.add_row(
+            str(r.id),
+            method,
+            r.task,
+            str(r.seed),
+            r.fidelity,
+            model,
+            f"{r.n_counted}/{r.budget}",
+            str(r.n_records),
+            best,
+            r.status,
+        )
+    Console(width=max(100, Console().width)).print(table)
+    if any(r.options for r in runs):
+        print("* non-default options (glso runs export RUN --format json shows them)")
+
+
+@runs_app.command("export")
+def runs_export_cmd(
+    run: Annotated[str, typer.Argument(help="Run id or label (see `glso runs list`).")],
+    fmt: Annotated[str, typer.Option("--format", help="csv or json.")] = "csv",
+    db: DbOpt = DEFAULT_DB,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="File (default: stdout).")] = None,
+) -> None:
+    """Export a run's evaluations (every record, in order) as CSV or JSON."""
+    from glso.results.store import Store
+
+    if fmt not in ("csv", "json"):
+        raise GlsoError(f"--format {fmt!r}: expected csv or json")
+    with Store(db, create=False) as store:
+        text = store.export(run, fmt)
+    if output is None:
+        sys.stdout.write(text)
+    else:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        output.write_text(text)
+        print(f"wrote {output}")
+
+
+@app.command("report")
+def report_cmd(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Report directory.")],
+    db: DbOpt = DEFAULT_DB,
+    video: Annotated[bool, typer.Option("--video/--no-video", help="Film each task's best design.")] = True,
+) -> None:
+    """Curves, a best-reward table and the best design per task, tied together in report.md."""
+    from glso.results.report import build_report
+    from glso.results.store import Store
+
+    with Store(db, create=False) as store:
+        result = build_report(store, output, video=video)
+    print(f"wrote {result.markdown}")
+    for name, path in result.figures.items():
+        print(f"  {name}: {path}")
+    for warning in result.warnings:
+        print(f"warning: {warning}")
+
+
+#: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
+DEMO_BUDGET = {"glso": 60, "random": 80}
+
+
+@app.command("demo")
+def demo_cmd(
+    db: DbOpt = Path("runs") / "demo.sqlite",
+    budget: Annotated[
+        int | None, typer.Option("--budget", "-n", help="Evaluations (default: about 5 minutes).")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
+    threads: Annotated[int | None, typer.Option("--threads", "-j", help="MPPI threads.")] = None,
+) -> None:
+    """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes)."""
+    from glso.results.plots import best_so_far, plot_best_so_far
+    from glso.search.latent_bo import shipped_model_path
+
+    if shipped_model_path() is not None:
+        method = "glso"
+        print("demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, fast fidelity")
+    else:
+        method = "random"
+        print(
+            "demo: no VAE model is shipped with this glso yet, so the demo falls back to random search "
+            "(random grammar derivations) on flat, fast fidelity"
+        )
+    n = budget if budget is not None else DEMO_BUDGET[method]
+    outcome = run_search(
+        method=method,
+        task="flat",
+        budget=n,
+        seed=seed,
+        fidelity="fast",
+        model=None,
+        db=db,
+        threads=threads,
+        options={},
+    )
+    _print_outcome(outcome)
+    records = [r for r in outcome["result"].records if r.counted]
+    curve = plot_best_so_far(
+        {outcome["run"].series: [best_so_far([r.reward for r in records])]},
+        outcome["out_dir"] / "curve.png",
+        title="flat (fast fidelity)",
+    )
+    files = outcome["files"]
+    print("where to look:")
+    print(f"  best design: {files.get('json', '-')}")
+    print(f"  its gait:    {files.get('video', '- (no video)')}")
+    print(f"  the curve:   {curve}")

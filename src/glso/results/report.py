@@ -1,0 +1,239 @@
+"""Reports over a results database: curves, a best-reward table and the best design per task.
+
+``build_report(store, out_dir)`` writes, for each (task, fidelity) found in the database:
+
+* ``<task>-<fidelity>.png`` -- best-so-far reward against evaluations, one line per series (method,
+  plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4/5);
+* a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
+  seeds that reached that many; "-" when none did), also as ``summary.csv``;
+* ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
+  (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
+
+and ``report.md`` tying them together (and listing every run).
+
+The x-axis counts evaluations as the budget does (repeats and resampled invalid designs excluded);
+the y-axis is the reward the method saw (GLSO's invalid scores included for ``glso``).
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .plots import best_so_far, plot_best_so_far
+
+DEFAULT_BUDGETS = (50, 100, 250, 500)
+
+
+@dataclass
+class RunCurve:
+    run: Any  # RunInfo
+    curve: np.ndarray  # best-so-far after each counted evaluation
+    best: Any  # Record or None
+
+
+@dataclass
+class Group:
+    task: str
+    fidelity: str
+    series: dict[str, list[RunCurve]] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}-{self.fidelity}"
+
+
+@dataclass
+class ReportResult:
+    out_dir: Path
+    markdown: Path
+    figures: dict[str, Path]
+    summary_csv: Path
+    best_files: dict[str, dict[str, Any]]
+    groups: list[Group]
+    warnings: list[str]
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "-" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def collect(store: Any) -> list[Group]:
+    """Runs with at least one evaluation, grouped by (task, fidelity) and series."""
+    from glso.search.runner import best_record
+
+    groups: dict[tuple[str, str], Group] = {}
+    for run in store.list_runs():
+        if run.n_counted == 0:
+            continue
+        records = store.records(run.id)
+        counted = [r for r in records if r.counted]
+        curve = best_so_far([r.reward for r in counted])
+        group = groups.setdefault((run.task, run.fidelity), Group(run.task, run.fidelity))
+        group.series.setdefault(run.series, []).append(RunCurve(run, curve, best_record(records)))
+    return [groups[k] for k in sorted(groups)]
+
+
+def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
+    """One row per series: best reward at each budget over the seeds that reached it."""
+    rows = []
+    for name, runs in group.series.items():
+        row: dict[str, Any] = {
+            "task": group.task,
+            "fidelity": group.fidelity,
+            "series": name,
+            "seeds": len(runs),
+        }
+        for b in budgets:
+            values = [
+                float(rc.curve[b - 1]) for rc in runs if len(rc.curve) >= b and np.isfinite(rc.curve[b - 1])
+            ]
+            row[f"at_{b}"] = values
+        finals = [float(rc.curve[-1]) for rc in runs if len(rc.curve) and np.isfinite(rc.curve[-1])]
+        row["final"] = finals
+        row["evaluations"] = [len(rc.curve) for rc in runs]
+        rows.append(row)
+    return rows
+
+
+def _cell(values: list[float]) -> str:
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return _fmt(values[0])
+    return f"{np.mean(values):.4f} [{min(values):.4f}, {max(values):.4f}]"
+
+
+def build_report(
+    store: Any,
+    out_dir: str | Path,
+    *,
+    video: bool = True,
+    image: bool = True,
+    budgets: tuple[int, ...] = DEFAULT_BUDGETS,
+) -> ReportResult:
+    """Write the report (module docstring) into ``out_dir``."""
+    from glso.search.runner import best_design_files
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    groups = collect(store)
+    figures: dict[str, Path] = {}
+    best_files: dict[str, dict[str, Any]] = {}
+    warnings: list[str] = []
+    all_rows: list[dict[str, Any]] = []
+    for group in groups:
+        series = {name: [rc.curve for rc in runs] for name, runs in group.series.items()}
+        figures[group.name] = plot_best_so_far(
+            series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
+        )
+        all_rows.extend(table_rows(group, budgets))
+        candidates = [rc for runs in group.series.values() for rc in runs if rc.best is not None]
+        if candidates:
+            top = max(candidates, key=lambda rc: (rc.best.valid, rc.best.reward))
+            files = best_design_files(
+                store, top.run, out / "best" / group.name, video=video, image=image, record=top.best
+            )
+            files["run"] = top.run
+            best_files[group.name] = files
+            warnings.extend(f"{group.name}: {w}" for w in files.get("warnings", []))
+    summary_csv = out / "summary.csv"
+    with summary_csv.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(
+            ["task", "fidelity", "series", "seeds", *[f"best_at_{b}_mean" for b in budgets], "final_mean"]
+        )
+        for row in all_rows:
+            writer.writerow(
+                [row["task"], row["fidelity"], row["series"], row["seeds"]]
+                + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row[f"at_{b}"] else "" for b in budgets]
+                + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
+            )
+    markdown = out / "report.md"
+    markdown.write_text(_markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings))
+    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings)
+
+
+def _rel(path: Path, base: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(base.resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _markdown(
+    store: Any,
+    out: Path,
+    groups: list[Group],
+    rows: list[dict[str, Any]],
+    figures: dict[str, Path],
+    best_files: dict[str, dict[str, Any]],
+    budgets: tuple[int, ...],
+    warnings: list[str],
+) -> str:
+    lines = [
+        "# glso search report",
+        "",
+        f"Database: `{store.path}`; generated {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}.",
+        "",
+        "Curves: best reward so far against evaluations (the budget's count: repeats of an already "
+        "evaluated design and resampled invalid designs excluded), the mean over seeds as a line and the "
+        "min-max over seeds as a band. Table cells: mean [min, max] of the best reward after that many "
+        "evaluations over the seeds that reached it; '-' where no seed did.",
+        "",
+    ]
+    if not groups:
+        lines += ["No run has any evaluation yet.", ""]
+    for group in groups:
+        lines += [f"## {group.task} ({group.fidelity} fidelity)", ""]
+        lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
+        header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
+        lines += [header, "|" + "---|" * (len(budgets) + 3)]
+        for row in rows:
+            if row["task"] != group.task or row["fidelity"] != group.fidelity:
+                continue
+            evals = "/".join(str(e) for e in row["evaluations"])
+            cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
+            lines.append(f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |")
+        lines.append("")
+        files = best_files.get(group.name)
+        if files and files.get("record") is not None:
+            rec, run = files["record"], files["run"]
+            validity = "valid" if rec.valid else f"invalid: {rec.reason}"
+            lines += [
+                f"Best design: reward {_fmt(rec.reward)} ({validity}), run {run.id} ({run.series}, seed "
+                f"{run.seed}), evaluation {rec.eval_index}, canonical hash `{rec.design_hash}`.",
+                "",
+            ]
+            links = []
+            for key, what in (("json", "design JSON"), ("mjcf", "MJCF"), ("video", "gait video")):
+                if key in files:
+                    links.append(f"[{what}]({_rel(files[key], out)})")
+            if links:
+                lines += ["Files: " + ", ".join(links) + ".", ""]
+            if "image" in files:
+                lines += [f"![best design on {group.task}]({_rel(files['image'], out)})", ""]
+    lines += [
+        "## Runs",
+        "",
+        "| id | series | task | fidelity | seed | evaluations | records | best | status |",
+    ]
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    for run in store.list_runs():
+        lines.append(
+            f"| {run.id} | {run.series} | {run.task} | {run.fidelity} | {run.seed} "
+            f"| {run.n_counted}/{run.budget} "
+            f"| {run.n_records} | {_fmt(run.best_reward)} | {run.status} |"
+        )
+    lines.append("")
+    if warnings:
+        lines += ["## Warnings", ""] + [f"- {w}" for w in warnings] + [""]
+    return "\n".join(lines)
+
+
+__all__ = ["DEFAULT_BUDGETS", "Group", "ReportResult", "RunCurve", "build_report", "collect", "table_rows"]

@@ -1,0 +1,299 @@
+"""RoboGrammar's Graph Heuristic Search (reference §8): a learned value function over partial designs
+guides derivations; one design is evaluated per epoch.
+
+Epoch e (``e`` = the number of records told so far):
+
+1. ``eps = eps_end + (eps_start - eps_end) exp(-e / (num_iterations eps_decay))``, i.e. with the
+   original's values 0.1 + 0.9 exp(-e / 600). ``num_iterations`` (2000 in the original) only shapes
+   this schedule; the run's budget decides when to stop.
+2. With probability eps (``eps_sample`` uses the same schedule) one candidate is drawn, else
+   ``num_samples`` (16).
+3. A candidate is a derivation from the start graph of at most ``depth`` (40) rules: at each step, with
+   probability eps a uniformly random applicable rule, else the rule whose next state has the highest
+   value V (all next states scored in one padded batch); it stops once the graph is terminal. Attempts
+   that dead-end (no rule applies), run out of steps or self-collide at rest (presimulation) are
+   discarded and redrawn without an evaluation; their counts are in the candidate's ``info``.
+4. The candidate with the highest V is proposed and evaluated once. Deviation (``prefer_new``, on by
+   default): glso's runner answers a design already evaluated in the run from its cache without using
+   budget, where the original re-simulated it as a new epoch; a greedy GHS would then propose the
+   same design over and over without progress. So the highest-V candidate *not yet evaluated* is
+   proposed; when every candidate is a repeat the batch is redrawn (up to ``redraws`` = 10 times)
+   before the best repeat is proposed.
+5. Its reward (``invalid_reward`` = -2.0 when the evaluation is invalid) updates the target table over
+   every state of its derivation (start graph, partial graphs, final design):
+   ``V_hat[hash] = max(V_hat[hash], reward)``; new states join the replay pool (FIFO, capacity 1e7,
+   duplicates filtered by hash).
+6. ``opt_iter`` (25) Adam steps (lr 1e-4), each on ``min(|pool|, batch_size = 32)`` pool states drawn
+   uniformly without replacement, minimising the MSE between V(state) and V_hat[hash(state)]. The
+   DiffPool link and entropy losses are not trained on (as in the original).
+
+The network (``glso.search.ghs_net.ValueNet``) runs in float64 as the original (option ``float64``) and
+on one torch thread (the original's setting; also what makes a replayed run bit-identical). Repeats
+answered from the runner's cache are trained on like fresh evaluations (the original re-simulated
+them). Resuming replays the run (``ReplaySearcher``), retraining the network step by step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import random
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from glso.design.canonical import design_hash
+from glso.design.robot import build_robot
+from glso.grammar.derive import available
+from glso.grammar.graph import Graph
+from glso.grammar.hashing import state_hash
+
+from .base import Candidate, Record, SearchContext, SearchError
+from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
+from .mcts import ReplaySearcher, record_result
+
+#: Options of the ``ghs`` method and their defaults (the original's ``args_list``, reference §8.1).
+GHS_DEFAULTS: dict[str, Any] = {
+    "num_iterations": 2000,
+    "eps_start": 1.0,
+    "eps_end": 0.1,
+    "eps_decay": 0.3,
+    "num_samples": 16,
+    "depth": 40,
+    "opt_iter": 25,
+    "batch_size": 32,
+    "lr": 1e-4,
+    "max_nodes": 80,
+    "pool_capacity": 10_000_000,
+    "invalid_reward": -2.0,
+    "float64": True,
+    "max_attempts": 100_000,
+    "prefer_new": True,
+    "redraws": 10,
+}
+
+_FEATURE_CACHE = 50_000
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block on ``n`` torch threads, restoring the previous setting after."""
+    before = torch.get_num_threads()
+    if before != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if before != n:
+            torch.set_num_threads(before)
+
+
+def epsilon(
+    epoch: int, num_iterations: int, start: float = 1.0, end: float = 0.1, decay: float = 0.3
+) -> float:
+    """The exploration schedule of epoch ``epoch``."""
+    return end + (start - end) * math.exp(-epoch / (num_iterations * decay))
+
+
+class TargetTable:
+    """The best-seen target table ``V_hat`` and the replay pool of states (FIFO, no duplicates)."""
+
+    def __init__(self, capacity: int = 10_000_000) -> None:
+        self.capacity = int(capacity)
+        self.values: dict[str, float] = {}
+        self.pool: list[str] = []  # oldest first
+        self._in_pool: set[str] = set()
+
+    def update(self, keys: Sequence[str], reward: float) -> list[str]:
+        """``V_hat[k] = max(V_hat[k], reward)`` for every key; returns the keys new to the pool."""
+        new = []
+        for key in keys:
+            old = self.values.get(key)
+            self.values[key] = reward if old is None else max(old, reward)
+            if key not in self._in_pool:
+                self._in_pool.add(key)
+                self.pool.append(key)
+                new.append(key)
+                if len(self.pool) > self.capacity:
+                    self._in_pool.discard(self.pool.pop(0))
+        return new
+
+    def __len__(self) -> int:
+        return len(self.pool)
+
+
+@dataclass
+class _Drawn:
+    graphs: list[Graph]
+    keys: list[str]
+    rules: list[int]
+
+
+class GHSSearcher(ReplaySearcher):
+    """Graph Heuristic Search behind the ask/tell interface (options: ``GHS_DEFAULTS``)."""
+
+    def __init__(self, context: SearchContext) -> None:
+        super().__init__(context)
+        o = {**GHS_DEFAULTS, **context.options}
+        self.o = o
+        self.grammar = context.grammar
+        self.dtype = torch.float64 if o["float64"] else torch.float32
+        self.featurizer = StateFeaturizer(context.grammar)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(context.seed))
+            self.net = ValueNet(self.featurizer.n_features, int(o["max_nodes"])).to(self.dtype)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=float(o["lr"]))
+        self.targets = TargetTable(int(o["pool_capacity"]))
+        self._features: dict[str, StateFeatures] = {}  # pool states
+        self._cache: dict[str, StateFeatures] = {}  # recently scored states (bounded)
+        self._collides: dict[str, bool] = {}
+        self._proposed: _Drawn | None = None
+        self.invalid = {"no_action": 0, "step_exceeded": 0, "self_collision": 0}
+        self.last_loss: float | None = None
+        self._evaluated: set[str] = set()  # design hashes told so far
+
+    # -- the value function ----------------------------------------------------------------------
+    def features(self, graph: Graph, key: str) -> StateFeatures:
+        f = self._features.get(key) or self._cache.get(key)
+        if f is None:
+            f = self.featurizer(graph)
+            if len(self._cache) >= _FEATURE_CACHE:
+                self._cache.clear()
+            self._cache[key] = f
+        return f
+
+    def values(self, graphs: Sequence[Graph], keys: Sequence[str]) -> np.ndarray:
+        """V of a batch of states."""
+        x, adj, mask = collate([self.features(g, k) for g, k in zip(graphs, keys, strict=True)], self.dtype)
+        with torch.no_grad():
+            value, _, _ = self.net(x, adj, mask)
+        return value[:, 0].double().numpy()
+
+    # -- drawing candidates ------------------------------------------------------------------------
+    def _self_collides(self, graph: Graph, key: str) -> bool:
+        hit = self._collides.get(key)
+        if hit is None:
+            from glso.sim.presim import presimulate
+
+            hit = presimulate(build_robot(graph)).self_collision
+            self._collides[key] = hit
+        return hit
+
+    def _draw(self, rng: random.Random, eps: float) -> _Drawn:
+        """One valid candidate (terminal, no self-collision at rest), redrawing invalid attempts."""
+        depth = int(self.o["depth"])
+        for _ in range(int(self.o["max_attempts"])):
+            graph = self.grammar.start_graph()
+            drawn = _Drawn([graph], [state_hash(graph)], [])
+            for _ in range(depth):
+                if graph.is_terminal():
+                    break
+                options = available(self.grammar, graph)
+                if not options:
+                    break
+                if rng.random() < eps:
+                    rule, graph = options[rng.randrange(len(options))]
+                    key = state_hash(graph)
+                else:
+                    keys = [state_hash(g) for _, g in options]
+                    best = int(np.argmax(self.values([g for _, g in options], keys)))
+                    (rule, graph), key = options[best], keys[best]
+                drawn.graphs.append(graph)
+                drawn.keys.append(key)
+                drawn.rules.append(rule)
+            if not graph.is_terminal():
+                reason = "step_exceeded" if len(drawn.rules) >= depth else "no_action"
+                self.invalid[reason] += 1
+                continue
+            if self._self_collides(graph, drawn.keys[-1]):
+                self.invalid["self_collision"] += 1
+                continue
+            return drawn
+        raise SearchError(f"ghs: no valid design in {self.o['max_attempts']} attempts")
+
+    def ask(self) -> Candidate:
+        epoch = self.n_told
+        rng = self.context.pyrandom(epoch)
+        o = self.o
+        eps = epsilon(
+            epoch, int(o["num_iterations"]), float(o["eps_start"]), float(o["eps_end"]), float(o["eps_decay"])
+        )
+        n = 1 if rng.random() < eps else int(o["num_samples"])
+        redraws = 0
+        with torch_threads(1):
+            while True:
+                drawn = [self._draw(rng, eps) for _ in range(n)]
+                predicted = self.values([d.graphs[-1] for d in drawn], [d.keys[-1] for d in drawn])
+                if not o["prefer_new"]:
+                    break
+                fresh = [design_hash(d.graphs[-1]) not in self._evaluated for d in drawn]
+                if any(fresh):
+                    predicted = np.where(fresh, predicted, -np.inf)
+                    break
+                if redraws >= int(o["redraws"]):
+                    break
+                redraws += 1
+        best = int(np.argmax(predicted))
+        chosen = drawn[best]
+        self._proposed = chosen
+        info = {
+            "epoch": epoch,
+            "eps": eps,
+            "candidates": n,
+            "redraws": redraws,
+            "predicted": float(predicted[best]),
+            "pool": len(self.targets),
+            "loss": self.last_loss,
+            **{f"invalid_{k}": v for k, v in self.invalid.items()},
+        }
+        return Candidate(chosen.graphs[-1], rules=tuple(chosen.rules), info=info)
+
+    # -- learning ----------------------------------------------------------------------------------
+    def tell(self, record: Record) -> None:
+        step = self.n_told
+        super().tell(record)
+        if self._proposed is None:
+            raise SearchError("ghs: tell() without a matching ask()")
+        drawn, self._proposed = self._proposed, None
+        self._evaluated.add(record.design_hash)
+        result = record_result(record)
+        reward = float(self.o["invalid_reward"]) if result is None else result
+        self.targets.update(drawn.keys, reward)
+        for graph, key in zip(drawn.graphs, drawn.keys, strict=True):
+            if key not in self._features:
+                self._features[key] = self.features(graph, key)
+        if len(self._features) > len(self.targets):  # states that left the FIFO pool
+            live = set(self.targets.pool)
+            for key in [k for k in self._features if k not in live]:
+                del self._features[key]
+        with torch_threads(1):
+            self._train(self.context.rng(step, stream=2))
+
+    def _train(self, rng: np.random.Generator) -> None:
+        pool = self.targets.pool
+        size = min(len(pool), int(self.o["batch_size"]))
+        self.net.train()
+        total = 0.0
+        for _ in range(int(self.o["opt_iter"])):
+            picks = rng.choice(len(pool), size=size, replace=False)
+            keys = [pool[int(i)] for i in picks]
+            x, adj, mask = collate([self._features[k] for k in keys], self.dtype)
+            target = torch.as_tensor([self.targets.values[k] for k in keys], dtype=self.dtype)
+            value, _, _ = self.net(x, adj, mask)
+            loss = torch.mean((value[:, 0] - target) ** 2)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            total += float(loss.detach())
+        self.net.eval()
+        self.last_loss = total / max(1, int(self.o["opt_iter"]))
+
+
+def make_searcher(context: SearchContext) -> GHSSearcher:
+    return GHSSearcher(context)
+
+
+__all__ = ["GHS_DEFAULTS", "GHSSearcher", "TargetTable", "epsilon", "make_searcher", "torch_threads"]

@@ -1,0 +1,513 @@
+"""GLSO's Bayesian optimisation in a VAE's latent space (reference §5), on BoTorch/GPyTorch.
+
+As in GLSO's ``run_bo.py`` (bayes_opt + scikit-learn), per run:
+
+* space: the latent box [-bound, bound]^d, bound = 3;
+* ``init`` = 50 points uniformly at random in the box;
+* then one point per iteration i = 0, 1, ...: a uniform random point within the current bounds when
+  (i + 1) % ``explore_every`` == 0 (``--rd_explore``), otherwise the maximiser of expected
+  improvement under a GP fitted to every point so far;
+* after every iteration (random ones included, not during the initial points) sequential domain
+  reduction moves the bounds (``glso.search.domain_reduction``), unless ``domain_reduction`` is off;
+* each point is greedily decoded into a design, which the runner evaluates (GLSO's invalid scores:
+  3.8 self-collision, 4.0 blow-up) or answers from the run's repeat cache; every point and its reward
+  are registered into the GP.
+
+The GP reproduces scikit-learn's ``GaussianProcessRegressor(Matern(nu=2.5), alpha=1e-3,
+normalize_y=True, n_restarts_optimizer=5)``, which bayes_opt uses:
+
+* targets standardised with their mean and (population) standard deviation (1 when that is 0);
+* a zero-mean GP on the standardised targets with a Matern-5/2 kernel, one isotropic length scale and
+  no signal variance (a BoTorch ``SingleTaskGP`` with a bare gpytorch ``MaternKernel``, a ``ZeroMean``,
+  no outcome transform, and ``train_Yvar`` = 1e-3: a fixed-noise likelihood, i.e. alpha on the
+  diagonal);
+* the length scale maximises the exact log marginal likelihood with L-BFGS-B over log(length scale)
+  in [log 1e-5, log 1e5], from 1 and from 5 log-uniform random starts; the best optimum wins;
+* gpytorch's ``MaternKernel`` gives the covariances; the GP algebra is done in torch (it equals the
+  posterior of BoTorch's ``SingleTaskGP`` with the same kernel, ``FittedGP.botorch_model``);
+* predictions are de-standardised: mu = mean + std * mu_s, sigma = std * sigma_s (latent, no noise).
+
+EI = (mu - y_max - xi) Phi(Z) + sigma phi(Z), Z = (mu - y_max - xi) / sigma, xi = 0.01, on raw rewards.
+It is maximised like bayes_opt's ``acq_max``: the best of 10,000 uniform points in the current bounds,
+then L-BFGS-B from 10 uniform starts in the bounds (a local optimum replaces the incumbent when it is
+at least as good); here L-BFGS-B gets the exact gradient from autograd instead of finite differences.
+
+All randomness of step k comes from generators seeded by (run seed, k), so a run rebuilt from its
+stored history continues exactly as it would have.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import random
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from glso.errors import GlsoError
+
+from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError
+from .domain_reduction import SequentialDomainReduction
+
+#: scikit-learn's default length-scale bounds of ``Matern``.
+LENGTHSCALE_BOUNDS = (1e-5, 1e5)
+#: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
+MISSING_REWARD = 3.8
+
+
+# -- the GP ------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def torch_threads(n: int = 1) -> Iterator[None]:
+    """Run torch on ``n`` intra-op threads. The GP uses one: small matrices are much faster without
+    thread synchronisation (especially next to MPPI's threads), and results do not depend on the
+    machine's core count."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@dataclass
+class FittedGP:
+    """A fitted GP on standardised targets, with the scaling that maps predictions back.
+
+    ``kernel`` is the gpytorch ``MaternKernel`` (fitted length scale, no gradients); ``chol`` the
+    Cholesky factor of K + noise I and ``alpha`` = (K + noise I)^-1 y_s.
+    """
+
+    kernel: Any
+    train_x: Any
+    train_y: Any  # standardised, (n,)
+    chol: Any
+    alpha: Any
+    noise: float
+    y_mean: float
+    y_std: float
+    lengthscale: float
+    log_marginal_likelihood: float
+
+    def predict_standardised(self, x: Any) -> tuple[Any, Any]:
+        """Posterior mean and variance of f on the standardised scale at ``x`` (n x d torch)."""
+        import torch
+
+        cross = self.kernel.forward(x, self.train_x)  # n x N
+        mean = cross @ self.alpha
+        v = torch.linalg.solve_triangular(self.chol, cross.transpose(-1, -2), upper=False)
+        var = (1.0 - (v * v).sum(dim=0)).clamp_min(0.0)  # the Matern kernel has k(x, x) = 1
+        return mean, var
+
+    def predict(self, x: Any) -> tuple[Any, Any]:
+        """Raw-unit posterior mean and standard deviation of f at ``x`` (torch, n x d), differentiable."""
+        mean, var = self.predict_standardised(x)
+        return self.y_mean + self.y_std * mean, self.y_std * var.sqrt()
+
+    def botorch_model(self) -> Any:
+        """The same GP as a BoTorch ``SingleTaskGP`` (standardised targets), in eval mode."""
+        import copy
+
+        import torch
+        from botorch.models import SingleTaskGP
+        from gpytorch.means import ZeroMean
+
+        train_y = self.train_y.unsqueeze(-1)
+        model = SingleTaskGP(
+            self.train_x,
+            train_y,
+            train_Yvar=torch.full_like(train_y, self.noise),
+            covar_module=copy.deepcopy(self.kernel),
+            mean_module=ZeroMean(),
+            outcome_transform=None,
+        ).to(torch.float64)
+        model.eval()
+        return model
+
+
+def _standardise(y: np.ndarray) -> tuple[np.ndarray, float, float]:
+    mean = float(np.mean(y))
+    std = float(np.std(y))
+    if std < 10 * np.finfo(float).eps:  # scikit-learn's _handle_zeros_in_scale
+        std = 1.0
+    return (y - mean) / std, mean, std
+
+
+def matern_kernel(lengthscale: float = 1.0) -> Any:
+    """A gpytorch Matern-5/2 kernel with one length scale whose raw parameter is log(length scale)."""
+    import torch
+    from gpytorch.constraints import Positive
+    from gpytorch.kernels import MaternKernel
+
+    kernel = MaternKernel(
+        nu=2.5, lengthscale_constraint=Positive(transform=torch.exp, inv_transform=torch.log)
+    )
+    kernel = kernel.to(torch.float64)
+    with torch.no_grad():
+        kernel.raw_lengthscale.fill_(math.log(lengthscale))
+    kernel.raw_lengthscale.requires_grad_(False)
+    return kernel
+
+
+def matern52(r: Any) -> Any:
+    """The Matern-5/2 correlation of scaled distance r: (1 + sqrt5 r + 5/3 r^2) exp(-sqrt5 r)."""
+    import torch
+
+    s5r = math.sqrt(5.0) * r
+    return (1.0 + s5r + s5r * s5r / 3.0) * torch.exp(-s5r)
+
+
+def fit_gp(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    noise: float = 1e-3,
+    restarts: int = 5,
+    rng: np.random.Generator | None = None,
+) -> FittedGP:
+    """Fit the scikit-learn-equivalent GP (module docstring) to points ``x`` (n x d) and rewards ``y``.
+
+    The kernel is gpytorch's; the exact-GP algebra (Cholesky, log marginal likelihood, posterior) is
+    done directly in torch, which is what BoTorch's ``SingleTaskGP`` computes for this model
+    (``FittedGP.botorch_model``; tested equal) without its per-call overhead.
+    """
+    import torch
+    from scipy.optimize import minimize
+
+    ys, y_mean, y_std = _standardise(np.asarray(y, dtype=float))
+    train_x = torch.as_tensor(np.asarray(x, dtype=float), dtype=torch.float64)
+    train_y = torch.as_tensor(ys, dtype=torch.float64)
+    n = train_x.shape[0]
+    eye = torch.eye(n, dtype=torch.float64)
+    kernel = matern_kernel()
+    half_log_2pi = 0.5 * math.log(2.0 * math.pi)
+    # Pairwise distances once; during the fit only the length scale changes (gpytorch's kernel is
+    # the same function of distance / length scale, see matern52).
+    dist = torch.cdist(train_x, train_x)
+
+    def solve(k: Any) -> tuple[Any, Any]:
+        chol, info = torch.linalg.cholesky_ex(k + noise * eye)
+        if int(info) != 0:
+            raise RuntimeError("Cholesky failed")
+        alpha = torch.cholesky_solve(train_y.unsqueeze(-1), chol).squeeze(-1)
+        return chol, alpha
+
+    def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        log_ls = torch.tensor(float(theta[0]), dtype=torch.float64, requires_grad=True)
+        chol, alpha = solve(matern52(dist / torch.exp(log_ls)))
+        loss = 0.5 * (train_y @ alpha) + torch.log(torch.diagonal(chol)).sum() + n * half_log_2pi
+        loss.backward()
+        return float(loss.item()), np.array([float(log_ls.grad)])
+
+    log_bounds = (math.log(LENGTHSCALE_BOUNDS[0]), math.log(LENGTHSCALE_BOUNDS[1]))
+    starts = [0.0]
+    if restarts > 0:
+        rng = rng if rng is not None else np.random.default_rng(0)
+        starts += list(rng.uniform(log_bounds[0], log_bounds[1], size=int(restarts)))
+    best_theta, best_loss = 0.0, math.inf
+    for start in starts:
+        try:
+            res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[log_bounds])
+        except RuntimeError:  # a Cholesky failure at an extreme length scale
+            continue
+        if math.isfinite(res.fun) and res.fun < best_loss:
+            best_theta, best_loss = float(res.x[0]), float(res.fun)
+    kernel = matern_kernel(math.exp(best_theta))
+    with torch.no_grad():
+        chol, alpha = solve(kernel.forward(train_x, train_x))
+    return FittedGP(
+        kernel, train_x, train_y, chol, alpha, float(noise), y_mean, y_std, math.exp(best_theta), -best_loss
+    )
+
+
+# -- expected improvement and its maximisation --------------------------------------------------
+
+
+def expected_improvement(mu: Any, sigma: Any, y_max: float, xi: float = 0.01) -> Any:
+    """EI = (mu - y_max - xi) Phi(Z) + sigma phi(Z) with Z = (mu - y_max - xi) / sigma (torch or numpy)."""
+    if isinstance(mu, np.ndarray | float | int):
+        from scipy.stats import norm
+
+        mu = np.asarray(mu, dtype=float)
+        sigma = np.maximum(np.asarray(sigma, dtype=float), 1e-12)
+        a = mu - y_max - xi
+        z = a / sigma
+        return a * norm.cdf(z) + sigma * norm.pdf(z)
+    import torch
+
+    sigma = sigma.clamp_min(1e-12)
+    a = mu - y_max - xi
+    z = a / sigma
+    normal = torch.distributions.Normal(torch.zeros_like(z), torch.ones_like(z))
+    return a * normal.cdf(z) + sigma * torch.exp(normal.log_prob(z))
+
+
+def maximize_acquisition(
+    acq: Any,
+    bounds: np.ndarray,
+    rng: np.random.Generator,
+    n_warmup: int = 10000,
+    n_starts: int = 10,
+    chunk: int = 2000,
+) -> tuple[np.ndarray, float]:
+    """Maximise ``acq`` (torch n x d -> n) in ``bounds`` like bayes_opt's ``acq_max``; (x, value)."""
+    import torch
+    from scipy.optimize import minimize
+
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    d = bounds.shape[0]
+    tries = rng.uniform(lo, hi, size=(int(n_warmup), d))
+    values = []
+    with torch.no_grad():
+        for i in range(0, len(tries), chunk):
+            values.append(acq(torch.as_tensor(tries[i : i + chunk], dtype=torch.float64)).numpy())
+    values = np.concatenate(values) if values else np.zeros(0)
+    if len(values):
+        k = int(np.argmax(values))
+        x_best, v_best = tries[k].copy(), float(values[k])
+    else:
+        x_best, v_best = rng.uniform(lo, hi), -math.inf
+    seeds = rng.uniform(lo, hi, size=(int(n_starts), d))
+
+    def negative(x: np.ndarray) -> tuple[float, np.ndarray]:
+        xt = torch.as_tensor(x, dtype=torch.float64).reshape(1, -1).requires_grad_(True)
+        value = acq(xt).sum()
+        (grad,) = torch.autograd.grad(value, xt)
+        return -float(value.item()), -grad.reshape(-1).numpy().astype(float)
+
+    for seed in seeds:
+        res = minimize(negative, seed, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)))
+        if not res.success:
+            continue
+        value = -float(np.squeeze(res.fun))
+        if value >= v_best:
+            x_best, v_best = np.asarray(res.x, dtype=float), value
+    return np.clip(x_best, lo, hi), v_best
+
+
+# -- the searcher ------------------------------------------------------------------------------
+
+
+class LatentBO(Searcher):
+    """GLSO's BO loop as an ask/tell searcher (module docstring)."""
+
+    def __init__(self, context: SearchContext) -> None:
+        super().__init__(context)
+        if context.decoder is None:
+            raise SearchError("the glso method needs a latent decoder (--model)")
+        self.decoder: LatentDecoder = context.decoder
+        o = context.options
+        self.dim = int(self.decoder.latent_dim)
+        self.n_init = int(o.get("init", 50))
+        self.explore_every = int(o.get("explore_every", 10))
+        self.xi = float(o.get("xi", 0.01))
+        self.noise = float(o.get("noise", 1e-3))
+        self.n_warmup = int(o.get("n_warmup", 10000))
+        self.n_starts = int(o.get("n_starts", 10))
+        self.gp_restarts = int(o.get("gp_restarts", 5))
+        bound = float(o.get("bound", 3.0))
+        if bound <= 0 or self.n_init < 0 or self.explore_every < 0:
+            raise SearchError("glso options: bound must be positive, init and explore_every non-negative")
+        self.global_bounds = np.tile([-bound, bound], (self.dim, 1)).astype(float)
+        self.reduction: SequentialDomainReduction | None = None
+        if o.get("domain_reduction", True):
+            self.reduction = SequentialDomainReduction(
+                self.global_bounds,
+                minimum_window=float(o.get("min_window", 0.5)),
+                gamma_osc=float(o.get("gamma_osc", 0.7)),
+                gamma_pan=float(o.get("gamma_pan", 1.0)),
+                eta=float(o.get("eta", 0.9)),
+            )
+        self.bounds = self.global_bounds.copy()
+        self.x: list[np.ndarray] = []
+        self.y: list[float] = []
+
+    def phase(self, step: int) -> str:
+        """``init``, ``explore`` (uniform in the current bounds) or ``ei`` for the point of ``step``."""
+        if step < self.n_init:
+            return "init"
+        i = step - self.n_init
+        if self.explore_every > 0 and (i + 1) % self.explore_every == 0:
+            return "explore"
+        return "ei"
+
+    def suggest(self, step: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """The latent point of ``step`` and what to record about how it was chosen."""
+        phase = self.phase(step)
+        rng = self.context.rng(step, 0)
+        info: dict[str, Any] = {"phase": phase}
+        if phase == "init" or not self.x:
+            return rng.uniform(self.global_bounds[:, 0], self.global_bounds[:, 1]), info
+        if self.reduction is not None:
+            info["window"] = float(np.mean(self.bounds[:, 1] - self.bounds[:, 0]))
+        if phase == "explore":
+            return rng.uniform(self.bounds[:, 0], self.bounds[:, 1]), info
+        gp = fit_gp(
+            np.stack(self.x),
+            np.asarray(self.y),
+            noise=self.noise,
+            restarts=self.gp_restarts,
+            rng=self.context.rng(step, 1),
+        )
+        y_max = float(np.max(self.y))
+
+        def acq(xt: Any) -> Any:
+            mu, sigma = gp.predict(xt)
+            return expected_improvement(mu, sigma, y_max, self.xi)
+
+        z, value = maximize_acquisition(
+            acq, self.bounds, self.context.rng(step, 2), self.n_warmup, self.n_starts
+        )
+        info["ei"] = value
+        info["lengthscale"] = gp.lengthscale
+        return z, info
+
+    def ask(self) -> Candidate:
+        with torch_threads(1):
+            z, info = self.suggest(self.n_told)
+        graph = self.decoder.decode(z)
+        return Candidate(graph, latent=z, info=info)
+
+    def tell(self, record: Record) -> None:
+        if record.latent is None:
+            raise SearchError(f"step {record.step} has no latent point; not a glso record")
+        phase = self.phase(self.n_told)
+        self.x.append(np.asarray(record.latent, dtype=float))
+        self.y.append(MISSING_REWARD if record.reward is None else float(record.reward))
+        if self.reduction is not None and phase != "init":
+            self.bounds = self.reduction.update(self.x[int(np.argmax(self.y))])
+        super().tell(record)
+
+
+def make_searcher(context: SearchContext) -> LatentBO:
+    return LatentBO(context)
+
+
+# -- decoders ----------------------------------------------------------------------------------
+
+
+class ToyDecoder:
+    """A stand-in latent decoder for tests and dry runs (no VAE): a fixed random projection of z onto
+    ``k`` coordinates, cut into cells of width ``cell``; each cell seeds one random grammar derivation.
+    Nearby points decode to the same design, so the map is piecewise constant, like a VAE's greedy
+    decoder, with at most ``(2 cells)^k`` designs."""
+
+    def __init__(
+        self,
+        grammar: Any,
+        latent_dim: int = 4,
+        k: int = 3,
+        cell: float = 0.25,
+        cells: int = 12,
+        seed: int = 0,
+    ):
+        self.grammar = grammar
+        self._dim = int(latent_dim)
+        self.cell_width = float(cell)
+        self.cells = int(cells)
+        self.seed = int(seed)
+        rng = np.random.default_rng(seed)
+        self.projection = rng.standard_normal((int(k), self._dim)) / math.sqrt(self._dim)
+        self._cache: dict[tuple[int, ...], Any] = {}
+
+    @property
+    def latent_dim(self) -> int:
+        return self._dim
+
+    def cell(self, z: np.ndarray) -> tuple[int, ...]:
+        p = self.projection @ np.asarray(z, dtype=float) / self.cell_width
+        return tuple(int(c) for c in np.clip(np.floor(p), -self.cells, self.cells - 1))
+
+    def decode(self, z: np.ndarray) -> Any:
+        from glso.grammar.derive import random_derivation
+
+        key = self.cell(z)
+        if key not in self._cache:
+            rng = random.Random(f"toy-decoder:{self.seed}:{key}")
+            self._cache[key] = random_derivation(self.grammar, rng).graph
+        return self._cache[key].copy()
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:12]
+
+
+def shipped_model_path(name: str | None = None) -> Path | None:
+    """The shipped model file (``src/glso/model/data``), or None if no model is shipped."""
+    try:
+        from glso import model as model_pkg
+    except ImportError:
+        return None
+    folder = Path(model_pkg.__file__).parent / "data"
+    if name is not None:
+        path = folder / name
+        return path if path.is_file() else None
+    for candidate in ("default.pt", "glso.pt", "model.pt"):
+        if (folder / candidate).is_file():
+            return folder / candidate
+    found = sorted(folder.glob("*.pt")) if folder.is_dir() else []
+    return found[0] if len(found) == 1 else None
+
+
+def load_vae_decoder(path: Path, grammar: Any) -> LatentDecoder:
+    """Adapter from a VAE checkpoint to a ``LatentDecoder`` (see ``glso.model``)."""
+    raise SearchError(
+        f"{path}: loading VAE checkpoints is not available yet in this glso (glso.model has no loader); "
+        "use --model toy for a stand-in decoder"
+    )
+
+
+def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str, str | None]:
+    """``--model`` -> (decoder, label stored in the run's identity, model path or None).
+
+    ``None``/``default``: the shipped model; ``toy`` or ``toy:D``: a ``ToyDecoder`` of dimension D (4);
+    anything else: a checkpoint path, or the name of a shipped model file (``nopred.pt``).
+    """
+    if model is None or model == "default":
+        path = shipped_model_path()
+        if path is None:
+            raise SearchError("no VAE model is shipped yet; pass --model FILE (or --model toy, a stand-in)")
+        return load_vae_decoder(path, grammar), f"{path.name}@{_file_digest(path)}", str(path)
+    if model == "toy" or model.startswith("toy:"):
+        dim_text = model.partition(":")[2] or "4"
+        if not dim_text.isdigit() or int(dim_text) < 1:
+            raise SearchError(f"--model {model}: expected toy or toy:DIM with DIM a positive integer")
+        dim = int(dim_text)
+        return ToyDecoder(grammar, latent_dim=dim), f"toy:{dim}", None
+    path = Path(model)
+    if not path.is_file():
+        shipped = shipped_model_path(model)
+        if shipped is None:
+            raise SearchError(f"--model {model}: no such model file (and no shipped model of that name)")
+        path = shipped
+    try:
+        decoder = load_vae_decoder(path, grammar)
+    except GlsoError:
+        raise
+    return decoder, f"{path.name}@{_file_digest(path)}", str(path.resolve())
+
+
+__all__ = [
+    "FittedGP",
+    "LatentBO",
+    "ToyDecoder",
+    "expected_improvement",
+    "fit_gp",
+    "load_vae_decoder",
+    "make_searcher",
+    "maximize_acquisition",
+    "resolve_decoder",
+    "shipped_model_path",
+]

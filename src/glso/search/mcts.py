@@ -1,0 +1,392 @@
+"""RoboGrammar's Monte Carlo tree search over rule applications (reference §7.3).
+
+A state is a (partial) design graph with the rule sequence that derived it; states are keyed by the
+order-independent ``state_hash``, so transpositions (one graph reached by different sequences) share a
+node. Actions are the rules with an applicable match (each applied at its first match); none are left
+once ``max_depth`` rules were applied.
+
+Every node keeps its visit count N, the sum and max of the results backed up through it, per action the
+visit count, sum and max, the same three AMAF (all-moves-as-first) statistics per action, and a
+``blocked`` flag. One iteration:
+
+1. **selection** -- from the start graph, while the current state is a node and has actions, take the
+   action of highest score and step; the walk ends on the first state that is not a node yet (or on a
+   node without actions). Actions whose next state is a blocked node are skipped everywhere.
+2. **expansion** -- that last state becomes a node (one new node per iteration).
+3. **simulation** -- up to ``max_tries`` (1000) rollouts from it: states that are nodes choose by score,
+   others uniformly at random, until no action is left. A rollout counts as a success at the first
+   valid result (a terminal design that evaluates without self-collision or blow-up). When every try
+   fails the new node is blocked and the iteration starts over.
+4. **backpropagation** -- for each state of the successful path but the last that is a node: N += 1,
+   sum and max updated with the result; the taken action's count/sum/max; and for every distinct action
+   taken from that state onwards (the taken one included) the AMAF count/sum/max.
+
+Score of an action a at a node with N visits (k = ``amaf_threshold`` = 10, w = sqrt(k / (3N + k))):
+``(1 - w) max(a) + w AMAF_max(a) + sqrt(2 ln N / n_a)`` when a was taken, +inf otherwise; ties go to the
+first action in rule order, so untried actions are taken in rule-index order (as Python's ``max`` does
+in the original).
+
+Ask/tell: ``ask`` runs selection/expansion (when no iteration is pending) and rollouts until one ends on
+a terminal graph, and proposes that design. Rollouts that end on a non-terminal graph fail without an
+evaluation (RoboGrammar's ``get_result`` returns None for them), and so does a rollout ending on a graph
+whose design already came back invalid in this run: presimulation is deterministic, and the runner
+answers a repeated design from its cache, so it would fail again. ``tell`` with an invalid result is a
+failed try: the next ``ask`` continues the same iteration. A valid result (or a valid repeat answered
+from the runner's cache) is backed up and ends the iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from glso.grammar.derive import MAX_DEPTH
+from glso.grammar.grammar import Grammar
+from glso.grammar.graph import Graph
+from glso.grammar.hashing import state_hash
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns
+
+from .base import Candidate, Record, SearchContext, Searcher, SearchError
+
+#: RoboGrammar's rollout budget per iteration (``TreeSearch.max_tries``).
+MAX_TRIES = 1000
+#: RoboGrammar's AMAF threshold k.
+AMAF_THRESHOLD = 10.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Replay-based restore, shared by the stateful searchers (mcts, ghs, ga)
+
+
+class ReplaySearcher(Searcher):
+    """A searcher whose ``tell`` needs the bookkeeping of the ``ask`` that produced the record.
+
+    ``restore`` therefore replays the run: for every stored record it asks again (``ask`` depends only
+    on the state and ``SearchContext.rng/pyrandom(step)``), checks that the replayed candidate is the
+    stored design, and tells the record.
+    """
+
+    def restore(self, records: Sequence[Record]) -> None:
+        from glso.design.canonical import design_hash
+
+        for record in records:
+            candidate = self.ask()
+            digest = design_hash(candidate.graph)
+            if digest != record.design_hash:
+                raise SearchError(
+                    f"{self.context.method}: cannot resume: step {record.step} replays design {digest}, "
+                    f"the store has {record.design_hash} (code or options changed since the run started?)"
+                )
+            self.tell(record)
+
+
+def record_result(record: Record) -> float | None:
+    """The result a record gives a RoboGrammar-style search: its reward if valid, else None."""
+    if record.valid and record.reward is not None and math.isfinite(record.reward):
+        return float(record.reward)
+    return None
+
+
+# ----------------------------------------------------------------------------------------------
+# The tree
+
+
+@dataclass
+class Node:
+    """Statistics of one state (see the module docstring). Per-action lists are indexed by rule."""
+
+    n_rules: int
+    visit_count: int = 0
+    result_sum: float = 0.0
+    result_max: float = -math.inf
+    blocked: bool = False
+    action_counts: list[int] = field(default_factory=list)
+    action_sums: list[float] = field(default_factory=list)
+    action_maxes: list[float] = field(default_factory=list)
+    amaf_counts: list[int] = field(default_factory=list)
+    amaf_sums: list[float] = field(default_factory=list)
+    amaf_maxes: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        n = self.n_rules
+        if not self.action_counts:
+            self.action_counts = [0] * n
+            self.action_sums = [0.0] * n
+            self.action_maxes = [-math.inf] * n
+            self.amaf_counts = [0] * n
+            self.amaf_sums = [0.0] * n
+            self.amaf_maxes = [-math.inf] * n
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One available action: the rule, the graph it yields and that graph's state hash."""
+
+    rule: int
+    graph: Graph
+    key: str
+
+
+class TreeSearch:
+    """The MCTS tree and its policies over a grammar (no evaluation: see ``MCTSSearcher``)."""
+
+    def __init__(
+        self,
+        grammar: Grammar,
+        max_depth: int = MAX_DEPTH,
+        amaf_threshold: float = AMAF_THRESHOLD,
+    ) -> None:
+        self.grammar = grammar
+        self.max_depth = int(max_depth)
+        self.amaf_threshold = float(amaf_threshold)
+        self.n_rules = len(grammar.rules)
+        self.nodes: dict[str, Node] = {}
+        self.n_blocked = 0
+        self._patterns = compiled_patterns(grammar.rules)
+        self._steps: dict[str, list[Step]] = {}  # transitions of states that are nodes (cached)
+
+    # -- the environment --------------------------------------------------------------------------
+    def _applicable(self, graph: Graph) -> list[tuple[int, Match]]:
+        """(rule, first applicable match) of every applicable rule, in rule order."""
+        index = TargetIndex(graph)
+        out = []
+        for rule, pattern in enumerate(self._patterns):
+            nodes = pattern.first_applicable_nodes(index)
+            if nodes is not None:
+                out.append((rule, Match(nodes, pattern.edge_mapping(nodes, index))))
+        return out
+
+    def _step(self, graph: Graph, rule: int, match: Match) -> Step:
+        nxt = apply_rule(self.grammar.rules[rule], graph, match)
+        return Step(rule, nxt, state_hash(nxt))
+
+    def _all_steps(self, graph: Graph, key: str) -> list[Step]:
+        cached = self._steps.get(key)
+        if cached is not None:
+            return cached
+        steps = [self._step(graph, rule, match) for rule, match in self._applicable(graph)]
+        if key in self.nodes:
+            self._steps[key] = steps
+        return steps
+
+    def actions(self, graph: Graph, key: str, depth: int) -> list[Step]:
+        """Available actions of a state after ``depth`` rules, without those leading to blocked nodes."""
+        if depth >= self.max_depth:
+            return []
+        out = []
+        for step in self._all_steps(graph, key):
+            node = self.nodes.get(step.key)
+            if node is None or not node.blocked:
+                out.append(step)
+        return out
+
+    def _next(self, graph: Graph, key: str, depth: int, rng: random.Random) -> Step | None:
+        """The action a rollout takes from a state (None when no action is left)."""
+        if key in self.nodes or self.n_blocked:
+            steps = self.actions(graph, key, depth)
+            return self.select(key, steps, rng) if steps else None
+        # Not a node and nothing is blocked: the filter keeps every action, so a uniform choice over the
+        # applicable rules is the same draw; only the chosen rule needs applying.
+        if depth >= self.max_depth:
+            return None
+        options = self._applicable(graph)
+        if not options:
+            return None
+        rule, match = options[rng.randrange(len(options))]
+        return self._step(graph, rule, match)
+
+    # -- the policy -------------------------------------------------------------------------------
+    def score(self, node: Node, rule: int) -> float:
+        """RoboGrammar's action score (see the module docstring)."""
+        n_a = node.action_counts[rule]
+        if n_a == 0:
+            return math.inf
+        k = self.amaf_threshold
+        w = math.sqrt(k / (3.0 * node.visit_count + k))
+        explore = math.sqrt(2.0 * math.log(node.visit_count) / n_a)
+        return (1.0 - w) * node.action_maxes[rule] + w * node.amaf_maxes[rule] + explore
+
+    def select(self, key: str, steps: list[Step], rng: random.Random) -> Step:
+        """The highest-scoring action (first on ties) at a node; a uniform choice elsewhere."""
+        node = self.nodes.get(key)
+        if node is None:
+            return steps[rng.randrange(len(steps))]
+        best, best_score = steps[0], self.score(node, steps[0].rule)
+        for step in steps[1:]:
+            s = self.score(node, step.rule)
+            if s > best_score:
+                best, best_score = step, s
+        return best
+
+    # -- the phases -------------------------------------------------------------------------------
+    def selection(self, rng: random.Random) -> tuple[list[Graph], list[str], list[int]]:
+        """Selection and expansion: the path (graphs, keys, rules) to the new (or final) node."""
+        graph = self.grammar.start_graph()
+        graphs, keys, rules = [graph], [state_hash(graph)], []
+        while keys[-1] in self.nodes:
+            steps = self.actions(graphs[-1], keys[-1], len(rules))
+            if not steps:
+                break
+            step = self.select(keys[-1], steps, rng)
+            graphs.append(step.graph)
+            keys.append(step.key)
+            rules.append(step.rule)
+        if keys[-1] not in self.nodes:
+            self.nodes[keys[-1]] = Node(self.n_rules)
+        return graphs, keys, rules
+
+    def rollout(
+        self, graphs: list[Graph], keys: list[str], rules: list[int], rng: random.Random
+    ) -> tuple[list[Graph], list[str], list[int]]:
+        """Continue a path with the same action choice until no action is left."""
+        graphs, keys, rules = list(graphs), list(keys), list(rules)
+        while True:
+            step = self._next(graphs[-1], keys[-1], len(rules), rng)
+            if step is None:
+                return graphs, keys, rules
+            graphs.append(step.graph)
+            keys.append(step.key)
+            rules.append(step.rule)
+
+    def backpropagate(self, keys: Sequence[str], rules: Sequence[int], result: float) -> None:
+        """Back a result up a path (``keys[i]`` --``rules[i]``--> ``keys[i + 1]``)."""
+        for i, key in enumerate(keys[:-1]):
+            node = self.nodes.get(key)
+            if node is None:
+                continue
+            node.visit_count += 1
+            node.result_sum += result
+            node.result_max = max(node.result_max, result)
+            a = rules[i]
+            node.action_counts[a] += 1
+            node.action_sums[a] += result
+            node.action_maxes[a] = max(node.action_maxes[a], result)
+            for b in set(rules[i:]):
+                node.amaf_counts[b] += 1
+                node.amaf_sums[b] += result
+                node.amaf_maxes[b] = max(node.amaf_maxes[b], result)
+
+    def block(self, key: str) -> None:
+        node = self.nodes[key]
+        if not node.blocked:
+            node.blocked = True
+            self.n_blocked += 1
+
+
+# ----------------------------------------------------------------------------------------------
+# The searcher
+
+
+@dataclass
+class _Iteration:
+    graphs: list[Graph]
+    keys: list[str]
+    rules: list[int]
+    tries: int = 0
+
+
+class MCTSSearcher(ReplaySearcher):
+    """RoboGrammar's MCTS behind the ask/tell interface (options: ``max_depth``, ``max_tries``,
+    ``amaf_threshold``)."""
+
+    def __init__(self, context: SearchContext) -> None:
+        super().__init__(context)
+        opts = context.options
+        self.tree = TreeSearch(
+            context.grammar,
+            int(opts.get("max_depth", MAX_DEPTH)),
+            float(opts.get("amaf_threshold", AMAF_THRESHOLD)),
+        )
+        self.max_tries = int(opts.get("max_tries", MAX_TRIES))
+        self._iteration: _Iteration | None = None
+        self._proposed: tuple[list[str], list[int]] | None = None
+        # State hashes of terminal graphs whose design came back invalid in this run: the runner answers
+        # a repeated design from its cache, so proposing one again can only fail again.
+        self._known_invalid: set[str] = set()
+        self.iterations = 0  # completed (valid) iterations
+        self.blocked_nodes = 0
+        self.failed_nonterminal = 0  # rollouts that ended on a non-terminal graph
+        self.failed_known_invalid = 0  # rollouts that ended on a graph already known to be invalid
+        self.failed_evaluated = 0  # proposed designs that came back invalid
+
+    def ask(self) -> Candidate:
+        rng = self.context.pyrandom(self.n_told)
+        while True:
+            if self._iteration is None:
+                graphs, keys, rules = self.tree.selection(rng)
+                self._iteration = _Iteration(graphs, keys, rules)
+            it = self._iteration
+            if it.tries >= self.max_tries:
+                self.tree.block(it.keys[-1])
+                self.blocked_nodes += 1
+                self._iteration = None
+                root = self.tree.nodes.get(state_hash(self.context.grammar.start_graph()))
+                if root is not None and root.blocked:
+                    raise SearchError("mcts: every state is blocked (no valid design can be found)")
+                continue
+            it.tries += 1
+            graphs, keys, rules = self.tree.rollout(it.graphs, it.keys, it.rules, rng)
+            final = graphs[-1]
+            if not final.is_terminal():
+                self.failed_nonterminal += 1
+                continue
+            if keys[-1] in self._known_invalid:
+                self.failed_known_invalid += 1
+                continue
+            self._proposed = (keys, rules)
+            return Candidate(final, rules=tuple(rules), info=self._info(it))
+
+    def _info(self, it: _Iteration) -> dict[str, Any]:
+        return {
+            "iteration": self.iterations,
+            "try": it.tries,
+            "tree_nodes": len(self.tree.nodes),
+            "blocked_nodes": self.blocked_nodes,
+            "failed_nonterminal": self.failed_nonterminal,
+            "failed_known_invalid": self.failed_known_invalid,
+            "failed_evaluated": self.failed_evaluated,
+        }
+
+    def tell(self, record: Record) -> None:
+        super().tell(record)
+        if self._proposed is None:
+            raise SearchError("mcts: tell() without a matching ask()")
+        keys, rules = self._proposed
+        self._proposed = None
+        result = record_result(record)
+        if result is None:
+            self.failed_evaluated += 1
+            self._known_invalid.add(keys[-1])
+            return
+        self.tree.backpropagate(keys, rules, result)
+        self.iterations += 1
+        self._iteration = None
+
+
+#: Options of the ``mcts`` method and their defaults.
+MCTS_DEFAULTS: dict[str, Any] = {
+    "max_depth": MAX_DEPTH,
+    "max_tries": MAX_TRIES,
+    "amaf_threshold": AMAF_THRESHOLD,
+}
+
+
+def make_searcher(context: SearchContext) -> MCTSSearcher:
+    return MCTSSearcher(context)
+
+
+__all__ = [
+    "AMAF_THRESHOLD",
+    "MAX_TRIES",
+    "MCTS_DEFAULTS",
+    "MCTSSearcher",
+    "Node",
+    "ReplaySearcher",
+    "Step",
+    "TreeSearch",
+    "make_searcher",
+    "record_result",
+]

@@ -1,0 +1,61 @@
+"""Reports: curves, the best-reward table at fixed budgets and the best design files."""
+
+from __future__ import annotations
+
+import csv
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from glso.design.canonical import design_hash
+from glso.results.plots import band, best_so_far
+from glso.results.report import build_report
+from glso.results.store import Store
+from glso.search.runner import RunConfig, Runner
+
+
+def fake_evaluator(graph, task, fidelity, seed, threads, policy):
+    v = int(design_hash(graph)[:6], 16)
+    return SimpleNamespace(reward=4.0 + (v % 89) / 89, valid=True, reason=None, physics_steps=3, inputs=None)
+
+
+def test_best_so_far_and_band():
+    assert best_so_far([None, 4.0, 3.9, None, 4.5, 4.1]) == pytest.approx(
+        [np.nan, 4.0, 4.0, 4.0, 4.5, 4.5], nan_ok=True
+    )
+    x, mean, lo, hi, n = band([np.array([1.0, 2.0, 3.0]), np.array([3.0, 4.0])])
+    assert list(x) == [1, 2, 3] and list(n) == [2, 2, 1]
+    assert mean == pytest.approx([2.0, 3.0, 3.0]) and lo == pytest.approx([1.0, 2.0, 3.0])
+    assert hi == pytest.approx([3.0, 4.0, 3.0])
+
+
+def test_report_files(tmp_path):
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for seed, budget in ((0, 52), (1, 55)):  # reaches the 50-evaluation column
+            Runner(
+                store,
+                RunConfig("random", "flat", budget, seed=seed, fidelity="smoke", threads=1),
+                evaluator=fake_evaluator,
+            ).run()
+        Runner(store, RunConfig("random", "flat", 4, seed=0, fidelity="smoke", threads=1)).run()  # real sims
+        result = build_report(store, tmp_path / "report", video=True)
+    out = tmp_path / "report"
+    assert result.markdown == out / "report.md" and (out / "flat-smoke.png").stat().st_size > 1000
+    md = result.markdown.read_text()
+    assert "## flat (smoke fidelity)" in md and "![best so far on flat](flat-smoke.png)" in md
+    assert "| random | 3 |" in md and "## Runs" in md
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    assert (
+        rows[0]["series"] == "random"
+        and rows[0]["best_at_50_mean"] != ""
+        and rows[0]["best_at_100_mean"] == ""
+    )
+    best = out / "best" / "flat-smoke"
+    assert (best / "best.json").is_file() and (best / "best.xml").is_file()
+    files = result.best_files["flat-smoke"]
+    if files.get("video") is None:  # no headless OpenGL, or the best design came from the fake evaluator
+        assert files["warnings"]
+    else:
+        assert (best / "best.mp4").stat().st_size > 0 and (best / "best.png").is_file()

@@ -1,0 +1,193 @@
+"""GLSO's BO as a searcher: schedule, bounds, accounting under the GLSO invalid policy, restore."""
+
+from __future__ import annotations
+
+import random
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from glso.control.task import get_task
+from glso.design.canonical import design_hash
+from glso.grammar.derive import random_derivation
+from glso.grammar.loader import load_grammar
+from glso.results.store import Store
+from glso.search.base import LatentDecoder, SearchContext
+from glso.search.latent_bo import LatentBO, ToyDecoder, resolve_decoder
+from glso.search.runner import RunConfig, Runner
+
+FAST = {"n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
+
+
+class ProjectionDecoder:
+    """A fake VAE decoder: a fixed random projection of z picks one of a few rule-choice streams."""
+
+    def __init__(self, grammar, dim: int = 3, levels: int = 24) -> None:
+        self.grammar = grammar
+        self.levels = levels
+        self.w = np.random.default_rng(7).standard_normal((4, dim))
+        self._dim = dim
+        self.cache: dict = {}
+
+    @property
+    def latent_dim(self) -> int:
+        return self._dim
+
+    def decode(self, z):
+        u = (np.tanh(self.w @ np.asarray(z) / 2) + 1) / 2
+        choice = tuple(int(c) for c in np.clip(np.floor(u * self.levels), 0, self.levels - 1))
+        if choice not in self.cache:
+            self.cache[choice] = random_derivation(self.grammar, random.Random(str(choice))).graph
+        return self.cache[choice]
+
+
+class FakeEvaluator:
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, graph, task, fidelity, seed, threads, policy):
+        self.calls += 1
+        v = int(design_hash(graph)[:6], 16)
+        if v % 3 == 0:
+            return SimpleNamespace(
+                reward=3.8, valid=False, reason="self_collision", physics_steps=1, inputs=None
+            )
+        return SimpleNamespace(
+            reward=4.0 + (v % 101) / 101, valid=True, reason=None, physics_steps=5, inputs=None
+        )
+
+
+@pytest.fixture(scope="module")
+def grammar():
+    return load_grammar(None)
+
+
+def run_bo(db, grammar, budget, options, evaluator=None, decoder=None, **kw):
+    with Store(db) as store:
+        config = RunConfig("glso", "flat", budget, seed=2, fidelity="smoke", options=options, threads=1)
+        runner = Runner(
+            store,
+            config,
+            decoder=decoder or ProjectionDecoder(grammar),
+            model_label="proj",
+            evaluator=evaluator,
+            grammar=grammar,
+            **kw,
+        )
+        return runner.run()
+
+
+def test_fake_decoder_satisfies_the_protocol(grammar):
+    assert isinstance(ProjectionDecoder(grammar), LatentDecoder)
+    assert isinstance(ToyDecoder(grammar), LatentDecoder)
+
+
+def test_glso_end_to_end_smoke(tmp_path, grammar):
+    result = run_bo(tmp_path / "g.sqlite", grammar, budget=7, options={"init": 4, **FAST})
+    assert result.status == "done" and result.n_counted == 7
+    assert result.run.invalid_policy == "glso" and result.run.model == "proj"
+    phases = [r.info["phase"] for r in result.records]
+    assert phases[:4] == ["init"] * 4 and set(phases[4:]) <= {"ei", "explore"}
+    for r in result.records:
+        assert r.latent.shape == (3,) and np.all(np.abs(r.latent) <= 3.0)
+        assert r.reward is not None
+        if not r.valid and not r.repeat:  # GLSO scores invalid designs and counts them
+            assert r.counted and r.reward == {"self_collision": 3.8, "unstable": 4.0}[r.reason]
+
+
+def test_glso_accounting_counts_invalid_not_repeats(tmp_path, grammar):
+    fake = FakeEvaluator()
+    result = run_bo(tmp_path / "g.sqlite", grammar, budget=12, options={"init": 6, **FAST}, evaluator=fake)
+    records = result.records
+    assert sum(r.counted for r in records) == 12 and fake.calls == 12
+    assert [r.eval_index for r in records if r.counted] == list(range(1, 13))
+    assert all(r.counted for r in records if not r.repeat)
+    assert any(not r.valid for r in records if r.counted)
+    for r in records:
+        if r.repeat:
+            assert not r.counted and records[r.repeat_of].design_hash == r.design_hash
+            assert r.reward == records[r.repeat_of].reward
+
+
+def test_schedule_and_domain_reduction(grammar):
+    context = SearchContext(
+        "glso",
+        get_task("flat"),
+        0,
+        100,
+        grammar,
+        {"init": 5, "explore_every": 10},
+        ProjectionDecoder(grammar),
+    )
+    bo = LatentBO(context)
+    phases = [bo.phase(s) for s in range(40)]
+    assert phases[:5] == ["init"] * 5
+    explore = [s for s, p in enumerate(phases) if p == "explore"]
+    assert explore == [14, 24, 34]  # (i + 1) % 10 == 0 for iteration i = step - init
+    # Bounds stay at +-3 during the initial points and shrink after each later iteration.
+    rng = np.random.default_rng(0)
+    for step in range(12):
+        r_before = bo.reduction.r.copy()
+        z = rng.uniform(-3, 3, 3) if step < 5 else rng.uniform(bo.bounds[:, 0], bo.bounds[:, 1])
+        bo.tell(SimpleNamespace(step=step, latent=z, reward=float(rng.uniform(3.8, 4.5))))
+        if step < 5:
+            assert np.array_equal(bo.bounds, np.tile([-3.0, 3.0], (3, 1)))
+            assert np.array_equal(bo.reduction.r, r_before)
+        else:
+            assert np.all(bo.reduction.r < r_before)
+            assert np.all(bo.bounds >= -3) and np.all(bo.bounds <= 3)
+    incumbent = bo.x[int(np.argmax(bo.y))]
+    assert np.all((bo.bounds[:, 0] <= incumbent) & (incumbent <= bo.bounds[:, 1]))
+    off = LatentBO(
+        SearchContext(
+            "glso",
+            get_task("flat"),
+            0,
+            100,
+            grammar,
+            {"init": 1, "domain_reduction": False},
+            ProjectionDecoder(grammar),
+        )
+    )
+    for step in range(4):
+        off.tell(SimpleNamespace(step=step, latent=np.zeros(3), reward=4.0))
+    assert off.reduction is None and np.array_equal(off.bounds, np.tile([-3.0, 3.0], (3, 1)))
+
+
+def test_restore_equals_incremental_state(tmp_path, grammar):
+    result = run_bo(
+        tmp_path / "g.sqlite", grammar, budget=9, options={"init": 3, **FAST}, evaluator=FakeEvaluator()
+    )
+    context = SearchContext(
+        "glso", get_task("flat"), 2, 9, grammar, {"init": 3, **FAST}, ProjectionDecoder(grammar)
+    )
+    fresh = LatentBO(context)
+    fresh.restore(result.records[:-1])
+    again = fresh.ask()  # re-asks the last step exactly
+    assert np.array_equal(again.latent, result.records[-1].latent)
+
+
+def test_no_domain_reduction_option_changes_identity(tmp_path, grammar):
+    a = run_bo(
+        tmp_path / "g.sqlite", grammar, budget=3, options={"init": 3, **FAST}, evaluator=FakeEvaluator()
+    )
+    b = run_bo(
+        tmp_path / "g.sqlite",
+        grammar,
+        budget=3,
+        options={"init": 3, "domain_reduction": False, **FAST},
+        evaluator=FakeEvaluator(),
+    )
+    assert a.run.id != b.run.id and b.run.options["domain_reduction"] is False
+
+
+def test_resolve_decoder(grammar):
+    decoder, label, path = resolve_decoder("toy:5", grammar)
+    assert decoder.latent_dim == 5 and label == "toy:5" and path is None
+    z = np.full(5, 0.3)
+    assert design_hash(decoder.decode(z)) == design_hash(decoder.decode(z + 1e-6))
+    with pytest.raises(Exception, match="no such model"):
+        resolve_decoder("missing-model.pt", grammar)
+    with pytest.raises(Exception, match="toy:DIM"):
+        resolve_decoder("toy:x", grammar)

@@ -1,0 +1,115 @@
+"""The search commands: optimize, runs list/export, demo's fallback, and their one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+import pytest
+
+from glso.cli import main
+
+BASE = ["--task", "flat", "--fidelity", "smoke", "--threads", "1"]
+FAST = ["--set", "n_warmup=200", "--set", "n_starts=2", "--set", "gp_restarts=1"]
+
+
+def cli(capsys, *argv):
+    main(list(argv))
+    return capsys.readouterr().out
+
+
+def fails(capsys, *argv) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(list(argv))
+    assert exc.value.code != 0
+    return capsys.readouterr().err
+
+
+def test_optimize_random_then_list_and_export(tmp_path, capsys):
+    db = tmp_path / "runs" / "g.sqlite"
+    out = cli(
+        capsys, "optimize", "--method", "random", "--budget", "4", "--seed", "1", *BASE, "--db", str(db)
+    )
+    assert "run 1 (run1-random-flat-s1-smoke-n4) started" in out and "run 1 done: 4/4 evaluations" in out
+    folder = db.parent / "run1-random-flat-s1-smoke-n4"
+    assert (folder / "best.json").is_file() and (folder / "best.xml").read_text().startswith("<mujoco")
+    assert (folder / "best.mp4").is_file() or "video skipped" in out
+    again = cli(
+        capsys, "optimize", "--method", "random", "--budget", "4", "--seed", "1", *BASE, "--db", str(db)
+    )
+    assert "already done: 4/4" in again
+    listing = cli(capsys, "runs", "list", "--db", str(db), "--json")
+    (run,) = json.loads(listing)
+    assert run["evaluations"] == 4 and run["status"] == "done" and run["method"] == "random"
+    assert "random" in cli(capsys, "runs", "list", "--db", str(db))
+    text = cli(capsys, "runs", "export", "1", "--db", str(db), "--format", "csv")
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert sum(r["counted"] == "1" for r in rows) == 4
+    exported = tmp_path / "run1.json"
+    cli(
+        capsys,
+        "runs",
+        "export",
+        "run1-random-flat-s1-smoke-n4",
+        "--db",
+        str(db),
+        "--format",
+        "json",
+        "-o",
+        str(exported),
+    )
+    assert len(json.loads(exported.read_text())["evaluations"]) == len(rows)
+
+
+def test_optimize_glso_with_toy_model(tmp_path, capsys):
+    db = tmp_path / "g.sqlite"
+    out = cli(
+        capsys,
+        "optimize",
+        "--method",
+        "glso",
+        "--model",
+        "toy:3",
+        "--budget",
+        "5",
+        "--init",
+        "3",
+        *FAST,
+        *BASE,
+        "--db",
+        str(db),
+        "--no-video",
+        "--no-domain-reduction",
+    )
+    assert "5/5 evaluations" in out
+    (run,) = json.loads(cli(capsys, "runs", "list", "--db", str(db), "--json"))
+    assert run["model"] == "toy:3" and run["options"]["domain_reduction"] is False
+    assert run["options"]["init"] == 3 and run["resolved_options"]["xi"] == 0.01
+    data = json.loads(cli(capsys, "runs", "export", "1", "--db", str(db), "--format", "json"))
+    assert all(len(e["latent"]) == 3 for e in data["evaluations"])
+
+
+def test_errors_are_one_line(tmp_path, capsys):
+    db = str(tmp_path / "g.sqlite")
+    cases = [
+        (["optimize", "--method", "mcts", "--budget", "3", *BASE, "--db", db], "unknown search method"),
+        (["optimize", "--method", "random", "--budget", "0", *BASE, "--db", db], "--budget"),
+        (["optimize", "--method", "random", "--budget", "3", "--task", "moon", "--db", db], "unknown task"),
+        (["optimize", "--method", "random", "--budget", "3", "--model", "x.pt", *BASE, "--db", db], "model"),
+        (
+            ["optimize", "--method", "random", "--budget", "3", "--no-domain-reduction", *BASE, "--db", db],
+            "glso",
+        ),
+        (
+            ["optimize", "--method", "glso", "--model", "nope.pt", "--budget", "3", *BASE, "--db", db],
+            "nope.pt",
+        ),
+        (["optimize", "--method", "random", "--budget", "3", "--set", "bogus=1", *BASE, "--db", db], "bogus"),
+        (["runs", "list", "--db", str(tmp_path / "missing.sqlite")], "no such results database"),
+        (["runs", "export", "7", "--db", db], "no run"),
+        (["runs", "export", "1", "--db", db, "--format", "xml"], "csv or json"),
+    ]
+    for argv, needle in cases:
+        err = fails(capsys, *argv)
+        assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)

@@ -1,0 +1,106 @@
+"""Expected improvement and the GP on hand examples; the GP against scikit-learn's GLSO setup."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from glso.search.latent_bo import expected_improvement, fit_gp, matern52, matern_kernel, maximize_acquisition
+
+
+def test_ei_hand_values():
+    # a = 1 - 0.5 - 0.01 = 0.49, Z = 0.49: Phi = 0.687933, phi = 0.353812 -> 0.49 * 0.687933 + 0.353812.
+    assert expected_improvement(1.0, 1.0, 0.5, 0.01) == pytest.approx(0.690899, abs=1e-5)
+    # a = -0.51, sigma = 0.5, Z = -1.02: Phi = 0.153864, phi = 0.237132 -> -0.078471 + 0.118566.
+    assert expected_improvement(0.0, 0.5, 0.5, 0.01) == pytest.approx(0.040095, abs=1e-5)
+    # No uncertainty: EI = max(a, 0).
+    assert expected_improvement(2.0, 0.0, 1.0, 0.01) == pytest.approx(0.99)
+    assert expected_improvement(0.0, 0.0, 1.0, 0.01) == pytest.approx(0.0)
+    mu, sigma = torch.tensor([1.0, 0.0], dtype=torch.float64), torch.tensor([1.0, 0.5], dtype=torch.float64)
+    ei = expected_improvement(mu, sigma, 0.5, 0.01)
+    assert ei.numpy() == pytest.approx([0.690899, 0.040095], abs=1e-5)
+
+
+def test_matern_matches_gpytorch_and_formula():
+    x = torch.tensor([[0.0, 0.0], [0.3, -0.4], [2.0, 1.0]], dtype=torch.float64)
+    k = matern_kernel(0.7).forward(x, x)
+    r = torch.cdist(x, x) / 0.7
+    assert torch.allclose(k, matern52(r))
+    # r = 0.5 / 0.7: (1 + sqrt5 r + 5 r^2 / 3) exp(-sqrt5 r)
+    r01 = 0.5 / 0.7
+    assert float(k[0, 1]) == pytest.approx(
+        (1 + math.sqrt(5) * r01 + 5 * r01**2 / 3) * math.exp(-math.sqrt(5) * r01)
+    )
+
+
+def _data():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-3, 3, size=(12, 2))
+    y = 4.0 + np.sin(x[:, 0]) + 0.5 * np.cos(x[:, 1])
+    return x, y
+
+
+def test_gp_posterior_by_hand():
+    x, y = _data()
+    gp = fit_gp(x, y, restarts=2, rng=np.random.default_rng(0))
+    ys = (y - y.mean()) / y.std()
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1) / gp.lengthscale
+    k = (1 + math.sqrt(5) * d + 5 * d**2 / 3) * np.exp(-math.sqrt(5) * d) + 1e-3 * np.eye(len(x))
+    q = np.array([[0.5, 0.5], [-2.0, 1.0]])
+    dq = np.linalg.norm(q[:, None] - x[None], axis=-1) / gp.lengthscale
+    kq = (1 + math.sqrt(5) * dq + 5 * dq**2 / 3) * np.exp(-math.sqrt(5) * dq)
+    mean = y.mean() + y.std() * kq @ np.linalg.solve(k, ys)
+    std = y.std() * np.sqrt(1 - np.einsum("ij,ji->i", kq, np.linalg.solve(k, kq.T)))
+    mu, sigma = gp.predict(torch.as_tensor(q))
+    assert mu.numpy() == pytest.approx(mean, rel=1e-9)
+    assert sigma.numpy() == pytest.approx(std, rel=1e-7)
+    lml = -0.5 * ys @ np.linalg.solve(k, ys) - 0.5 * np.linalg.slogdet(k)[1] - 6 * math.log(2 * math.pi)
+    assert gp.log_marginal_likelihood == pytest.approx(lml, rel=1e-9)
+    # The same GP as a BoTorch SingleTaskGP gives the same posterior (standardised scale).
+    post = gp.botorch_model().posterior(torch.as_tensor(q).unsqueeze(-2))
+    assert (y.mean() + y.std() * post.mean.reshape(-1)).detach().numpy() == pytest.approx(mean, rel=1e-7)
+    assert (y.std() * post.variance.reshape(-1).sqrt()).detach().numpy() == pytest.approx(std, rel=1e-5)
+
+
+def test_gp_matches_scikit_learn():
+    sklearn_gp = pytest.importorskip("sklearn.gaussian_process")
+    from sklearn.gaussian_process.kernels import Matern
+
+    x, y = _data()
+    reference = sklearn_gp.GaussianProcessRegressor(
+        kernel=Matern(length_scale=1.0, nu=2.5),
+        alpha=1e-3,
+        normalize_y=True,
+        n_restarts_optimizer=5,
+        random_state=0,
+    ).fit(x, y)
+    gp = fit_gp(x, y, restarts=5, rng=np.random.default_rng(0))
+    assert gp.lengthscale == pytest.approx(reference.kernel_.length_scale, rel=1e-3)
+    q = np.array([[0.5, 0.5], [-2.0, 1.0], [2.9, -2.9]])
+    mean, std = reference.predict(q, return_std=True)
+    mu, sigma = gp.predict(torch.as_tensor(q))
+    assert mu.numpy() == pytest.approx(mean, rel=1e-4)
+    assert sigma.numpy() == pytest.approx(std, rel=1e-3, abs=1e-6)
+
+
+def test_constant_targets_standardise_like_scikit_learn():
+    x = np.array([[0.0], [1.0], [2.0]])
+    gp = fit_gp(x, np.full(3, 4.0), restarts=0)
+    assert gp.y_std == 1.0 and gp.y_mean == 4.0
+    mu, _ = gp.predict(torch.tensor([[0.5]], dtype=torch.float64))
+    assert float(mu) == pytest.approx(4.0)
+
+
+def test_maximize_acquisition_finds_a_known_optimum():
+    def acq(x):
+        return -((x - torch.tensor([1.0, -0.5], dtype=torch.float64)) ** 2).sum(-1)
+
+    bounds = np.array([[-3.0, 3.0], [-3.0, 3.0]])
+    z, value = maximize_acquisition(acq, bounds, np.random.default_rng(0), n_warmup=100, n_starts=3)
+    assert z == pytest.approx([1.0, -0.5], abs=1e-5) and value == pytest.approx(0.0, abs=1e-9)
+    # Within narrowed bounds the optimum is on the boundary.
+    z, _ = maximize_acquisition(acq, np.array([[-3.0, 0.0], [0.0, 3.0]]), np.random.default_rng(0), 100, 3)
+    assert z == pytest.approx([0.0, 0.0], abs=1e-6)

@@ -1,0 +1,136 @@
+"""Resume after a crash: a run killed with SIGKILL mid-evaluation and rerun gives the same database rows
+as an uninterrupted run (nothing lost, repeated or double counted)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(os.name != "posix", reason="needs POSIX signals")
+
+# Everything that must match between a resumed and an uninterrupted run (not timings).
+COLUMNS = (
+    "step, eval_index, method, task, seed, fidelity, latent, design, design_hash, reward, valid, reason, "
+    "physics_steps, repeat, repeat_of, counted, mppi_seed, threads, info, inputs"
+)
+
+SCRIPT = textwrap.dedent(
+    """
+    import os, signal, sys
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner, default_evaluator
+
+    db, method, budget, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    calls = 0
+
+    def evaluator(*args):
+        global calls
+        calls += 1
+        result = default_evaluator(*args)
+        if calls == kill_at:  # die mid-evaluation: simulated, not yet written
+            os.kill(os.getpid(), signal.SIGKILL)
+        return result
+
+    options = {}
+    model = None
+    if method == "glso":
+        model = "toy:3"
+        options = {"init": 4, "n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
+    with Store(db) as store:
+        config = RunConfig(method, "flat", budget, seed=3, fidelity="smoke", model=model, options=options,
+                           threads=1)
+        Runner(store, config, evaluator=evaluator).run()
+    """
+)
+
+
+def rows(db: Path) -> list[tuple]:
+    conn = sqlite3.connect(db)
+    try:
+        return conn.execute(f"SELECT {COLUMNS} FROM evaluations ORDER BY run_id, step").fetchall()
+    finally:
+        conn.close()
+
+
+def run_script(tmp_path: Path, db: Path, method: str, budget: int, kill_at: int) -> int:
+    script = tmp_path / "run.py"
+    script.write_text(SCRIPT)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(db), method, str(budget), str(kill_at)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if proc.returncode not in (0, -signal.SIGKILL):
+        raise AssertionError(proc.stderr)
+    return proc.returncode
+
+
+@pytest.mark.parametrize("method, budget, kills", [("random", 8, (3,)), ("glso", 8, (6, 2))])
+def test_kill9_mid_evaluation_then_resume(tmp_path, method, budget, kills):
+    reference = tmp_path / "reference.sqlite"
+    assert run_script(tmp_path, reference, method, budget, kill_at=0) == 0
+    crashed = tmp_path / "crashed.sqlite"
+    for kill_at in kills:  # killed once or twice, at different points
+        assert run_script(tmp_path, crashed, method, budget, kill_at) == -signal.SIGKILL
+    partial = rows(crashed)
+    assert 0 < len(partial) < len(rows(reference))
+    assert run_script(tmp_path, crashed, method, budget, kill_at=0) == 0
+    assert rows(crashed) == rows(reference)
+    conn = sqlite3.connect(crashed)
+    assert conn.execute("SELECT SUM(counted) FROM evaluations").fetchone()[0] == budget
+    assert conn.execute("SELECT status FROM runs").fetchone()[0] == "done"
+    conn.close()
+
+
+def test_cli_kill9_then_rerun_same_command(tmp_path):
+    """`glso optimize` killed at an arbitrary moment, then rerun: same rows as an uninterrupted run."""
+    args = ["--method", "random", "--task", "flat", "--budget", "25", "--seed", "5", "--fidelity", "smoke"]
+    args += ["--threads", "1", "--no-video"]
+    reference = tmp_path / "ref" / "g.sqlite"
+    subprocess.run(
+        [sys.executable, "-m", "glso", "optimize", *args, "--db", str(reference)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    db = tmp_path / "crash" / "g.sqlite"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "glso", "optimize", *args, "--db", str(db)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 240
+    killed = False
+    while time.monotonic() < deadline and proc.poll() is None:
+        if db.exists():
+            try:
+                n = len(rows(db))
+            except sqlite3.OperationalError:
+                n = 0
+            if n >= 4:
+                proc.send_signal(signal.SIGKILL)
+                killed = True
+                break
+        time.sleep(0.01)
+    proc.wait(timeout=60)
+    if not killed:
+        pytest.skip("the run finished before it could be killed")
+    assert len(rows(db)) < len(rows(reference))
+    out = subprocess.run(
+        [sys.executable, "-m", "glso", "optimize", *args, "--db", str(db)],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert "resuming after" in out.stdout
+    assert rows(db) == rows(reference)
