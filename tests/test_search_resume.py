@@ -74,7 +74,7 @@ def run_script(tmp_path: Path, db: Path, method: str, budget: int, kill_at: int)
     return proc.returncode
 
 
-@pytest.mark.parametrize("method, budget, kills", [("random", 8, (3,)), ("glso", 8, (6, 2))])
+@pytest.mark.parametrize("method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,))])
 def test_kill9_mid_evaluation_then_resume(tmp_path, method, budget, kills):
     reference = tmp_path / "reference.sqlite"
     assert run_script(tmp_path, reference, method, budget, kill_at=0) == 0

@@ -103,6 +103,7 @@ def run_search(
     options: dict[str, Any],
     video: bool = True,
     quiet: bool = False,
+    max_stall: int | None = None,
 ) -> dict[str, Any]:
     """Run or resume a search and write its best design; the shared body of optimize and demo."""
     from glso.results.store import Store
@@ -119,7 +120,7 @@ def run_search(
         threads=threads,
     )
     with Store(db) as store:
-        runner = Runner(store, config)
+        runner = Runner(store, config) if max_stall is None else Runner(store, config, max_stall=max_stall)
         existing = store.find_run(runner.run_spec)
         done = 0 if existing is None else existing.n_counted
         run, _ = runner.open()
@@ -197,6 +198,10 @@ def optimize_cmd(
         list[str] | None, typer.Option("--set", help="Method option KEY=VALUE (see docs/search.md).")
     ] = None,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Film the best design's gait.")] = True,
+    max_stall: Annotated[
+        int,
+        typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
+    ] = 250,
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method
@@ -221,6 +226,7 @@ def optimize_cmd(
         threads=threads,
         options=options,
         video=video,
+        max_stall=max_stall,
     )
     _print_outcome(outcome)
 

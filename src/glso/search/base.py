@@ -56,9 +56,11 @@ class LatentDecoder(Protocol):
 @dataclass
 class Candidate:
     """A design proposed by a searcher. ``latent`` is the point it was decoded from (latent methods);
-    ``rules`` its rule sequence when known; ``info`` is stored with the evaluation (JSON-ready)."""
+    ``rules`` its rule sequence when known; ``info`` is stored with the evaluation (JSON-ready).
+    ``graph`` is None when the searcher failed to produce one (a failed decode; ``info["error"]``
+    says why): the runner records it as an invalid design (``build_error``)."""
 
-    graph: Graph
+    graph: Graph | None
     latent: np.ndarray | None = None
     rules: tuple[int, ...] | None = None
     info: dict[str, Any] = field(default_factory=dict)

@@ -373,7 +373,12 @@ class LatentBO(Searcher):
     def ask(self) -> Candidate:
         with torch_threads(1):
             z, info = self.suggest(self.n_told)
-        graph = self.decoder.decode(z)
+            try:
+                graph = self.decoder.decode(z)
+            except GlsoError as exc:  # the runner records it as a build error (GLSO score 3.8)
+                info["error"] = " ".join(str(exc).split())
+                info["decoded"] = getattr(exc, "key", None)
+                graph = None
         return Candidate(graph, latent=z, info=info)
 
     def tell(self, record: Record) -> None:
@@ -445,28 +450,59 @@ def _file_digest(path: Path) -> str:
 
 
 def shipped_model_path(name: str | None = None) -> Path | None:
-    """The shipped model file (``src/glso/model/data``), or None if no model is shipped."""
+    """A shipped model file (``glso/model/data``): the default one, or the one called ``name``; None if
+    it is not shipped."""
     try:
-        from glso import model as model_pkg
+        from glso.model import checkpoint
     except ImportError:
         return None
-    folder = Path(model_pkg.__file__).parent / "data"
-    if name is not None:
-        path = folder / name
-        return path if path.is_file() else None
-    for candidate in ("default.pt", "glso.pt", "model.pt"):
-        if (folder / candidate).is_file():
-            return folder / candidate
-    found = sorted(folder.glob("*.pt")) if folder.is_dir() else []
-    return found[0] if len(found) == 1 else None
+    if name is None:
+        return checkpoint.shipped_model_path()
+    default = checkpoint.shipped_model_path()
+    folder = (default.parent if default is not None else Path(checkpoint.__file__).parent / "data").resolve()
+    path = folder / name
+    return path if path.is_file() and path.parent == folder else None
 
 
-def load_vae_decoder(path: Path, grammar: Any) -> LatentDecoder:
-    """Adapter from a VAE checkpoint to a ``LatentDecoder`` (see ``glso.model``)."""
-    raise SearchError(
-        f"{path}: loading VAE checkpoints is not available yet in this glso (glso.model has no loader); "
-        "use --model toy for a stand-in decoder"
-    )
+class DecodeError(GlsoError):
+    """A latent point decoded into something that is not a design tree."""
+
+    def __init__(self, message: str, key: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+class VAEDecoder:
+    """``LatentDecoder`` adapter for a glso VAE (``glso.model``): greedy decoding of one latent point
+    into (parents, labels), then ``glso.design.encoding.decode_tree`` with the model's vocabulary."""
+
+    def __init__(self, loaded: Any) -> None:
+        if loaded.vocabulary is None:
+            raise SearchError(f"{loaded.path}: the model has no vocabulary; it cannot decode designs")
+        self.loaded = loaded
+
+    @property
+    def latent_dim(self) -> int:
+        return int(self.loaded.config.latent)
+
+    def decode(self, z: np.ndarray) -> Any:
+        from glso.design.encoding import decode_tree
+
+        ((parents, labels),) = self.loaded.model.decode(np.asarray(z, dtype=np.float32).reshape(1, -1))
+        try:
+            return decode_tree(parents, labels, self.loaded.vocabulary)
+        except GlsoError as exc:
+            key = f"{np.asarray(parents).tolist()}|{np.asarray(labels).tolist()}"
+            raise DecodeError(str(exc), key) from None
+
+
+def load_vae_decoder(path: Path, grammar: Any = None) -> LatentDecoder:
+    """Load a VAE model file (``glso.model.checkpoint.load_model``) as a ``LatentDecoder``."""
+    try:
+        from glso.model.checkpoint import load_model
+    except ImportError as exc:  # pragma: no cover - glso.model ships with glso
+        raise SearchError(f"{path}: glso.model is unavailable ({exc})") from None
+    return VAEDecoder(load_model(path))
 
 
 def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str, str | None]:
@@ -478,7 +514,9 @@ def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str
     if model is None or model == "default":
         path = shipped_model_path()
         if path is None:
-            raise SearchError("no VAE model is shipped yet; pass --model FILE (or --model toy, a stand-in)")
+            raise SearchError(
+                "no VAE model is shipped with this glso; pass --model FILE (or --model toy, a stand-in)"
+            )
         return load_vae_decoder(path, grammar), f"{path.name}@{_file_digest(path)}", str(path)
     if model == "toy" or model.startswith("toy:"):
         dim_text = model.partition(":")[2] or "4"
@@ -492,17 +530,15 @@ def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str
         if shipped is None:
             raise SearchError(f"--model {model}: no such model file (and no shipped model of that name)")
         path = shipped
-    try:
-        decoder = load_vae_decoder(path, grammar)
-    except GlsoError:
-        raise
-    return decoder, f"{path.name}@{_file_digest(path)}", str(path.resolve())
+    return load_vae_decoder(path, grammar), f"{path.name}@{_file_digest(path)}", str(path.resolve())
 
 
 __all__ = [
+    "DecodeError",
     "FittedGP",
     "LatentBO",
     "ToyDecoder",
+    "VAEDecoder",
     "expected_improvement",
     "fit_gp",
     "load_vae_decoder",

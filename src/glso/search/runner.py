@@ -116,6 +116,19 @@ def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, st
     """(compact design JSON, canonical hash, build error or None) of a candidate."""
     from glso.design.design_file import design_from_graph, design_to_dict
 
+    if candidate.graph is None:  # the searcher could not produce a graph (e.g. a failed decode)
+        message = str(candidate.info.get("error") or "no design graph")
+        key = str(candidate.info.get("decoded") or message)
+        digest = "x" + hashlib.sha256(key.encode()).hexdigest()[:15]
+        data = {
+            "format": "glso-design",
+            "version": 1,
+            "hash": digest,
+            "error": message,
+            "nodes": [],
+            "edges": [],
+        }
+        return json.dumps(data, separators=(",", ":")), digest, message
     try:
         design = design_from_graph(candidate.graph, grammar, candidate.rules)
         data = design_to_dict(design)
@@ -149,6 +162,8 @@ class Runner:
             raise SearchError("--budget must be at least 1")
         if config.threads is not None and config.threads < 1:
             raise SearchError("--threads must be at least 1")
+        if max_stall < 1:
+            raise SearchError("--max-stall must be at least 1")
         self.store = store
         self.config = config
         self.spec: MethodSpec = get_method(config.method)
@@ -349,8 +364,12 @@ def best_design_files(
         result["warnings"].append("no evaluated design to write")
         return result
     out.mkdir(parents=True, exist_ok=True)
-    design = loads_design(best.design_json, f"<run {run.id} step {best.step}>")
     result["record"] = best
+    try:
+        design = loads_design(best.design_json, f"<run {run.id} step {best.step}>")
+    except GlsoError as exc:
+        result["warnings"].append(f"the best record is not a loadable design ({exc})")
+        return result
     result["json"] = save_design(design, out / "best.json")
     try:
         robot = build_robot(design.graph)
