@@ -22,14 +22,23 @@ _README = {
 }
 README_SEQUENCES = {task: [int(x) for x in seq.split(",")] for task, seq in _README.items()}
 
-# Keep MuJoCo's warning log out of the repository when tests run from its root.
+# Headless rendering backend for the render tests.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# CI sets GLSO_REQUIRE_SHARED=1 so the grammar tests fail, rather than skip, without ../shared.
+REQUIRE_SHARED = os.environ.get("GLSO_REQUIRE_SHARED") == "1"
+
+
+def _missing_shared(path: Path) -> None:
+    message = f"shared grammars not available ({path.name} missing beside the project)"
+    if REQUIRE_SHARED:
+        pytest.fail(message)
+    pytest.skip(message)
 
 
 @pytest.fixture(scope="session")
 def apr30():
     if not APR30.exists():
-        pytest.skip("shared grammars not available")
+        _missing_shared(APR30)
     from glso.grammar.dot import read_dot
 
     return read_dot(APR30)
@@ -38,7 +47,7 @@ def apr30():
 @pytest.fixture(scope="session")
 def apr24():
     if not APR24.exists():
-        pytest.skip("shared grammars not available")
+        _missing_shared(APR24)
     from glso.grammar.dot import read_dot
 
     return read_dot(APR24)

@@ -99,3 +99,31 @@ def test_console_script_runs():
         [sys.executable, "-m", "glso", "--help"], capture_output=True, text=True, check=False
     )
     assert proc.returncode == 0 and "derive" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["export", "x.json", "-o", "o.xml"],  # missing required option
+        ["inspect", "x.json", "--bogus"],  # unknown option
+        ["nosuchcommand"],
+        ["sample", "--n", "0", "-o", "d"],  # out of range
+        ["sample", "--n", "abc", "-o", "d"],  # not an integer
+        ["derive", "--rules", "0,,1", "-o", "x.json"],  # empty entry
+    ],
+)
+def test_usage_errors_are_one_line(capsys, args):
+    code, _out, err = run(args, capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("error: ")
+    assert "Traceback" not in err
+
+
+def test_writing_to_a_folder_is_a_clear_error(tmp_path, capsys):
+    code, _, err = run(["derive", "--rules", "0,7,6,3", "-o", str(tmp_path)], capsys)
+    assert code == 2 and "is a directory" in err and err.count("\n") == 1
+
+
+def test_bare_glso_prints_help(capsys):
+    code, out, _ = run([], capsys)
+    assert code == 0 and "Usage" in out

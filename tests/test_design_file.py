@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import random
+import re
 
 import pytest
 from hypothesis import given, settings
@@ -92,3 +93,30 @@ def test_cycles_and_bad_json_are_rejected(apr30, tmp_path):
         load_design(bad)
     with pytest.raises(DesignError, match="no such file"):
         load_design(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d["nodes"][0].update(length=-1.0), "nodes[0].length: must be positive"),
+        (lambda d: d["nodes"][0].update(radius=0.0), "nodes[0].radius: must be positive"),
+        (lambda d: d["nodes"][0].update(friction=-0.1), "nodes[0].friction: must not be negative"),
+        (lambda d: d["edges"][0].update(joint_rot=[0, 0, 0, 0]), "edges[0].joint_rot: must be a non-zero"),
+        (lambda d: d["edges"][0].update(torque=-1.0), "edges[0].torque: must not be negative"),
+    ],
+)
+def test_unphysical_values_are_named(apr30, mutate, message):
+    data = _base(apr30)
+    mutate(data)
+    with pytest.raises(DesignError, match=re.escape(message)):
+        loads_design(json.dumps(data), "d.json")
+
+
+def test_edited_hash_warns_and_files_are_world_readable(apr30, tmp_path):
+    data = _base(apr30)
+    data["hash"] = "0" * 16
+    with pytest.warns(UserWarning, match="stored hash 0000000000000000 differs"):
+        loads_design(json.dumps(data), "d.json")
+    d = random_derivation(apr30, random.Random(1))
+    path = save_design(design_from_graph(d.graph, apr30, d.rules), tmp_path / "p.json")
+    assert path.stat().st_mode & 0o044  # group/other can read (mkstemp alone gives 0600)

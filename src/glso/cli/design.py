@@ -31,9 +31,9 @@ def _load_grammar(path: Path | None):
 
 
 def _parse_rules(text: str) -> list[int]:
-    parts = [p for p in text.replace(",", " ").split() if p]
-    if not parts:
-        raise GlsoError("--rules: expected a comma-separated list of rule indices, got nothing")
+    parts = [p.strip() for p in text.split(",")] if "," in text else text.split()
+    if not parts or not all(parts):
+        raise GlsoError(f"--rules: expected a comma-separated list of rule indices, got {text!r}")
     out = []
     for p in parts:
         try:
@@ -121,7 +121,8 @@ def sample(
     output.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
     width = max(4, len(str(n - 1)))
-    with Progress(transient=True) as progress:
+    console = Console(stderr=True)
+    with Progress(transient=True, console=console, disable=not console.is_terminal) as progress:
         task = progress.add_task("sampling", total=n)
         for i in range(n):
             d = random_derivation(g, rng, max_depth=depth)
@@ -193,6 +194,8 @@ def export(
         from glso.design.urdf import robot_to_urdf
 
         text = robot_to_urdf(robot, name=name)
+    if output.is_dir():
+        raise GlsoError(f"{output}: is a directory, expected a file name")
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_text(text)
     print(f"wrote {output}")

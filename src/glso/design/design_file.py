@@ -25,6 +25,7 @@ import math
 import os
 import re
 import tempfile
+import warnings
 from dataclasses import dataclass, field, fields
 from enum import Enum
 from pathlib import Path
@@ -133,11 +134,16 @@ def dumps_design(design: Design) -> str:
 def save_design(design: Design, path: str | os.PathLike[str]) -> Path:
     """Write atomically (temporary file + rename)."""
     path = Path(path)
+    if path.is_dir():
+        raise DesignError(f"{path}: is a directory, expected a design file name")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(dumps_design(design))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file normal permissions
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -267,13 +273,46 @@ def design_from_dict(data: Any, source: str = "<design>") -> Design:
         raise r.fail("grammar", "expected an object with name and hash")
     graph = Graph(nodes, edges)
     _check_tree(graph, r)
-    return Design(
+    _check_values(graph, r)
+    design = Design(
         graph,
         rules,
         grammar.get("name"),
         grammar.get("hash"),
         {"nodes": node_components, "edges": edge_components},
     )
+    stored = data.get("hash")
+    if stored is not None and stored != design.hash:
+        warnings.warn(
+            f"{source}: stored hash {stored} differs from the design's hash {design.hash} "
+            "(was the file edited?)",
+            stacklevel=2,
+        )
+    return design
+
+
+_POSITIVE_NODE = ("length", "radius", "density")
+_NONNEGATIVE_NODE = ("friction",)
+_NONNEGATIVE_EDGE = ("kp", "kd", "torque")
+
+
+def _check_values(graph: Graph, r: _Reader) -> None:
+    """Physical sanity: sizes and densities positive, gains non-negative, rotations non-zero."""
+    for i, node in enumerate(graph.nodes):
+        for key in _POSITIVE_NODE:
+            if not getattr(node.attrs, key) > 0.0:
+                raise r.fail(f"nodes[{i}].{key}", f"must be positive, got {getattr(node.attrs, key)}")
+        for key in _NONNEGATIVE_NODE:
+            if getattr(node.attrs, key) < 0.0:
+                raise r.fail(f"nodes[{i}].{key}", f"must not be negative, got {getattr(node.attrs, key)}")
+    for m, edge in enumerate(graph.edges):
+        for key in _NONNEGATIVE_EDGE:
+            if getattr(edge.attrs, key) < 0.0:
+                raise r.fail(f"edges[{m}].{key}", f"must not be negative, got {getattr(edge.attrs, key)}")
+        if math.fsum(q * q for q in edge.attrs.joint_rot) < 1e-12:
+            raise r.fail(f"edges[{m}].joint_rot", "must be a non-zero quaternion")
+        if edge.attrs.type is JointType.HINGE and math.fsum(a * a for a in edge.attrs.joint_axis) < 1e-12:
+            raise r.fail(f"edges[{m}].joint_axis", "a hinge needs a non-zero axis")
 
 
 def _check_tree(graph: Graph, r: _Reader) -> None:
