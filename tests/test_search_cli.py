@@ -113,3 +113,14 @@ def test_errors_are_one_line(tmp_path, capsys):
     for argv, needle in cases:
         err = fails(capsys, *argv)
         assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)
+
+
+def test_demo_runs_and_says_where_things_are(tmp_path, capsys):
+    from glso.search.latent_bo import shipped_model_path
+
+    db = tmp_path / "demo.sqlite"
+    out = cli(capsys, "demo", "--db", str(db), "--budget", "2", "--threads", "1", "--fidelity", "smoke")
+    if shipped_model_path() is None:
+        assert "no VAE model is shipped" in out and "random search" in out
+    assert "best design:" in out and "the curve:" in out
+    assert list(tmp_path.glob("run1-*/curve.png"))

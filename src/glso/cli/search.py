@@ -319,6 +319,7 @@ def report_cmd(
 
 #: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
 DEMO_BUDGET = {"glso": 60, "random": 80}
+DEMO_GLSO_INIT = 20
 
 
 @app.command("demo")
@@ -329,19 +330,26 @@ def demo_cmd(
     ] = None,
     seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
     threads: Annotated[int | None, typer.Option("--threads", "-j", help="MPPI threads.")] = None,
+    fidelity: Annotated[str, typer.Option("--fidelity", hidden=True)] = "fast",
 ) -> None:
     """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes)."""
     from glso.results.plots import best_so_far, plot_best_so_far
     from glso.search.latent_bo import shipped_model_path
 
+    options: dict[str, Any] = {}
     if shipped_model_path() is not None:
         method = "glso"
-        print("demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, fast fidelity")
+        options = {"init": DEMO_GLSO_INIT}
+        print(
+            "demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, "
+            f"{fidelity} fidelity; {DEMO_GLSO_INIT} initial random points instead of GLSO's 50, "
+            "so the BO phase shows"
+        )
     else:
         method = "random"
         print(
             "demo: no VAE model is shipped with this glso yet, so the demo falls back to random search "
-            "(random grammar derivations) on flat, fast fidelity"
+            f"(random grammar derivations) on flat, {fidelity} fidelity"
         )
     n = budget if budget is not None else DEMO_BUDGET[method]
     outcome = run_search(
@@ -349,18 +357,18 @@ def demo_cmd(
         task="flat",
         budget=n,
         seed=seed,
-        fidelity="fast",
+        fidelity=fidelity,
         model=None,
         db=db,
         threads=threads,
-        options={},
+        options=options,
     )
     _print_outcome(outcome)
     records = [r for r in outcome["result"].records if r.counted]
     curve = plot_best_so_far(
         {outcome["run"].series: [best_so_far([r.reward for r in records])]},
         outcome["out_dir"] / "curve.png",
-        title="flat (fast fidelity)",
+        title=f"flat ({fidelity} fidelity)",
     )
     files = outcome["files"]
     print("where to look:")
