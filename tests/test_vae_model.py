@@ -17,6 +17,17 @@ VOCAB = 42
 BODY = tuple(range(14, 28))
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    """Tiny models: one thread is faster (and immune to a busy second core); restored afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def random_tree(rng: random.Random, n_max: int = 20) -> tuple[list[int], list[int]]:
     """A random labelled tree in topological order (GLSO's nogram recipe: <= 4 root / 3 other children)."""
     n = rng.randint(1, n_max)

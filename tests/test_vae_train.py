@@ -15,6 +15,17 @@ from glso.model.train import TrainConfig, TrainingData, batch_indices, split_hol
 from glso.model.vae import VAEConfig
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    """Tiny models: one thread is faster (and immune to a busy second core); restored afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def make_data(n: int = 48, seed: int = 0, min_links: int = 3) -> TrainingData:
     """Encoded random grammar designs with synthetic contact vectors (a stand-in for a collected file)."""
     from glso.design.encoding import encode_robot, vocabulary_for_grammar
