@@ -191,3 +191,27 @@ def test_resolve_decoder(grammar):
         resolve_decoder("missing-model.pt", grammar)
     with pytest.raises(Exception, match="toy:DIM"):
         resolve_decoder("toy:x", grammar)
+
+
+def test_failed_decodes_are_counted_build_errors(tmp_path, grammar):
+    from glso.search.latent_bo import DecodeError
+
+    class Flaky(ProjectionDecoder):
+        def decode(self, z):
+            if z[0] > 0:
+                raise DecodeError("link 3: parent 7 must be an earlier link", key=f"bad{int(z[1] > 0)}")
+            return super().decode(z)
+
+    result = run_bo(
+        tmp_path / "g.sqlite",
+        grammar,
+        budget=8,
+        options={"init": 8},
+        evaluator=FakeEvaluator(),
+        decoder=Flaky(grammar),
+    )
+    errors = [r for r in result.records if r.reason == "build_error"]
+    assert errors and all(r.reward == 3.8 and not r.valid for r in errors)
+    assert all(r.counted for r in errors if not r.repeat)
+    assert len({r.design_hash for r in errors}) <= 2  # keyed on the decoded tree: repeats are cached
+    assert "parent 7" in errors[0].info["error"]
