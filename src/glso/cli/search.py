@@ -170,7 +170,7 @@ def _print_outcome(outcome: dict[str, Any]) -> None:
 
 @app.command("optimize")
 def optimize_cmd(
-    method: Annotated[str, typer.Option("--method", "-m", help="Search method: glso or random.")],
+    method: Annotated[str, typer.Option("--method", "-m", help="Search method: glso, random, ...")],
     task: Annotated[
         str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped, hill.")
     ],

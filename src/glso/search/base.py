@@ -202,6 +202,13 @@ class MethodSpec:
 
 _METHODS: dict[str, MethodSpec] = {}
 
+#: Modules of glso that register further methods when imported (loaded on the first registry lookup).
+PLUGIN_MODULES = ("glso.search.baselines",)
+#: Entry-point group through which other packages can register methods: each entry point names a
+#: ``MethodSpec``, or a callable that registers methods (or returns a ``MethodSpec``).
+ENTRY_POINT_GROUP = "glso.search_methods"
+_plugins_loaded = False
+
 
 def register_method(spec: MethodSpec) -> MethodSpec:
     """Add (or replace) a search method in the registry."""
@@ -209,11 +216,34 @@ def register_method(spec: MethodSpec) -> MethodSpec:
     return spec
 
 
+def _load_plugins() -> None:
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    for module in PLUGIN_MODULES:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:  # the plugin exists but one of its imports is missing
+                raise
+    from importlib.metadata import entry_points
+
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        target = entry.load()
+        if callable(target) and not isinstance(target, MethodSpec):
+            target = target()
+        if isinstance(target, MethodSpec):
+            register_method(target)
+
+
 def method_names() -> list[str]:
+    _load_plugins()
     return list(_METHODS)
 
 
 def get_method(name: str) -> MethodSpec:
+    _load_plugins()
     key = str(name).strip().lower()
     if key not in _METHODS:
         raise SearchError(f"unknown search method {name!r}; valid methods: {', '.join(_METHODS)}")
