@@ -90,6 +90,16 @@ def record_result(record: Record) -> float | None:
     return None
 
 
+def layout_key(graph: Graph, key: str) -> tuple[str, int]:
+    """A cache key for the exact graph (state hash + node and edge order).
+
+    Two graphs with one state hash may list their nodes in different orders, and "first match" depends
+    on the order, so transitions are only reused for the very same layout."""
+    names = tuple(node.name for node in graph.nodes)
+    edges = tuple((edge.tail, edge.head, edge.attrs) for edge in graph.edges)
+    return key, hash((names, edges))
+
+
 # ----------------------------------------------------------------------------------------------
 # The tree
 
@@ -146,7 +156,7 @@ class TreeSearch:
         self.nodes: dict[str, Node] = {}
         self.n_blocked = 0
         self._patterns = compiled_patterns(grammar.rules)
-        self._steps: dict[str, list[Step]] = {}  # transitions of states that are nodes (cached)
+        self._steps: dict[tuple[str, int], list[Step]] = {}  # transitions of node states (by layout)
 
     # -- the environment --------------------------------------------------------------------------
     def _applicable(self, graph: Graph) -> list[tuple[int, Match]]:
@@ -164,12 +174,14 @@ class TreeSearch:
         return Step(rule, nxt, state_hash(nxt))
 
     def _all_steps(self, graph: Graph, key: str) -> list[Step]:
-        cached = self._steps.get(key)
-        if cached is not None:
-            return cached
+        layout = layout_key(graph, key) if key in self.nodes else None
+        if layout is not None:
+            cached = self._steps.get(layout)
+            if cached is not None:
+                return cached
         steps = [self._step(graph, rule, match) for rule, match in self._applicable(graph)]
-        if key in self.nodes:
-            self._steps[key] = steps
+        if layout is not None:
+            self._steps[layout] = steps
         return steps
 
     def actions(self, graph: Graph, key: str, depth: int) -> list[Step]:
@@ -387,6 +399,7 @@ __all__ = [
     "ReplaySearcher",
     "Step",
     "TreeSearch",
+    "layout_key",
     "make_searcher",
     "record_result",
 ]
