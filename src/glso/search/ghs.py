@@ -27,10 +27,11 @@ Epoch e (``e`` = the number of records told so far):
    uniformly without replacement, minimising the MSE between V(state) and V_hat[hash(state)]. The
    DiffPool link and entropy losses are not trained on (as in the original).
 
-The network (``glso.search.ghs_net.ValueNet``) runs in float64 as the original (option ``float64``) and
-on one torch thread (the original's setting; also what makes a replayed run bit-identical). Repeats
-answered from the runner's cache are trained on like fresh evaluations (the original re-simulated
-them). Resuming replays the run (``ReplaySearcher``), retraining the network step by step.
+The network (``glso.search.ghs_net.ValueNet``) runs in float32 by default, about 1.7x faster on CPU than
+the original's float64 (option ``float64`` restores it), and on one torch thread (the original's
+setting; also what makes a replayed run bit-identical). Repeats answered from the runner's cache are
+trained on like fresh evaluations (the original re-simulated them). Resuming replays the run
+(``ReplaySearcher``), retraining the network step by step.
 """
 
 from __future__ import annotations
@@ -47,13 +48,13 @@ import torch
 
 from glso.design.canonical import design_hash
 from glso.design.robot import build_robot
-from glso.grammar.derive import available
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns
 
 from .base import Candidate, Record, SearchContext, SearchError
 from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
-from .mcts import ReplaySearcher, record_result
+from .mcts import ReplaySearcher, layout_key, record_result
 
 #: Options of the ``ghs`` method and their defaults (the original's ``args_list``, reference §8.1).
 GHS_DEFAULTS: dict[str, Any] = {
@@ -69,7 +70,7 @@ GHS_DEFAULTS: dict[str, Any] = {
     "max_nodes": 80,
     "pool_capacity": 10_000_000,
     "invalid_reward": -2.0,
-    "float64": True,
+    "float64": False,
     "max_attempts": 100_000,
     "prefer_new": True,
     "redraws": 10,
@@ -142,6 +143,7 @@ class GHSSearcher(ReplaySearcher):
         self.grammar = context.grammar
         self.dtype = torch.float64 if o["float64"] else torch.float32
         self.featurizer = StateFeaturizer(context.grammar)
+        self._patterns = compiled_patterns(context.grammar.rules)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(context.seed))
             self.net = ValueNet(self.featurizer.n_features, int(o["max_nodes"])).to(self.dtype)
@@ -182,25 +184,48 @@ class GHSSearcher(ReplaySearcher):
             self._collides[key] = hit
         return hit
 
-    def _draw(self, rng: random.Random, eps: float) -> _Drawn:
-        """One valid candidate (terminal, no self-collision at rest), redrawing invalid attempts."""
+    def _applicable(self, graph: Graph) -> list[tuple[int, Match]]:
+        index = TargetIndex(graph)
+        out = []
+        for rule, pattern in enumerate(self._patterns):
+            nodes = pattern.first_applicable_nodes(index)
+            if nodes is not None:
+                out.append((rule, Match(nodes, pattern.edge_mapping(nodes, index))))
+        return out
+
+    def _draw(self, rng: random.Random, eps: float, memo: dict[Any, Any]) -> _Drawn:
+        """One valid candidate (terminal, no self-collision at rest), redrawing invalid attempts.
+
+        ``memo`` caches, for the duration of one ``ask`` (the network is fixed), each state's applicable
+        rules and its greedy choice; the draws are the same as without it.
+        """
         depth = int(self.o["depth"])
+        rules_of = self.grammar.rules
         for _ in range(int(self.o["max_attempts"])):
             graph = self.grammar.start_graph()
-            drawn = _Drawn([graph], [state_hash(graph)], [])
+            key = state_hash(graph)
+            drawn = _Drawn([graph], [key], [])
             for _ in range(depth):
                 if graph.is_terminal():
                     break
-                options = available(self.grammar, graph)
+                layout = layout_key(graph, key)
+                options = memo.get(layout)
+                if options is None:
+                    options = memo[layout] = self._applicable(graph)
                 if not options:
                     break
                 if rng.random() < eps:
-                    rule, graph = options[rng.randrange(len(options))]
+                    rule, match = options[rng.randrange(len(options))]
+                    graph = apply_rule(rules_of[rule], graph, match)
                     key = state_hash(graph)
                 else:
-                    keys = [state_hash(g) for _, g in options]
-                    best = int(np.argmax(self.values([g for _, g in options], keys)))
-                    (rule, graph), key = options[best], keys[best]
+                    greedy = memo.get(("greedy", layout))
+                    if greedy is None:
+                        nexts = [apply_rule(rules_of[r], graph, m) for r, m in options]
+                        keys = [state_hash(g) for g in nexts]
+                        best = int(np.argmax(self.values(nexts, keys)))
+                        greedy = memo[("greedy", layout)] = (options[best][0], nexts[best], keys[best])
+                    rule, graph, key = greedy
                 drawn.graphs.append(graph)
                 drawn.keys.append(key)
                 drawn.rules.append(rule)
@@ -223,9 +248,10 @@ class GHSSearcher(ReplaySearcher):
         )
         n = 1 if rng.random() < eps else int(o["num_samples"])
         redraws = 0
+        memo: dict[Any, Any] = {}
         with torch_threads(1):
             while True:
-                drawn = [self._draw(rng, eps) for _ in range(n)]
+                drawn = [self._draw(rng, eps, memo) for _ in range(n)]
                 predicted = self.values([d.graphs[-1] for d in drawn], [d.keys[-1] for d in drawn])
                 if not o["prefer_new"]:
                     break

@@ -45,9 +45,6 @@ from glso.design.robot import Robot, build_robot
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import ControlMode, Graph, JointType, Shape
 
-_JOINT_TYPES = (JointType.NONE, JointType.FREE, JointType.HINGE, JointType.FIXED)
-_SHAPES = (Shape.NONE, Shape.CAPSULE, Shape.CYLINDER)
-_MODES = (ControlMode.POSITION, ControlMode.VELOCITY)
 #: Features before the label block.
 BASE_FEATURES = 4 + 1 + 4 + 3 + 3 + 7 + 2 + 3 + 4 + 3
 
@@ -72,9 +69,17 @@ def quat_conj(q: Sequence[float]) -> tuple[float, float, float, float]:
 
 
 def quat_rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    """Rotate ``v`` by the unit quaternion ``q`` (``q v q*``)."""
-    _, x, y, z = quat_mul(quat_mul(q, (0.0, v[0], v[1], v[2])), quat_conj(q))
-    return (x, y, z)
+    """Rotate ``v`` by the unit quaternion ``q`` (``q v q*``, as ``v + 2w (u x v) + 2 u x (u x v)``)."""
+    w, ux, uy, uz = q
+    vx, vy, vz = v
+    tx = 2.0 * (uy * vz - uz * vy)
+    ty = 2.0 * (uz * vx - ux * vz)
+    tz = 2.0 * (ux * vy - uy * vx)
+    return (
+        vx + w * tx + (uy * tz - uz * ty),
+        vy + w * ty + (uz * tx - ux * tz),
+        vz + w * tz + (ux * ty - uy * tx),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -103,31 +108,46 @@ class StateFeaturizer:
         self.n_features = BASE_FEATURES + len(self.labels)
 
     def robot_features(self, robot: Robot) -> StateFeatures:
-        n = len(robot.links)
+        links = robot.links
+        n = len(links)
         x = np.zeros((n, self.n_features))
         adj = np.zeros((n, n))
-        pos: list[tuple[float, float, float]] = []
+        rows = []
         rot: list[tuple[float, float, float, float]] = []
-        for i, link in enumerate(robot.links):
+        pos: list[tuple[float, float, float]] = []
+        label_index = self._label_index
+        for i, link in enumerate(links):
+            jw, jx, jy, jz = link.joint_rot
             if link.parent < 0:
-                p: tuple[float, float, float] = (0.0, 0.0, 0.0)
-                r = quat_conj(link.joint_rot)
+                p = (0.0, 0.0, 0.0)
+                r = (jw, -jx, -jy, -jz)
             else:
-                parent = robot.links[link.parent]
-                offset = quat_rotate(rot[link.parent], (parent.length * link.joint_pos, 0.0, 0.0))
-                pp = pos[link.parent]
-                p = (pp[0] + offset[0], pp[1] + offset[1], pp[2] + offset[2])
-                r = quat_mul(rot[link.parent], quat_conj(link.joint_rot))
-                adj[i, link.parent] = adj[link.parent, i] = 1.0
+                parent = link.parent
+                adj[i, parent] = adj[parent, i] = 1.0
+                pr = rot[parent]
+                d = links[parent].length * link.joint_pos
+                ox, oy, oz = quat_rotate(pr, (d, 0.0, 0.0))
+                pp = pos[parent]
+                p = (pp[0] + ox, pp[1] + oy, pp[2] + oz)
+                r = quat_mul(pr, (jw, -jx, -jy, -jz))
             pos.append(p)
             rot.append(r)
-            row: list[float] = [float(link.joint_type is t) for t in _JOINT_TYPES]
-            row.append(link.joint_pos)
-            row.extend(link.joint_rot)
-            row.extend(link.joint_axis)
-            row.extend(float(link.shape is s) for s in _SHAPES)
-            row.extend(
+            jt, sh, mode = link.joint_type, link.shape, link.joint_control_mode
+            rows.append(
                 (
+                    jt is JointType.NONE,
+                    jt is JointType.FREE,
+                    jt is JointType.HINGE,
+                    jt is JointType.FIXED,
+                    link.joint_pos,
+                    jw,
+                    jx,
+                    jy,
+                    jz,
+                    *link.joint_axis,
+                    sh is Shape.NONE,
+                    sh is Shape.CAPSULE,
+                    sh is Shape.CYLINDER,
                     link.length,
                     link.radius,
                     link.density,
@@ -135,16 +155,17 @@ class StateFeaturizer:
                     link.joint_kp,
                     link.joint_kd,
                     link.joint_torque,
+                    mode is ControlMode.POSITION,
+                    mode is ControlMode.VELOCITY,
+                    *p,
+                    *r,
+                    *quat_rotate(r, link.joint_axis),
                 )
             )
-            row.extend(float(link.joint_control_mode is m) for m in _MODES)
-            row.extend(p)
-            row.extend(r)
-            row.extend(quat_rotate(r, link.joint_axis))
-            x[i, :BASE_FEATURES] = row
-            k = self._label_index.get(link.label)
+            k = label_index.get(link.label)
             if k is not None:
                 x[i, BASE_FEATURES + k] = 1.0
+        x[:, :BASE_FEATURES] = np.asarray(rows, dtype=float)
         return StateFeatures(x, adj)
 
     def __call__(self, graph: Graph) -> StateFeatures:
