@@ -1,0 +1,405 @@
+"""``glso study``: a grid of search runs (tasks x methods x seeds) into one results database.
+
+Every run of the grid is an ordinary run of the runner (``glso.search.runner``), so the study is
+resumable at every level: a finished run is skipped, an interrupted one resumes where it stopped, and
+``glso report`` draws the figures from the same database. ``--workers W`` runs W different runs at once
+in separate processes (each with ``--threads`` MPPI threads, by default the CPUs divided by W); one
+rich progress view shows the whole grid.
+
+A method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablations: ``glso:nopred.pt``);
+``--set METHOD.KEY=VALUE`` changes one method's option (``--set ghs.num_iterations=200``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from glso.errors import GlsoError
+
+from .app import app
+
+DEFAULT_STUDY_DB = Path("runs") / "study.sqlite"
+DEFAULT_TASKS = "flat,frozen,ridged,wall"
+DEFAULT_METHODS = "glso,random,mcts,ghs,ga"
+
+
+@dataclass
+class Job:
+    """One run of the grid."""
+
+    index: int
+    method: str
+    task: str
+    seed: int
+    budget: int
+    fidelity: str
+    db: str
+    model: str | None = None
+    threads: int | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    max_stall: int = 1000
+
+    @property
+    def label(self) -> str:
+        model = f"[{Path(self.model).name}]" if self.model else ""
+        return f"{self.method}{model}/{self.task}/s{self.seed}"
+
+
+def _split(text: str, what: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise GlsoError(f"--{what}: expected a comma-separated list")
+    return items
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``3`` -> seeds 0, 1, 2; ``0,4,7`` -> those seeds; ``2-4`` -> 2, 3, 4."""
+    text = text.strip()
+    try:
+        if "," in text:
+            seeds = [int(x) for x in _split(text, "seeds")]
+        elif "-" in text[1:]:
+            lo, _, hi = text.partition("-")
+            seeds = list(range(int(lo), int(hi) + 1))
+        else:
+            seeds = list(range(int(text)))
+    except ValueError:
+        raise GlsoError(f"--seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise GlsoError(f"--seeds {text!r}: expected at least one non-negative seed")
+    return seeds
+
+
+def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
+    """``--set METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in values or []:
+        key, sep, text = item.partition("=")
+        method, dot, name = key.strip().partition(".")
+        if not sep or not dot or not method or not name:
+            raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
+        if method not in methods:
+            raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.setdefault(method, {})[name] = value
+    return out
+
+
+def build_jobs(
+    tasks: list[str],
+    methods: list[str],
+    seeds: list[int],
+    budget: int,
+    fidelity: str,
+    db: Path,
+    model: str | None,
+    threads: int | None,
+    sets: dict[str, dict[str, Any]],
+    max_stall: int,
+) -> list[Job]:
+    """The grid, ordered seed-major so that a partial study covers every method and task evenly."""
+    from glso.search import get_method
+
+    for token in methods:
+        get_method(token.partition(":")[0])  # unknown methods fail before anything runs
+    jobs: list[Job] = []
+    for seed in seeds:
+        for task in tasks:
+            for token in methods:
+                name, _, token_model = token.partition(":")
+                spec = get_method(name)
+                run_model = (token_model or model) if spec.uses_model else None
+                jobs.append(
+                    Job(
+                        index=len(jobs),
+                        method=spec.name,
+                        task=task,
+                        seed=seed,
+                        budget=budget,
+                        fidelity=fidelity,
+                        db=str(db),
+                        model=run_model,
+                        threads=threads,
+                        options=dict(sets.get(token, sets.get(name, {}))),
+                        max_stall=max_stall,
+                    )
+                )
+    return jobs
+
+
+# ----------------------------------------------------------------------------------------------
+# Running one job (in this process or a worker)
+
+
+def run_job(job: Job, events: Any = None) -> dict[str, Any]:
+    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples."""
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner
+
+    if job.threads is not None:
+        import torch
+
+        torch.set_num_threads(job.threads)
+
+    def emit(*event: Any) -> None:
+        if events is not None:
+            events.put((job.index, *event))
+
+    config = RunConfig(
+        method=job.method,
+        task=job.task,
+        budget=job.budget,
+        seed=job.seed,
+        fidelity=job.fidelity,
+        model=job.model,
+        options=dict(job.options),
+        threads=job.threads,
+    )
+    start = time.perf_counter()
+    try:
+        with Store(job.db) as store:
+            runner = Runner(store, config, max_stall=job.max_stall)
+            existing = store.find_run(runner.run_spec)
+            if existing is not None and existing.status != "running":
+                emit("skip", existing.n_counted, existing.best_reward, existing.status)
+                return _outcome(job, existing.status, existing.n_counted, existing.best_reward, 0.0, True)
+            done = 0 if existing is None else existing.n_counted
+            emit("start", done, None if existing is None else existing.best_reward)
+
+            def on_record(record: Any, n_counted: int, best: Any) -> None:
+                emit("record", n_counted, None if best is None else best.reward)
+
+            runner.on_record = on_record
+            result = runner.run()
+            best = None if result.best is None else result.best.reward
+            emit("end", result.n_counted, best, result.status)
+            return _outcome(job, result.status, result.n_counted, best, time.perf_counter() - start, False)
+    except (GlsoError, ValueError, RuntimeError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        emit("error", message)
+        return {**_outcome(job, "error", 0, None, time.perf_counter() - start, False), "error": message}
+
+
+def _outcome(
+    job: Job, status: str, n: int, best: float | None, seconds: float, skipped: bool
+) -> dict[str, Any]:
+    return {
+        "job": asdict(job),
+        "label": job.label,
+        "status": status,
+        "evaluations": n,
+        "best": best,
+        "seconds": seconds,
+        "skipped": skipped,
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# The progress view
+
+
+class StudyView:
+    """One rich view of the whole grid: an overall bar and one line per active run (or plain lines)."""
+
+    def __init__(self, jobs: list[Job], live: bool, quiet: bool = False) -> None:
+        self.jobs = jobs
+        self.quiet = quiet
+        self.total = sum(j.budget for j in jobs)
+        self.done = {j.index: 0 for j in jobs}
+        self.live = live
+        self.progress = None
+        self.rows: dict[int, Any] = {}
+        if live:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.progress = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[note]}"),
+                TimeElapsedColumn(),
+            )
+            self.overall = self.progress.add_task(
+                f"[bold]study ({len(jobs)} runs)[/]", total=self.total, note=""
+            )
+            self.progress.start()
+
+    def _refresh_overall(self) -> None:
+        if self.progress is not None:
+            finished = sum(1 for j in self.jobs if self.done[j.index] >= j.budget)
+            self.progress.update(
+                self.overall, completed=sum(self.done.values()), note=f"{finished}/{len(self.jobs)} runs done"
+            )
+
+    def event(self, index: int, kind: str, *args: Any) -> None:
+        job = self.jobs[index]
+        if kind in ("start", "record", "end", "skip"):
+            self.done[index] = min(job.budget, int(args[0]))
+        best = args[1] if kind in ("start", "record", "end", "skip") and len(args) > 1 else None
+        note = "" if best is None else f"best {best:.4f}"
+        if self.progress is not None:
+            if kind in ("start", "record") and index not in self.rows:
+                self.rows[index] = self.progress.add_task(job.label, total=job.budget, note=note)
+            if index in self.rows:
+                self.progress.update(self.rows[index], completed=self.done[index], note=note)
+                if kind in ("end", "error"):
+                    self.progress.remove_task(self.rows.pop(index))
+            if kind in ("skip", "end", "error"):
+                status = args[-1] if kind != "error" else f"error: {args[0]}"
+                self.progress.console.print(f"{job.label}: {status} ({self.done[index]}/{job.budget}) {note}")
+            self._refresh_overall()
+        elif not self.quiet and kind in ("skip", "end", "error", "start"):
+            status = {"start": "started", "skip": f"already {args[-1]}", "end": args[-1]}.get(kind)
+            if kind == "error":
+                status = f"error: {args[0]}"
+            print(f"{job.label}: {status} ({self.done[index]}/{job.budget}) {note}".rstrip(), flush=True)
+
+    def stop(self) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) -> list[dict[str, Any]]:
+    """Run every job (``workers`` at a time) and return their outcomes in grid order."""
+    view = StudyView(jobs, live and not quiet, quiet)
+    outcomes: dict[int, dict[str, Any]] = {}
+    try:
+        if workers <= 1:
+
+            class _Direct:
+                def put(self, item: tuple) -> None:
+                    view.event(*item)
+
+            for job in jobs:
+                outcomes[job.index] = run_job(job, _Direct())
+        else:
+            import multiprocessing as mp
+            import queue as queue_mod
+            from concurrent.futures import ProcessPoolExecutor
+
+            ctx = mp.get_context("spawn")
+            with ctx.Manager() as manager:
+                events = manager.Queue()
+                with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                    futures = {pool.submit(run_job, job, events): job for job in jobs}
+                    pending = set(futures)
+                    while pending:
+                        try:
+                            while True:
+                                view.event(*events.get(timeout=0.2))
+                        except queue_mod.Empty:
+                            pass
+                        for fut in [f for f in pending if f.done()]:
+                            pending.discard(fut)
+                            outcomes[futures[fut].index] = fut.result()
+                    try:
+                        while True:
+                            view.event(*events.get_nowait())
+                    except queue_mod.Empty:
+                        pass
+    finally:
+        view.stop()
+    return [outcomes[j.index] for j in jobs if j.index in outcomes]
+
+
+def _summary(outcomes: list[dict[str, Any]]) -> None:
+    from collections import defaultdict
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for o in outcomes:
+        job = o["job"]
+        model = f"[{Path(job['model']).name}]" if job["model"] else ""
+        groups[(job["task"], job["method"] + model)].append(o)
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="study: best reward per run (mean over seeds, min-max)")
+    for col in ("task", "method", "runs done", "mean best", "min", "max"):
+        table.add_column(col, justify="left" if col in ("task", "method") else "right")
+    for (task, method), items in groups.items():
+        bests = [o["best"] for o in items if o["best"] is not None]
+        done = sum(1 for o in items if o["status"] == "done")
+        row = [task, method, f"{done}/{len(items)}"]
+        if bests:
+            row += [f"{sum(bests) / len(bests):.4f}", f"{min(bests):.4f}", f"{max(bests):.4f}"]
+        else:
+            row += ["-", "-", "-"]
+        table.add_row(*row)
+    Console(width=max(100, Console().width)).print(table)
+
+
+@app.command("study")
+def study_cmd(
+    tasks: Annotated[str, typer.Option("--tasks", help="Comma-separated tasks.")] = DEFAULT_TASKS,
+    methods: Annotated[
+        str, typer.Option("--methods", help="Comma-separated methods; glso:MODEL uses another VAE.")
+    ] = DEFAULT_METHODS,
+    seeds: Annotated[str, typer.Option("--seeds", help="Seed count (3 = 0,1,2), list or range.")] = "3",
+    budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations per run.")] = 500,
+    fidelity: Annotated[str, typer.Option("--fidelity", "-f", help="paper, fast or smoke.")] = "paper",
+    db: Annotated[Path, typer.Option("--db", help="Results database (SQLite).")] = DEFAULT_STUDY_DB,
+    workers: Annotated[int, typer.Option("--workers", "-w", help="Runs in parallel (processes).")] = 1,
+    threads: Annotated[
+        int | None, typer.Option("--threads", "-j", help="MPPI threads per run (default: CPUs / workers).")
+    ] = None,
+    model: Annotated[str | None, typer.Option("--model", help="VAE for glso (default: shipped).")] = None,
+    sets: Annotated[list[str] | None, typer.Option("--set", help="METHOD.KEY=VALUE option.")] = None,
+    max_stall: Annotated[
+        int, typer.Option("--max-stall", help="Stop a run after this many uncounted records in a row.")
+    ] = 1000,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="List the runs and exit.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the outcomes as JSON.")] = False,
+) -> None:
+    """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
+    from glso.control.fidelity import get_fidelity
+    from glso.control.task import get_task
+
+    task_list = [get_task(t).name for t in _split(tasks, "tasks")]
+    method_list = _split(methods, "methods")
+    seed_list = parse_seeds(seeds)
+    get_fidelity(fidelity)
+    if budget < 1:
+        raise GlsoError("--budget must be at least 1")
+    if workers < 1:
+        raise GlsoError("--workers must be at least 1")
+    if threads is not None and threads < 1:
+        raise GlsoError("--threads must be at least 1")
+    if threads is None:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+    method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
+    db.parent.mkdir(parents=True, exist_ok=True)
+    jobs = build_jobs(
+        task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
+    )
+    if dry_run:
+        for job in jobs:
+            opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
+            print(f"{job.index:3d} {job.label} budget {job.budget} {job.fidelity}{opts}")
+        return
+    live = sys.stdout.isatty() and not as_json
+    if not as_json:
+        print(f"study: {len(jobs)} runs into {db} ({workers} worker(s), {threads} MPPI thread(s) each)")
+    outcomes = run_study(jobs, workers, live, quiet=as_json)
+    if as_json:
+        print(json.dumps(outcomes, indent=1))
+        return
+    _summary(outcomes)
+    errors = [o for o in outcomes if o["status"] == "error"]
+    for o in errors:
+        print(f"error: {o['label']}: {o['error']}", file=sys.stderr)
+    if errors:
+        raise typer.Exit(1)
+
+
+__all__ = ["Job", "build_jobs", "parse_method_sets", "parse_seeds", "run_job", "run_study"]

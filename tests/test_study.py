@@ -1,0 +1,120 @@
+"""glso study: the grid, options, resuming/skipping finished runs, parallel workers."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from glso.cli import main
+from glso.cli.study import build_jobs, parse_method_sets, parse_seeds
+from glso.errors import GlsoError
+from glso.results.store import Store
+
+
+def test_seed_and_option_parsing(tmp_path):
+    assert parse_seeds("3") == [0, 1, 2]
+    assert parse_seeds("0,4,7") == [0, 4, 7]
+    assert parse_seeds("2-4") == [2, 3, 4]
+    with pytest.raises(GlsoError):
+        parse_seeds("x")
+    sets = parse_method_sets(["ghs.num_iterations=200", "ga.pop_size=10"], ["ghs", "ga"])
+    assert sets == {"ghs": {"num_iterations": 200}, "ga": {"pop_size": 10}}
+    with pytest.raises(GlsoError):
+        parse_method_sets(["mcts.max_tries=3"], ["ghs"])
+    jobs = build_jobs(
+        ["flat", "frozen"],
+        ["random", "glso:nopred.pt"],
+        [0, 1],
+        5,
+        "smoke",
+        tmp_path / "s.sqlite",
+        None,
+        1,
+        {},
+        100,
+    )
+    assert len(jobs) == 8
+    assert [(j.seed, j.task, j.method) for j in jobs[:4]] == [
+        (0, "flat", "random"),
+        (0, "flat", "glso"),
+        (0, "frozen", "random"),
+        (0, "frozen", "glso"),
+    ]
+    assert jobs[1].model == "nopred.pt" and jobs[0].model is None
+    with pytest.raises(GlsoError):
+        build_jobs(["flat"], ["nope"], [0], 5, "smoke", tmp_path / "s.sqlite", None, 1, {}, 100)
+
+
+def test_study_runs_the_grid_and_skips_finished_runs(tmp_path, capsys):
+    db = tmp_path / "study.sqlite"
+    args = [
+        "study",
+        "--tasks",
+        "flat",
+        "--methods",
+        "random,mcts,ga,ghs,glso",
+        "--model",
+        "toy",
+        "--seeds",
+        "1",
+        "--budget",
+        "2",
+        "--fidelity",
+        "smoke",
+        "--db",
+        str(db),
+        "--threads",
+        "1",
+        "--set",
+        "ga.pop_size=2",
+        "--json",
+    ]
+    main(args)
+    outcomes = json.loads(capsys.readouterr().out)
+    assert [o["status"] for o in outcomes] == ["done"] * 5
+    assert not any(o["skipped"] for o in outcomes)
+    with Store(db, create=False) as store:
+        runs = store.list_runs()
+    assert sorted(r.method for r in runs) == ["ga", "ghs", "glso", "mcts", "random"]
+    assert all(r.n_counted == 2 and r.status == "done" for r in runs)
+    ga = next(r for r in runs if r.method == "ga")
+    assert ga.options == {"pop_size": 2}
+    main(args)  # again: everything is finished, nothing runs
+    again = json.loads(capsys.readouterr().out)
+    assert all(o["skipped"] and o["status"] == "done" for o in again)
+
+
+def test_study_parallel_workers_and_resume(tmp_path, capsys):
+    db = tmp_path / "study.sqlite"
+    base = ["study", "--tasks", "flat", "--methods", "random,mcts", "--fidelity", "smoke", "--db", str(db)]
+    main([*base, "--seeds", "1", "--budget", "3", "--threads", "1", "--json"])
+    capsys.readouterr()
+    # A bigger grid in two worker processes; the two finished runs are skipped
+    main([*base, "--seeds", "2", "--budget", "3", "--workers", "2", "--json"])
+    outcomes = json.loads(capsys.readouterr().out)
+    assert [o["skipped"] for o in outcomes] == [True, True, False, False]
+    assert all(o["status"] == "done" and o["evaluations"] == 3 for o in outcomes)
+
+
+def test_dry_run_lists_the_grid(tmp_path, capsys):
+    main(
+        [
+            "study",
+            "--tasks",
+            "flat,wall",
+            "--methods",
+            "mcts,ghs",
+            "--seeds",
+            "2",
+            "--budget",
+            "7",
+            "--db",
+            str(tmp_path / "x.sqlite"),
+            "--dry-run",
+            "--set",
+            "ghs.num_iterations=7",
+        ]
+    )
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 8 and "ghs/wall/s1 budget 7 paper" in out[-1] and '"num_iterations": 7' in out[-1]
