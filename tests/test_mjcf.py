@@ -244,9 +244,13 @@ def test_geometry_spans_the_link():
 
 
 def test_position_motor_gains_and_force_range():
+    # default: calibrated against pybullet (benchmarks/bullet_parity.py): half the literal gains
     model, _ = compiled(legged_robot())
-    assert np.allclose(model.actuator_gainprm[:, 0], 2.4)
-    assert np.allclose(model.actuator_biasprm[:, :3], [0.0, -2.4, -0.5])
+    assert np.allclose(model.actuator_gainprm[:, 0], 1.2)
+    assert np.allclose(model.actuator_biasprm[:, :3], [0.0, -1.2, -0.25])
+    literal, _ = compiled(legged_robot(), motor=MotorModel.literal())
+    assert np.allclose(literal.actuator_gainprm[:, 0], 2.4)
+    assert np.allclose(literal.actuator_biasprm[:, :3], [0.0, -2.4, -0.5])
     assert np.all(model.actuator_forcelimited == 1)
     assert np.allclose(model.actuator_forcerange, [-1.0, 1.0])
     assert not model.actuator_ctrllimited.any()
@@ -262,7 +266,7 @@ def test_motor_model_is_overridable():
 def test_velocity_mode_wheel_servo_targets_five_times_the_input():
     wheel = NodeAttrs(shape=Shape.CYLINDER, length=0.05, radius=0.1)
     edge = hinge(axis=(1.0, 0.0, 0.0), control_mode=ControlMode.VELOCITY)
-    model, _ = compiled(chain_robot(edge, nodes=[LIMB, wheel]))
+    model, _ = compiled(chain_robot(edge, nodes=[LIMB, wheel]), motor=MotorModel.literal())
     gain, bias = model.actuator_gainprm[0, 0], model.actuator_biasprm[0, :3]
     assert gain == pytest.approx(5 * (0.01 + 0.5)) and np.allclose(bias, [0, 0, -0.5])
     # force = gain*ctrl + bias[2]*qd vanishes at qd = 5 * 1.02 * ctrl (Bullet's steady state)

@@ -196,7 +196,9 @@ class RestSim:
         self.options.apply(doc.section("option"))
         ET.SubElement(doc.section("asset"), "material", name=TERRAIN_MATERIAL)
         parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
-        terrain_geoms = add_terrain(doc, self.terrain, parts)
+        # Keep the floor a box: the presimulation step below moves the terrain out of reach through
+        # geom_pos, which MuJoCo ignores for world planes at run time.
+        terrain_geoms = add_terrain(doc, self.terrain, parts, floor_planes=False)
         return _compact_xml(doc), parts.geoms, tuple(terrain_geoms)
 
     def evaluate(self, robot: Robot) -> RestResult:

@@ -115,14 +115,23 @@ class MotorModel:
       target becomes ``kp qd* + kd (qd* - qd)``. The same reading gives a velocity-servo actuator with
       force ``(kp_mj dt + kv_mj) * velocity_input_scale * ctrl - kv_mj * qd``, clamped the same way.
 
-    The gains are a calibration target for a Bullet parity benchmark; all fields can be overridden.
+    Calibration: ``benchmarks/bullet_parity.py`` drives the same designs with the same open-loop inputs
+    in pybullet (RoboGrammar's motor) and in MuJoCo; every metric it reports (joint-angle RMS, base
+    trajectory distance) is best at ``kp_scale = kv_scale = 0.5`` (kp 1.2, kv 0.25): Bullet's velocity
+    motor is softer than the literal torque reading on the light limbs. Those are the defaults;
+    ``MotorModel.literal()`` gives the uncalibrated first approximation (2.4 / 0.5).
     """
 
     timestep: float = DEFAULT_TIMESTEP
-    kp_scale: float = 1.0
-    kv_scale: float = 1.0
+    kp_scale: float = 0.5
+    kv_scale: float = 0.5
     torque_scale: float = 1.0
     velocity_input_scale: float = 5.0
+
+    @classmethod
+    def literal(cls) -> MotorModel:
+        """The uncalibrated first approximation: kp = joint_kp / dt, kv = joint_kd."""
+        return cls(kp_scale=1.0, kv_scale=1.0)
 
     def position_gains(self, link: Link) -> tuple[float, float]:
         """(kp, kv) of the MuJoCo position servo for a hinge link."""

@@ -40,6 +40,7 @@ from glso.design.mjcf import (
     compile_xml,
     fmt,
     new_robot_document,
+    rg_to_mj,
 )
 from glso.design.robot import Robot
 from glso.grammar.graph import Vec3
@@ -152,20 +153,40 @@ def add_base_sensors(doc: MjcfDocument, parts: RobotParts) -> None:
     ET.SubElement(sensor, "framelinvel", name="base_vel", objtype="site", objname=parts.com_site)
 
 
-def add_terrain(doc: MjcfDocument, terrain: Terrain, parts: RobotParts) -> list[str]:
-    """Static terrain geoms with Bullet's friction product against the robot; returns geom names."""
+def add_terrain(
+    doc: MjcfDocument, terrain: Terrain, parts: RobotParts, floor_planes: bool = True
+) -> list[str]:
+    """Static terrain geoms with Bullet's friction product against the robot; returns geom names.
+
+    Floor slabs become planes at their top face unless ``floor_planes`` is False (then every prop is
+    the original's box)."""
     names = []
     for k, box in enumerate(terrain.boxes):
         names.append(f"terrain{k}")
-        geom = ET.SubElement(
-            doc.section("worldbody"),
-            "geom",
-            name=names[-1],
-            type="box",
-            pos=fmt(*box.mj_centre),
-            size=fmt(*box.mj_half_extents),
-            material=TERRAIN_MATERIAL,
-        )
+        if box.floor and floor_planes:
+            # A plane at the slab's top face: the same contacts wherever the robot can be (within
+            # the slab's extents), and cheaper capsule-plane collision tests than capsule-box.
+            cx, _, cz = box.centre
+            hx, _, hz = box.half_extents
+            geom = ET.SubElement(
+                doc.section("worldbody"),
+                "geom",
+                name=names[-1],
+                type="plane",
+                pos=fmt(*rg_to_mj((cx, box.top, cz))),
+                size=fmt(hx, hz, 0.5),
+                material=TERRAIN_MATERIAL,
+            )
+        else:
+            geom = ET.SubElement(
+                doc.section("worldbody"),
+                "geom",
+                name=names[-1],
+                type="box",
+                pos=fmt(*box.mj_centre),
+                size=fmt(*box.mj_half_extents),
+                material=TERRAIN_MATERIAL,
+            )
         _set_terrain_friction(geom, box.friction, parts)
     if terrain.heightfield is not None:
         field_ = terrain.heightfield
