@@ -93,7 +93,7 @@ def test_optimize_glso_with_toy_model(tmp_path, capsys):
 def test_errors_are_one_line(tmp_path, capsys):
     db = str(tmp_path / "g.sqlite")
     cases = [
-        (["optimize", "--method", "mcts", "--budget", "3", *BASE, "--db", db], "unknown search method"),
+        (["optimize", "--method", "nosuch", "--budget", "3", *BASE, "--db", db], "unknown search method"),
         (["optimize", "--method", "random", "--budget", "0", *BASE, "--db", db], "--budget"),
         (["optimize", "--method", "random", "--budget", "3", "--task", "moon", "--db", db], "unknown task"),
         (["optimize", "--method", "random", "--budget", "3", "--model", "x.pt", *BASE, "--db", db], "model"),
