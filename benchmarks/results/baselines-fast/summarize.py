@@ -1,0 +1,48 @@
+"""Summarise the baselines-fast study database: one row per run (python summarize.py [DB])."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import sys
+from pathlib import Path
+
+COUNTERS = {
+    "mcts": ("failed_nonterminal", "failed_known_invalid"),
+    "ghs": ("invalid_no_action", "invalid_step_exceeded", "invalid_self_collision"),
+    "ga": ("discarded_self_collision",),
+}
+
+
+def main(db: str) -> None:
+    con = sqlite3.connect(db)
+    runs = con.execute(
+        "SELECT id, method, task, seed, budget, status FROM runs ORDER BY id"
+    ).fetchall()
+    print(
+        "| run | method | task | seed | evals | records | best | evaluated invalid | repeats | "
+        "rejected before evaluation | evaluation s | status |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for run_id, method, task, seed, budget, status in runs:
+        rows = con.execute(
+            "SELECT counted, reward, valid, repeat, seconds, info FROM evaluations "
+            "WHERE run_id = ? ORDER BY step",
+            (run_id,),
+        ).fetchall()
+        counted = sum(r[0] for r in rows)
+        rewards = [r[1] for r in rows if r[0] and r[1] is not None]
+        invalid = sum(1 for r in rows if not r[2] and not r[3])
+        repeats = sum(r[3] for r in rows)
+        seconds = sum(r[4] for r in rows)
+        info = json.loads(rows[-1][5]) if rows else {}
+        rejected = ", ".join(f"{k} {info.get(k, 0)}" for k in COUNTERS.get(method, ())) or "-"
+        best = f"{max(rewards):.4f}" if rewards else "-"
+        print(
+            f"| {run_id} | {method} | {task} | {seed} | {counted}/{budget} | {len(rows)} | {best} | "
+            f"{invalid} | {repeats} | {rejected} | {seconds:.0f} | {status} |"
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else str(Path(__file__).with_name("study.sqlite")))
