@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from glso.errors import GrammarError, located
-from glso.grammar.grammar import Grammar
+from glso.grammar.grammar import Grammar, read_grammar_text
 from glso.grammar.graph import (
     ControlMode,
     EdgeAttrs,
@@ -61,16 +61,7 @@ KEYWORDS = frozenset({"graph", "digraph", "strict", "subgraph", "node", "edge"})
 
 def read_dot(path: str | Path) -> Grammar:
     """Read a RoboGrammar ``.dot`` grammar file. The grammar is named after the file stem."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise GrammarError(f"{path}: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise GrammarError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
-    except OSError as exc:
-        raise GrammarError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    return parse_dot(text, path=str(path))
+    return parse_dot(read_grammar_text(path), path=str(path))
 
 
 def parse_dot(text: str, path: str = "<string>") -> Grammar:

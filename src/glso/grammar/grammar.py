@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from pathlib import Path
 
+from glso.errors import GrammarError
 from glso.grammar.graph import Graph, Node, NodeAttrs
 from glso.grammar.rules import Rule
 
@@ -56,3 +58,15 @@ def _rule_text(rule: Rule) -> str:
             lines.append(f"{side} edge {edge.tail}->{edge.head} {edge.attrs!r}")
     lines.append(f"common {rule.common_nodes!r} {rule.common_edges!r}")
     return "\n".join(lines) + "\n"
+
+
+def read_grammar_text(path: str | Path) -> str:
+    """The text of a grammar file, with one-line errors for missing or unreadable files."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise GrammarError(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise GrammarError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    except OSError as exc:
+        raise GrammarError(f"{path}: cannot read ({exc.strerror or exc})") from None

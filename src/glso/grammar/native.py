@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from glso.errors import GrammarError, located
-from glso.grammar.grammar import Grammar
+from glso.grammar.grammar import Grammar, read_grammar_text
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
     DEFAULT_NODE_ATTRS,
@@ -51,16 +51,7 @@ Path_ = tuple[str | int, ...]
 
 def read_native(path: str | Path) -> Grammar:
     """Read a native (TOML) grammar file."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise GrammarError(f"{path}: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise GrammarError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
-    except OSError as exc:
-        raise GrammarError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    return parse_native(text, path=str(path))
+    return parse_native(read_grammar_text(path), path=str(path))
 
 
 def parse_native(text: str, path: str = "<string>") -> Grammar:
