@@ -318,7 +318,7 @@ def report_cmd(
 
 
 #: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
-DEMO_BUDGET = {"glso": 60, "random": 80}
+DEMO_BUDGET = {"glso": 40, "random": 80}
 DEMO_GLSO_INIT = 20
 
 
