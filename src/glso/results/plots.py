@@ -44,7 +44,9 @@ def plot_best_so_far(
     xlabel: str = "evaluations",
     ylabel: str = "best reward so far",
 ) -> Path:
-    """One line per series (mean over its seeds' best-so-far curves) with a min-max band; PNG."""
+    """One line per series (mean over its seeds' best-so-far curves) with a min-max band; PNG.
+
+    A series whose seeds have different lengths (unfinished runs) is drawn up to its shortest seed."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -56,9 +58,13 @@ def plot_best_so_far(
         curves = [np.asarray(c, float) for c in curves if len(c)]
         if not curves:
             continue
-        x, mean, lo, hi, _ = band(curves)
+        # Statistics over a changing set of seeds would jump where a seed ends: stop at the shortest.
+        common = min(len(c) for c in curves)
+        truncated = any(len(c) > common for c in curves)
+        x, mean, lo, hi, _ = band([c[:common] for c in curves])
         color = colors[i % len(colors)]
-        label = f"{name} ({len(curves)} seed{'s' if len(curves) != 1 else ''})"
+        label = f"{name} ({len(curves)} seed{'s' if len(curves) != 1 else ''}"
+        label += f", to {common} evals)" if truncated else ")"
         ax.plot(x, mean, color=color, lw=1.8, label=label)
         if len(curves) > 1:
             ax.fill_between(x, lo, hi, color=color, alpha=0.2, lw=0)

@@ -3,7 +3,8 @@
 ``build_report(store, out_dir)`` writes, for each (task, fidelity) found in the database:
 
 * ``<task>-<fidelity>.png`` -- best-so-far reward against evaluations, one line per series (method,
-  plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4/5);
+  plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4/5),
+  drawn up to the shortest seed of the series;
 * a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
   seeds that reached that many; "-" when none did), also as ``summary.csv``;
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
