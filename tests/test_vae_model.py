@@ -231,3 +231,65 @@ def test_bf16_autocast_runs():
         out = model(batch, torch.zeros(4, 16))
     assert torch.isfinite(out["loss"])
     out["loss"].backward()
+
+
+def _shuffled_siblings(parents: list[int], labels: list[int], rng: random.Random) -> tuple[list, list]:
+    """The same tree renumbered breadth-first with every node's children in a random order."""
+    children: list[list[int]] = [[] for _ in parents]
+    for i in range(1, len(parents)):
+        children[parents[i]].append(i)
+    order, new_parent = [0], [-1]
+    head = 0
+    while head < len(order):
+        kids = children[order[head]][:]
+        rng.shuffle(kids)
+        for c in kids:
+            order.append(c)
+            new_parent.append(head)
+        head += 1
+    return new_parent, [labels[v] for v in order]
+
+
+def _unordered_form(parents, labels) -> str:
+    """An independent canonical string of a labelled unordered rooted tree."""
+    children: list[list[int]] = [[] for _ in parents]
+    for i in range(1, len(parents)):
+        children[int(parents[i])].append(i)
+
+    def form(v: int) -> str:
+        return f"{int(labels[v])}(" + ",".join(sorted(form(c) for c in children[v])) + ")"
+
+    return form(0)
+
+
+def test_canonical_sibling_order_forgets_the_sibling_order():
+    from glso.model.batching import canonical_sibling_order
+
+    rng = random.Random(7)
+    for _ in range(200):
+        parents, labels = random_tree(rng, 30)
+        labels = [rng.randrange(3) for _ in labels]  # few labels: many ties broken by the subtrees
+        cp, cl = canonical_sibling_order(parents, labels)
+        tree_info(cp, cl)  # a valid tree: root first, parents before children
+        assert _unordered_form(cp, cl) == _unordered_form(parents, labels)
+        sp, sl = _shuffled_siblings(parents, labels, rng)
+        cp2, cl2 = canonical_sibling_order(sp, sl)
+        assert cp2.tolist() == cp.tolist() and cl2.tolist() == cl.tolist()
+        for v in range(len(cp)):  # siblings come out with non-decreasing labels
+            kids = [int(cl[c]) for c in range(1, len(cp)) if cp[c] == v]
+            assert kids == sorted(kids)
+
+
+def test_encoder_does_not_see_the_sibling_order():
+    from glso.model.batching import canonical_sibling_order
+
+    model = tiny_model()
+    rng = random.Random(3)
+    trees = [random_tree(rng, 18) for _ in range(12)]
+    raw = make_batch([tree_info(p, lab) for p, lab in trees])
+    can = make_batch([tree_info(*canonical_sibling_order(p, lab)) for p, lab in trees])
+    with torch.no_grad():
+        mu_raw, lv_raw = model.posterior(raw)
+        mu_can, lv_can = model.posterior(can)
+    torch.testing.assert_close(mu_raw, mu_can, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(lv_raw, lv_can, rtol=1e-4, atol=1e-5)

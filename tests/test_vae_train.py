@@ -154,3 +154,15 @@ def test_no_contacts_trains_without_ppn(tmp_path):
     data = TrainingData(data.trees, None, data.vocabulary, None, kind="random", path="r")
     ckpt = train(data, tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=3, progress=False)
     assert ckpt["config"]["ppn"] is False
+
+
+def test_sibling_order_is_validated_and_recorded():
+    import pytest
+
+    from glso.model.checkpoint import ModelError
+    from glso.model.train import TrainConfig
+
+    with pytest.raises(ModelError, match="sibling_order"):
+        TrainConfig(sibling_order="bfs")
+    assert TrainConfig().to_dict()["sibling_order"] == "canonical"
+    assert TrainConfig.from_dict({"sibling_order": "robot"}).sibling_order == "robot"

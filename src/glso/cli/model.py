@@ -59,6 +59,13 @@ def train_cmd(
         float, typer.Option("--holdout", min=0.0, max=0.5, help="Held-out fraction (at most 2000).")
     ] = 0.05,
     bf16: Annotated[bool, typer.Option("--bf16", help="bfloat16 autocast on CPU.")] = False,
+    sibling_order: Annotated[
+        str,
+        typer.Option(
+            "--sibling-order",
+            help="Children order taught to the decoder: canonical (sorted) or robot (GLSO's).",
+        ),
+    ] = "canonical",
     log: Annotated[
         Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
     ] = None,
@@ -69,7 +76,7 @@ def train_cmd(
 ) -> None:
     """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
     from glso.model.encoder import READOUTS
-    from glso.model.train import TrainConfig, train
+    from glso.model.train import SIBLING_ORDERS, TrainConfig, train
     from glso.model.vae import VAEConfig
 
     if steps is None and minutes is None:
@@ -78,6 +85,10 @@ def train_cmd(
         raise GlsoError("give either --steps or --minutes, not both")
     if readout not in READOUTS:
         raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
+    if sibling_order not in SIBLING_ORDERS:
+        raise GlsoError(
+            f"--sibling-order: expected one of {', '.join(SIBLING_ORDERS)}, got {sibling_order!r}"
+        )
     if output.exists() and not resume:
         raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
     if threads is not None:
@@ -97,6 +108,7 @@ def train_cmd(
         seed=seed,
         holdout=holdout,
         bf16=bf16,
+        sibling_order=sibling_order,
     )
     mc = VAEConfig(hidden=hidden, latent=latent, readout=readout, ppn=not no_ppn)
     ckpt = train(

@@ -38,6 +38,7 @@ __all__ = [
     "Level",
     "TreeBatch",
     "TreeInfo",
+    "canonical_sibling_order",
     "dfs_trace",
     "make_batch",
     "tree_info",
@@ -58,6 +59,40 @@ class TreeInfo:
     @property
     def size(self) -> int:
         return len(self.parents)
+
+
+def canonical_sibling_order(
+    parents: Sequence[int] | np.ndarray, labels: Sequence[int] | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same tree renumbered breadth-first with every node's children in canonical order.
+
+    A built robot lists siblings in the order the derivation happened to create them, so one unordered
+    tree comes with many sibling orders; the encoder is invariant to them (it sums messages), so a decoder
+    trained on them has to guess which child comes first. Here children are sorted by the key
+    ``key(v) = (label(v), sorted keys of v's children)`` compared lexicographically: a fixed total order on
+    labelled unordered subtrees, so every sibling order of a tree maps to the same ordered tree. The root
+    stays node 0; the result is a valid input for ``tree_info``.
+    """
+    p = np.asarray(parents, dtype=np.int64).reshape(-1)
+    lab = np.asarray(labels, dtype=np.int64).reshape(-1)
+    n = len(p)
+    children: list[list[int]] = [[] for _ in range(n)]
+    for i in range(1, n):
+        children[int(p[i])].append(i)
+    keys: list[tuple] = [()] * n
+    for v in range(n - 1, -1, -1):  # every child has a larger index than its parent
+        children[v].sort(key=keys.__getitem__)
+        keys[v] = (int(lab[v]), tuple(keys[c] for c in children[v]))
+    order = [0]
+    new_parent = [-1]
+    head = 0
+    while head < len(order):
+        v = order[head]
+        for c in children[v]:
+            order.append(c)
+            new_parent.append(head)
+        head += 1
+    return np.asarray(new_parent, dtype=np.int64), lab[np.asarray(order, dtype=np.int64)]
 
 
 def tree_info(parents: Sequence[int] | np.ndarray, labels: Sequence[int] | np.ndarray) -> TreeInfo:

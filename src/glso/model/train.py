@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from glso.model.batching import TreeInfo, make_batch, tree_info
+from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 
@@ -114,6 +114,9 @@ def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
     )
 
 
+SIBLING_ORDERS = ("canonical", "robot")
+
+
 @dataclass
 class TrainConfig:
     """Optimisation settings; defaults are the original's (reference §6)."""
@@ -136,6 +139,16 @@ class TrainConfig:
     log_every: int = 50
     checkpoint_every: int = 1_000
     checkpoint_minutes: float = 5.0
+    #: "canonical": siblings sorted by ``canonical_sibling_order`` before training (glso's default; the
+    #: encoder cannot see sibling order, so the decoder should not have to guess it); "robot": the built
+    #: robot's breadth-first order, as the original trains.
+    sibling_order: str = "canonical"
+
+    def __post_init__(self) -> None:
+        if self.sibling_order not in SIBLING_ORDERS:
+            raise ModelError(
+                f"sibling_order: expected one of {', '.join(SIBLING_ORDERS)}, got {self.sibling_order!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -156,6 +169,13 @@ class TrainConfig:
         first = math.ceil(first / self.beta_every) * self.beta_every
         n = 0 if step < first else (step - first) // self.beta_every + 1
         return min(self.beta_max, self.beta0 + n * self.beta_step)
+
+
+def training_trees(data: TrainingData, sibling_order: str) -> list[TreeInfo]:
+    """The trees as the decoder is taught them (see ``TrainConfig.sibling_order``)."""
+    if sibling_order == "robot":
+        return data.trees
+    return [tree_info(*canonical_sibling_order(t.parents, t.labels)) for t in data.trees]
 
 
 def split_holdout(n: int, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +270,8 @@ def train(
         ckpt = read_model_file(out)
         if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
             raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
-        cfg = TrainConfig.from_dict(ckpt["train"])
+        # checkpoints written before sibling_order existed were trained in the robot's order
+        cfg = TrainConfig.from_dict({"sibling_order": "robot", **ckpt["train"]})
         model = GraphVAE(VAEConfig.from_dict(ckpt["config"]))
         model.load_state_dict(ckpt["model"])
         held = np.asarray(ckpt["holdout"], dtype=np.int64)
@@ -274,6 +295,7 @@ def train(
             log_path.unlink()
     if len(train_idx) == 0:
         raise ModelError("no training designs (the data set is empty)")
+    trees = training_trees(data, cfg.sibling_order)
     max_label = max(int(t.labels.max()) for t in data.trees)
     if max_label >= model.config.vocab_size:
         raise ModelError(f"{data.path}: label {max_label} is outside the model's vocabulary")
@@ -305,7 +327,7 @@ def train(
             task = pb.add_task("training", total=None if steps is None else steps, completed=step)
             while (steps is None or step < steps) and time.monotonic() < deadline:
                 idx = batch_indices(train_idx, step, cfg)
-                batch = make_batch([data.trees[i] for i in idx])
+                batch = make_batch([trees[i] for i in idx])
                 for g in optimizer.param_groups:
                     g["lr"] = cfg.lr_at(step)
                 beta = cfg.beta_at(step)
