@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 from types import SimpleNamespace
 
@@ -130,7 +131,7 @@ def test_schedule_and_domain_reduction(grammar):
     for step in range(12):
         r_before = bo.reduction.r.copy()
         z = rng.uniform(-3, 3, 3) if step < 5 else rng.uniform(bo.bounds[:, 0], bo.bounds[:, 1])
-        bo.tell(SimpleNamespace(step=step, latent=z, reward=float(rng.uniform(3.8, 4.5))))
+        bo.tell(SimpleNamespace(step=step, latent=z, reward=float(rng.uniform(3.8, 4.5)), repeat=False))
         if step < 5:
             assert np.array_equal(bo.bounds, np.tile([-3.0, 3.0], (3, 1)))
             assert np.array_equal(bo.reduction.r, r_before)
@@ -151,8 +152,35 @@ def test_schedule_and_domain_reduction(grammar):
         )
     )
     for step in range(4):
-        off.tell(SimpleNamespace(step=step, latent=np.zeros(3), reward=4.0))
+        off.tell(SimpleNamespace(step=step, latent=np.zeros(3), reward=4.0, repeat=False))
     assert off.reduction is None and np.array_equal(off.bounds, np.tile([-3.0, 3.0], (3, 1)))
+
+
+@pytest.mark.parametrize("restart", [0, 4])
+def test_window_restarts_after_consecutive_repeats(grammar, restart):
+    context = SearchContext(
+        "glso",
+        get_task("flat"),
+        0,
+        100,
+        grammar,
+        {"init": 2, "repeat_restart": restart},
+        ProjectionDecoder(grammar),
+    )
+    bo = LatentBO(context)
+    rng = np.random.default_rng(1)
+    widths = []
+    for step in range(40):
+        repeat = step >= 20  # a window that has collapsed: every proposal is a repeat
+        bo.tell(SimpleNamespace(step=step, latent=rng.uniform(-0.1, 0.1, 3), reward=4.0, repeat=repeat))
+        widths.append(float(np.mean(bo.bounds[:, 1] - bo.bounds[:, 0])))
+    if restart == 0:  # GLSO: the window only ever shrinks
+        assert all(b <= a + 1e-12 for a, b in itertools.pairwise(widths))
+        assert bo.restarts == 0
+    else:  # restarted after every 4 repeats in a row: 20 repeats, 5 restarts
+        assert bo.restarts == 5
+        assert widths[23] > widths[22] and widths[23] > 4.0
+        assert widths[19] < 1.0
 
 
 def test_restore_equals_incremental_state(tmp_path, grammar):

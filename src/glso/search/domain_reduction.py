@@ -49,6 +49,12 @@ class SequentialDomainReduction:
         self.r = self._contraction(self.d, self.d) * self.r
         self.iterations = 0
 
+    def restarted(self) -> SequentialDomainReduction:
+        """A fresh transformer with the same settings: the whole box again."""
+        return SequentialDomainReduction(
+            self.original, self.minimum_window, self.gamma_osc, self.gamma_pan, self.eta
+        )
+
     def _contraction(self, d: np.ndarray, d_prev: np.ndarray) -> np.ndarray:
         c = d * d_prev
         c_hat = np.sign(c) * np.sqrt(np.abs(c))

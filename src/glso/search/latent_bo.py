@@ -9,6 +9,11 @@ As in GLSO's ``run_bo.py`` (bayes_opt + scikit-learn), per run:
   improvement under a GP fitted to every point so far;
 * after every iteration (random ones included, not during the initial points) sequential domain
   reduction moves the bounds (``glso.search.domain_reduction``), unless ``domain_reduction`` is off;
+* glso's addition (``repeat_restart``, default 25; 0 turns it off): after that many consecutive repeats
+  (proposals that decode to designs the run has already evaluated, which do not count against the
+  budget here, unlike GLSO's, where every call counts) the domain-reduction window restarts from the
+  whole box, as a new transformer would, and shrinks again around the incumbent; without it a window
+  that has collapsed onto one decoded design proposes repeats until the runner stops the run as stalled;
 * each point is greedily decoded into a design, which the runner evaluates (GLSO's invalid scores:
   3.8 self-collision, 4.0 blow-up) or answers from the run's repeat cache; every point and its reward
   are registered into the GP.
@@ -56,6 +61,9 @@ from .domain_reduction import SequentialDomainReduction
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
 LENGTHSCALE_BOUNDS = (1e-5, 1e5)
+#: Consecutive repeats after which the domain-reduction window restarts from the whole box (glso's
+#: addition; ``repeat_restart=0`` never restarts, as GLSO, whose budget counts the repeats).
+DEFAULT_REPEAT_RESTART = 25
 #: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
 
@@ -326,6 +334,11 @@ class LatentBO(Searcher):
                 gamma_pan=float(o.get("gamma_pan", 1.0)),
                 eta=float(o.get("eta", 0.9)),
             )
+        self.repeat_restart = int(o.get("repeat_restart", DEFAULT_REPEAT_RESTART))
+        if self.repeat_restart < 0:
+            raise SearchError("glso options: repeat_restart must be non-negative (0: never restart)")
+        self.repeats_in_a_row = 0
+        self.restarts = 0
         self.bounds = self.global_bounds.copy()
         self.x: list[np.ndarray] = []
         self.y: list[float] = []
@@ -348,6 +361,8 @@ class LatentBO(Searcher):
             return rng.uniform(self.global_bounds[:, 0], self.global_bounds[:, 1]), info
         if self.reduction is not None:
             info["window"] = float(np.mean(self.bounds[:, 1] - self.bounds[:, 0]))
+            if self.restarts:
+                info["restarts"] = self.restarts
         if phase == "explore":
             return rng.uniform(self.bounds[:, 0], self.bounds[:, 1]), info
         gp = fit_gp(
@@ -387,7 +402,13 @@ class LatentBO(Searcher):
         phase = self.phase(self.n_told)
         self.x.append(np.asarray(record.latent, dtype=float))
         self.y.append(MISSING_REWARD if record.reward is None else float(record.reward))
+        self.repeats_in_a_row = self.repeats_in_a_row + 1 if record.repeat else 0
         if self.reduction is not None and phase != "init":
+            if self.repeat_restart and self.repeats_in_a_row >= self.repeat_restart:
+                # the window has collapsed onto designs already evaluated: start it afresh
+                self.reduction = self.reduction.restarted()
+                self.repeats_in_a_row = 0
+                self.restarts += 1
             self.bounds = self.reduction.update(self.x[int(np.argmax(self.y))])
         super().tell(record)
 
