@@ -162,3 +162,47 @@ def test_missing_model_is_a_clear_error(tmp_path):
 
     with pytest.raises(ModelError, match="no such model"):
         run("encode", tmp_path / "x.json", "--model", tmp_path / "none.pt")
+
+
+def test_plot_latent_coloured_by_a_run(trained):
+    from glso.errors import GlsoError
+
+    tmp, data, model = trained
+    db = tmp / "runs.sqlite"
+    r = run(
+        "optimize",
+        "--method",
+        "glso",
+        "--model",
+        model,
+        "--task",
+        "flat",
+        "--budget",
+        4,
+        "--seed",
+        0,
+        "--fidelity",
+        "smoke",
+        "--threads",
+        1,
+        "--no-video",
+        "--db",
+        db,
+        "--set",
+        "init=3",
+        "--set",
+        "n_warmup=200",
+        "--set",
+        "n_starts=1",
+        "--set",
+        "gp_restarts=0",
+    )
+    assert r.exit_code == 0, r.output
+    out = tmp / "by-run.png"
+    r = run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "1", "--db", db)
+    assert r.exit_code == 0, r.output
+    assert out.stat().st_size > 1000 and "points of run1-glso" in r.output
+    with pytest.raises(GlsoError, match="no run"):
+        run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "7", "--db", db)
+    with pytest.raises(GlsoError, match="expected legs"):
+        run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "speed", "--db", db)

@@ -282,32 +282,53 @@ def plot_latent_cmd(
     data: DataOpt,
     output: Annotated[Path, typer.Option("--output", "-o", help="Image file (.png).")],
     model: ModelOpt = None,
-    color: Annotated[str, typer.Option("--color", help="legs, links or contacts.")] = "legs",
+    color: Annotated[
+        str,
+        typer.Option("--color", help="legs, links, contacts, or a run (id or label) to colour by reward."),
+    ] = "legs",
+    db: Annotated[Path, typer.Option("--db", help="Results database of --color RUN.")] = Path("runs")
+    / "glso.sqlite",
     n: Annotated[int, typer.Option("--n", "-n", min=2, help="Designs plotted (random subset).")] = 5000,
     seed: Annotated[int, typer.Option("--seed", help="Subset seed.")] = 0,
 ) -> None:
-    """Latent means projected on their first two principal components, coloured by a property."""
+    """Latent means projected on their first two principal components, coloured by a property.
+
+    With ``--color RUN`` the designs are drawn in grey and the latent points a glso run evaluated are
+    projected on the same components, coloured by their rewards.
+    """
     import numpy as np
 
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import encode_means
 
-    if color not in ("legs", "links", "contacts"):
-        raise GlsoError(f"--color: expected legs, links or contacts, got {color!r}")
+    run_points = None
+    if color not in PROPERTY_COLORS:
+        run_points = _run_latents(db, color, model)
     loaded = _load_model(model)
     ds = _load_data(data)
     check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
     if color == "contacts" and ds.contacts is None:
         raise GlsoError(f"{data}: has no contact features (--color contacts)")
+    if run_points is not None and run_points[0].shape[1] != loaded.config.latent:
+        raise GlsoError(
+            f"--color {color}: the run's latent points have {run_points[0].shape[1]} dimensions, "
+            f"the model {loaded.config.latent}"
+        )
     idx = np.arange(len(ds))
     if len(idx) > n:
         idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
     trees = [ds.trees[i] for i in idx]
     mu = encode_means(loaded, trees)
-    centred = mu - mu.mean(0)
+    mean = mu.mean(0)
+    centred = mu - mean
     _, s, vt = np.linalg.svd(centred, full_matrices=False)
     xy = centred @ vt[:2].T
     explained = (s[:2] ** 2) / max(1e-12, float((s**2).sum()))
+    if run_points is not None:
+        z, rewards, label = run_points
+        _scatter(xy, None, "", explained, output, overlay=((z - mean) @ vt[:2].T, rewards, label))
+        print(f"wrote {output} ({len(idx)} designs, {len(z)} points of {label})")
+        return
     body = set(loaded.config.body_labels)
     if color == "legs":
         values = np.array([_limb_count(t, body) for t in trees])
@@ -319,15 +340,51 @@ def plot_latent_cmd(
     print(f"wrote {output} ({len(idx)} designs)")
 
 
-def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path) -> None:
+PROPERTY_COLORS = ("legs", "links", "contacts")
+
+
+def _run_latents(db: Path, ref: str, model: Path | None) -> tuple[Any, Any, str]:
+    """(latent points, rewards, run label) of run ``ref`` in ``db``, checked against the model."""
+    from glso.model.checkpoint import resolve_model_path
+    from glso.results.store import Store
+    from glso.search.latent_bo import model_digest
+
+    if not (ref.isdigit() or ref.startswith("run")):
+        raise GlsoError(f"--color: expected legs, links, contacts or a run id/label, got {ref!r}")
+    if not db.exists():
+        raise GlsoError(f"{db}: no such results database (--color {ref} needs --db)")
+    with Store(db) as store:
+        run = store.get_run(ref)
+        z, rewards = store.latent_rewards(run.id)
+    if len(z) == 0:
+        raise GlsoError(f"--color {ref}: run {run.label} has no latent points (only glso runs have them)")
+    path = resolve_model_path(model)
+    digest = model_digest(path)
+    if run.model and not run.model.endswith("@" + digest):
+        raise GlsoError(
+            f"--color {ref}: run {run.label} searched the latent space of {run.model}, "
+            f"not of {path.name}@{digest}; pass that model with --model"
+        )
+    return z, rewards, run.label
+
+
+def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path, overlay: Any = None) -> None:
     import matplotlib
+    import numpy as np
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=120)
-    sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=6, cmap="viridis", alpha=0.8, linewidths=0)
-    fig.colorbar(sc, ax=ax, label=label)
+    if overlay is None:
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=6, cmap="viridis", alpha=0.8, linewidths=0)
+        fig.colorbar(sc, ax=ax, label=label)
+    else:
+        pts, rewards, run_label = overlay
+        ax.scatter(xy[:, 0], xy[:, 1], c="0.8", s=4, alpha=0.6, linewidths=0, label="designs")
+        order = np.argsort(rewards)  # best points on top
+        sc = ax.scatter(pts[order, 0], pts[order, 1], c=rewards[order], s=14, cmap="viridis", linewidths=0)
+        fig.colorbar(sc, ax=ax, label=f"reward ({run_label})")
     ax.set_xlabel(f"PC 1 ({100 * explained[0]:.0f}% var.)")
     ax.set_ylabel(f"PC 2 ({100 * explained[1]:.0f}% var.)")
     ax.set_title("latent means")

@@ -462,7 +462,7 @@ class ToyDecoder:
         return self._cache[key].copy()
 
 
-def _file_digest(path: Path) -> str:
+def model_digest(path: Path) -> str:
     h = hashlib.sha256()
     with path.open("rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -538,7 +538,7 @@ def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str
             raise SearchError(
                 "no VAE model is shipped with this glso; pass --model FILE (or --model toy, a stand-in)"
             )
-        return load_vae_decoder(path, grammar), f"{path.name}@{_file_digest(path)}", str(path)
+        return load_vae_decoder(path, grammar), f"{path.name}@{model_digest(path)}", str(path)
     if model == "toy" or model.startswith("toy:"):
         dim_text = model.partition(":")[2] or "4"
         if not dim_text.isdigit() or int(dim_text) < 1:
@@ -551,7 +551,7 @@ def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str
         if shipped is None:
             raise SearchError(f"--model {model}: no such model file (and no shipped model of that name)")
         path = shipped
-    return load_vae_decoder(path, grammar), f"{path.name}@{_file_digest(path)}", str(path.resolve())
+    return load_vae_decoder(path, grammar), f"{path.name}@{model_digest(path)}", str(path.resolve())
 
 
 __all__ = [
