@@ -206,3 +206,11 @@ def test_killed_collection_resumes_cleanly(tmp_path):
     assert result.returncode == 0, result.stderr
     assert out.read_bytes() == reference.read_bytes()
     assert not folder.exists()
+
+
+def test_a_hopeless_collection_stops_with_the_reason(tmp_path, monkeypatch):
+    import glso.data.collect as collect_module
+
+    monkeypatch.setattr(collect_module, "MAX_CONSECUTIVE_REJECTIONS", 300)
+    with pytest.raises(GlsoError, match=r"300 attempts in a row .*too_few_links.*--min-links \(now 500\)"):
+        collect(tmp_path / "none.npz", CollectSpec(n=2, seed=0, workers=1, min_links=500), in_process=True)

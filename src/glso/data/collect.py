@@ -151,6 +151,23 @@ class Record:
 # Record streams
 
 
+#: Rejected attempts in a row after which a collection gives up (see ``grammar_record``).
+MAX_CONSECUTIVE_REJECTIONS = 200_000
+
+
+def _hopeless(stats: ChunkStats, before: dict[str, int], spec: CollectSpec) -> GlsoError:
+    recent = {k: v - before.get(k, 0) for k, v in stats.rejections.items()}
+    reason, count = max(recent.items(), key=lambda kv: kv[1])
+    hint = {
+        "nonterminal": f"no derivation ended terminal within {spec.max_depth} rules; check the grammar",
+        "too_few_links": f"lower --min-links (now {spec.min_links})",
+    }.get(reason, "the designs fail the physics filters")
+    return GlsoError(
+        f"no design passed the filters in {MAX_CONSECUTIVE_REJECTIONS} attempts in a row "
+        f"({count} rejected as {reason}): {hint}"
+    )
+
+
 def grammar_record(
     grammar: Grammar,
     vocab: Vocabulary,
@@ -159,8 +176,15 @@ def grammar_record(
     spec: CollectSpec,
     stats: ChunkStats,
 ) -> Record:
-    """Attempts until one design passes every filter (rejections counted in ``stats``)."""
+    """Attempts until one design passes every filter (rejections counted in ``stats``).
+
+    Gives up with a GlsoError after ``MAX_CONSECUTIVE_REJECTIONS`` rejected attempts in a row (the
+    default grammar needs about 36 per design), naming the filter that rejected most of them."""
+    first = stats.attempts
+    before = dict(stats.rejections)
     while True:
+        if stats.attempts - first >= MAX_CONSECUTIVE_REJECTIONS:
+            raise _hopeless(stats, before, spec)
         derivation = random_walk(grammar, rng, spec.max_depth)
         if not derivation.graph.is_terminal():
             stats.reject("nonterminal")
