@@ -96,3 +96,35 @@ def test_bad_input_one_line_errors(grammar_file, tmp_path, capsys):
         assert len(lines) == 1 and lines[0].startswith("error: "), (args, err)
     assert "out of range" in run(cases[1], capsys)[2]
     assert "version 99" in run(cases[-1], capsys)[2]
+
+
+def test_merge_datasets(grammar_file, tmp_path, capsys):
+    other = tmp_path / "g2.npz"
+    main(["collect", "--n", "3", "--seed", "4", "-o", str(other), "--workers", "1"])
+    merged = tmp_path / "m.npz"
+    code, out, err = run(["dataset", "merge", str(grammar_file), str(other), "-o", str(merged)], capsys)
+    assert code == 0, err
+    a, b, m = load_dataset(grammar_file), load_dataset(other), load_dataset(merged)
+    assert len(m) == 9 and "9 designs from 2 files" in out
+    for i in range(6):
+        assert np.array_equal(m.tree(i)[1], a.tree(i)[1]) and m.rule_sequence(i) == a.rule_sequence(i)
+    for i in range(3):
+        assert np.array_equal(m.tree(6 + i)[0], b.tree(i)[0]) and m.hash_hex(6 + i) == b.hash_hex(i)
+    assert np.array_equal(m.contacts, np.concatenate([a.contacts, b.contacts]))
+    c = m.metadata["collection"]
+    assert c["seed"] == [3, 4] and len(c["sources"]) == 2
+    assert c["attempts"] == a.metadata["collection"]["attempts"] + b.metadata["collection"]["attempts"]
+    code, out, _ = run(["dataset", "info", str(merged), "--json"], capsys)
+    assert code == 0 and json.loads(out)["designs"] == 9
+    # refused: random-topology data with grammar data, an existing output, a single file
+    rnd = tmp_path / "r.npz"
+    main(["collect", "--n", "5", "--seed", "1", "-o", str(rnd), "--random-topology"])
+    capsys.readouterr()
+    code, _, err = run(
+        ["dataset", "merge", str(grammar_file), str(rnd), "-o", str(tmp_path / "x.npz")], capsys
+    )
+    assert code != 0 and "r.npz: kind differs" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run(["dataset", "merge", str(grammar_file), str(other), "-o", str(merged)], capsys)
+    assert code != 0 and "exists" in err
+    code, _, err = run(["dataset", "merge", str(grammar_file), "-o", str(tmp_path / "y.npz")], capsys)
+    assert code != 0 and "at least two" in err

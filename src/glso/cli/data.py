@@ -211,6 +211,23 @@ def dataset_info(
     console.print(table)
 
 
+@dataset_app.command("merge")
+def dataset_merge(
+    files: Annotated[list[Path], typer.Argument(help="Dataset files to merge, in order.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Merged dataset file to write.")],
+) -> None:
+    """Concatenate datasets collected separately (same grammar, vocabulary and filters)."""
+    from glso.data.store import merge, save_dataset
+
+    if len(files) < 2:
+        raise GlsoError("give at least two dataset files to merge")
+    if output.exists():
+        raise GlsoError(f"{output}: exists; choose another output file or remove it")
+    merged = merge([_load(f) for f in files], [str(f) for f in files])
+    save_dataset(merged, output)
+    print(f"wrote {output} ({len(merged)} designs from {len(files)} files)")
+
+
 @dataset_app.command("sample")
 def dataset_sample(
     file: Annotated[Path, typer.Argument(help="Dataset file.")],

@@ -230,6 +230,59 @@ def concatenate(parts: Sequence[Dataset], metadata: dict[str, Any]) -> Dataset:
     )
 
 
+def merge(parts: Sequence[Dataset], names: Sequence[str]) -> Dataset:
+    """Datasets collected separately (other seeds, machines) as one, in the given order.
+
+    They must agree on kind, vocabulary, grammar and filters (else a DatasetError names the file and
+    the field). The merged ``collection`` metadata keeps each source's own collection record under
+    ``sources`` and sums the counts; its ``seed`` is the list of the sources' seeds.
+    """
+    if len(parts) < 2:
+        raise DatasetError("merge needs at least two datasets")
+    first = parts[0].metadata
+    first_c = first.get("collection", {})
+    for ds, name in zip(parts[1:], names[1:], strict=True):
+        meta = ds.metadata
+        checks = (
+            ("kind", meta.get("kind"), first.get("kind")),
+            ("vocabulary", meta.get("vocabulary"), first.get("vocabulary")),
+            (
+                "grammar.hash",
+                (meta.get("grammar") or {}).get("hash"),
+                (first.get("grammar") or {}).get("hash"),
+            ),
+            ("has_contacts", meta.get("has_contacts"), first.get("has_contacts")),
+            ("collection.filters", meta.get("collection", {}).get("filters"), first_c.get("filters")),
+        )
+        for key, value, expected in checks:
+            if value != expected:
+                raise DatasetError(
+                    f"{name}: {key} differs from {names[0]}'s; these datasets cannot be merged"
+                )
+    collections = [ds.metadata.get("collection", {}) for ds in parts]
+    rejections: dict[str, int] = {}
+    for c in collections:
+        for reason, count in (c.get("rejections") or {}).items():
+            rejections[reason] = rejections.get(reason, 0) + int(count)
+    attempts = sum(int(c.get("attempts") or 0) for c in collections)
+    n = sum(len(ds) for ds in parts)
+    collection: dict[str, Any] = {
+        "n": n,
+        "seed": [c.get("seed") for c in collections],
+        "workers": [c.get("workers") for c in collections],
+        "attempts": attempts,
+        "rejections": rejections,
+        "acceptance": n / attempts if attempts and first.get("kind") == "grammar" else None,
+        "sources": [{"file": Path(name).name, **c} for name, c in zip(names, collections, strict=True)],
+    }
+    if "filters" in first_c:
+        collection["filters"] = first_c["filters"]
+    metadata = {k: v for k, v in first.items() if k not in ("collection", "designs")}
+    metadata["collection"] = collection
+    metadata["designs"] = n
+    return concatenate(parts, metadata)
+
+
 # ----------------------------------------------------------------------------------------------
 # Writing
 
