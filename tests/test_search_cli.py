@@ -60,6 +60,11 @@ def test_optimize_random_then_list_and_export(tmp_path, capsys):
         str(exported),
     )
     assert len(json.loads(exported.read_text())["evaluations"]) == len(rows)
+    assert "pass --yes" in fails(capsys, "runs", "delete", "1", "--db", str(db))
+    assert "no run" in fails(capsys, "runs", "delete", "9", "--db", str(db), "--yes")
+    out = cli(capsys, "runs", "delete", "run1-random-flat-s1-smoke-n4", "--db", str(db), "--yes")
+    assert "deleted run run1-random-flat-s1-smoke-n4" in out
+    assert json.loads(cli(capsys, "runs", "list", "--db", str(db), "--json")) == []
 
 
 def test_optimize_glso_with_toy_model(tmp_path, capsys):

@@ -298,6 +298,25 @@ def runs_export_cmd(
         print(f"wrote {output}")
 
 
+@runs_app.command("delete")
+def runs_delete_cmd(
+    run: Annotated[str, typer.Argument(help="Run id or label (see `glso runs list`).")],
+    db: DbOpt = DEFAULT_DB,
+    yes: Annotated[bool, typer.Option("--yes", help="Really delete (required).")] = False,
+) -> None:
+    """Delete a run and every record of it (e.g. one started with the wrong model)."""
+    from glso.results.store import Store
+
+    with Store(db, create=False) as store:
+        info = store.get_run(run)
+        if not yes:
+            raise GlsoError(
+                f"run {info.label} has {info.n_records} records; pass --yes to delete it from {db}"
+            )
+        store.delete_run(info.id)
+    print(f"deleted run {info.label} ({info.n_records} records) from {db}")
+
+
 @app.command("report")
 def report_cmd(
     output: Annotated[Path, typer.Option("--output", "-o", help="Report directory.")],

@@ -419,6 +419,14 @@ class Store:
             raise StoreError(f"{self.path}: no run {text!r} (run {run_id} is {run.label})")
         return run
 
+    def delete_run(self, ref: str | int) -> RunInfo:
+        """Remove a run and all its records (by id or label); returns what was removed."""
+        run = self.get_run(ref)
+        with self.transaction() as conn:
+            conn.execute("DELETE FROM evaluations WHERE run_id = ?", (run.id,))
+            conn.execute("DELETE FROM runs WHERE id = ?", (run.id,))
+        return run
+
     def list_runs(self) -> list[RunInfo]:
         rows = self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()
         return [self._run_from_row(r) for r in rows]
