@@ -13,10 +13,33 @@ imported only when a run builds a searcher. Accounting follows the original code
 
 from __future__ import annotations
 
+from typing import Any
+
 from .base import MethodSpec, register_method
 from .ga import GA_DEFAULTS
-from .ghs import GHS_DEFAULTS
 from .mcts import MCTS_DEFAULTS
+
+#: GHS's options (docs/baselines.md). They live here rather than in ``glso.search.ghs`` so that looking
+#: up a method does not import torch.
+GHS_DEFAULTS: dict[str, Any] = {
+    "num_iterations": 2000,
+    "eps_start": 1.0,
+    "eps_end": 0.1,
+    "eps_decay": 0.3,
+    "num_samples": 16,
+    "depth": 40,
+    "opt_iter": 25,
+    "batch_size": 32,
+    "lr": 1e-4,
+    "max_nodes": 80,
+    "pool_capacity": 10_000_000,
+    "invalid_reward": -2.0,
+    "float64": False,
+    "max_attempts": 100_000,
+    "prefer_new": True,
+    "redraws": 10,
+}
+
 
 MCTS_SPEC = register_method(
     MethodSpec(
@@ -49,4 +72,4 @@ GA_SPEC = register_method(
     )
 )
 
-__all__ = ["GA_SPEC", "GHS_SPEC", "MCTS_SPEC"]
+__all__ = ["GA_SPEC", "GHS_DEFAULTS", "GHS_SPEC", "MCTS_SPEC"]

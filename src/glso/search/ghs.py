@@ -53,28 +53,11 @@ from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns
 
 from .base import Candidate, Record, SearchContext, SearchError
+from .baselines import GHS_DEFAULTS
 from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
 from .mcts import ReplaySearcher, layout_key, record_result
 
 #: Options of the ``ghs`` method and their defaults (the original's ``args_list``, reference §8.1).
-GHS_DEFAULTS: dict[str, Any] = {
-    "num_iterations": 2000,
-    "eps_start": 1.0,
-    "eps_end": 0.1,
-    "eps_decay": 0.3,
-    "num_samples": 16,
-    "depth": 40,
-    "opt_iter": 25,
-    "batch_size": 32,
-    "lr": 1e-4,
-    "max_nodes": 80,
-    "pool_capacity": 10_000_000,
-    "invalid_reward": -2.0,
-    "float64": False,
-    "max_attempts": 100_000,
-    "prefer_new": True,
-    "redraws": 10,
-}
 
 _FEATURE_CACHE = 50_000
 
