@@ -31,6 +31,8 @@ APR24 = GRAMMARS / "grammar_apr24.dot"
 needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")
 
 HEADER = 'name = "t"\nversion = 1\n'
+# Most grammars here are rule fixtures with no rule for the start graph; that warning is tested below.
+pytestmark = pytest.mark.filterwarnings("ignore:.*no rule applies to the start graph:UserWarning")
 
 
 def native(body: str) -> Grammar:
@@ -492,3 +494,16 @@ def test_loader_errors(tmp_path):
         load_grammar(other)
     with pytest.raises(GrammarError, match="is a directory"):
         load_grammar(tmp_path)
+
+
+def test_unusable_start_label_is_warned_about():
+    from glso.errors import GrammarWarning
+
+    with pytest.warns(GrammarWarning, match=r"g.toml:3: start: no rule applies to the start graph .*'robt'"):
+        parse_native(HEADER + 'start = "robt"\n' + textwrap.dedent(SIMPLE_RULE), path="g.toml")
+    usable = SIMPLE_RULE.replace('require_label = "x"', 'require_label = "robot"')
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GrammarWarning)
+        native(usable)  # a one-node "robot" left-hand side: no warning

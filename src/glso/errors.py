@@ -15,6 +15,10 @@ class GrammarError(GlsoError):
     """A grammar file or rule is malformed."""
 
 
+class GrammarWarning(UserWarning):
+    """A grammar file contains something that is ignored or useless (unknown keys, an unusable start)."""
+
+
 class DerivationError(GlsoError):
     """A rule sequence cannot be applied."""
 

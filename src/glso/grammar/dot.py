@@ -37,7 +37,7 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from glso.errors import GrammarError, located
+from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
 from glso.grammar.graph import (
     ControlMode,
@@ -50,10 +50,6 @@ from glso.grammar.graph import (
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
 
 __all__ = ["GrammarWarning", "parse_dot", "read_dot"]
-
-
-class GrammarWarning(UserWarning):
-    """A grammar file contains something that is ignored (for example unknown attribute keys)."""
 
 
 KEYWORDS = frozenset({"graph", "digraph", "strict", "subgraph", "node", "edge"})

@@ -23,12 +23,13 @@ import contextlib
 import math
 import re
 import tomllib
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from glso.errors import GrammarError, located
+from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
@@ -478,6 +479,17 @@ class _Reader:
             if rule_names and len(fail.path) > 2 and fail.path[0] == "rule":
                 context = f" (rule {rule_names[-1]!r})"
             raise self.error(fail.path, fail.message, context) from None
+        if not any(
+            len(r.lhs.nodes) == 1 and not r.lhs.edges and r.lhs.nodes[0].attrs.require_label in ("", start)
+            for r in rules
+        ):
+            where = located(self.path, self.positions.line(("start",)) if "start" in data else None, None, "")
+            warnings.warn(
+                f"{where}start: no rule applies to the start graph (no rule's left-hand side is one node "
+                f"labelled {start!r}); nothing can be derived from this grammar",
+                GrammarWarning,
+                stacklevel=3,
+            )
         return Grammar(name, tuple(rules), start_label=start, source=self.path)
 
     def components(self, value: object) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
