@@ -60,7 +60,11 @@ def test_video_of_a_control_sequence(sim, tmp_path, suffix):
     result = render.record_controls(sim, controls, tmp_path / f"clip{suffix}", fps=30, width=64, height=48)
     # 6 control steps x 16 physics steps = 0.4 s at 30 fps: 12 frames plus the final state
     assert result.frames == 13
-    assert np.isfinite(result.mean_reward)
+    from glso.control.mppi import replay_episode
+    from glso.sim.model import dot_product_reward
+
+    episode = replay_episode(sim.model, sim.make_data(), dot_product_reward, controls.T, 16)
+    assert result.mean_reward == pytest.approx(float(np.mean(episode.rewards)), rel=1e-12)
     frames = [frame for frame in imageio.get_reader(result.path)]  # list() fails: len() is inf
     assert len(frames) == 13 and frames[0].shape[:2] == (48, 64)
 

@@ -243,6 +243,7 @@ def record_controls(
                     video.append(frames.render(data))
                     next_frame += frame_dt
                 mujoco.mj_step(model, data)
+                mujoco.mj_forward(model, data)  # sensors of the state after the step (see control.mppi)
                 rewards.append(float(dot_product_reward(data.sensordata)))
         video.append(frames.render(data))
         count = video.frames
