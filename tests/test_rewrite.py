@@ -16,6 +16,7 @@ from glso.grammar.rewrite import (
     find_matches,
     first_applicable_match,
     is_applicable,
+    rule_set,
 )
 
 # ----------------------------------------------------------------------------------------------
@@ -107,6 +108,14 @@ def test_fast_matcher_equals_naive_matcher(apr30, apr24, seed):
                 )
                 got = first_applicable_match(rule, state, index)
                 assert (None if got is None else (got.nodes, got.edges)) == first
+            # the grouped rule set (rules with one L pattern matched once) gives the same answers
+            expected = [
+                (i, (m.nodes, m.edges))
+                for i, rule in enumerate(grammar.rules)
+                if (m := first_applicable_match(rule, state, index)) is not None
+            ]
+            grouped = rule_set(grammar.rules).first_applicable_matches(index)
+            assert [(i, (m.nodes, m.edges)) for i, m in grouped] == expected
 
 
 def labelled(name, label="", **kw):
@@ -239,3 +248,11 @@ def test_parallel_edges_map_together():
         (0, 1, 0.25, False),
         (0, 1, 0.75, True),
     ]
+
+
+def test_rule_set_groups_rules_with_one_pattern(apr30):
+    groups = rule_set(apr30.rules).groups
+    assert len(groups) == 10  # 20 rules, 10 distinct left-hand sides (with their deleted nodes)
+    assert sorted(i for _, members in groups for i in members) == list(range(20))
+    assert (10, 11, 12, 13) in [members for _, members in groups]
+    assert rule_set(apr30.rules) is rule_set(list(apr30.rules))  # cached by rule identity

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from glso.errors import DerivationError
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
-from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns, first_applicable_match
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, first_applicable_match, rule_set
 
 #: RoboGrammar's and GLSO's maximum rule-sequence length (``-d 40``).
 MAX_DEPTH = 40
@@ -67,10 +67,7 @@ def available(grammar: Grammar, graph: Graph) -> list[tuple[int, Graph]]:
 
 def available_rule_indices(grammar: Grammar, graph: Graph) -> list[int]:
     """Indices of the rules with at least one applicable match in ``graph``."""
-    index = TargetIndex(graph)
-    return [
-        i for i, rule in enumerate(grammar.rules) if first_applicable_match(rule, graph, index) is not None
-    ]
+    return [i for i, _ in rule_set(grammar.rules).first_applicable_nodes(TargetIndex(graph))]
 
 
 def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
@@ -79,18 +76,14 @@ def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH
     The result may be non-terminal."""
     graph = grammar.start_graph()
     rules: list[int] = []
-    patterns = compiled_patterns(grammar.rules)
+    compiled = rule_set(grammar.rules)
     while len(rules) < max_depth and not graph.is_terminal():
         index = TargetIndex(graph)
-        options = []
-        for i, pattern in enumerate(patterns):
-            nodes = pattern.first_applicable_nodes(index)
-            if nodes is not None:
-                options.append((i, nodes))
+        options = compiled.first_applicable_nodes(index)
         if not options:
             break
         i, nodes = options[rng.randrange(len(options))]
-        match = Match(nodes, patterns[i].edge_mapping(nodes, index))
+        match = Match(nodes, compiled.patterns[i].edge_mapping(nodes, index))
         graph = apply_rule(grammar.rules[i], graph, match)
         rules.append(i)
     return Derivation(tuple(rules), graph)

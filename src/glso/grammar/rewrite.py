@@ -94,6 +94,7 @@ class CompiledPattern:
         "edge_ends",
         "edge_labels",
         "hints",
+        "key",
         "labels",
         "needed_edge_labels",
         "needed_node_labels",
@@ -108,6 +109,8 @@ class CompiledPattern:
         self.checks: list[list[_EdgeCheck]] = [[] for _ in range(self.size)]
         self.edge_ends = [(e.tail, e.head) for e in lhs.edges]
         self.edge_labels = [e.attrs.require_label for e in lhs.edges]
+        # Everything matching depends on: rules with equal keys have the same matches, in the same order.
+        self.key = (tuple(self.labels), tuple(self.edge_ends), tuple(self.edge_labels), tuple(removed))
         # Labels that must be present in the target at all: a cheap test that rejects most rules.
         self.needed_node_labels = frozenset(x for x in self.labels if x)
         self.needed_edge_labels = frozenset(x for x in self.edge_labels if x)
@@ -298,6 +301,54 @@ def first_applicable_match(rule: Rule, target: Graph, index: TargetIndex | None 
 
 def compiled_patterns(rules: tuple[Rule, ...] | list[Rule]) -> list[CompiledPattern]:
     return [compiled_pattern(rule) for rule in rules]
+
+
+class RuleSet:
+    """A rule list's compiled patterns, grouped so that rules with the same L pattern (the same
+    ``CompiledPattern.key``) are matched once per target: the default grammar's 20 rules have 10
+    distinct patterns (its four body-joint rules share one, its six limb-joint rules another)."""
+
+    __slots__ = ("groups", "n_rules", "patterns")
+
+    def __init__(self, rules: tuple[Rule, ...] | list[Rule]) -> None:
+        self.patterns = compiled_patterns(rules)
+        self.n_rules = len(self.patterns)
+        members: dict[tuple, list[int]] = {}
+        for i, pattern in enumerate(self.patterns):
+            members.setdefault(pattern.key, []).append(i)
+        self.groups = [(self.patterns[group[0]], tuple(group)) for group in members.values()]
+
+    def first_applicable_nodes(self, index: TargetIndex) -> list[tuple[int, tuple[int, ...]]]:
+        """(rule index, node mapping of its first applicable match) of every applicable rule, in rule
+        order."""
+        found: list[tuple[int, ...] | None] = [None] * self.n_rules
+        for pattern, group in self.groups:
+            nodes = pattern.first_applicable_nodes(index)
+            if nodes is not None:
+                for i in group:
+                    found[i] = nodes
+        return [(i, nodes) for i, nodes in enumerate(found) if nodes is not None]
+
+    def first_applicable_matches(self, index: TargetIndex) -> list[tuple[int, Match]]:
+        """(rule index, first applicable match) of every applicable rule, in rule order."""
+        return [
+            (i, Match(nodes, self.patterns[i].edge_mapping(nodes, index)))
+            for i, nodes in self.first_applicable_nodes(index)
+        ]
+
+
+_rule_sets: dict[tuple[int, ...], tuple[tuple[Rule, ...], RuleSet]] = {}
+
+
+def rule_set(rules: tuple[Rule, ...] | list[Rule]) -> RuleSet:
+    """The cached ``RuleSet`` of a rule list (keyed by rule identity; the entry keeps the rules alive)."""
+    rules = tuple(rules)
+    key = tuple(id(rule) for rule in rules)
+    entry = _rule_sets.get(key)
+    if entry is None:
+        entry = (rules, RuleSet(rules))
+        _rule_sets[key] = entry
+    return entry[1]
 
 
 def available_rules(rules: tuple[Rule, ...] | list[Rule], target: Graph) -> list[int]:

@@ -50,7 +50,7 @@ from glso.design.canonical import design_hash
 from glso.design.robot import build_robot
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
-from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
 
 from .base import Candidate, Record, SearchContext, SearchError
 from .baselines import GHS_DEFAULTS
@@ -126,7 +126,7 @@ class GHSSearcher(ReplaySearcher):
         self.grammar = context.grammar
         self.dtype = torch.float64 if o["float64"] else torch.float32
         self.featurizer = StateFeaturizer(context.grammar)
-        self._patterns = compiled_patterns(context.grammar.rules)
+        self._rules = rule_set(context.grammar.rules)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(context.seed))
             self.net = ValueNet(self.featurizer.n_features, int(o["max_nodes"])).to(self.dtype)
@@ -168,13 +168,7 @@ class GHSSearcher(ReplaySearcher):
         return hit
 
     def _applicable(self, graph: Graph) -> list[tuple[int, Match]]:
-        index = TargetIndex(graph)
-        out = []
-        for rule, pattern in enumerate(self._patterns):
-            nodes = pattern.first_applicable_nodes(index)
-            if nodes is not None:
-                out.append((rule, Match(nodes, pattern.edge_mapping(nodes, index))))
-        return out
+        return self._rules.first_applicable_matches(TargetIndex(graph))
 
     def _draw(self, rng: random.Random, eps: float, memo: dict[Any, Any]) -> _Drawn:
         """One valid candidate (terminal, no self-collision at rest), redrawing invalid attempts.

@@ -47,7 +47,7 @@ from glso.grammar.derive import MAX_DEPTH
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
-from glso.grammar.rewrite import Match, TargetIndex, apply_rule, compiled_patterns
+from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
 
 from .base import Candidate, Record, SearchContext, Searcher, SearchError
 
@@ -155,19 +155,13 @@ class TreeSearch:
         self.n_rules = len(grammar.rules)
         self.nodes: dict[str, Node] = {}
         self.n_blocked = 0
-        self._patterns = compiled_patterns(grammar.rules)
+        self._rules = rule_set(grammar.rules)
         self._steps: dict[tuple[str, int], list[Step]] = {}  # transitions of node states (by layout)
 
     # -- the environment --------------------------------------------------------------------------
     def _applicable(self, graph: Graph) -> list[tuple[int, Match]]:
         """(rule, first applicable match) of every applicable rule, in rule order."""
-        index = TargetIndex(graph)
-        out = []
-        for rule, pattern in enumerate(self._patterns):
-            nodes = pattern.first_applicable_nodes(index)
-            if nodes is not None:
-                out.append((rule, Match(nodes, pattern.edge_mapping(nodes, index))))
-        return out
+        return self._rules.first_applicable_matches(TargetIndex(graph))
 
     def _step(self, graph: Graph, rule: int, match: Match) -> Step:
         nxt = apply_rule(self.grammar.rules[rule], graph, match)
