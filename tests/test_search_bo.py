@@ -243,3 +243,13 @@ def test_failed_decodes_are_counted_build_errors(tmp_path, grammar):
     assert all(r.counted for r in errors if not r.repeat)
     assert len({r.design_hash for r in errors}) <= 2  # keyed on the decoded tree: repeats are cached
     assert "parent 7" in errors[0].info["error"]
+
+
+def test_repeat_restart_is_a_glso_option():
+    from glso.search import get_method
+    from glso.search.latent_bo import DEFAULT_REPEAT_RESTART
+
+    spec = get_method("glso")
+    assert spec.defaults["repeat_restart"] == DEFAULT_REPEAT_RESTART == 25
+    assert spec.resolve_options({"repeat_restart": 0})["repeat_restart"] == 0
+    assert spec.changed_options(spec.resolve_options({})) == {}  # default runs keep their identity

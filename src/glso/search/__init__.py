@@ -38,6 +38,9 @@ GLSO_DEFAULTS = {
     "n_warmup": 10000,
     "n_starts": 10,
     "gp_restarts": 5,
+    # glso's addition (not GLSO's): restart the domain-reduction window after this many consecutive
+    # repeats; 0 never restarts (glso.search.latent_bo)
+    "repeat_restart": 25,
 }
 
 register_method(
