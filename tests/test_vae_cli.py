@@ -206,3 +206,12 @@ def test_plot_latent_coloured_by_a_run(trained):
         run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "7", "--db", db)
     with pytest.raises(GlsoError, match="expected legs"):
         run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "speed", "--db", db)
+
+
+def test_bad_sibling_order_is_a_one_line_error(trained):
+    from glso.errors import GlsoError
+
+    tmp, data, _ = trained
+    with pytest.raises(GlsoError, match="sibling_order: expected one of canonical, robot"):
+        run("train", "--data", data, "-o", tmp / "bad.pt", "--steps", 1, "--sibling-order", "bfs")
+    assert not (tmp / "bad.pt").exists()

@@ -76,7 +76,7 @@ def train_cmd(
 ) -> None:
     """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
     from glso.model.encoder import READOUTS
-    from glso.model.train import SIBLING_ORDERS, TrainConfig, train
+    from glso.model.train import TrainConfig, train
     from glso.model.vae import VAEConfig
 
     if steps is None and minutes is None:
@@ -85,17 +85,12 @@ def train_cmd(
         raise GlsoError("give either --steps or --minutes, not both")
     if readout not in READOUTS:
         raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
-    if sibling_order not in SIBLING_ORDERS:
-        raise GlsoError(
-            f"--sibling-order: expected one of {', '.join(SIBLING_ORDERS)}, got {sibling_order!r}"
-        )
     if output.exists() and not resume:
         raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
     if threads is not None:
         import torch
 
         torch.set_num_threads(threads)
-    ds = _load_data(data)
     cfg = TrainConfig(
         batch=batch,
         lr=lr,
@@ -111,6 +106,7 @@ def train_cmd(
         sibling_order=sibling_order,
     )
     mc = VAEConfig(hidden=hidden, latent=latent, readout=readout, ppn=not no_ppn)
+    ds = _load_data(data)
     ckpt = train(
         ds,
         output,
