@@ -36,7 +36,7 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 class CameraView:
     """A camera that tracks the robot's root body (keeps its offset, ignores the body's rotation).
 
-    ``distance`` None picks 3x the robot's size (at least 0.8 m).
+    ``distance`` None picks 1.8x the robot's size (at least 0.6 m), so the robot spans about half the frame.
     """
 
     distance: float | None = None
@@ -103,7 +103,7 @@ def tracking_camera(model: mujoco.MjModel, body: int, view: CameraView, size: fl
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     camera.trackbodyid = body
-    camera.distance = view.distance if view.distance is not None else max(0.8, 3.0 * size)
+    camera.distance = view.distance if view.distance is not None else max(0.6, 1.8 * size)
     camera.azimuth = view.azimuth
     camera.elevation = view.elevation
     camera.lookat[:] = view.lookat_offset
