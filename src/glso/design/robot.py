@@ -104,6 +104,21 @@ def find_root(graph: Graph) -> int:
     return root
 
 
+def link_count(graph: Graph, limit: int = MAX_LINKS) -> int:
+    """How many links ``build_robot(graph)`` makes, without building them (a node reached through k
+    paths of edges is instantiated k times). Counts at most ``limit + 1``, so a cycle stops."""
+    root = find_root(graph)
+    out_heads: list[list[int]] = [[] for _ in graph.nodes]
+    for edge in graph.edges:
+        out_heads[edge.tail].append(edge.head)
+    count = 0
+    stack = [root]
+    while stack and count <= limit:
+        count += 1
+        stack.extend(out_heads[stack.pop()])
+    return count
+
+
 def _mirrored(rot: Quat, axis: Vec3) -> tuple[Quat, Vec3]:
     """Reflect a joint across its parent link's xy plane."""
     w, x, y, z = rot
