@@ -59,3 +59,27 @@ def test_report_files(tmp_path):
         assert files["warnings"]
     else:
         assert (best / "best.mp4").stat().st_size > 0 and (best / "best.png").is_file()
+
+
+def test_report_cli_columns(tmp_path, capsys):
+    """``glso report --at`` picks the table's evaluation counts; a bad list is a one-line error."""
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        Runner(
+            store,
+            RunConfig("random", "flat", 12, seed=0, fidelity="smoke", threads=1),
+            evaluator=fake_evaluator,
+        ).run()
+    main(["report", "--db", str(db), "-o", str(tmp_path / "r"), "--no-video", "--at", "5,10"])
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "| series | seeds | 5 evals | 10 evals | final (evals) |" in md
+    rows = list(csv.DictReader((tmp_path / "r" / "summary.csv").open()))
+    assert rows[0]["best_at_10_mean"] != "" and "best_at_50_mean" not in rows[0]
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["report", "--db", str(db), "-o", str(tmp_path / "r2"), "--at", "10,5"])
+    assert exit_info.value.code != 0
+    err = capsys.readouterr().err
+    assert "--at" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

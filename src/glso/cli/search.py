@@ -322,18 +322,33 @@ def report_cmd(
     output: Annotated[Path, typer.Option("--output", "-o", help="Report directory.")],
     db: DbOpt = DEFAULT_DB,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Film each task's best design.")] = True,
+    at: Annotated[
+        str, typer.Option("--at", help="Comma-separated evaluation counts for the table columns.")
+    ] = "50,100,250,500",
 ) -> None:
     """Curves, a best-reward table and the best design per task, tied together in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
 
+    budgets = _evaluation_counts(at)
     with Store(db, create=False) as store:
-        result = build_report(store, output, video=video)
+        result = build_report(store, output, video=video, budgets=budgets)
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
         print(f"  {name}: {path}")
     for warning in result.warnings:
         print(f"warning: {warning}")
+
+
+def _evaluation_counts(text: str) -> tuple[int, ...]:
+    """``--at``: positive integers, comma-separated, increasing."""
+    try:
+        counts = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise GlsoError(f"--at: expected comma-separated integers, got {text!r}") from None
+    if not counts or any(c < 1 for c in counts) or list(counts) != sorted(set(counts)):
+        raise GlsoError(f"--at: expected increasing positive integers, got {text!r}")
+    return counts
 
 
 #: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
