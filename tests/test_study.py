@@ -118,3 +118,22 @@ def test_dry_run_lists_the_grid(tmp_path, capsys):
     )
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 8 and "ghs/wall/s1 budget 7 paper" in out[-1] and '"num_iterations": 7' in out[-1]
+
+
+def test_plain_log_prints_a_line_per_tenth_of_the_budget(capsys):
+    """Without a terminal, the study view logs start, every tenth of the budget, and the end; repeats
+    (records that do not advance the count) and a resumed start print nothing extra."""
+    from glso.cli.study import StudyView
+
+    jobs = build_jobs(["flat"], ["random"], [0], 20, "smoke", "x.sqlite", None, 1, {}, 100)
+    view = StudyView(jobs, live=False)
+    view.event(0, "start", 4, None)
+    for n in (5, 5, 6, 7, 8, 9, 10, 10, 11, 12):
+        view.event(0, "record", n, 4.2)
+    view.event(0, "end", 12, 4.2, "done")
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("random/flat/s0: started (4/20)")
+    progress = lines[1:-1]
+    assert [line.split()[1] for line in progress] == ["6/20", "8/20", "10/20", "12/20"]
+    assert all("best 4.2000" in line for line in progress)
+    assert lines[-1].startswith("random/flat/s0: done (12/20)")

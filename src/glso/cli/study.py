@@ -220,6 +220,8 @@ class StudyView:
         self.live = live
         self.progress = None
         self.rows: dict[int, Any] = {}
+        self.started: dict[int, float] = {}
+        self.logged: dict[int, int] = {}
         if live:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -264,6 +266,15 @@ class StudyView:
             if kind == "error":
                 status = f"error: {args[0]}"
             print(f"{job.label}: {status} ({self.done[index]}/{job.budget}) {note}".rstrip(), flush=True)
+            self.started[index] = time.perf_counter()
+            self.logged[index] = self.done[index]
+        elif not self.quiet and kind == "record":
+            # plain logs: a line per tenth of the budget, so a long grid can be followed with tail -f
+            step = max(1, job.budget // 10)
+            if self.done[index] // step > self.logged.get(index, 0) // step:
+                minutes = (time.perf_counter() - self.started.get(index, time.perf_counter())) / 60
+                print(f"{job.label}: {self.done[index]}/{job.budget} {note} ({minutes:.0f} min)", flush=True)
+            self.logged[index] = self.done[index]
 
     def stop(self) -> None:
         if self.progress is not None:
