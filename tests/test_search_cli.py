@@ -129,3 +129,17 @@ def test_demo_runs_and_says_where_things_are(tmp_path, capsys):
         assert "no VAE model is shipped" in out and "random search" in out
     assert "best design:" in out and "the curve:" in out
     assert list(tmp_path.glob("run1-*/curve.png"))
+
+
+def test_max_stall_defaults_agree():
+    """`glso optimize`, `glso study` and the Runner share one stall limit (above MCTS's retry loop)."""
+    import inspect
+
+    from glso.cli.search import optimize_cmd
+    from glso.cli.study import study_cmd
+    from glso.search.mcts import MCTS_DEFAULTS
+    from glso.search.runner import DEFAULT_MAX_STALL
+
+    for command in (optimize_cmd, study_cmd):
+        assert inspect.signature(command).parameters["max_stall"].default == DEFAULT_MAX_STALL
+    assert DEFAULT_MAX_STALL >= MCTS_DEFAULTS["max_tries"]

@@ -201,7 +201,7 @@ def optimize_cmd(
     max_stall: Annotated[
         int,
         typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
-    ] = 250,
+    ] = 1000,  # glso.search.runner.DEFAULT_MAX_STALL (not imported: it loads numpy at startup)
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method

@@ -37,7 +37,8 @@ from .base import Candidate, MethodSpec, Record, SearchContext, SearchError, get
 BUILD_ERROR_REWARD = 3.8
 
 #: A run stops ("stalled") after this many consecutive records that do not count.
-DEFAULT_MAX_STALL = 250
+#: Longer than any searcher's own retry loop (MCTS tries up to 1000 rollouts per iteration).
+DEFAULT_MAX_STALL = 1000
 
 #: Evaluator signature: (graph, task, fidelity, seed, threads, invalid_policy) -> EvalResult.
 Evaluator = Callable[..., Any]
