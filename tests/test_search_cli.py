@@ -142,4 +142,4 @@ def test_max_stall_defaults_agree():
 
     for command in (optimize_cmd, study_cmd):
         assert inspect.signature(command).parameters["max_stall"].default == DEFAULT_MAX_STALL
-    assert DEFAULT_MAX_STALL >= MCTS_DEFAULTS["max_tries"]
+    assert MCTS_DEFAULTS["max_tries"] <= DEFAULT_MAX_STALL

@@ -137,3 +137,31 @@ def test_plain_log_prints_a_line_per_tenth_of_the_budget(capsys):
     assert [line.split()[1] for line in progress] == ["6/20", "8/20", "10/20", "12/20"]
     assert all("best 4.2000" in line for line in progress)
     assert lines[-1].startswith("random/flat/s0: done (12/20)")
+
+
+def test_orphaned_worker_stops_after_its_record(tmp_path):
+    """A study worker whose study process is gone (its parent is not the recorded one) exits right
+    after committing a record, so a killed study leaves nothing running; the run resumes later."""
+    import subprocess
+    import sys
+
+    from glso.cli.study import ORPHAN_EXIT
+
+    db = tmp_path / "s.sqlite"
+    code = (
+        "import sys\n"
+        "from glso.cli.study import build_jobs, run_job\n"
+        f"jobs = build_jobs(['flat'], ['random'], [0], 6, 'smoke', {str(db)!r}, None, 1, {{}}, 100)\n"
+        "run_job(jobs[0], None, parent_pid=-1)\n"  # -1 is nobody's parent: orphaned from the start
+        "sys.exit(0)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == ORPHAN_EXIT, proc.stderr
+    with Store(db, create=False) as store:
+        (run,) = store.list_runs()
+        assert run.status == "running" and len(store.records(run.id)) == 1
+    main(["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "6",
+          "--fidelity", "smoke", "--db", str(db), "--threads", "1", "--json"])  # fmt: skip
+    with Store(db, create=False) as store:
+        (run,) = store.list_runs()
+        assert run.status == "done" and run.n_counted == 6

@@ -142,8 +142,16 @@ def build_jobs(
 # Running one job (in this process or a worker)
 
 
-def run_job(job: Job, events: Any = None) -> dict[str, Any]:
-    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples."""
+#: Exit status of a worker that found its study process gone.
+ORPHAN_EXIT = 3
+
+
+def run_job(job: Job, events: Any = None, parent_pid: int | None = None) -> dict[str, Any]:
+    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples.
+
+    With ``parent_pid`` (set for worker processes) the job stops, right after writing its latest
+    record, once its parent is no longer that process: a killed study leaves no worker running on
+    (a rerun of the study resumes the run where the worker stopped)."""
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner
 
@@ -178,6 +186,8 @@ def run_job(job: Job, events: Any = None) -> dict[str, Any]:
             emit("start", done, None if existing is None else existing.best_reward)
 
             def on_record(record: Any, n_counted: int, best: Any) -> None:
+                if parent_pid is not None and os.getppid() != parent_pid:
+                    os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
                 emit("record", n_counted, None if best is None else best.reward)
 
             runner.on_record = on_record
@@ -303,7 +313,8 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
             with ctx.Manager() as manager:
                 events = manager.Queue()
                 with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                    futures = {pool.submit(run_job, job, events): job for job in jobs}
+                    me = os.getpid()
+                    futures = {pool.submit(run_job, job, events, me): job for job in jobs}
                     pending = set(futures)
                     while pending:
                         try:
