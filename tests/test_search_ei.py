@@ -86,6 +86,25 @@ def test_gp_matches_scikit_learn():
     assert sigma.numpy() == pytest.approx(std, rel=1e-3, abs=1e-6)
 
 
+def test_gp_scan_escapes_the_white_noise_plateau():
+    # A cluster of close points whose rewards vary (as designs near the incumbent do) among far
+    # points at the rest reward: from length scale 1, scikit-learn's L-BFGS-B jumps to the lower bound
+    # and stops on the flat plateau where every point is uncorrelated; the scan finds the real maximum.
+    rng = np.random.default_rng(0)
+    centre = rng.uniform(-1, 1, 28)
+    near = centre + 0.1 * rng.normal(size=(30, 28))
+    x = np.vstack([rng.uniform(-3, 3, (40, 28)), near])
+    y = np.r_[np.full(40, 4.0), 4.5 + 0.3 * np.sin(6 * (near - centre)).sum(1)]
+    plain = fit_gp(x, y, restarts=0)
+    scanned = fit_gp(x, y, restarts=0, scan=32)
+    assert plain.lengthscale < 1e-3  # sklearn's optimiser stuck on the plateau
+    assert 0.1 < scanned.lengthscale < 1.0
+    assert scanned.log_marginal_likelihood > plain.log_marginal_likelihood + 3.0
+    # ... and is at least as likely as scikit-learn's fit with its random restarts.
+    restarted = fit_gp(x, y, restarts=5, rng=np.random.default_rng(3))
+    assert scanned.log_marginal_likelihood >= restarted.log_marginal_likelihood - 1e-6
+
+
 def test_constant_targets_standardise_like_scikit_learn():
     x = np.array([[0.0], [1.0], [2.0]])
     gp = fit_gp(x, np.full(3, 4.0), restarts=0)

@@ -38,6 +38,9 @@ GLSO_DEFAULTS = {
     "n_warmup": 10000,
     "n_starts": 10,
     "gp_restarts": 5,
+    # glso's addition (not GLSO's): scan this many log-spaced length scales before the GP fit, so
+    # L-BFGS-B does not stop on the likelihood's flat white-noise plateau; 0 fits as scikit-learn does
+    "gp_scan": 32,
     # glso's addition (not GLSO's): restart the domain-reduction window after this many consecutive
     # repeats; 0 never restarts (glso.search.latent_bo)
     "repeat_restart": 25,

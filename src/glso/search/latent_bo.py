@@ -28,6 +28,8 @@ normalize_y=True, n_restarts_optimizer=5)``, which bayes_opt uses:
   diagonal);
 * the length scale maximises the exact log marginal likelihood with L-BFGS-B over log(length scale)
   in [log 1e-5, log 1e5], from 1 and from 5 log-uniform random starts; the best optimum wins;
+  glso adds a start at the best of 32 log-spaced length scales (``gp_scan``; 0 turns it off), because
+  scikit-learn's starts often stop on the likelihood's white-noise plateau (``fit_gp``);
 * gpytorch's ``MaternKernel`` gives the covariances; the GP algebra is done in torch (it equals the
   posterior of BoTorch's ``SingleTaskGP`` with the same kernel, ``FittedGP.botorch_model``);
 * predictions are de-standardised: mu = mean + std * mu_s, sigma = std * sigma_s (latent, no noise).
@@ -64,6 +66,9 @@ LENGTHSCALE_BOUNDS = (1e-5, 1e5)
 #: Consecutive repeats after which the domain-reduction window restarts from the whole box (glso's
 #: addition; ``repeat_restart=0`` never restarts, as GLSO, whose budget counts the repeats).
 DEFAULT_REPEAT_RESTART = 25
+#: Log-spaced length scales whose likelihood is scanned before the L-BFGS-B fit (glso's addition;
+#: ``gp_scan=0`` fits from scikit-learn's starts only, see ``fit_gp``).
+DEFAULT_GP_SCAN = 32
 #: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
 
@@ -180,8 +185,15 @@ def fit_gp(
     noise: float = 1e-3,
     restarts: int = 5,
     rng: np.random.Generator | None = None,
+    scan: int = 0,
 ) -> FittedGP:
     """Fit the scikit-learn-equivalent GP (module docstring) to points ``x`` (n x d) and rewards ``y``.
+
+    ``scan`` > 0 (glso's addition) also evaluates the likelihood at that many log-spaced length scales
+    across the bounds and starts L-BFGS-B from the best of them too. scikit-learn's starts alone
+    (``scan`` 0) often miss the maximum: from length scale 1 the first L-BFGS-B step can jump to the
+    lower bound, onto the flat white-noise plateau of the likelihood (every point uncorrelated), where
+    the gradient vanishes and the fit stops, although a length scale near 0.3 is far more likely.
 
     The kernel is gpytorch's; the exact-GP algebra (Cholesky, log marginal likelihood, posterior) is
     done directly in torch, which is what BoTorch's ``SingleTaskGP`` computes for this model
@@ -208,6 +220,14 @@ def fit_gp(
         alpha = torch.cholesky_solve(train_y.unsqueeze(-1), chol).squeeze(-1)
         return chol, alpha
 
+    def loss_at(log_ls: float) -> float:
+        with torch.no_grad():
+            try:
+                chol, alpha = solve(matern52(dist / math.exp(log_ls)))
+            except RuntimeError:
+                return math.inf
+            return float(0.5 * (train_y @ alpha) + torch.log(torch.diagonal(chol)).sum() + n * half_log_2pi)
+
     def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
         log_ls = torch.tensor(float(theta[0]), dtype=torch.float64, requires_grad=True)
         chol, alpha = solve(matern52(dist / torch.exp(log_ls)))
@@ -221,6 +241,13 @@ def fit_gp(
         rng = rng if rng is not None else np.random.default_rng(0)
         starts += list(rng.uniform(log_bounds[0], log_bounds[1], size=int(restarts)))
     best_theta, best_loss = 0.0, math.inf
+    if scan > 0:
+        grid = np.linspace(log_bounds[0], log_bounds[1], int(scan))
+        losses = [loss_at(float(t)) for t in grid]
+        k = int(np.argmin(losses))
+        if math.isfinite(losses[k]):
+            best_theta, best_loss = float(grid[k]), float(losses[k])
+            starts.append(best_theta)
     for start in starts:
         try:
             res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[log_bounds])
@@ -321,6 +348,9 @@ class LatentBO(Searcher):
         self.n_warmup = int(o.get("n_warmup", 10000))
         self.n_starts = int(o.get("n_starts", 10))
         self.gp_restarts = int(o.get("gp_restarts", 5))
+        self.gp_scan = int(o.get("gp_scan", DEFAULT_GP_SCAN))
+        if self.gp_scan < 0:
+            raise SearchError("glso options: gp_scan must be non-negative (0: scikit-learn's starts only)")
         bound = float(o.get("bound", 3.0))
         if bound <= 0 or self.n_init < 0 or self.explore_every < 0:
             raise SearchError("glso options: bound must be positive, init and explore_every non-negative")
@@ -371,6 +401,7 @@ class LatentBO(Searcher):
             noise=self.noise,
             restarts=self.gp_restarts,
             rng=self.context.rng(step, 1),
+            scan=self.gp_scan,
         )
         y_max = float(np.max(self.y))
 
