@@ -108,3 +108,24 @@ def test_stall_guard(tmp_path):
     with pytest.warns(UserWarning, match="stalled"):
         result = run_random(tmp_path / "s.sqlite", budget=3, evaluator=AlwaysInvalid(), max_stall=6)
     assert result.status == "stalled" and len(result.records) == 6 and result.n_counted == 0
+
+
+def test_a_run_started_under_other_defaults_refuses_to_resume(tmp_path):
+    import sqlite3
+
+    from glso.search.base import SearchError
+
+    db = tmp_path / "r.sqlite"
+    with Store(db) as store:
+        Runner(
+            store, RunConfig("random", "flat", 6, fidelity="smoke", threads=1), evaluator=FakeEvaluator()
+        ).run(max_new=2)
+    # As if a later glso had changed a default of the method since the run started.
+    conn = sqlite3.connect(db)
+    with conn:
+        conn.execute("UPDATE runs SET resolved_options = ?", ('{"max_depth":7}',))
+    conn.close()
+    with pytest.raises(SearchError, match=r"max_depth 7 -> 40.*glso runs delete 1"):
+        run_random(db, budget=6, evaluator=FakeEvaluator())
+    with Store(db) as store:  # nothing was appended
+        assert len(store.records(store.list_runs()[0].id)) == 2

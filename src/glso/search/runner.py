@@ -209,13 +209,29 @@ class Runner:
 
     def open(self):
         """The run's store row (created if new) and its stored records."""
-        run, _ = self.store.open_run(
+        from glso.results.store import canonical_json
+
+        run, created = self.store.open_run(
             self.run_spec,
             resolved_options=self.options,
             invalid_policy=self.spec.invalid_policy,
             counts_invalid=self.spec.counts_invalid,
             model_path=self.model_path,
         )
+        if not created and canonical_json(run.resolved_options) != canonical_json(self.options):
+            # A method default changed since the run started (a newer glso): resuming would continue
+            # it with other settings than its first records were made with.
+            stored, now = run.resolved_options, self.options
+            changed = ", ".join(
+                f"{key} {stored.get(key, '(unset)')!r} -> {now.get(key, '(unset)')!r}"
+                for key in sorted(set(stored) | set(now))
+                if canonical_json(stored.get(key)) != canonical_json(now.get(key))
+            )
+            raise SearchError(
+                f"run {run.label} was started with other {self.spec.name} settings than this glso's "
+                f"defaults ({changed}) and cannot resume exactly; delete it (glso runs delete "
+                f"{run.id} --yes) to start it again"
+            )
         return run, self.store.records(run.id)
 
     def _evaluate(self, candidate: Candidate, step: int, n_counted: int, cache: dict[str, Record]) -> Record:
