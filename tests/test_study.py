@@ -165,3 +165,48 @@ def test_orphaned_worker_stops_after_its_record(tmp_path):
     with Store(db, create=False) as store:
         (run,) = store.list_runs()
         assert run.status == "done" and run.n_counted == 6
+
+
+def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
+    """SIGKILL on the study process: its workers stop after their next record and nothing of the
+    study (workers, queue helpers) lives on in its process group."""
+    import contextlib
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if os.name != "posix":
+        pytest.skip("needs POSIX process groups")
+    db = tmp_path / "s.sqlite"
+    args = ["study", "--tasks", "flat", "--methods", "random", "--seeds", "2", "--budget", "400",
+            "--fidelity", "smoke", "--db", str(db), "--workers", "2", "--threads", "1", "--json"]  # fmt: skip
+    code = f"import sys\nfrom glso.cli import main\nsys.exit(main({args!r}))\n"
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # wait until both workers have written records
+            if db.exists():
+                with Store(db, create=False) as store:
+                    if sum(1 for r in store.list_runs() if r.n_records > 0) == 2:
+                        break
+            time.sleep(0.5)
+        else:
+            pytest.fail("the study wrote no records")
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break  # the group is empty
+            time.sleep(0.5)
+        else:
+            pytest.fail("processes of the killed study are still running")
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    with Store(db, create=False) as store:
+        assert all(r.status == "running" and r.n_counted < 400 for r in store.list_runs())

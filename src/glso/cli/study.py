@@ -291,6 +291,19 @@ class StudyView:
             self.progress.stop()
 
 
+_worker_events: Any = None
+
+
+def _worker_init(events: Any) -> None:
+    """Pool initializer: keep the study's event queue for the jobs this worker process runs."""
+    global _worker_events
+    _worker_events = events
+
+
+def _worker_run_job(job: Job, parent_pid: int) -> dict[str, Any]:
+    return run_job(job, _worker_events, parent_pid)
+
+
 def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) -> list[dict[str, Any]]:
     """Run every job (``workers`` at a time) and return their outcomes in grid order."""
     view = StudyView(jobs, live and not quiet, quiet)
@@ -310,26 +323,30 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
             from concurrent.futures import ProcessPoolExecutor
 
             ctx = mp.get_context("spawn")
-            with ctx.Manager() as manager:
-                events = manager.Queue()
-                with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                    me = os.getpid()
-                    futures = {pool.submit(run_job, job, events, me): job for job in jobs}
-                    pending = set(futures)
-                    while pending:
-                        try:
-                            while True:
-                                view.event(*events.get(timeout=0.2))
-                        except queue_mod.Empty:
-                            pass
-                        for fut in [f for f in pending if f.done()]:
-                            pending.discard(fut)
-                            outcomes[futures[fut].index] = fut.result()
+            # The event queue reaches the workers when they start (pool initializer), not through a
+            # Manager: a Manager is a server process of its own, which outlived a killed study.
+            events = ctx.Queue()
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(events,)
+            ) as pool:
+                me = os.getpid()
+                futures = {pool.submit(_worker_run_job, job, me): job for job in jobs}
+                pending = set(futures)
+                while pending:
                     try:
                         while True:
-                            view.event(*events.get_nowait())
+                            view.event(*events.get(timeout=0.2))
                     except queue_mod.Empty:
                         pass
+                    for fut in [f for f in pending if f.done()]:
+                        pending.discard(fut)
+                        outcomes[futures[fut].index] = fut.result()
+            try:  # the last events of the jobs (a worker flushes its queue before it exits)
+                while True:
+                    view.event(*events.get(timeout=0.05))
+            except queue_mod.Empty:
+                pass
+            events.close()
     finally:
         view.stop()
     return [outcomes[j.index] for j in jobs if j.index in outcomes]
