@@ -83,3 +83,53 @@ def test_report_cli_columns(tmp_path, capsys):
     assert exit_info.value.code != 0
     err = capsys.readouterr().err
     assert "--at" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_head_to_head_pairs_seeds_at_equal_evaluation_counts():
+    from glso.results.report import Group, RunCurve, default_reference, head_to_head
+
+    def rc(seed, curve):
+        return RunCurve(SimpleNamespace(seed=seed), np.asarray(curve, dtype=float), None)
+
+    group = Group("flat", "fast")
+    group.series["glso[default_vae.pt]"] = [rc(0, [4.0, 4.5, 4.9]), rc(1, [4.0, 4.2]), rc(2, [4.1])]
+    group.series["random"] = [rc(0, [4.0, 4.6, 4.6, 4.7]), rc(1, [4.2, 4.2, 5.0])]  # no seed 2
+    group.series["glso[nopred.pt]"] = [rc(1, [4.2])]
+    assert default_reference(group) == "glso[default_vae.pt]"
+    rows = {r["series"]: r for r in head_to_head(group, "glso[default_vae.pt]")}
+    # seed 0 at 3 evaluations: 4.9 vs 4.6 (win); seed 1 at 2: 4.2 vs 4.2 (tie, its later 5.0 unseen)
+    assert rows["random"]["seeds"] == 2 and rows["random"]["at"] == 2
+    assert (rows["random"]["wins"], rows["random"]["ties"], rows["random"]["losses"]) == (1, 1, 0)
+    assert rows["random"]["mean_difference"] == pytest.approx((0.3 + 0.0) / 2)
+    # seed 1 at 1 evaluation: 4.0 vs 4.2 (loss)
+    assert (rows["glso[nopred.pt]"]["losses"], rows["glso[nopred.pt]"]["at"]) == (1, 1)
+    assert rows["glso[nopred.pt]"]["mean_difference"] == pytest.approx(-0.2)
+    assert head_to_head(group, "ga") == []
+    plain = Group("flat", "fast", {"random": group.series["random"]})
+    assert default_reference(plain) is None
+
+
+def test_report_reference_option(tmp_path, capsys):
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for options in ({}, {"max_depth": 20}):
+            for seed in (0, 1):
+                config = RunConfig(
+                    "random", "flat", 6, seed=seed, fidelity="smoke", threads=1, options=options
+                )
+                Runner(store, config, evaluator=fake_evaluator).run()
+    main(["report", "--db", str(db), "-o", str(tmp_path / "r"), "--no-video", "--at", "5",
+          "--reference", "random"])  # fmt: skip
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "Head to head: random against each series" in md
+    assert "| random(max_depth=20) | 2 | 6 |" in md
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["report", "--db", str(db), "-o", str(tmp_path / "r2"), "--reference", "mcts"])
+    assert exit_info.value.code != 0
+    err = capsys.readouterr().err
+    assert (
+        "--reference 'mcts'" in err and "random(max_depth=20)" in err and len(err.strip().splitlines()) == 1
+    )

@@ -325,14 +325,26 @@ def report_cmd(
     at: Annotated[
         str, typer.Option("--at", help="Comma-separated evaluation counts for the table columns.")
     ] = "50,100,250,500",
+    reference: Annotated[
+        str | None,
+        typer.Option("--reference", help="Series of the head-to-head tables (default: glso, shipped model)."),
+    ] = None,
 ) -> None:
-    """Curves, a best-reward table and the best design per task, tied together in report.md."""
+    """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
 
     budgets = _evaluation_counts(at)
     with Store(db, create=False) as store:
-        result = build_report(store, output, video=video, budgets=budgets)
+        if reference is not None:
+            from glso.results.report import collect
+
+            known = sorted({name for g in collect(store) for name in g.series})
+            if reference not in known:
+                raise GlsoError(
+                    f"--reference {reference!r}: no such series in {db} (known: {', '.join(known)})"
+                )
+        result = build_report(store, output, video=video, budgets=budgets, reference=reference)
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
         print(f"  {name}: {path}")

@@ -7,6 +7,8 @@
   drawn up to the shortest seed of the series;
 * a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
   seeds that reached that many; "-" when none did), also as ``summary.csv``;
+* a head-to-head table: a reference series (by default glso with the shipped model) against every
+  other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference);
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
   (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
 
@@ -58,6 +60,7 @@ class ReportResult:
     best_files: dict[str, dict[str, Any]]
     groups: list[Group]
     warnings: list[str]
+    head_to_head: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -102,6 +105,61 @@ def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list
     return rows
 
 
+#: Best rewards closer than this count as a tie in the head-to-head table.
+TIE_TOLERANCE = 1e-9
+
+
+def default_reference(group: Group) -> str | None:
+    """The series the others are compared with: glso with the shipped model, else the first glso
+    series, else none."""
+    names = sorted(group.series)
+    for name in names:
+        if name.startswith("glso[default_vae"):
+            return name
+    return next((n for n in names if n.split("[")[0].split("(")[0] == "glso"), None)
+
+
+def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
+    """``reference`` against every other series of the group, paired by seed.
+
+    Each pair of runs with the same seed is compared at the evaluation count both reached (the
+    smaller of the two), so an unfinished run is never compared with a longer one. Per series:
+    the seeds paired, the smallest count compared at, wins / ties / losses of the reference, and the
+    mean of (reference best - other best)."""
+    if reference not in group.series:
+        return []
+    ref_by_seed = {rc.run.seed: rc for rc in group.series[reference]}
+    rows = []
+    for name in sorted(group.series):
+        if name == reference:
+            continue
+        diffs, counts = [], []
+        for rc in group.series[name]:
+            mine = ref_by_seed.get(rc.run.seed)
+            if mine is None:
+                continue
+            n = min(len(mine.curve), len(rc.curve))
+            if n == 0 or not (np.isfinite(mine.curve[n - 1]) and np.isfinite(rc.curve[n - 1])):
+                continue
+            diffs.append(float(mine.curve[n - 1] - rc.curve[n - 1]))
+            counts.append(n)
+        rows.append(
+            {
+                "task": group.task,
+                "fidelity": group.fidelity,
+                "reference": reference,
+                "series": name,
+                "seeds": len(diffs),
+                "at": min(counts) if counts else None,
+                "wins": sum(d > TIE_TOLERANCE for d in diffs),
+                "ties": sum(abs(d) <= TIE_TOLERANCE for d in diffs),
+                "losses": sum(d < -TIE_TOLERANCE for d in diffs),
+                "mean_difference": float(np.mean(diffs)) if diffs else None,
+            }
+        )
+    return rows
+
+
 def _cell(values: list[float]) -> str:
     if not values:
         return "-"
@@ -117,18 +175,32 @@ def build_report(
     video: bool = True,
     image: bool = True,
     budgets: tuple[int, ...] = DEFAULT_BUDGETS,
+    reference: str | None = None,
 ) -> ReportResult:
-    """Write the report (module docstring) into ``out_dir``."""
+    """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
+    head-to-head tables (default: ``default_reference``)."""
     from glso.search.runner import best_design_files
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     groups = collect(store)
+    if reference is not None:
+        known = sorted({name for g in groups for name in g.series})
+        if reference not in known:
+            from glso.errors import GlsoError
+
+            raise GlsoError(
+                f"--reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})"
+            )
     figures: dict[str, Path] = {}
     best_files: dict[str, dict[str, Any]] = {}
     warnings: list[str] = []
     all_rows: list[dict[str, Any]] = []
+    duels: dict[str, list[dict[str, Any]]] = {}
     for group in groups:
+        ref = reference if reference is not None else default_reference(group)
+        if ref is not None:
+            duels[group.name] = head_to_head(group, ref)
         series = {name: [rc.curve for rc in runs] for name, runs in group.series.items()}
         figures[group.name] = plot_best_so_far(
             series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
@@ -156,8 +228,10 @@ def build_report(
                 + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
             )
     markdown = out / "report.md"
-    markdown.write_text(_markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings))
-    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings)
+    markdown.write_text(
+        _markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings, duels)
+    )
+    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels)
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -176,6 +250,7 @@ def _markdown(
     best_files: dict[str, dict[str, Any]],
     budgets: tuple[int, ...],
     warnings: list[str],
+    duels: dict[str, list[dict[str, Any]]],
 ) -> str:
     lines = [
         "# glso search report",
@@ -202,6 +277,23 @@ def _markdown(
             cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
             lines.append(f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |")
         lines.append("")
+        if duels.get(group.name):
+            ref = duels[group.name][0]["reference"]
+            lines += [
+                f"Head to head: {ref} against each series, seed by seed at the evaluation count both "
+                "runs reached (wins / ties / losses of the reference; difference = reference best - "
+                "other best).",
+                "",
+                "| series | paired seeds | at evals | wins | ties | losses | mean difference |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for d in duels[group.name]:
+                at = "-" if d["at"] is None else str(d["at"])
+                lines.append(
+                    f"| {d['series']} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
+                    f"| {_fmt(d['mean_difference'])} |"
+                )
+            lines.append("")
         files = best_files.get(group.name)
         if files and files.get("record") is not None:
             rec, run = files["record"], files["run"]
@@ -237,4 +329,14 @@ def _markdown(
     return "\n".join(lines)
 
 
-__all__ = ["DEFAULT_BUDGETS", "Group", "ReportResult", "RunCurve", "build_report", "collect", "table_rows"]
+__all__ = [
+    "DEFAULT_BUDGETS",
+    "Group",
+    "ReportResult",
+    "RunCurve",
+    "build_report",
+    "collect",
+    "default_reference",
+    "head_to_head",
+    "table_rows",
+]
