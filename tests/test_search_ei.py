@@ -123,3 +123,42 @@ def test_maximize_acquisition_finds_a_known_optimum():
     # Within narrowed bounds the optimum is on the boundary.
     z, _ = maximize_acquisition(acq, np.array([[-3.0, 0.0], [0.0, 3.0]]), np.random.default_rng(0), 100, 3)
     assert z == pytest.approx([0.0, 0.0], abs=1e-6)
+
+
+def test_gp_likelihood_gradient_matches_autograd(monkeypatch):
+    # fit_gp's L-BFGS-B objective uses an analytic derivative in log(length scale); check it against
+    # autograd through the Cholesky at length scales from the plateau to the smooth end.
+    from scipy.optimize import approx_fprime
+
+    x, y = _data()
+    ys = torch.as_tensor((y - y.mean()) / y.std())
+    dist = torch.cdist(torch.as_tensor(x), torch.as_tensor(x))
+
+    def autograd_loss(theta: float) -> tuple[float, float]:
+        t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
+        k = matern52(dist / torch.exp(t)) + 1e-3 * torch.eye(len(x), dtype=torch.float64)
+        chol = torch.linalg.cholesky(k)
+        alpha = torch.cholesky_solve(ys.unsqueeze(-1), chol).squeeze(-1)
+        loss = 0.5 * ys @ alpha + torch.log(torch.diagonal(chol)).sum() + len(x) * 0.5 * math.log(2 * math.pi)
+        loss.backward()
+        return float(loss), float(t.grad)
+
+    import scipy.optimize
+
+    captured = {}
+    real = scipy.optimize.minimize
+
+    def spy(fun, x0, **kw):
+        captured["fun"] = fun
+        return real(fun, x0, **kw)
+
+    monkeypatch.setattr(scipy.optimize, "minimize", spy)
+    fit_gp(x, y, restarts=0)  # catch the objective it optimises
+    objective = captured["fun"]
+    for theta in (-6.0, -2.0, -0.5, 0.0, 0.7, 2.0, 4.0):
+        loss, grad = objective(np.array([theta]))
+        ref_loss, ref_grad = autograd_loss(theta)
+        assert loss == pytest.approx(ref_loss, rel=1e-12, abs=1e-12)
+        assert grad == pytest.approx(ref_grad, rel=1e-8, abs=1e-10)
+        numeric = approx_fprime(np.array([theta]), lambda t: objective(t)[0], 1e-6)[0]
+        assert grad == pytest.approx(numeric, rel=1e-4, abs=1e-6)
