@@ -336,14 +336,6 @@ def report_cmd(
 
     budgets = _evaluation_counts(at)
     with Store(db, create=False) as store:
-        if reference is not None:
-            from glso.results.report import collect
-
-            known = sorted({name for g in collect(store) for name in g.series})
-            if reference not in known:
-                raise GlsoError(
-                    f"--reference {reference!r}: no such series in {db} (known: {', '.join(known)})"
-                )
         result = build_report(store, output, video=video, budgets=budgets, reference=reference)
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
