@@ -16,9 +16,7 @@ COUNTERS = {
 
 def main(db: str) -> None:
     con = sqlite3.connect(db)
-    runs = con.execute(
-        "SELECT id, method, task, seed, budget, status FROM runs ORDER BY id"
-    ).fetchall()
+    runs = con.execute("SELECT id, method, task, seed, budget, status FROM runs ORDER BY id").fetchall()
     print(
         "| run | method | task | seed | evals | records | best | evaluated invalid | repeats | "
         "rejected before evaluation | evaluation s | status |"
