@@ -110,9 +110,39 @@ def test_vae_eval_json(trained):
     for key in ("reconstruction", "prior_valid", "prior_unique", "prior_novel"):
         assert 0.0 <= out[key] <= 1.0
     assert out["split"] == "held-out" and out["n_designs"] == 8
+    by_size = out["reconstruction_by_links"]
+    assert sum(total for _, total in by_size.values()) == 8
+    assert sum(hits for hits, _ in by_size.values()) == round(out["reconstruction"] * 8)
+    out = json.loads(
+        run("vae-eval", "--data", data, "--model", model, "--n", 50, "--split", "train", "--json").output
+    )
+    assert out["split"] == "train" and out["n_designs"] == 32  # 40 designs, 8 held out
     other = write_dataset(tmp / "other.npz", n=12, seed=7)
     out = json.loads(run("vae-eval", "--data", other, "--model", model, "--n", 5, "--json").output)
     assert out["split"] == "all" and out["n_designs"] == 5
+    from glso.errors import GlsoError
+
+    with pytest.raises(GlsoError, match="not the file the model was trained on"):
+        run("vae-eval", "--data", other, "--model", model, "--split", "train")
+    with pytest.raises(GlsoError, match="--split"):
+        run("vae-eval", "--data", data, "--model", model, "--split", "heldout")
+
+
+def test_link_buckets_cover_every_size():
+    from glso.model.metrics import link_bucket
+
+    assert [link_bucket(n) for n in (1, 10, 11, 12, 13, 15, 16, 19, 20, 45)] == [
+        "<=10",
+        "<=10",
+        "11-12",
+        "11-12",
+        "13-15",
+        "13-15",
+        "16-19",
+        "16-19",
+        ">=20",
+        ">=20",
+    ]
 
 
 def test_eval_refuses_data_from_another_grammar(trained):

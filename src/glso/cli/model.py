@@ -131,6 +131,14 @@ def vae_eval_cmd(
     n: Annotated[int, typer.Option("--n", "-n", min=1, help="Designs measured and prior samples.")] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the prior samples / subsample.")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+    split: Annotated[
+        str | None,
+        typer.Option(
+            "--split",
+            help="held-out | train | all: which designs of the model's own training file to measure "
+            "(default held-out; another file is always measured whole).",
+        ),
+    ] = None,
 ) -> None:
     """Reconstruction (held-out split of the model's own training file, else every design), prior
     validity, uniqueness and novelty, PPN error."""
@@ -142,15 +150,23 @@ def vae_eval_cmd(
     loaded = _load_model(model)
     ds = _load_data(data)
     check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
+    if split not in (None, "held-out", "train", "all"):
+        raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     own = loaded.meta.get("data", {}).get("fingerprint") == ds.fingerprint
-    if own:
-        idx = np.asarray(loaded.meta.get("holdout", []), dtype=np.int64)
-        split = "held-out"
+    if not own and split in ("held-out", "train"):
+        raise GlsoError(f"--split {split}: {data} is not the file the model was trained on")
+    held = np.asarray(loaded.meta.get("holdout", []), dtype=np.int64) if own else np.zeros(0, np.int64)
+    split = split or ("held-out" if own else "all")
+    if split == "held-out":
+        idx = held
         if len(idx) == 0:
             raise GlsoError(f"{data}: the model was trained on every design of this file (no held-out split)")
+    elif split == "train":
+        keep = np.ones(len(ds), dtype=bool)
+        keep[held] = False
+        idx = np.flatnonzero(keep)
     else:
         idx = np.arange(len(ds))
-        split = "all"
     if len(idx) > n:
         idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
     train_hashes = _train_hashes(loaded, ds, own)
@@ -170,6 +186,8 @@ def vae_eval_cmd(
         return
     print(f"model {loaded.path}  data {data} ({split}, {res.n_designs} designs)")
     print(f"  reconstruction  {res.reconstruction:.3f}")
+    for size, (hits, total) in res.reconstruction_by_links.items():
+        print(f"    {size:>5} links  {hits / total:.3f}  ({hits}/{total})")
     print(f"  prior valid     {res.prior_valid:.3f}  ({res.n_prior} samples)")
     print(f"  prior mean size {res.mean_nodes_prior:.1f} links")
     print(f"  prior unique    {res.prior_unique:.3f}")

@@ -6,7 +6,8 @@
   presimulation (no self-collision at rest, ``glso.sim.presim``);
 * ``prior_unique``: distinct canonical hashes among the valid prior decodes / valid prior decodes;
 * ``prior_novel``: the fraction of those distinct valid designs that are not in the training data;
-* ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors.
+* ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors;
+* ``reconstruction_by_links``: (hits, designs) per size bucket of the measured designs (``LINK_BUCKETS``).
 """
 
 from __future__ import annotations
@@ -78,6 +79,22 @@ def is_valid(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray) -> tu
     return ok, h
 
 
+LINK_BUCKETS = ((0, 10), (11, 12), (13, 15), (16, 19), (20, 10**9))
+"""Size buckets (inclusive link counts) of ``reconstruction_by_links``; empty buckets are left out."""
+
+
+def link_bucket(n_links: int) -> str:
+    for lo, hi in LINK_BUCKETS:
+        if lo <= n_links <= hi:
+            if lo == 0:
+                return f"<={hi}"
+            return f">={lo}" if hi >= 10**9 else f"{lo}-{hi}"
+    raise ValueError(f"negative link count {n_links}")
+
+
+_BUCKET_NAMES = tuple(link_bucket(lo) for lo, _ in LINK_BUCKETS)
+
+
 @dataclass
 class EvalResult:
     reconstruction: float
@@ -89,6 +106,7 @@ class EvalResult:
     n_prior: int
     split: str
     mean_nodes_prior: float
+    reconstruction_by_links: dict[str, tuple[int, int]]
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -109,9 +127,14 @@ def evaluate(
     mu = encode_means(loaded, trees)
     decoded = decode_latents(loaded, mu)
     hits = 0
+    buckets: dict[str, list[int]] = {}
     for i, ((p, lab), t) in enumerate(zip(decoded, trees, strict=True)):
         target = hashes[i] if hashes is not None else tree_hash(loaded, t.parents, t.labels)
-        hits += tree_hash(loaded, p, lab) == target
+        hit = tree_hash(loaded, p, lab) == target
+        hits += hit
+        b = buckets.setdefault(link_bucket(t.size), [0, 0])
+        b[0] += hit
+        b[1] += 1
     recon = hits / max(1, len(trees))
     ppn = None
     if contacts is not None and loaded.model.predictor is not None and len(trees):
@@ -137,6 +160,7 @@ def evaluate(
         n_prior=n_prior,
         split=split,
         mean_nodes_prior=float(np.mean([len(p) for p, _ in prior])) if prior else 0.0,
+        reconstruction_by_links={k: (buckets[k][0], buckets[k][1]) for k in _BUCKET_NAMES if k in buckets},
     )
 
 
