@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import random
 from dataclasses import replace
@@ -166,3 +167,65 @@ def test_sibling_order_is_validated_and_recorded():
         TrainConfig(sibling_order="bfs")
     assert TrainConfig().to_dict()["sibling_order"] == "canonical"
     assert TrainConfig.from_dict({"sibling_order": "robot"}).sibling_order == "robot"
+
+
+def test_shares_cover_the_batch():
+    from glso.model.parallel import shard_bounds
+
+    for n, world in [(8, 2), (7, 3), (2, 4), (0, 2)]:
+        bounds = shard_bounds(n, world)
+        assert len(bounds) == world and bounds[0][0] == 0 and bounds[-1][1] == n
+        assert all(a[1] == b[0] for a, b in itertools.pairwise(bounds))
+        sizes = [hi - lo for lo, hi in bounds]
+        assert max(sizes) - min(sizes) <= 1
+
+
+def test_explicit_noise_is_the_generators_draw():
+    from glso.model.batching import make_batch
+    from glso.model.parallel import step_noise
+    from glso.model.vae import GraphVAE
+
+    data = make_data(6, seed=2)
+    torch.manual_seed(0)
+    model = GraphVAE(VAEConfig.from_dict({**TINY.to_dict(), "vocab_size": data.vocabulary.size}))
+    batch = make_batch(data.trees)
+    contacts = torch.from_numpy(data.contacts)
+    gen = torch.Generator().manual_seed(7 * 1_000_003 + 3)
+    a = model(batch, contacts, beta=0.5, generator=gen)
+    b = model(batch, contacts, beta=0.5, eps=step_noise(7, 3, 6, TINY.latent))
+    assert torch.equal(a["loss"], b["loss"])
+    with pytest.raises(ValueError, match="eps"):
+        model(batch, contacts, eps=torch.zeros(5, TINY.latent))
+
+
+def test_two_processes_train_like_one(tmp_path, monkeypatch):
+    """Data-parallel training (batch shared by 2 processes) gives one process's updates up to rounding,
+    including a last partial batch of odd size, and the logged statistics agree."""
+    from glso.model import parallel
+
+    monkeypatch.setattr(parallel, "RESYNC_EVERY", 3)  # the parameter re-broadcast runs too
+    data = make_data(21, seed=3)  # 20 training designs: batches of 8, 8, 4 ... (holdout 1)
+    cfg = replace(FAST, batch=8, seed=4)
+    one_rows, two_rows = [], []
+    one = train(
+        data, tmp_path / "one.pt", model_config=TINY, cfg=cfg, steps=7, progress=False, on_log=one_rows.append
+    )
+    two = train(
+        data,
+        tmp_path / "two.pt",
+        model_config=TINY,
+        cfg=cfg,
+        steps=7,
+        progress=False,
+        workers=2,
+        on_log=two_rows.append,
+    )
+    assert two["step"] == 7
+    for k, v in one["model"].items():
+        assert torch.allclose(v, two["model"][k], atol=1e-5, rtol=1e-4), k
+    assert two_rows[0]["loss"] == pytest.approx(one_rows[0]["loss"], rel=1e-4)
+    # a data-parallel run resumes single-process (and the other way round)
+    resumed = train(data, tmp_path / "two.pt", steps=9, resume=True, progress=False)
+    assert resumed["step"] == 9
+    with pytest.raises(ModelError, match="workers"):
+        train(data, tmp_path / "x.pt", model_config=TINY, cfg=cfg, steps=1, progress=False, workers=0)

@@ -73,6 +73,12 @@ def train_cmd(
         int | None, typer.Option("--threads", min=1, help="Torch CPU threads (default: torch's).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers", "-w", min=1, help="Processes sharing each batch (data-parallel; same updates)."
+        ),
+    ] = 1,
 ) -> None:
     """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
     from glso.model.encoder import READOUTS
@@ -117,6 +123,7 @@ def train_cmd(
         resume=resume and output.exists(),
         log_path=log,
         progress=not quiet,
+        workers=workers,
     )
     last = ckpt.get("last", {})
     summary = ", ".join(f"{k} {last[k]:.3f}" for k in ("loss", "label_acc", "stop_acc") if k in last)

@@ -30,6 +30,7 @@ import torch
 
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
+from glso.model.parallel import GradientGroup
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 
 
@@ -256,14 +257,18 @@ def train(
     log_path: str | os.PathLike[str] | None = None,
     progress: bool = True,
     on_log: Callable[[dict[str, Any]], None] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Train (or resume) and write the checkpoint ``out``; returns the final checkpoint dictionary.
 
     ``steps`` is the total number of updates (a resumed run continues up to it); ``minutes`` bounds the
-    wall time of this call. At least one of them must be given.
+    wall time of this call. At least one of them must be given. ``workers`` > 1 shares each batch among
+    that many processes (``glso.model.parallel``: the same updates up to rounding).
     """
     if steps is None and minutes is None:
         raise ModelError("give --steps or --minutes")
+    if workers < 1:
+        raise ModelError(f"workers: expected at least 1, got {workers}")
     out = Path(out)
     log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
     if resume and out.exists():
@@ -322,31 +327,47 @@ def train(
     t_log = t_start
     bar = _progress(progress, steps, minutes)
     model.train()
+    group = None
+    finished = False
+
+    def another(done: int) -> bool:
+        return (steps is None or done < steps) and time.monotonic() < deadline
+
+    more = another(step)
     try:
+        if more and workers > 1:
+            group = GradientGroup(
+                workers, model, optimizer, step, trees, contacts if use_ppn else None, train_idx, cfg
+            )
         with bar as pb:
             task = pb.add_task("training", total=None if steps is None else steps, completed=step)
-            while (steps is None or step < steps) and time.monotonic() < deadline:
+            while more:
                 idx = batch_indices(train_idx, step, cfg)
-                batch = make_batch([trees[i] for i in idx])
-                for g in optimizer.param_groups:
-                    g["lr"] = cfg.lr_at(step)
                 beta = cfg.beta_at(step)
-                gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
-                with autocast(cfg.bf16):
-                    res = model(
-                        batch,
-                        contacts[torch.from_numpy(idx)] if use_ppn else None,
-                        beta=beta,
-                        gamma=cfg.gamma,
-                        generator=gen,
-                    )
-                optimizer.zero_grad(set_to_none=True)
-                res["loss"].backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
-                optimizer.step()
+                more = another(step + 1)
+                if group is not None:
+                    stats = group.update(step, idx, more)
+                else:
+                    for g in optimizer.param_groups:
+                        g["lr"] = cfg.lr_at(step)
+                    batch = make_batch([trees[i] for i in idx])
+                    gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
+                    with autocast(cfg.bf16):
+                        res = model(
+                            batch,
+                            contacts[torch.from_numpy(idx)] if use_ppn else None,
+                            beta=beta,
+                            gamma=cfg.gamma,
+                            generator=gen,
+                        )
+                    optimizer.zero_grad(set_to_none=True)
+                    res["loss"].backward()
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
+                    optimizer.step()
+                    stats = {k: float(res[k].detach()) for k in STAT_KEYS}
                 step += 1
                 designs += len(idx)
-                meter.add({k: float(res[k].detach()) for k in STAT_KEYS})
+                meter.add(stats)
                 pb.update(task, completed=step, description=_describe(meter.mean(), beta))
                 if step % cfg.log_every == 0 or (steps is not None and step == steps):
                     now = time.monotonic()
@@ -372,9 +393,13 @@ def train(
                 ):
                     save()
                     last_save = time.monotonic()
+        finished = True
     except KeyboardInterrupt:
         save()
         raise
+    finally:
+        if group is not None:
+            group.close(graceful=finished)
     save()
     return ckpt
 

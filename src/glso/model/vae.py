@@ -95,11 +95,19 @@ class GraphVAE(nn.Module):
         gamma: float = 20.0,
         mode: str = "levels",
         generator: torch.Generator | None = None,
+        eps: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
-        """Training losses. ``loss`` is the total; the other entries are detached-friendly parts."""
+        """Training losses. ``loss`` is the total; the other entries are detached-friendly parts.
+
+        ``eps``: the reparameterisation noise (n_trees, latent); drawn from ``generator`` when None."""
         B = batch.n_trees
         mu, logvar = self.posterior(batch, mode)
-        eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype)
+        if eps is None:
+            eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype)
+        elif eps.shape != mu.shape:
+            raise ValueError(f"eps: expected shape {tuple(mu.shape)}, got {tuple(eps.shape)}")
+        else:
+            eps = eps.to(mu.dtype)
         z = mu + torch.exp(0.5 * logvar) * eps
         kl = -0.5 * torch.sum(1.0 + logvar - mu * mu - torch.exp(logvar)) / B
         out = self.decoder(batch, z)
