@@ -118,8 +118,11 @@ def _resync(model: GraphVAE) -> None:
 
 
 def _worker(rank: int, world: int, store: str, payload: dict[str, Any], threads: int) -> None:
+    import signal
+
     from glso.model.train import TrainConfig, batch_indices
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is rank 0's to handle
     torch.set_num_threads(threads)
     dist.init_process_group(
         "gloo",
@@ -147,6 +150,9 @@ def _worker(rank: int, world: int, store: str, payload: dict[str, Any], threads:
             step += 1
             if more and step % payload["resync_every"] == 0:
                 _resync(model)
+    except RuntimeError:
+        # rank 0 went away (interrupted, killed or failed): it reports; this worker just stops
+        pass
     finally:
         dist.destroy_process_group()
 
