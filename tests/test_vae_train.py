@@ -182,7 +182,7 @@ def test_shares_cover_the_batch():
 
 def test_explicit_noise_is_the_generators_draw():
     from glso.model.batching import make_batch
-    from glso.model.parallel import step_noise
+    from glso.model.parallel import step_generator, step_noise
     from glso.model.vae import GraphVAE
 
     data = make_data(6, seed=2)
@@ -190,8 +190,7 @@ def test_explicit_noise_is_the_generators_draw():
     model = GraphVAE(VAEConfig.from_dict({**TINY.to_dict(), "vocab_size": data.vocabulary.size}))
     batch = make_batch(data.trees)
     contacts = torch.from_numpy(data.contacts)
-    gen = torch.Generator().manual_seed(7 * 1_000_003 + 3)
-    a = model(batch, contacts, beta=0.5, generator=gen)
+    a = model(batch, contacts, beta=0.5, generator=step_generator(7, 3))
     b = model(batch, contacts, beta=0.5, eps=step_noise(7, 3, 6, TINY.latent))
     assert torch.equal(a["loss"], b["loss"])
     with pytest.raises(ValueError, match="eps"):

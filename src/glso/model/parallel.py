@@ -52,10 +52,14 @@ def shard_bounds(n: int, world: int) -> list[tuple[int, int]]:
     return bounds
 
 
+def step_generator(seed: int, step: int) -> torch.Generator:
+    """The generator of update ``step``'s latent noise."""
+    return torch.Generator().manual_seed(seed * 1_000_003 + step)
+
+
 def step_noise(seed: int, step: int, n: int, latent: int) -> torch.Tensor:
     """The latent noise of update ``step`` for a batch of ``n`` trees (the single-process draw)."""
-    gen = torch.Generator().manual_seed(seed * 1_000_003 + step)
-    return torch.randn((n, latent), generator=gen)
+    return torch.randn((n, latent), generator=step_generator(seed, step))
 
 
 def share_gradient(

@@ -30,7 +30,7 @@ import torch
 
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
-from glso.model.parallel import GradientGroup
+from glso.model.parallel import GradientGroup, step_generator
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 
 
@@ -351,7 +351,7 @@ def train(
                     for g in optimizer.param_groups:
                         g["lr"] = cfg.lr_at(step)
                     batch = make_batch([trees[i] for i in idx])
-                    gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
+                    gen = step_generator(cfg.seed, step)
                     with autocast(cfg.bf16):
                         res = model(
                             batch,
