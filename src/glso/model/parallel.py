@@ -209,15 +209,23 @@ class GradientGroup:
             ctx.Process(target=_worker, args=(r, world, store, payload, threads), daemon=True)
             for r in range(1, world)
         ]
-        for p in self._procs:
-            p.start()
-        dist.init_process_group(
-            "gloo",
-            store=dist.FileStore(store, world),
-            rank=0,
-            world_size=world,
-            timeout=timedelta(seconds=TIMEOUT_S),
-        )
+        try:
+            for p in self._procs:
+                p.start()
+            dist.init_process_group(
+                "gloo",
+                store=dist.FileStore(store, world),
+                rank=0,
+                world_size=world,
+                timeout=timedelta(seconds=TIMEOUT_S),
+            )
+        except BaseException:  # interrupted or failed while starting: leave no worker behind
+            for p in self._procs:
+                if p.is_alive():
+                    p.kill()
+                    p.join(timeout=10)
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise
         self._open = True
 
     def update(self, step: int, idx: np.ndarray, more: bool) -> dict[str, float]:
