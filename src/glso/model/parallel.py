@@ -71,8 +71,10 @@ def share_gradient(
     train_cfg: Any,
     rank: int,
     world: int,
+    flag: float = 0.0,
 ) -> torch.Tensor:
-    """[gradient of this rank's share (scaled by share / batch), share-weighted statistics] as one vector."""
+    """[gradient of this rank's share (scaled by share / batch), share-weighted statistics, ``flag``] as one
+    vector (the layout of the all-reduce)."""
     from glso.model.train import STAT_KEYS
 
     params = list(model.parameters())
@@ -96,7 +98,7 @@ def share_gradient(
         (res["loss"] * weight).backward()
         stats = torch.tensor([float(res[k].detach()) * weight for k in STAT_KEYS])
     grads = [p.grad.reshape(-1) if p.grad is not None else torch.zeros(p.numel()) for p in params]
-    return torch.cat([*(g.float() for g in grads), stats])
+    return torch.cat([*(g.float() for g in grads), stats, torch.tensor([flag])])
 
 
 def _apply_update(
@@ -106,7 +108,7 @@ def _apply_update(
     offset = 0
     for p in model.parameters():
         n = p.numel()
-        p.grad = vec[offset : offset + n].view_as(p).to(p.dtype).clone()
+        p.grad = vec[offset : offset + n].view_as(p).to(p.dtype)  # a view: vec is this update's own
         offset += n
     for g in optimizer.param_groups:
         g["lr"] = lr
@@ -147,7 +149,6 @@ def _worker(rank: int, world: int, store: str, payload: dict[str, Any], threads:
         while more:
             idx = batch_indices(train_idx, step, cfg)
             vec = share_gradient(model, trees, contacts, idx, step, cfg, rank, world)
-            vec = torch.cat([vec, torch.zeros(1)])
             dist.all_reduce(vec)
             _apply_update(model, optimizer, vec, cfg.lr_at(step), cfg.clip)
             more = bool(vec[-1] > 0.5)
@@ -233,8 +234,9 @@ class GradientGroup:
         workers stop). Returns the update's statistics."""
         from glso.model.train import STAT_KEYS
 
-        vec = share_gradient(self.model, self.trees, self.contacts, idx, step, self.cfg, 0, self.world)
-        vec = torch.cat([vec, torch.ones(1) if more else torch.zeros(1)])
+        vec = share_gradient(
+            self.model, self.trees, self.contacts, idx, step, self.cfg, 0, self.world, float(more)
+        )
         dist.all_reduce(vec)
         offset = _apply_update(self.model, self.optimizer, vec, self.cfg.lr_at(step), self.cfg.clip)
         if more and (step + 1) % self._resync_every == 0:
