@@ -154,11 +154,11 @@ def vae_eval_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import evaluate
 
+    if split not in (None, "held-out", "train", "all"):
+        raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     loaded = _load_model(model)
     ds = _load_data(data)
     check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
-    if split not in (None, "held-out", "train", "all"):
-        raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     own = loaded.meta.get("data", {}).get("fingerprint") == ds.fingerprint
     if not own and split in ("held-out", "train"):
         raise GlsoError(f"--split {split}: {data} is not the file the model was trained on")
