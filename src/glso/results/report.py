@@ -7,8 +7,12 @@
   drawn up to the shortest seed of the series;
 * a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
   seeds that reached that many; "-" when none did), also as ``summary.csv``;
+* the anytime score of each series: the mean of its best-so-far curve over evaluations 1..B (the
+  area under the curve divided by B, B = the largest of those budgets a seed reached), which rewards
+  finding good designs early as well as finding them at all;
 * a head-to-head table: a reference series (by default glso with the shipped model) against every
-  other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference);
+  other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference), on
+  the best reward and on the anytime score;
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
   (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
 
@@ -83,9 +87,30 @@ def collect(store: Any) -> list[Group]:
     return [groups[k] for k in sorted(groups)]
 
 
+def anytime_score(curve: np.ndarray, n: int) -> float:
+    """The mean best-so-far reward over evaluations 1..n of ``curve`` (its area divided by n).
+
+    Evaluations before the first finite reward are left out (NaN when there is none, or when the
+    curve is shorter than ``n``)."""
+    if n <= 0 or len(curve) < n:
+        return float("nan")
+    head = np.asarray(curve[:n], dtype=float)
+    head = head[np.isfinite(head)]
+    return float(head.mean()) if len(head) else float("nan")
+
+
+def anytime_budget(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> int | None:
+    """The evaluation count of a group's anytime column: the largest budget some run reached."""
+    longest = max((len(rc.curve) for runs in group.series.values() for rc in runs), default=0)
+    reached = [b for b in budgets if b <= longest]
+    return max(reached) if reached else None
+
+
 def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
-    """One row per series: best reward at each budget over the seeds that reached it."""
+    """One row per series: best reward at each budget over the seeds that reached it, and the anytime
+    score over evaluations 1..``anytime_budget`` of the seeds that reached that many."""
     rows = []
+    horizon = anytime_budget(group, budgets)
     for name, runs in group.series.items():
         row: dict[str, Any] = {
             "task": group.task,
@@ -101,6 +126,9 @@ def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list
         finals = [float(rc.curve[-1]) for rc in runs if len(rc.curve) and np.isfinite(rc.curve[-1])]
         row["final"] = finals
         row["evaluations"] = [len(rc.curve) for rc in runs]
+        row["anytime_at"] = horizon
+        scores = [anytime_score(rc.curve, horizon) for rc in runs] if horizon else []
+        row["anytime"] = [v for v in scores if np.isfinite(v)]
         rows.append(row)
     return rows
 
@@ -125,7 +153,8 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
     Each pair of runs with the same seed is compared at the evaluation count both reached (the
     smaller of the two), so an unfinished run is never compared with a longer one. Per series:
     the seeds paired, the smallest count compared at, wins / ties / losses of the reference, and the
-    mean of (reference best - other best)."""
+    mean of (reference best - other best); the same on the anytime score over that count
+    (``anytime_wins`` ... ``anytime_mean_difference``)."""
     if reference not in group.series:
         return []
     ref_by_seed = {rc.run.seed: rc for rc in group.series[reference]}
@@ -133,7 +162,7 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
     for name in sorted(group.series):
         if name == reference:
             continue
-        diffs, counts = [], []
+        diffs, anytime, counts = [], [], []
         for rc in group.series[name]:
             mine = ref_by_seed.get(rc.run.seed)
             if mine is None:
@@ -142,21 +171,22 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
             if n == 0 or not (np.isfinite(mine.curve[n - 1]) and np.isfinite(rc.curve[n - 1])):
                 continue
             diffs.append(float(mine.curve[n - 1] - rc.curve[n - 1]))
+            anytime.append(anytime_score(mine.curve, n) - anytime_score(rc.curve, n))
             counts.append(n)
-        rows.append(
-            {
-                "task": group.task,
-                "fidelity": group.fidelity,
-                "reference": reference,
-                "series": name,
-                "seeds": len(diffs),
-                "at": min(counts) if counts else None,
-                "wins": sum(d > TIE_TOLERANCE for d in diffs),
-                "ties": sum(abs(d) <= TIE_TOLERANCE for d in diffs),
-                "losses": sum(d < -TIE_TOLERANCE for d in diffs),
-                "mean_difference": float(np.mean(diffs)) if diffs else None,
-            }
-        )
+        row: dict[str, Any] = {
+            "task": group.task,
+            "fidelity": group.fidelity,
+            "reference": reference,
+            "series": name,
+            "seeds": len(diffs),
+            "at": min(counts) if counts else None,
+        }
+        for prefix, values in (("", diffs), ("anytime_", anytime)):
+            row[f"{prefix}wins"] = sum(d > TIE_TOLERANCE for d in values)
+            row[f"{prefix}ties"] = sum(abs(d) <= TIE_TOLERANCE for d in values)
+            row[f"{prefix}losses"] = sum(d < -TIE_TOLERANCE for d in values)
+            row[f"{prefix}mean_difference"] = float(np.mean(values)) if values else None
+        rows.append(row)
     return rows
 
 
@@ -218,14 +248,25 @@ def build_report(
     summary_csv = out / "summary.csv"
     with summary_csv.open("w", newline="") as fh:
         writer = csv.writer(fh)
+        at_columns = [f"best_at_{b}_mean" for b in budgets]
         writer.writerow(
-            ["task", "fidelity", "series", "seeds", *[f"best_at_{b}_mean" for b in budgets], "final_mean"]
+            [
+                "task",
+                "fidelity",
+                "series",
+                "seeds",
+                *at_columns,
+                "final_mean",
+                "anytime_evals",
+                "anytime_mean",
+            ]
         )
         for row in all_rows:
             writer.writerow(
                 [row["task"], row["fidelity"], row["series"], row["seeds"]]
                 + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row[f"at_{b}"] else "" for b in budgets]
                 + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
+                + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
             )
     markdown = out / "report.md"
     markdown.write_text(
@@ -260,7 +301,9 @@ def _markdown(
         "Curves: best reward so far against evaluations (the budget's count: repeats of an already "
         "evaluated design and resampled invalid designs excluded), the mean over seeds as a line and the "
         "min-max over seeds as a band. Table cells: mean [min, max] of the best reward after that many "
-        "evaluations over the seeds that reached it; '-' where no seed did.",
+        "evaluations over the seeds that reached it; '-' where no seed did. Anytime: the best reward so "
+        "far averaged over evaluations 1 to N (the area under the curve over N), over the seeds that "
+        "reached N; it rewards finding good designs early as well as finding them.",
         "",
     ]
     if not groups:
@@ -268,30 +311,34 @@ def _markdown(
     for group in groups:
         lines += [f"## {group.task} ({group.fidelity} fidelity)", ""]
         lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
+        mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
+        horizon = mine[0]["anytime_at"] if mine else None
         header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
-        lines += [header, "|" + "---|" * (len(budgets) + 3)]
-        for row in rows:
-            if row["task"] != group.task or row["fidelity"] != group.fidelity:
-                continue
+        header += f" anytime, 1-{horizon} |" if horizon else ""
+        lines += [header, "|" + "---|" * (len(budgets) + 3 + (1 if horizon else 0))]
+        for row in mine:
             evals = "/".join(str(e) for e in row["evaluations"])
             cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
-            lines.append(f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |")
+            line = f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
+            lines.append(line + (f" {_cell(row['anytime'])} |" if horizon else ""))
         lines.append("")
         if duels.get(group.name):
             ref = duels[group.name][0]["reference"]
             lines += [
                 f"Head to head: {ref} against each series, seed by seed at the evaluation count both "
                 "runs reached (wins / ties / losses of the reference; difference = reference best - "
-                "other best).",
+                "other best), on the best reward and on the anytime score over that count.",
                 "",
-                "| series | paired seeds | at evals | wins | ties | losses | mean difference |",
-                "|---|---|---|---|---|---|---|",
+                "| series | paired seeds | at evals | wins | ties | losses | mean difference "
+                "| anytime w/t/l | anytime mean difference |",
+                "|---|---|---|---|---|---|---|---|---|",
             ]
             for d in duels[group.name]:
                 at = "-" if d["at"] is None else str(d["at"])
+                wtl = f"{d['anytime_wins']}/{d['anytime_ties']}/{d['anytime_losses']}"
                 lines.append(
                     f"| {d['series']} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
-                    f"| {_fmt(d['mean_difference'])} |"
+                    f"| {_fmt(d['mean_difference'])} | {wtl} | {_fmt(d['anytime_mean_difference'])} |"
                 )
             lines.append("")
         files = best_files.get(group.name)
@@ -334,6 +381,8 @@ __all__ = [
     "Group",
     "ReportResult",
     "RunCurve",
+    "anytime_budget",
+    "anytime_score",
     "build_report",
     "collect",
     "default_reference",
