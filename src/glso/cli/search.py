@@ -18,7 +18,9 @@ DEFAULT_DB = Path("runs") / "glso.sqlite"
 
 DbOpt = Annotated[Path, typer.Option("--db", help="Results database (SQLite).")]
 
-runs_app = typer.Typer(help="Inspect the runs in a results database.", no_args_is_help=True)
+runs_app = typer.Typer(
+    help="Inspect, export, delete and merge the runs of a results database.", no_args_is_help=True
+)
 app.add_typer(runs_app, name="runs")
 
 
@@ -315,6 +317,31 @@ def runs_delete_cmd(
             )
         store.delete_run(info.id)
     print(f"deleted run {info.label} ({info.n_records} records) from {db}")
+
+
+@runs_app.command("merge")
+def runs_merge_cmd(
+    sources: Annotated[list[Path], typer.Argument(help="Results databases to copy runs from.")],
+    db: Annotated[
+        Path, typer.Option("--db", help="Results database to merge into (created if new).")
+    ] = DEFAULT_DB,
+) -> None:
+    """Copy the runs of other databases (e.g. the shards of a study) into one; rerun to update."""
+    from glso.results.merge import merge_databases
+    from glso.results.store import Store
+
+    for path in sources:
+        if not path.is_file():
+            raise GlsoError(f"{path}: no such results database")
+    with Store(db) as store:
+        actions = merge_databases(store, list(sources))
+    for a in actions:
+        extra = f", {a.records} records" if a.records else ""
+        print(f"{a.source}: {a.label}: {a.action}{extra} ({a.status})")
+    new = sum(a.action == "new" for a in actions)
+    extended = sum(a.action == "extended" for a in actions)
+    records = sum(a.records for a in actions)
+    print(f"merged into {db}: {new} new run(s), {extended} extended, {records} record(s) copied")
 
 
 @app.command("report")

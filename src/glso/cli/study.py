@@ -8,6 +8,9 @@ rich progress view shows the whole grid.
 
 A method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablations: ``glso:nopred.pt``);
 ``--set METHOD.KEY=VALUE`` changes one method's option (``--set ghs.num_iterations=200``).
+
+``--shard K/N`` runs only every N-th run of the grid, from run K on (K = 0 .. N-1), so N machines can
+share a grid, each into its own database; ``glso runs merge`` joins them (``glso.results.merge``).
 """
 
 from __future__ import annotations
@@ -76,6 +79,24 @@ def parse_seeds(text: str) -> list[int]:
     if not seeds or any(s < 0 for s in seeds):
         raise GlsoError(f"--seeds {text!r}: expected at least one non-negative seed")
     return seeds
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``K/N`` -> (K, N) with 0 <= K < N: the share of a grid that one of N machines runs."""
+    k, sep, n = text.strip().partition("/")
+    try:
+        shard, count = int(k), int(n)
+    except ValueError:
+        shard, count = -1, 0
+    if not sep or count < 1 or not 0 <= shard < count:
+        raise GlsoError(f"--shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4 ... 3/4)")
+    return shard, count
+
+
+def select_shard(jobs: list[Job], shard: int, count: int) -> list[Job]:
+    """Every ``count``-th job from ``shard`` on, keeping the grid's indices (round robin over the
+    seed-major order, so each shard gets a mix of methods and tasks)."""
+    return [job for job in jobs if job.index % count == shard]
 
 
 def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
@@ -224,6 +245,7 @@ class StudyView:
 
     def __init__(self, jobs: list[Job], live: bool, quiet: bool = False) -> None:
         self.jobs = jobs
+        self.by_index = {j.index: j for j in jobs}  # a shard keeps the grid's indices
         self.quiet = quiet
         self.total = sum(j.budget for j in jobs)
         self.done = {j.index: 0 for j in jobs}
@@ -255,7 +277,7 @@ class StudyView:
             )
 
     def event(self, index: int, kind: str, *args: Any) -> None:
-        job = self.jobs[index]
+        job = self.by_index[index]
         if kind in ("start", "record", "end", "skip"):
             self.done[index] = min(job.budget, int(args[0]))
         best = args[1] if kind in ("start", "record", "end", "skip") and len(args) > 1 else None
@@ -397,6 +419,9 @@ def study_cmd(
     max_stall: Annotated[
         int, typer.Option("--max-stall", help="Stop a run after this many uncounted records in a row.")
     ] = 1000,
+    shard: Annotated[
+        str | None, typer.Option("--shard", help="K/N: run only every N-th run of the grid, from run K.")
+    ] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="List the runs and exit.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the outcomes as JSON.")] = False,
 ) -> None:
@@ -417,10 +442,14 @@ def study_cmd(
     if threads is None:
         threads = max(1, (os.cpu_count() or 1) // workers)
     method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
+    part = parse_shard(shard) if shard is not None else None
     db.parent.mkdir(parents=True, exist_ok=True)
     jobs = build_jobs(
         task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
     )
+    grid = len(jobs)
+    if part is not None:
+        jobs = select_shard(jobs, *part)
     if dry_run:
         for job in jobs:
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
@@ -428,7 +457,10 @@ def study_cmd(
         return
     live = sys.stdout.isatty() and not as_json
     if not as_json:
-        print(f"study: {len(jobs)} runs into {db} ({workers} worker(s), {threads} MPPI thread(s) each)")
+        share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"
+        print(
+            f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
+        )
     outcomes = run_study(jobs, workers, live, quiet=as_json)
     if as_json:
         print(json.dumps(outcomes, indent=1))
@@ -441,4 +473,13 @@ def study_cmd(
         raise typer.Exit(1)
 
 
-__all__ = ["Job", "build_jobs", "parse_method_sets", "parse_seeds", "run_job", "run_study"]
+__all__ = [
+    "Job",
+    "build_jobs",
+    "parse_method_sets",
+    "parse_seeds",
+    "parse_shard",
+    "run_job",
+    "run_study",
+    "select_shard",
+]

@@ -1,0 +1,179 @@
+"""Merging results databases: the runs of a study split across machines, joined into one.
+
+``glso study --shard K/N`` runs every N-th run of a grid, so N machines (or N array jobs of a cluster)
+can each run a share into a database of their own; ``glso runs merge`` then copies their runs into one
+database, where ``glso report`` sees the whole grid.
+
+A run is identified by its key (method, task, seed, fidelity, model, budget, changed options), as in
+the store. For each run of a source database:
+
+* the destination has no run with that key: the run and all its records are copied (``new``);
+* the destination has it with fewer records and the same records up to there: the missing records
+  are appended and the longer run's status is taken (``extended``);
+* the destination has it with at least as many records, the same up to the source's last: nothing to
+  do (``up to date``);
+* the two disagree (a record differs at some step, or the run was started under other settings):
+  the merge stops with an error naming the run and the step, before anything is written.
+
+Records are compared on what the search saw (design, reward, validity, counting, repeats, latent
+point), not on timings. Every source is checked against the destination before anything is written
+(a conflict between two sources is found before the later one writes), every run is copied in one
+transaction, and merging again changes nothing, so an interrupted merge is simply rerun. Do not merge
+into runs that a study is still running.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .store import RunInfo, Store, StoreError
+
+#: Columns of a record that must agree for two databases to hold the same run.
+_COMPARED = (
+    "step",
+    "eval_index",
+    "design_hash",
+    "reward",
+    "valid",
+    "repeat",
+    "repeat_of",
+    "counted",
+    "latent",
+)
+#: Run settings that must agree besides the key.
+_SETTINGS = ("resolved_options", "invalid_policy", "counts_invalid")
+
+
+@dataclass
+class MergeAction:
+    """What merging one source run does: ``new``, ``extended`` or ``up to date``."""
+
+    source: Path
+    key: str
+    label: str  # the run's label in the source database
+    action: str
+    records: int  # records copied
+    status: str  # the run's status in the destination afterwards
+
+
+def _columns(store: Store, table: str) -> list[str]:
+    return [row[1] for row in store.conn.execute(f"PRAGMA table_info({table})")]
+
+
+def _compared(store: Store, run_id: int) -> list[tuple[Any, ...]]:
+    cols = ", ".join(_COMPARED)
+    return [
+        tuple(row)
+        for row in store.conn.execute(
+            f"SELECT {cols} FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
+        )
+    ]
+
+
+def _settings(store: Store, run_id: int) -> tuple[Any, ...]:
+    row = store.conn.execute(f"SELECT {', '.join(_SETTINGS)} FROM runs WHERE id = ?", (run_id,)).fetchone()
+    return tuple(row)
+
+
+def _first_difference(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> int | None:
+    for step, (x, y) in enumerate(zip(a, b, strict=False)):
+        if x != y:
+            return step
+    return None
+
+
+def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None, MergeAction]]:
+    """What merging ``source`` into ``dest`` would do, run by run; raises ``StoreError`` on a conflict."""
+    if dest.path.resolve() == source.path.resolve():
+        raise StoreError(f"{source.path}: cannot merge a database into itself")
+    plan = []
+    for run in source.list_runs():
+        target = dest.conn.execute("SELECT id FROM runs WHERE key = ?", (run.key,)).fetchone()
+        if target is None:
+            plan.append(
+                (run, None, MergeAction(source.path, run.key, run.label, "new", run.n_records, run.status))
+            )
+            continue
+        mine = dest.get_run(int(target[0]))
+        where = f"{source.path}: {run.label} and {dest.path}: {mine.label}"
+        if _settings(source, run.id) != _settings(dest, mine.id):
+            raise StoreError(f"{where} have the same identity but were started under other settings")
+        theirs, ours = _compared(source, run.id), _compared(dest, mine.id)
+        step = _first_difference(theirs, ours)
+        if step is not None:
+            raise StoreError(f"{where} disagree at step {step}; they are not the same run")
+        if len(theirs) > len(ours):
+            action = MergeAction(
+                source.path, run.key, run.label, "extended", len(theirs) - len(ours), run.status
+            )
+        else:
+            status = mine.status
+            if len(theirs) == len(ours) and mine.status == "running":
+                status = run.status  # a finished status is worth keeping
+            action = MergeAction(source.path, run.key, run.label, "up to date", 0, status)
+        plan.append((run, mine, action))
+    return plan
+
+
+def _copy_run(dest: Store, source: Store, run: RunInfo, mine: RunInfo | None, action: MergeAction) -> None:
+    run_cols = [c for c in _columns(source, "runs") if c != "id"]
+    eval_cols = _columns(source, "evaluations")
+    if run_cols != [c for c in _columns(dest, "runs") if c != "id"] or eval_cols != _columns(
+        dest, "evaluations"
+    ):
+        raise StoreError(f"{source.path} and {dest.path} have different table layouts")
+    with dest.transaction() as conn:
+        if mine is None:
+            row = source.conn.execute(
+                f"SELECT {', '.join(run_cols)} FROM runs WHERE id = ?", (run.id,)
+            ).fetchone()
+            marks = ", ".join("?" for _ in run_cols)
+            cursor = conn.execute(f"INSERT INTO runs ({', '.join(run_cols)}) VALUES ({marks})", tuple(row))
+            run_id, start = int(cursor.lastrowid), 0
+        else:
+            run_id, start = mine.id, mine.n_records
+            if (
+                conn.execute("SELECT COUNT(*) FROM evaluations WHERE run_id = ?", (run_id,)).fetchone()[0]
+                != start
+            ):
+                raise StoreError(
+                    f"{dest.path}: {mine.label} changed during the merge; is a study running it?"
+                )
+        rows = source.conn.execute(
+            f"SELECT {', '.join(eval_cols)} FROM evaluations WHERE run_id = ? AND step >= ? ORDER BY step",
+            (run.id, start),
+        ).fetchall()
+        at = eval_cols.index("run_id")
+        marks = ", ".join("?" for _ in eval_cols)
+        conn.executemany(
+            f"INSERT INTO evaluations ({', '.join(eval_cols)}) VALUES ({marks})",
+            [(*row[:at], run_id, *row[at + 1 :]) for row in rows],
+        )
+        conn.execute(
+            "UPDATE runs SET status = ?, updated_at = MAX(updated_at, ?) WHERE id = ?",
+            (action.status, run.updated_at, run_id),
+        )
+
+
+def merge_databases(dest: Store, sources: list[Path]) -> list[MergeAction]:
+    """Merge every run of each source database into ``dest`` (module docstring); the actions taken.
+
+    Every source is first checked against ``dest`` as it is; then each is planned again (against what
+    the earlier sources added) and copied run by run, one transaction per run."""
+    for path in sources:
+        with Store(path, create=False) as source:
+            plan_merge(dest, source)
+    actions: list[MergeAction] = []
+    for path in sources:
+        with Store(path, create=False) as source:
+            plan = plan_merge(dest, source)
+            for run, mine, action in plan:
+                if action.action != "up to date" or (mine is not None and action.status != mine.status):
+                    _copy_run(dest, source, run, mine, action)
+                actions.append(action)
+    return actions
+
+
+__all__ = ["MergeAction", "merge_databases", "plan_merge"]
