@@ -131,7 +131,9 @@ def test_schedule_and_domain_reduction(grammar):
     for step in range(12):
         r_before = bo.reduction.r.copy()
         z = rng.uniform(-3, 3, 3) if step < 5 else rng.uniform(bo.bounds[:, 0], bo.bounds[:, 1])
-        bo.tell(SimpleNamespace(step=step, latent=z, reward=float(rng.uniform(3.8, 4.5)), repeat=False))
+        bo.tell(
+            SimpleNamespace(step=step, latent=z, reward=float(rng.uniform(3.8, 4.5)), repeat=False, info={})
+        )
         if step < 5:
             assert np.array_equal(bo.bounds, np.tile([-3.0, 3.0], (3, 1)))
             assert np.array_equal(bo.reduction.r, r_before)
@@ -152,7 +154,7 @@ def test_schedule_and_domain_reduction(grammar):
         )
     )
     for step in range(4):
-        off.tell(SimpleNamespace(step=step, latent=np.zeros(3), reward=4.0, repeat=False))
+        off.tell(SimpleNamespace(step=step, latent=np.zeros(3), reward=4.0, repeat=False, info={}))
     assert off.reduction is None and np.array_equal(off.bounds, np.tile([-3.0, 3.0], (3, 1)))
 
 
@@ -172,7 +174,9 @@ def test_window_restarts_after_consecutive_repeats(grammar, restart):
     widths = []
     for step in range(40):
         repeat = step >= 20  # a window that has collapsed: every proposal is a repeat
-        bo.tell(SimpleNamespace(step=step, latent=rng.uniform(-0.1, 0.1, 3), reward=4.0, repeat=repeat))
+        bo.tell(
+            SimpleNamespace(step=step, latent=rng.uniform(-0.1, 0.1, 3), reward=4.0, repeat=repeat, info={})
+        )
         widths.append(float(np.mean(bo.bounds[:, 1] - bo.bounds[:, 0])))
     if restart == 0:  # GLSO: the window only ever shrinks
         assert all(b <= a + 1e-12 for a, b in itertools.pairwise(widths))
@@ -253,3 +257,43 @@ def test_repeat_restart_is_a_glso_option():
     assert spec.defaults["repeat_restart"] == DEFAULT_REPEAT_RESTART == 25
     assert spec.resolve_options({"repeat_restart": 0})["repeat_restart"] == 0
     assert spec.changed_options(spec.resolve_options({})) == {}  # default runs keep their identity
+
+
+def test_gp_warm_fits_in_full_every_kth_iteration_and_resumes_exactly(tmp_path, grammar):
+    options = {"init": 3, "gp_warm": 3, "explore_every": 0, **FAST}
+    result = run_bo(tmp_path / "g.sqlite", grammar, budget=10, options=options, evaluator=FakeEvaluator())
+    fits = {r.step: r.info["gp_fit"] for r in result.records if r.info["phase"] == "ei"}
+    # every 3rd iteration fits in full; the others warm-start (or fall back to a full fit when the
+    # optimum has left the warm range, as it can with a handful of points)
+    assert all(fit == "full" for step, fit in fits.items() if (step - 3) % 3 == 0)
+    assert "warm" in fits.values() and set(fits.values()) == {"full", "warm"}
+    assert all("lengthscale" in r.info for r in result.records if r.info["phase"] == "ei")
+    # a searcher rebuilt from the stored records warm-starts from the same length scale
+    context = SearchContext("glso", get_task("flat"), 2, 10, grammar, options, ProjectionDecoder(grammar))
+    fresh = LatentBO(context)
+    fresh.restore(result.records[:-1])
+    assert np.array_equal(fresh.ask().latent, result.records[-1].latent)
+
+
+def test_runs_stored_before_an_option_existed_resume_with_its_compatible_value(tmp_path, grammar):
+    import json
+
+    db = tmp_path / "g.sqlite"
+    first = run_bo(db, grammar, budget=4, options={"init": 3, **FAST}, evaluator=FakeEvaluator())
+    with Store(db) as store:  # as a run stored by a glso without gp_warm, unfinished
+        resolved = dict(first.run.resolved_options)
+        del resolved["gp_warm"]
+        store.conn.execute(
+            "UPDATE runs SET resolved_options = ?, status = 'running'", (json.dumps(resolved),)
+        )
+        store.conn.execute("DELETE FROM evaluations WHERE step >= 3")
+    again = run_bo(db, grammar, budget=4, options={"init": 3, **FAST}, evaluator=FakeEvaluator())
+    assert again.run.id == first.run.id and again.status == "done"
+    assert [r.latent.tolist() for r in again.records] == [r.latent.tolist() for r in first.records]
+    with Store(db) as store:  # a value that does not reproduce the old behaviour still refuses
+        resolved["gp_scan"] = 0
+        store.conn.execute(
+            "UPDATE runs SET resolved_options = ?, status = 'running'", (json.dumps(resolved),)
+        )
+    with pytest.raises(Exception, match="gp_scan 0 -> 32"):
+        run_bo(db, grammar, budget=4, options={"init": 3, **FAST}, evaluator=FakeEvaluator())

@@ -105,6 +105,26 @@ def test_gp_scan_escapes_the_white_noise_plateau():
     assert scanned.log_marginal_likelihood >= restarted.log_marginal_likelihood - 1e-6
 
 
+def test_warm_started_fit_finds_the_full_fits_optimum():
+    # gp_warm's fit: one L-BFGS-B run from a nearby length scale (the previous step's), within a
+    # factor 4 of it, reaches the optimum of the full fit (scan + restarts) on the same points.
+    rng = np.random.default_rng(0)
+    centre = rng.uniform(-1, 1, 28)
+    near = centre + 0.1 * rng.normal(size=(30, 28))
+    x = np.vstack([rng.uniform(-3, 3, (40, 28)), near])
+    y = np.r_[np.full(40, 4.0), 4.5 + 0.3 * np.sin(6 * (near - centre)).sum(1)]
+    full = fit_gp(x, y, restarts=5, rng=np.random.default_rng(3), scan=32)
+    assert full.fit == "full"
+    for factor in (0.5, 1.1, 1.7, 3.0):  # unbounded, L-BFGS-B's first step from 1.7x runs off to 1e-5
+        warm = fit_gp(x, y, warm_start=full.lengthscale * factor)
+        assert warm.fit == "warm" and warm.lengthscale == pytest.approx(full.lengthscale, rel=1e-4)
+        assert warm.log_marginal_likelihood == pytest.approx(full.log_marginal_likelihood, abs=1e-6)
+    # the optimum beyond the warm range, or a start on the plateau: the fit is done in full
+    for start in (full.lengthscale * 30, 1e-5):
+        fallback = fit_gp(x, y, restarts=5, rng=np.random.default_rng(3), scan=32, warm_start=start)
+        assert fallback.fit == "full" and fallback.lengthscale == pytest.approx(full.lengthscale, rel=1e-4)
+
+
 def test_constant_targets_standardise_like_scikit_learn():
     x = np.array([[0.0], [1.0], [2.0]])
     gp = fit_gp(x, np.full(3, 4.0), restarts=0)

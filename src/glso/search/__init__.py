@@ -44,7 +44,12 @@ GLSO_DEFAULTS = {
     # glso's addition (not GLSO's): restart the domain-reduction window after this many consecutive
     # repeats; 0 never restarts (glso.search.latent_bo)
     "repeat_restart": 25,
+    # glso's addition (not GLSO's), off by default: refit the GP in full (the starts above) only every
+    # gp_warm-th iteration and otherwise run L-BFGS-B from the previous step's length scale alone
+    "gp_warm": 0,
 }
+#: glso options added after runs were stored, at the values that reproduce the earlier behaviour.
+GLSO_COMPATIBLE = {"gp_warm": 0}
 
 register_method(
     MethodSpec(
@@ -55,6 +60,7 @@ register_method(
         counts_invalid=True,
         uses_model=True,
         defaults=GLSO_DEFAULTS,
+        compatible=GLSO_COMPATIBLE,
     )
 )
 register_method(

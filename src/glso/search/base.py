@@ -157,6 +157,9 @@ class MethodSpec:
     policy (``"glso"``: scored invalid designs, ``"reject"``: reward None). ``counts_invalid``: whether
     an invalid design uses up budget (False: the method resamples, as RoboGrammar's searches do).
     ``uses_model``: the method decodes latent points and needs ``--model``. ``defaults``: its options.
+    ``compatible``: options added to ``defaults`` after runs may have been stored, each with the value
+    that does what the method did before the option existed; a stored run without one of them
+    resumes as if it had that value (``stored_options``).
     """
 
     name: str
@@ -166,6 +169,7 @@ class MethodSpec:
     counts_invalid: bool = False
     uses_model: bool = False
     defaults: dict[str, Any] = field(default_factory=dict)
+    compatible: dict[str, Any] = field(default_factory=dict)
 
     def build(self, context: SearchContext) -> Searcher:
         factory = self.factory
@@ -194,6 +198,10 @@ class MethodSpec:
                 value = float(value)
             resolved[key] = value
         return resolved
+
+    def stored_options(self, resolved: dict[str, Any]) -> dict[str, Any]:
+        """A stored run's resolved options, completed with the ``compatible`` values it predates."""
+        return {**{k: v for k, v in self.compatible.items() if k not in resolved}, **resolved}
 
     def changed_options(self, options: dict[str, Any]) -> dict[str, Any]:
         """The options that differ from the defaults (what identifies a run besides its other keys)."""

@@ -30,6 +30,10 @@ normalize_y=True, n_restarts_optimizer=5)``, which bayes_opt uses:
   in [log 1e-5, log 1e5], from 1 and from 5 log-uniform random starts; the best optimum wins;
   glso adds a start at the best of 32 log-spaced length scales (``gp_scan``; 0 turns it off), because
   scikit-learn's starts often stop on the likelihood's white-noise plateau (``fit_gp``);
+* glso's ``gp_warm`` = K variant (off by default): only every K-th iteration fits in full as above;
+  the others run L-BFGS-B once, from the length scale the latest EI step fitted. On stored runs it
+  reached the full fit's optimum (within 1e-11 nats) 10-28x faster at 150-900 points
+  (``benchmarks/gp_warm.py``);
 * gpytorch's ``MaternKernel`` gives the covariances; the GP algebra is done in torch (it equals the
   posterior of BoTorch's ``SingleTaskGP`` with the same kernel, ``FittedGP.botorch_model``);
 * predictions are de-standardised: mu = mean + std * mu_s, sigma = std * sigma_s (latent, no noise).
@@ -69,6 +73,8 @@ DEFAULT_REPEAT_RESTART = 25
 #: Log-spaced length scales whose likelihood is scanned before the L-BFGS-B fit (glso's addition;
 #: ``gp_scan=0`` fits from scikit-learn's starts only, see ``fit_gp``).
 DEFAULT_GP_SCAN = 32
+#: A warm-started GP fit searches within this factor of its start (``fit_gp``).
+WARM_RANGE = 4.0
 #: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
 
@@ -109,6 +115,7 @@ class FittedGP:
     y_std: float
     lengthscale: float
     log_marginal_likelihood: float
+    fit: str = "full"  # or "warm": one L-BFGS-B run from a given length scale (fit_gp's warm_start)
 
     def predict_standardised(self, x: Any) -> tuple[Any, Any]:
         """Posterior mean and variance of f on the standardised scale at ``x`` (n x d torch)."""
@@ -186,8 +193,16 @@ def fit_gp(
     restarts: int = 5,
     rng: np.random.Generator | None = None,
     scan: int = 0,
+    warm_start: float | None = None,
 ) -> FittedGP:
     """Fit the scikit-learn-equivalent GP (module docstring) to points ``x`` (n x d) and rewards ``y``.
+
+    ``warm_start`` (a length scale; glso's ``gp_warm`` variant) replaces all of that by one L-BFGS-B
+    run from that length scale, typically the previous step's optimum, within a factor
+    ``WARM_RANGE`` of it (and within the bounds): no restarts, no scan. When that run ends on the
+    edge of its range (the optimum has moved further, or L-BFGS-B's first step ran off towards the
+    plateau, as it does from too far above the optimum, or it started on the plateau) or fails, the
+    fit is done in full instead (``FittedGP.fit`` says which).
 
     ``scan`` > 0 (glso's addition) also evaluates the likelihood at that many log-spaced length scales
     across the bounds and starts L-BFGS-B from the best of them too. scikit-learn's starts alone
@@ -242,7 +257,15 @@ def fit_gp(
         return float(loss), np.array([float(grad)])
 
     log_bounds = (math.log(LENGTHSCALE_BOUNDS[0]), math.log(LENGTHSCALE_BOUNDS[1]))
-    starts = [0.0]
+    restarts_asked, scan_asked = restarts, scan
+    search_bounds = log_bounds
+    if warm_start is not None:
+        theta0 = min(max(math.log(float(warm_start)), log_bounds[0]), log_bounds[1])
+        restarts, scan, starts = 0, 0, [theta0]
+        reach = math.log(WARM_RANGE)
+        search_bounds = (max(log_bounds[0], theta0 - reach), min(log_bounds[1], theta0 + reach))
+    else:
+        starts = [0.0]
     if restarts > 0:
         rng = rng if rng is not None else np.random.default_rng(0)
         starts += list(rng.uniform(log_bounds[0], log_bounds[1], size=int(restarts)))
@@ -256,16 +279,29 @@ def fit_gp(
             starts.append(best_theta)
     for start in starts:
         try:
-            res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[log_bounds])
+            res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[search_bounds])
         except RuntimeError:  # a Cholesky failure at an extreme length scale
             continue
         if math.isfinite(res.fun) and res.fun < best_loss:
             best_theta, best_loss = float(res.x[0]), float(res.fun)
+    on_edge = any(abs(best_theta - b) < 1e-6 for b in search_bounds)
+    if warm_start is not None and (on_edge or not math.isfinite(best_loss)):
+        return fit_gp(x, y, noise=noise, restarts=restarts_asked, rng=rng, scan=scan_asked)
     kernel = matern_kernel(math.exp(best_theta))
     with torch.no_grad():
         chol, alpha = solve(kernel.forward(train_x, train_x))
     return FittedGP(
-        kernel, train_x, train_y, chol, alpha, float(noise), y_mean, y_std, math.exp(best_theta), -best_loss
+        kernel,
+        train_x,
+        train_y,
+        chol,
+        alpha,
+        float(noise),
+        y_mean,
+        y_std,
+        math.exp(best_theta),
+        -best_loss,
+        "full" if warm_start is None else "warm",
     )
 
 
@@ -357,6 +393,10 @@ class LatentBO(Searcher):
         self.gp_scan = int(o.get("gp_scan", DEFAULT_GP_SCAN))
         if self.gp_scan < 0:
             raise SearchError("glso options: gp_scan must be non-negative (0: scikit-learn's starts only)")
+        self.gp_warm = int(o.get("gp_warm", 0))
+        if self.gp_warm < 0:
+            raise SearchError("glso options: gp_warm must be non-negative (0: a full GP fit every step)")
+        self.last_lengthscale: float | None = None  # of the latest EI step (gp_warm's start)
         bound = float(o.get("bound", 3.0))
         if bound <= 0 or self.n_init < 0 or self.explore_every < 0:
             raise SearchError("glso options: bound must be positive, init and explore_every non-negative")
@@ -388,6 +428,13 @@ class LatentBO(Searcher):
             return "explore"
         return "ei"
 
+    def warm_start(self, step: int) -> float | None:
+        """``gp_warm``'s start for the GP fit of ``step``: the latest EI step's length scale, except
+        on every ``gp_warm``-th iteration (and before any EI step), which fit in full (None)."""
+        if not self.gp_warm or self.last_lengthscale is None:
+            return None
+        return None if (step - self.n_init) % self.gp_warm == 0 else self.last_lengthscale
+
     def suggest(self, step: int) -> tuple[np.ndarray, dict[str, Any]]:
         """The latent point of ``step`` and what to record about how it was chosen."""
         phase = self.phase(step)
@@ -401,6 +448,7 @@ class LatentBO(Searcher):
                 info["restarts"] = self.restarts
         if phase == "explore":
             return rng.uniform(self.bounds[:, 0], self.bounds[:, 1]), info
+        warm = self.warm_start(step)
         gp = fit_gp(
             np.stack(self.x),
             np.asarray(self.y),
@@ -408,7 +456,10 @@ class LatentBO(Searcher):
             restarts=self.gp_restarts,
             rng=self.context.rng(step, 1),
             scan=self.gp_scan,
+            warm_start=warm,
         )
+        if self.gp_warm:
+            info["gp_fit"] = gp.fit
         y_max = float(np.max(self.y))
 
         def acq(xt: Any) -> Any:
@@ -439,6 +490,8 @@ class LatentBO(Searcher):
         phase = self.phase(self.n_told)
         self.x.append(np.asarray(record.latent, dtype=float))
         self.y.append(MISSING_REWARD if record.reward is None else float(record.reward))
+        if "lengthscale" in record.info:  # an EI step (also when restored from the store)
+            self.last_lengthscale = float(record.info["lengthscale"])
         self.repeats_in_a_row = self.repeats_in_a_row + 1 if record.repeat else 0
         if self.reduction is not None and phase != "init":
             if self.repeat_restart and self.repeats_in_a_row >= self.repeat_restart:

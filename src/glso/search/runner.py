@@ -218,10 +218,11 @@ class Runner:
             counts_invalid=self.spec.counts_invalid,
             model_path=self.model_path,
         )
-        if not created and canonical_json(run.resolved_options) != canonical_json(self.options):
+        stored = self.spec.stored_options(run.resolved_options)
+        if not created and canonical_json(stored) != canonical_json(self.options):
             # A method default changed since the run started (a newer glso): resuming would continue
             # it with other settings than its first records were made with.
-            stored, now = run.resolved_options, self.options
+            now = self.options
             changed = ", ".join(
                 f"{key} {stored.get(key, '(unset)')!r} -> {now.get(key, '(unset)')!r}"
                 for key in sorted(set(stored) | set(now))
