@@ -91,13 +91,19 @@ def test_merge_extends_a_shorter_run_and_refuses_a_different_one(tmp_path):
         assert (action.action, action.records, action.status) == ("extended", 3, "done")
     assert contents(tmp_path / "dst.sqlite") == contents(tmp_path / "src.sqlite")
     with Store(tmp_path / "dst.sqlite") as dest:
-        dest.conn.execute("UPDATE evaluations SET reward = reward + 1 WHERE step = 3")
+        (reward,) = dest.conn.execute("SELECT reward FROM evaluations WHERE step = 3").fetchone()
+        dest.conn.execute("UPDATE evaluations SET reward = ? WHERE step = 3", (reward + 1,))
         run_into(tmp_path / "other.sqlite", seeds=(5,))  # a new run, listed before the conflict
         with pytest.raises(StoreError, match="disagree at step 3"):
             merge_databases(dest, [tmp_path / "other.sqlite", tmp_path / "src.sqlite"])
         assert len(dest.list_runs()) == 1  # nothing written: every source is checked first
         with pytest.raises(StoreError, match="into itself"):
             merge_databases(dest, [tmp_path / "dst.sqlite"])
+        dest.conn.execute("UPDATE evaluations SET reward = ? WHERE step = 3", (reward,))  # the same again
+        assert [a.action for a in merge_databases(dest, [tmp_path / "src.sqlite"])] == ["up to date"]
+        dest.conn.execute("""UPDATE runs SET resolved_options = '{"max_depth": 30}'""")
+        with pytest.raises(StoreError, match="other settings"):
+            merge_databases(dest, [tmp_path / "src.sqlite"])
 
 
 def test_sharded_study_merged_equals_the_whole_study(tmp_path, capsys):

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .store import RunInfo, Store, StoreError
+from .store import RunInfo, Store, StoreError, canonical_json
 
 #: Columns of a record that must agree for two databases to hold the same run.
 _COMPARED = (
@@ -42,8 +42,6 @@ _COMPARED = (
     "counted",
     "latent",
 )
-#: Run settings that must agree besides the key.
-_SETTINGS = ("resolved_options", "invalid_policy", "counts_invalid")
 
 
 @dataclass
@@ -72,9 +70,15 @@ def _compared(store: Store, run_id: int) -> list[tuple[Any, ...]]:
     ]
 
 
-def _settings(store: Store, run_id: int) -> tuple[Any, ...]:
-    row = store.conn.execute(f"SELECT {', '.join(_SETTINGS)} FROM runs WHERE id = ?", (run_id,)).fetchone()
-    return tuple(row)
+def _settings(store: Store, run: RunInfo) -> tuple[Any, ...]:
+    """What the run was started under; options it predates count at their compatible values."""
+    from glso.search.base import SearchError, get_method
+
+    try:
+        options = get_method(run.method).stored_options(run.resolved_options)
+    except SearchError:  # a method of a plugin that is not installed here: compare as stored
+        options = run.resolved_options
+    return canonical_json(options), run.invalid_policy, run.counts_invalid
 
 
 def _first_difference(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> int | None:
@@ -98,7 +102,7 @@ def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None
             continue
         mine = dest.get_run(int(target[0]))
         where = f"{source.path}: {run.label} and {dest.path}: {mine.label}"
-        if _settings(source, run.id) != _settings(dest, mine.id):
+        if _settings(source, run) != _settings(dest, mine):
             raise StoreError(f"{where} have the same identity but were started under other settings")
         theirs, ours = _compared(source, run.id), _compared(dest, mine.id)
         step = _first_difference(theirs, ours)
