@@ -148,3 +148,25 @@ def test_merge_cli_errors_are_one_line(tmp_path, capsys):
         assert exit_info.value.code != 0
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and ("merge" in err or "no such" in err or "--shard" in err)
+
+
+def test_sources_are_checked_against_each_other_and_left_untouched(tmp_path):
+    import hashlib
+
+    for name in ("a", "b"):
+        run_into(tmp_path / f"{name}.sqlite", seeds=(0,))
+    run_into(tmp_path / "c.sqlite", seeds=(1,))
+    with Store(tmp_path / "b.sqlite") as b:  # b's copy of the run differs from a's at step 2
+        (reward,) = b.conn.execute("SELECT reward FROM evaluations WHERE step = 2").fetchone()
+        b.conn.execute("UPDATE evaluations SET reward = ? WHERE step = 2", (reward + 0.5,))
+    digest = hashlib.sha256((tmp_path / "a.sqlite").read_bytes()).hexdigest()
+    with Store(tmp_path / "m.sqlite") as dest:
+        with pytest.raises(StoreError, match=r"b\.sqlite: .* and .*a\.sqlite: .* disagree at step 2"):
+            merge_databases(dest, [tmp_path / "c.sqlite", tmp_path / "a.sqlite", tmp_path / "b.sqlite"])
+        assert dest.list_runs() == []  # nothing written, c's run included
+        assert [a.action for a in merge_databases(dest, [tmp_path / "a.sqlite"])] == ["new"]
+    assert hashlib.sha256((tmp_path / "a.sqlite").read_bytes()).hexdigest() == digest  # read-only
+    (tmp_path / "empty.sqlite").write_bytes(b"")
+    with Store(tmp_path / "m.sqlite") as dest, pytest.raises(StoreError, match="not a glso results"):
+        merge_databases(dest, [tmp_path / "empty.sqlite"])
+    assert (tmp_path / "empty.sqlite").read_bytes() == b""

@@ -45,9 +45,9 @@ def test_report_files(tmp_path):
     assert result.markdown == out / "report.md" and (out / "flat-smoke.png").stat().st_size > 1000
     md = result.markdown.read_text()
     assert "## flat (smoke fidelity)" in md and "![best so far on flat](flat-smoke.png)" in md
-    assert "| random | 3 |" in md and "## Runs" in md and "anytime, 1-50 |" in md
+    assert "| random | 3 |" in md and "## Runs" in md and "anytime, 1-55 |" in md
     rows = list(csv.DictReader((out / "summary.csv").open()))
-    assert rows[0]["anytime_evals"] == "50" and float(rows[0]["anytime_mean"]) > 4.0
+    assert rows[0]["anytime_evals"] == "55" and float(rows[0]["anytime_mean"]) > 4.0
     assert (
         rows[0]["series"] == "random"
         and rows[0]["best_at_50_mean"] != ""
@@ -119,17 +119,19 @@ def test_head_to_head_pairs_seeds_at_equal_evaluation_counts():
 def test_anytime_score_and_budget():
     from glso.results.report import Group, RunCurve, anytime_budget, anytime_score, table_rows
 
-    curve = np.array([np.nan, 4.0, 4.0, 4.6, 4.6])
-    assert anytime_score(curve, 5) == pytest.approx((4.0 + 4.0 + 4.6 + 4.6) / 4)  # NaN head left out
-    assert anytime_score(curve, 3) == pytest.approx(4.0)
-    assert np.isnan(anytime_score(curve, 6)) and np.isnan(anytime_score(curve[:1], 1))
+    curve = np.array([4.0, 4.0, 4.6, 4.6, 5.0])
+    assert anytime_score(curve, 5) == pytest.approx((4.0 + 4.0 + 4.6 + 4.6 + 5.0) / 5)
+    assert anytime_score(curve, 2) == pytest.approx(4.0)
+    assert np.isnan(anytime_score(curve, 6))  # shorter than the window
+    assert np.isnan(anytime_score(np.array([np.nan, 4.0, 5.0]), 3))  # no reward at first: undefined
     group = Group("flat", "fast")
+    assert anytime_budget(group) is None
     group.series["a"] = [RunCurve(SimpleNamespace(seed=0), np.full(7, 4.5), None)]
     group.series["b"] = [RunCurve(SimpleNamespace(seed=0), np.array([4.0, 4.0, 5.0]), None)]
-    assert anytime_budget(group, (2, 3, 5, 10)) == 5 and anytime_budget(group, (8,)) is None
+    assert anytime_budget(group) == 7
     rows = {r["series"]: r for r in table_rows(group, (2, 5))}
-    assert rows["a"]["anytime_at"] == 5 and rows["a"]["anytime"] == pytest.approx([4.5])
-    assert rows["b"]["anytime"] == []  # b stopped before 5 evaluations
+    assert rows["a"]["anytime_at"] == 7 and rows["a"]["anytime"] == pytest.approx([4.5])
+    assert rows["b"]["anytime"] == []  # b stopped before 7 evaluations
 
 
 def test_report_reference_option(tmp_path, capsys):

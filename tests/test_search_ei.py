@@ -119,8 +119,8 @@ def test_warm_started_fit_finds_the_full_fits_optimum():
         warm = fit_gp(x, y, warm_start=full.lengthscale * factor)
         assert warm.fit == "warm" and warm.lengthscale == pytest.approx(full.lengthscale, rel=1e-4)
         assert warm.log_marginal_likelihood == pytest.approx(full.log_marginal_likelihood, abs=1e-6)
-    # the optimum beyond the warm range, or a start on the plateau: the fit is done in full
-    for start in (full.lengthscale * 30, 1e-5):
+    # the optimum beyond the warm range, or a start on (or near) the plateau: the fit is done in full
+    for start in (full.lengthscale * 30, 1e-5, 1e-4, 1e-2):
         fallback = fit_gp(x, y, restarts=5, rng=np.random.default_rng(3), scan=32, warm_start=start)
         assert fallback.fit == "full" and fallback.lengthscale == pytest.approx(full.lengthscale, rel=1e-4)
 

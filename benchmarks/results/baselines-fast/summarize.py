@@ -25,12 +25,13 @@ PAUSE_S = 900
 def search_seconds(rows: list[tuple]) -> float:
     """The searcher's time between records (module docstring); rows hold (created_at, seconds)."""
     stamps = [datetime.fromisoformat(r[0].rstrip("Z")) for r in rows]
-    total = 0.0
+    wall = evaluator = 0.0
     for i in range(1, len(rows)):
         gap = (stamps[i] - stamps[i - 1]).total_seconds()
-        if gap <= PAUSE_S:
-            total += max(0.0, gap - rows[i][1])
-    return total
+        if gap <= PAUSE_S:  # summed first and clipped once: the stamps' rounding evens out
+            wall += gap
+            evaluator += rows[i][1]
+    return max(0.0, wall - evaluator)
 
 
 def main(db: str) -> None:

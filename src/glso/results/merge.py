@@ -16,14 +16,15 @@ the store. For each run of a source database:
   the merge stops with an error naming the run and the step, before anything is written.
 
 Records are compared on what the search saw (design, reward, validity, counting, repeats, latent
-point), not on timings. Every source is checked against the destination before anything is written
-(a conflict between two sources is found before the later one writes), every run is copied in one
+point), not on timings. The sources are opened read-only. All of them are checked, against the
+destination and against each other, before anything is written; every run is copied in one
 transaction, and merging again changes nothing, so an interrupted merge is simply rerun. Do not merge
 into runs that a study is still running.
 """
 
 from __future__ import annotations
 
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -89,9 +90,7 @@ def _first_difference(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> int
 
 
 def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None, MergeAction]]:
-    """What merging ``source`` into ``dest`` would do, run by run; raises ``StoreError`` on a conflict."""
-    if dest.path.resolve() == source.path.resolve():
-        raise StoreError(f"{source.path}: cannot merge a database into itself")
+    """What merging ``source`` into ``dest`` does, run by run (after ``check_sources`` passed)."""
     plan = []
     for run in source.list_runs():
         target = dest.conn.execute("SELECT id FROM runs WHERE key = ?", (run.key,)).fetchone()
@@ -101,20 +100,12 @@ def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None
             )
             continue
         mine = dest.get_run(int(target[0]))
-        where = f"{source.path}: {run.label} and {dest.path}: {mine.label}"
-        if _settings(source, run) != _settings(dest, mine):
-            raise StoreError(f"{where} have the same identity but were started under other settings")
-        theirs, ours = _compared(source, run.id), _compared(dest, mine.id)
-        step = _first_difference(theirs, ours)
-        if step is not None:
-            raise StoreError(f"{where} disagree at step {step}; they are not the same run")
-        if len(theirs) > len(ours):
-            action = MergeAction(
-                source.path, run.key, run.label, "extended", len(theirs) - len(ours), run.status
-            )
+        if run.n_records > mine.n_records:
+            extra = run.n_records - mine.n_records
+            action = MergeAction(source.path, run.key, run.label, "extended", extra, run.status)
         else:
             status = mine.status
-            if len(theirs) == len(ours) and mine.status == "running":
+            if run.n_records == mine.n_records and mine.status == "running":
                 status = run.status  # a finished status is worth keeping
             action = MergeAction(source.path, run.key, run.label, "up to date", 0, status)
         plan.append((run, mine, action))
@@ -161,23 +152,62 @@ def _copy_run(dest: Store, source: Store, run: RunInfo, mine: RunInfo | None, ac
         )
 
 
+def check_sources(dest: Store, sources: list[Store]) -> None:
+    """Raise ``StoreError`` on the first conflict among ``dest`` and the sources, before any write:
+    a run of a source checked against the longest copy of it seen so far (in ``dest`` or in an
+    earlier source)."""
+    seen: dict[str, tuple[tuple[Any, ...], list[tuple[Any, ...]], str]] = {}
+    for source in sources:
+        if dest.path.resolve() == source.path.resolve():
+            raise StoreError(f"{source.path}: cannot merge a database into itself")
+        for run in source.list_runs():
+            if run.key not in seen:
+                target = dest.conn.execute("SELECT id FROM runs WHERE key = ?", (run.key,)).fetchone()
+                if target is not None:
+                    mine = dest.get_run(int(target[0]))
+                    seen[run.key] = (
+                        _settings(dest, mine),
+                        _compared(dest, mine.id),
+                        f"{dest.path}: {mine.label}",
+                    )
+            theirs = (_settings(source, run), _compared(source, run.id), f"{source.path}: {run.label}")
+            if run.key in seen:
+                settings, rows, where = seen[run.key]
+                if settings != theirs[0]:
+                    raise StoreError(f"{theirs[2]} and {where} have the same identity but other settings")
+                step = _first_difference(theirs[1], rows)
+                if step is not None:
+                    raise StoreError(
+                        f"{theirs[2]} and {where} disagree at step {step}; they are not the same run"
+                    )
+                if len(theirs[1]) <= len(rows):
+                    continue
+            seen[run.key] = theirs
+
+
 def merge_databases(dest: Store, sources: list[Path]) -> list[MergeAction]:
     """Merge every run of each source database into ``dest`` (module docstring); the actions taken.
 
-    Every source is first checked against ``dest`` as it is; then each is planned again (against what
-    the earlier sources added) and copied run by run, one transaction per run."""
-    for path in sources:
-        with Store(path, create=False) as source:
-            plan_merge(dest, source)
-    actions: list[MergeAction] = []
-    for path in sources:
-        with Store(path, create=False) as source:
-            plan = plan_merge(dest, source)
-            for run, mine, action in plan:
+    The sources are opened read-only and all checked (``check_sources``) before anything is written;
+    then each is planned against ``dest`` as the earlier ones left it and copied run by run, one
+    transaction per run."""
+    opened: list[Store] = []
+    try:
+        for path in sources:
+            opened.append(Store(path, readonly=True))
+        check_sources(dest, opened)
+        actions: list[MergeAction] = []
+        for source in opened:
+            for run, mine, action in plan_merge(dest, source):
                 if action.action != "up to date" or (mine is not None and action.status != mine.status):
                     _copy_run(dest, source, run, mine, action)
                 actions.append(action)
-    return actions
+        return actions
+    except sqlite3.Error as exc:  # e.g. the destination locked by a running study
+        raise StoreError(f"{dest.path}: merge failed ({exc}); is a study writing to it?") from None
+    finally:
+        for source in opened:
+            source.close()
 
 
-__all__ = ["MergeAction", "merge_databases", "plan_merge"]
+__all__ = ["MergeAction", "check_sources", "merge_databases", "plan_merge"]

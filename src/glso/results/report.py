@@ -8,8 +8,8 @@
 * a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
   seeds that reached that many; "-" when none did), also as ``summary.csv``;
 * the anytime score of each series: the mean of its best-so-far curve over evaluations 1..B (the
-  area under the curve divided by B, B = the largest of those budgets a seed reached), which rewards
-  finding good designs early as well as finding them at all;
+  area under the curve divided by B, B = the most evaluations a run of the group reached), which
+  rewards finding good designs early as well as finding them at all;
 * a head-to-head table: a reference series (by default glso with the shipped model) against every
   other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference), on
   the best reward and on the anytime score;
@@ -90,27 +90,25 @@ def collect(store: Any) -> list[Group]:
 def anytime_score(curve: np.ndarray, n: int) -> float:
     """The mean best-so-far reward over evaluations 1..n of ``curve`` (its area divided by n).
 
-    Evaluations before the first finite reward are left out (NaN when there is none, or when the
-    curve is shorter than ``n``)."""
+    NaN when the curve is shorter than ``n`` or has no reward yet somewhere in 1..n (evaluations
+    without a reward before the first one: the area is not defined there)."""
     if n <= 0 or len(curve) < n:
         return float("nan")
     head = np.asarray(curve[:n], dtype=float)
-    head = head[np.isfinite(head)]
-    return float(head.mean()) if len(head) else float("nan")
+    return float(head.mean()) if np.all(np.isfinite(head)) else float("nan")
 
 
-def anytime_budget(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> int | None:
-    """The evaluation count of a group's anytime column: the largest budget some run reached."""
+def anytime_budget(group: Group) -> int | None:
+    """The evaluation count of a group's anytime column: the most evaluations a run of it reached."""
     longest = max((len(rc.curve) for runs in group.series.values() for rc in runs), default=0)
-    reached = [b for b in budgets if b <= longest]
-    return max(reached) if reached else None
+    return longest or None
 
 
 def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
     """One row per series: best reward at each budget over the seeds that reached it, and the anytime
     score over evaluations 1..``anytime_budget`` of the seeds that reached that many."""
     rows = []
-    horizon = anytime_budget(group, budgets)
+    horizon = anytime_budget(group)
     for name, runs in group.series.items():
         row: dict[str, Any] = {
             "task": group.task,
@@ -171,7 +169,9 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
             if n == 0 or not (np.isfinite(mine.curve[n - 1]) and np.isfinite(rc.curve[n - 1])):
                 continue
             diffs.append(float(mine.curve[n - 1] - rc.curve[n - 1]))
-            anytime.append(anytime_score(mine.curve, n) - anytime_score(rc.curve, n))
+            area = anytime_score(mine.curve, n) - anytime_score(rc.curve, n)
+            if np.isfinite(area):  # (undefined where a run has evaluations before its first reward)
+                anytime.append(area)
             counts.append(n)
         row: dict[str, Any] = {
             "task": group.task,

@@ -261,14 +261,28 @@ def _num(x: float | None) -> float | None:
 class Store:
     """A results database. Use as a context manager or call ``close``."""
 
-    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True, readonly: bool = False) -> None:
+        """Open (or with ``create``, create) a results database; ``readonly`` opens an existing one
+        for reading only, without touching the file (no schema set-up, no journal-mode change)."""
         self.path = Path(path)
-        if not create and not self.path.exists():
+        if (readonly or not create) and not self.path.exists():
             raise StoreError(f"{self.path}: no such results database")
         if self.path.exists() and self.path.is_dir():
             raise StoreError(f"{self.path}: is a directory, not a results database")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
+            if readonly:
+                uri = f"{self.path.resolve().as_uri()}?mode=ro"
+                self.conn = sqlite3.connect(uri, uri=True, timeout=30.0, isolation_level=None)
+                self.conn.row_factory = sqlite3.Row
+                version = self.conn.execute("PRAGMA user_version").fetchone()[0]
+                if version != SCHEMA_VERSION:
+                    self.conn.close()
+                    raise StoreError(
+                        f"{self.path}: not a glso results database of schema version {SCHEMA_VERSION} "
+                        f"(it has version {version})"
+                    )
+                return
+            self.path.parent.mkdir(parents=True, exist_ok=True)
             self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
             self.conn.row_factory = sqlite3.Row
             self.conn.execute("PRAGMA journal_mode=WAL")

@@ -158,8 +158,9 @@ class MethodSpec:
     an invalid design uses up budget (False: the method resamples, as RoboGrammar's searches do).
     ``uses_model``: the method decodes latent points and needs ``--model``. ``defaults``: its options.
     ``compatible``: options added to ``defaults`` after runs may have been stored, each with the value
-    that does what the method did before the option existed; a stored run without one of them
-    resumes as if it had that value (``stored_options``).
+    that does what the method did before the option existed; a stored run without one of them is
+    taken to have run with that value (``stored_options``), so it resumes when the options now in
+    force have that value too, and refuses to resume (as for any changed setting) when they do not.
     """
 
     name: str

@@ -32,7 +32,7 @@ normalize_y=True, n_restarts_optimizer=5)``, which bayes_opt uses:
   scikit-learn's starts often stop on the likelihood's white-noise plateau (``fit_gp``);
 * glso's ``gp_warm`` = K variant (off by default): only every K-th iteration fits in full as above;
   the others run L-BFGS-B once, from the length scale the latest EI step fitted. On stored runs it
-  reached the full fit's optimum (within 1e-11 nats) 10-28x faster at 150-900 points
+  reached the full fit's optimum (within 1e-11 nats) 11-30x faster at 120-925 points
   (``benchmarks/gp_warm.py``);
 * gpytorch's ``MaternKernel`` gives the covariances; the GP algebra is done in torch (it equals the
   posterior of BoTorch's ``SingleTaskGP`` with the same kernel, ``FittedGP.botorch_model``);
@@ -201,8 +201,9 @@ def fit_gp(
     run from that length scale, typically the previous step's optimum, within a factor
     ``WARM_RANGE`` of it (and within the bounds): no restarts, no scan. When that run ends on the
     edge of its range (the optimum has moved further, or L-BFGS-B's first step ran off towards the
-    plateau, as it does from too far above the optimum, or it started on the plateau) or fails, the
-    fit is done in full instead (``FittedGP.fit`` says which).
+    plateau, as it does from too far above the optimum), does not move, ends on the white-noise
+    plateau (it started there, where the gradient vanishes) or fails, the fit is done in full instead
+    (``FittedGP.fit`` says which).
 
     ``scan`` > 0 (glso's addition) also evaluates the likelihood at that many log-spaced length scales
     across the bounds and starts L-BFGS-B from the best of them too. scikit-learn's starts alone
@@ -277,15 +278,20 @@ def fit_gp(
         if math.isfinite(losses[k]):
             best_theta, best_loss = float(grid[k]), float(losses[k])
             starts.append(best_theta)
+    moved = False
     for start in starts:
         try:
             res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[search_bounds])
         except RuntimeError:  # a Cholesky failure at an extreme length scale
             continue
+        moved = moved or res.nit > 0
         if math.isfinite(res.fun) and res.fun < best_loss:
             best_theta, best_loss = float(res.x[0]), float(res.fun)
     on_edge = any(abs(best_theta - b) < 1e-6 for b in search_bounds)
-    if warm_start is not None and (on_edge or not math.isfinite(best_loss)):
+    # the white-noise plateau: every point uncorrelated, K + noise I = (1 + noise) I
+    white = float(0.5 * (train_y @ train_y) / (1.0 + noise)) + 0.5 * n * math.log1p(noise) + n * half_log_2pi
+    on_plateau = best_loss >= white - 1e-3  # (cdist leaves ~1e-7 on its diagonal: not exact)
+    if warm_start is not None and (on_edge or on_plateau or not moved or not math.isfinite(best_loss)):
         return fit_gp(x, y, noise=noise, restarts=restarts_asked, rng=rng, scan=scan_asked)
     kernel = matern_kernel(math.exp(best_theta))
     with torch.no_grad():
