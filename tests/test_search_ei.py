@@ -86,15 +86,21 @@ def test_gp_matches_scikit_learn():
     assert sigma.numpy() == pytest.approx(std, rel=1e-3, abs=1e-6)
 
 
-def test_gp_scan_escapes_the_white_noise_plateau():
-    # A cluster of close points whose rewards vary (as designs near the incumbent do) among far
-    # points at the rest reward: from length scale 1, scikit-learn's L-BFGS-B jumps to the lower bound
-    # and stops on the flat plateau where every point is uncorrelated; the scan finds the real maximum.
+def plateau_case() -> tuple[np.ndarray, np.ndarray]:
+    """A cluster of close points whose rewards vary (as designs near the incumbent do) among far
+    points at the rest reward: 70 points in 28 dimensions."""
     rng = np.random.default_rng(0)
     centre = rng.uniform(-1, 1, 28)
     near = centre + 0.1 * rng.normal(size=(30, 28))
     x = np.vstack([rng.uniform(-3, 3, (40, 28)), near])
     y = np.r_[np.full(40, 4.0), 4.5 + 0.3 * np.sin(6 * (near - centre)).sum(1)]
+    return x, y
+
+
+def test_gp_scan_escapes_the_white_noise_plateau():
+    # From length scale 1, scikit-learn's L-BFGS-B jumps to the lower bound and stops on the flat
+    # plateau where every point is uncorrelated; the scan finds the real maximum.
+    x, y = plateau_case()
     plain = fit_gp(x, y, restarts=0)
     scanned = fit_gp(x, y, restarts=0, scan=32)
     assert plain.lengthscale < 1e-3  # sklearn's optimiser stuck on the plateau
@@ -108,11 +114,7 @@ def test_gp_scan_escapes_the_white_noise_plateau():
 def test_warm_started_fit_finds_the_full_fits_optimum():
     # gp_warm's fit: one L-BFGS-B run from a nearby length scale (the previous step's), within a
     # factor 4 of it, reaches the optimum of the full fit (scan + restarts) on the same points.
-    rng = np.random.default_rng(0)
-    centre = rng.uniform(-1, 1, 28)
-    near = centre + 0.1 * rng.normal(size=(30, 28))
-    x = np.vstack([rng.uniform(-3, 3, (40, 28)), near])
-    y = np.r_[np.full(40, 4.0), 4.5 + 0.3 * np.sin(6 * (near - centre)).sum(1)]
+    x, y = plateau_case()
     full = fit_gp(x, y, restarts=5, rng=np.random.default_rng(3), scan=32)
     assert full.fit == "full"
     for factor in (0.5, 1.1, 1.7, 3.0):  # unbounded, L-BFGS-B's first step from 1.7x runs off to 1e-5
