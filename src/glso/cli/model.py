@@ -519,3 +519,119 @@ def _layout(parents: Any) -> list[float]:
 
     place(0)
     return x
+
+
+def _evaluated_designs(db: Path, task: str, methods: list[str] | None) -> tuple[list[str], Any, list[str]]:
+    """(design JSONs, rewards, methods) of a task's distinct valid evaluated designs in ``db``."""
+    import numpy as np
+
+    from glso.results.store import Store
+
+    with Store(db, readonly=True) as store:
+        runs = [r for r in store.list_runs() if r.task == task and (methods is None or r.method in methods)]
+        seen: dict[str, tuple[str, float, str]] = {}
+        for run in runs:
+            for rec in store.records(run.id):
+                if rec.counted and rec.valid and rec.reward is not None and rec.design_hash not in seen:
+                    seen[rec.design_hash] = (rec.design_json, float(rec.reward), run.method)
+    if not seen:
+        what = "" if methods is None else f" of {', '.join(methods)}"
+        raise GlsoError(f"{db}: no valid evaluated designs on {task}{what}")
+    items = list(seen.values())
+    return [d for d, _, _ in items], np.array([r for _, r, _ in items]), [m for _, _, m in items]
+
+
+@app.command("latent-smoothness")
+def latent_smoothness_cmd(
+    db: Annotated[Path, typer.Option("--db", help="Results database with evaluated designs.")],
+    models: Annotated[
+        list[Path] | None,
+        typer.Option("--model", "-m", help="Model file (repeat to compare; default: shipped)."),
+    ] = None,
+    task: Annotated[str, typer.Option("--task", help="Task whose rewards are compared.")] = "flat",
+    methods: Annotated[
+        str,
+        typer.Option("--methods", help="Runs whose designs are used: a comma list, or 'all'."),
+    ] = "random,mcts,ghs,ga",
+    k: Annotated[int, typer.Option("--k", min=1, help="Neighbours per design.")] = 5,
+    boot: Annotated[int, typer.Option("--boot", min=10, help="Bootstrap resamples.")] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the bootstrap and permutations.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """How well each model's latent space groups designs of similar reward (k-NN agreement).
+
+    Every distinct valid design evaluated on the task is encoded (its latent mean); its reward is
+    predicted by the mean reward of its k nearest designs in the latent space, and the agreement is
+    scored (Spearman rho, R^2, the shuffled-reward null, bootstrap intervals; glso.model.smoothness).
+    By default the designs come from the runs that do not search a latent space (random, mcts, ghs,
+    ga), so that no model is favoured by where its own search went."""
+    import numpy as np
+
+    from glso.design.design_file import loads_design
+    from glso.design.encoding import encode_robot
+    from glso.design.robot import build_robot
+    from glso.model.batching import tree_info
+    from glso.model.metrics import encode_means
+    from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
+
+    if not db.is_file():
+        raise GlsoError(f"{db}: no such results database")
+    wanted = None if methods.strip() == "all" else [m.strip() for m in methods.split(",") if m.strip()]
+    if wanted is not None and not wanted:
+        raise GlsoError("--methods: expected a comma-separated list of methods, or 'all'")
+    designs, rewards, _ = _evaluated_designs(db, task, wanted)
+    paths = list(models) if models else [None]
+    loaded = [_load_model(p) for p in paths]
+    names = [p.name if p is not None else "shipped" for p in paths]
+    trees: list[dict[int, Any]] = []
+    for model in loaded:
+        encoded = {}
+        for i, text in enumerate(designs):
+            try:
+                parents, labels = encode_robot(build_robot(loads_design(text).graph), model.vocabulary)
+            except GlsoError:  # a design outside this model's vocabulary
+                continue
+            encoded[i] = tree_info(parents, labels)
+        trees.append(encoded)
+    common = sorted(set.intersection(*(set(t) for t in trees)))
+    if len(common) <= k:
+        raise GlsoError(
+            f"{db}: only {len(common)} designs on {task} that every model encodes; need more than k={k}"
+        )
+    y = rewards[common]
+    rng = np.random.default_rng(seed)
+    resamples = bootstrap_indices(len(common), boot, rng)
+    scores = []
+    for model, encoded in zip(loaded, trees, strict=True):
+        z = encode_means(model, [encoded[i] for i in common])
+        scores.append(latent_smoothness(z, y, k, resamples=resamples, rng=rng))
+    out = []
+    for name, path, score in zip(names, paths, scores, strict=True):
+        row = {"model": name, "path": None if path is None else str(path), **score.to_dict()}
+        if score is not scores[0]:
+            diff, ci = paired_difference(score, scores[0], y, resamples)
+            row["spearman_minus_first"] = diff
+            row["spearman_minus_first_ci"] = list(ci)
+        out.append(row)
+    skipped = len(designs) - len(common)
+    if as_json:
+        print(
+            json.dumps(
+                {"task": task, "methods": wanted or "all", "skipped": skipped, "models": out}, indent=1
+            )
+        )
+        return
+    source = "all methods" if wanted is None else ", ".join(wanted)
+    outside = f"; {skipped} outside a model's vocabulary" if skipped else ""
+    print(f"{task}: {len(common)} distinct valid designs ({source}{outside}), k = {k}, {boot} resamples")
+    for row in out:
+        line = (
+            f"  {row['model']}: Spearman {row['spearman']:.3f} [{row['spearman_ci'][0]:.3f}, "
+            f"{row['spearman_ci'][1]:.3f}], R^2 {row['r2']:.3f} "
+            f"[{row['r2_ci'][0]:.3f}, {row['r2_ci'][1]:.3f}], "
+            f"shuffled {row['null_spearman_mean']:.3f} +- {row['null_spearman_sd']:.3f}"
+        )
+        if "spearman_minus_first" in row:
+            lo, hi = row["spearman_minus_first_ci"]
+            line += f"; minus {out[0]['model']}: {row['spearman_minus_first']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+        print(line)
