@@ -1,3 +1,68 @@
-"""glso: sample-efficient robot design automation (GLSO: grammar, MuJoCo + MPPI, latent-space BO)."""
+"""glso: sample-efficient robot design automation (GLSO: grammar, MuJoCo + MPPI, latent-space BO).
+
+The names most programs need are importable from here (``docs/api.md`` walks through them)::
+
+    import glso
+
+    grammar = glso.load_grammar()
+    graph = glso.random_derivation(grammar, random.Random(0)).graph
+    result = glso.evaluate(graph, "flat", fidelity="fast", seed=0)
+
+They are loaded on first use, so ``import glso`` itself stays cheap (the command line imports it).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    # grammar
+    "load_grammar": "glso.grammar.loader",
+    "derive": "glso.grammar.derive",
+    "random_derivation": "glso.grammar.derive",
+    # design
+    "Design": "glso.design.design_file",
+    "design_from_graph": "glso.design.design_file",
+    "load_design": "glso.design.design_file",
+    "save_design": "glso.design.design_file",
+    "design_hash": "glso.design.canonical",
+    "build_robot": "glso.design.robot",
+    "robot_to_mjcf": "glso.design.mjcf",
+    "robot_to_urdf": "glso.design.urdf",
+    # evaluation
+    "evaluate": "glso.control.evaluate",
+    "replay": "glso.control.evaluate",
+    "EvalResult": "glso.control.evaluate",
+    "get_task": "glso.control.task",
+    "TASKS": "glso.control.task",
+    # search and results
+    "RunConfig": "glso.search.runner",
+    "Runner": "glso.search.runner",
+    "get_method": "glso.search.base",
+    "method_names": "glso.search.base",
+    "Store": "glso.results.store",
+    "build_report": "glso.results.report",
+    # the VAE
+    "load_model": "glso.model.checkpoint",
+    # errors
+    "GlsoError": "glso.errors",
+}
+
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'glso' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
