@@ -55,6 +55,9 @@ def test_report_files(tmp_path):
     )
     best = out / "best" / "flat-smoke"
     assert (best / "best.json").is_file() and (best / "best.xml").is_file()
+    assert "Best design of each series:" in md and "| random | " in md.split("Best design of each series:")[1]
+    mine = best / "series" / "random"
+    assert (mine / "best.json").is_file() and (mine / "best.xml").is_file()
     files = result.best_files["flat-smoke"]
     if files.get("video") is None:  # no headless OpenGL, or the best design came from the fake evaluator
         assert files["warnings"]

@@ -356,6 +356,10 @@ def report_cmd(
         str | None,
         typer.Option("--reference", help="Series of the head-to-head tables (default: glso, shipped model)."),
     ] = None,
+    series_designs: Annotated[
+        bool,
+        typer.Option("--series-designs/--no-series-designs", help="Also show each series' best design."),
+    ] = True,
 ) -> None:
     """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
     from glso.results.report import build_report
@@ -363,7 +367,9 @@ def report_cmd(
 
     budgets = _evaluation_counts(at)
     with Store(db, create=False) as store:
-        result = build_report(store, output, video=video, budgets=budgets, reference=reference)
+        result = build_report(
+            store, output, video=video, budgets=budgets, reference=reference, series_designs=series_designs
+        )
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
         print(f"  {name}: {path}")

@@ -15,6 +15,8 @@
   the best reward and on the anytime score;
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
   (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
+* ``best/<task>-<fidelity>/series/<series>/`` -- the best design each series found (JSON, MJCF and a
+  still), shown side by side in a table, to see what each method ends up building;
 
 and ``report.md`` tying them together (and listing every run).
 
@@ -25,6 +27,7 @@ the y-axis is the reward the method saw (GLSO's invalid scores included for ``gl
 from __future__ import annotations
 
 import csv
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -65,6 +68,7 @@ class ReportResult:
     groups: list[Group]
     warnings: list[str]
     head_to_head: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    series_best: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -198,6 +202,11 @@ def _cell(values: list[float]) -> str:
     return f"{np.mean(values):.4f} [{min(values):.4f}, {max(values):.4f}]"
 
 
+def series_slug(name: str) -> str:
+    """A file-system name for a series (``glso[nopred.pt](init=2)`` -> ``glso_nopred.pt__init_2_``)."""
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
+
+
 def build_report(
     store: Any,
     out_dir: str | Path,
@@ -206,6 +215,7 @@ def build_report(
     image: bool = True,
     budgets: tuple[int, ...] = DEFAULT_BUDGETS,
     reference: str | None = None,
+    series_designs: bool = True,
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
     head-to-head tables (default: ``default_reference``)."""
@@ -227,6 +237,7 @@ def build_report(
     warnings: list[str] = []
     all_rows: list[dict[str, Any]] = []
     duels: dict[str, list[dict[str, Any]]] = {}
+    series_best: dict[str, dict[str, dict[str, Any]]] = {}
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
@@ -245,6 +256,22 @@ def build_report(
             files["run"] = top.run
             best_files[group.name] = files
             warnings.extend(f"{group.name}: {w}" for w in files.get("warnings", []))
+        if series_designs:
+            for name, runs in sorted(group.series.items()):
+                found = [rc for rc in runs if rc.best is not None]
+                if not found:
+                    continue
+                pick = max(found, key=lambda rc: (rc.best.valid, rc.best.reward))
+                files = best_design_files(
+                    store,
+                    pick.run,
+                    out / "best" / group.name / "series" / series_slug(name),
+                    video=False,
+                    image=image,
+                    record=pick.best,
+                )
+                files["run"] = pick.run
+                series_best.setdefault(group.name, {})[name] = files
     summary_csv = out / "summary.csv"
     with summary_csv.open("w", newline="") as fh:
         writer = csv.writer(fh)
@@ -270,9 +297,9 @@ def build_report(
             )
     markdown = out / "report.md"
     markdown.write_text(
-        _markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings, duels)
+        _markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings, duels, series_best)
     )
-    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels)
+    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -292,6 +319,7 @@ def _markdown(
     budgets: tuple[int, ...],
     warnings: list[str],
     duels: dict[str, list[dict[str, Any]]],
+    series_best: dict[str, dict[str, dict[str, Any]]],
 ) -> str:
     lines = [
         "# glso search report",
@@ -358,6 +386,27 @@ def _markdown(
                 lines += ["Files: " + ", ".join(links) + ".", ""]
             if "image" in files:
                 lines += [f"![best design on {group.task}]({_rel(files['image'], out)})", ""]
+        if series_best.get(group.name):
+            lines += [
+                "Best design of each series:",
+                "",
+                "| series | reward | run (seed), evaluation | links | design |",
+                "|---|---|---|---|---|",
+            ]
+            for name, files in series_best[group.name].items():
+                rec, run = files.get("record"), files["run"]
+                if rec is None:
+                    continue
+                links = len(json.loads(rec.design_json).get("nodes", []))
+                shown = f"[JSON]({_rel(files['json'], out)})" if "json" in files else "-"
+                if "image" in files:
+                    shown = f'<img src="{_rel(files["image"], out)}" width="160"> ' + shown
+                validity = "" if rec.valid else f" ({rec.reason})"
+                lines.append(
+                    f"| {name} | {_fmt(rec.reward)}{validity} | {run.id} ({run.seed}), {rec.eval_index} "
+                    f"| {links} | {shown} |"
+                )
+            lines.append("")
     lines += [
         "## Runs",
         "",
@@ -387,5 +436,6 @@ __all__ = [
     "collect",
     "default_reference",
     "head_to_head",
+    "series_slug",
     "table_rows",
 ]
