@@ -35,3 +35,22 @@ def test_every_example_of_the_api_page_runs(tmp_path, monkeypatch):
         exec(compile(block, f"{DOC.name} block {i + 1}", "exec"), namespace)
     assert namespace["FIDELITY"] == "smoke"  # the page stays quick to test
     assert (tmp_path / "flat.xml").stat().st_size > 0 and (tmp_path / "report" / "report.md").is_file()
+
+
+def test_every_method_option_is_documented_with_its_default():
+    from glso.search import get_method
+
+    docs = DOC.parent
+    rows = {}
+    for line in (docs / "baselines.md").read_text().splitlines():
+        m = re.match(r"\| `(\w+)` \| (`\w+` \(.*)\|$", line)
+        if m:
+            rows[m.group(1)] = m.group(2)
+    for method in ("mcts", "ghs", "ga", "random"):
+        for key, value in get_method(method).defaults.items():
+            shown = str(value).lower() if isinstance(value, bool) else str(value)
+            assert f"`{key}` ({shown})" in rows[method], (method, key)
+    search = (docs / "search.md").read_text()
+    for key, value in get_method("glso").defaults.items():
+        shown = str(value).lower() if isinstance(value, bool) else str(value)
+        assert f"`{key}` {shown}" in search, key
