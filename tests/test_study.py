@@ -210,3 +210,24 @@ def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
     with Store(db, create=False) as store:
         assert all(r.status == "running" and r.n_counted < 400 for r in store.list_runs())
+
+
+def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
+    db = tmp_path / "study.sqlite"
+    base = ["study", "--tasks", "flat", "--methods", "random,glso", "--model", "toy", "--fidelity", "smoke",
+            "--budget", "2", "--db", str(db), "--threads", "1", "--set", "glso.init=1"]  # fmt: skip
+    main([*base, "--seeds", "2", "--status", "--json"])  # no database yet: nothing started, none made
+    assert [r["status"] for r in json.loads(capsys.readouterr().out)] == ["not started"] * 4
+    assert not db.exists()
+    main([*base, "--seeds", "1", "--json"])
+    capsys.readouterr()
+    main([*base, "--seeds", "2", "--status", "--json"])
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["label"], r["status"], r["evaluations"]) for r in rows] == [
+        ("random/flat/s0", "done", 2),
+        ("glso[toy]/flat/s0", "done", 2),
+        ("random/flat/s1", "not started", 0),
+        ("glso[toy]/flat/s1", "not started", 0),
+    ]
+    main([*base, "--seeds", "2", "--status"])
+    assert "2/4 runs finished, 4/8 evaluations" in capsys.readouterr().out

@@ -374,6 +374,60 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
     return [outcomes[j.index] for j in jobs if j.index in outcomes]
 
 
+def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
+    """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best."""
+    from glso.grammar.loader import load_grammar
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner
+
+    grammar = load_grammar(None)
+    decoders: dict[str | None, Any] = {}
+    rows = []
+    store = Store(db, readonly=True) if db.is_file() else None
+    try:
+        for job in jobs:
+            run = None
+            if store is not None:
+                config = RunConfig(
+                    job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options
+                )
+                runner = Runner(store, config, grammar=grammar, **decoders.get(job.model, {}))
+                if runner.decoder is not None:  # load each VAE once
+                    decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
+                run = store.find_run(runner.run_spec)
+            rows.append(
+                {
+                    "index": job.index,
+                    "label": job.label,
+                    "status": "not started" if run is None else run.status,
+                    "evaluations": 0 if run is None else run.n_counted,
+                    "budget": job.budget,
+                    "best": None if run is None else run.best_reward,
+                    "run": None if run is None else run.id,
+                }
+            )
+    finally:
+        if store is not None:
+            store.close()
+    return rows
+
+
+def print_status(jobs: list[Job], db: Path, as_json: bool) -> None:
+    rows = job_progress(jobs, db)
+    if as_json:
+        print(json.dumps(rows, indent=1))
+        return
+    for row in rows:
+        best = "" if row["best"] is None else f" best {row['best']:.4f}"
+        run = "" if row["run"] is None else f" (run {row['run']})"
+        progress = f"{row['evaluations']}/{row['budget']}"
+        print(f"{row['index']:3d} {row['label']}: {row['status']} {progress}{best}{run}")
+    done = sum(r["status"] in ("done", "stalled") for r in rows)
+    evaluations = sum(min(r["evaluations"], r["budget"]) for r in rows)
+    total = sum(r["budget"] for r in rows)
+    print(f"{done}/{len(rows)} runs finished, {evaluations}/{total} evaluations in {db}")
+
+
 def _summary(outcomes: list[dict[str, Any]]) -> None:
     from collections import defaultdict
 
@@ -423,6 +477,9 @@ def study_cmd(
         str | None, typer.Option("--shard", help="K/N: run only every N-th run of the grid, from run K.")
     ] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="List the runs and exit.")] = False,
+    status: Annotated[
+        bool, typer.Option("--status", help="Show each run's progress in --db and exit (runs nothing).")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the outcomes as JSON.")] = False,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
@@ -450,6 +507,9 @@ def study_cmd(
     grid = len(jobs)
     if part is not None:
         jobs = select_shard(jobs, *part)
+    if status:
+        print_status(jobs, db, as_json)
+        return
     if dry_run:
         for job in jobs:
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
