@@ -13,8 +13,9 @@ from glso.cli import main
 from glso.design.canonical import design_hash
 from glso.model.smoothness import (
     bootstrap_indices,
+    duplicate_points,
     latent_smoothness,
-    neighbours,
+    neighbour_weights,
     paired_difference,
     r_squared,
     spearman,
@@ -23,12 +24,18 @@ from glso.results.store import Store
 from glso.search.runner import RunConfig, Runner
 
 
-def test_neighbours_exclude_the_point_and_break_ties_by_index():
+def test_neighbours_exclude_the_point_and_share_ties():
     z = np.array([[0.0], [1.0], [2.0], [10.0]])
-    assert neighbours(z, 1)[:, 0].tolist() == [1, 0, 1, 2]  # point 1: 0 and 2 tie, 0 wins
-    assert neighbours(z, 2)[3].tolist() == [2, 1]
+    w = neighbour_weights(z, 1)
+    assert np.allclose(w.sum(1), 1.0) and np.all(np.diag(w) == 0)
+    assert w[0].tolist() == [0, 1, 0, 0] and w[1].tolist() == [0.5, 0, 0.5, 0]  # 0 and 2 tie for 1
+    assert w[3].tolist() == [0, 0, 1, 0]
+    # points the encoder maps to one place: all of them count, whatever their order
+    same = np.array([[0.0], [0.0], [0.0], [0.0], [5.0]])
+    assert neighbour_weights(same, 1)[0].tolist() == [0, 1 / 3, 1 / 3, 1 / 3, 0]
+    assert duplicate_points(same) == 3
     with pytest.raises(ValueError):
-        neighbours(z, 4)
+        neighbour_weights(z, 4)
 
 
 def test_spearman_and_r2_match_their_definitions():
@@ -76,7 +83,38 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
     (row,) = out["models"]
     assert row["model"] == "shipped" and row["designs"] >= 20 and row["k"] == 3
     assert -1.0 <= row["spearman"] <= 1.0 and len(row["spearman_ci"]) == 2
+    assert row["duplicate_latents"] >= 0
+    with Store(db) as store:  # a run at another fidelity: the rewards must not be pooled
+        Runner(
+            store,
+            RunConfig("random", "flat", 20, seed=0, fidelity="fast", threads=1),
+            evaluator=fake_evaluator,
+        ).run()
+    main(
+        [
+            "latent-smoothness",
+            "--db",
+            str(db),
+            "--k",
+            "3",
+            "--boot",
+            "20",
+            "--fidelity",
+            "smoke",
+            "--max-run",
+            "1",
+        ]
+    )
+    assert "flat: " in capsys.readouterr().out
+    import sqlite3
+
+    foreign = tmp_path / "foreign.sqlite"
+    with sqlite3.connect(foreign) as conn:
+        conn.execute("PRAGMA user_version = 1")
+        conn.execute("CREATE TABLE other (x)")
     for args, needle in (
+        (["--db", str(db)], "choose one with --fidelity"),
+        (["--db", str(foreign)], "not a glso results database"),
         (["--db", str(tmp_path / "none.sqlite")], "no such results database"),
         (["--db", str(db), "--task", "frozen"], "no valid evaluated designs on frozen"),
         (["--db", str(db), "--methods", "mcts"], "of mcts"),

@@ -219,6 +219,9 @@ def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
     main([*base, "--seeds", "2", "--status", "--json"])  # no database yet: nothing started, none made
     assert [r["status"] for r in json.loads(capsys.readouterr().out)] == ["not started"] * 4
     assert not db.exists()
+    main([*base, "--seeds", "1", "--status", "--db", str(tmp_path / "new" / "x.sqlite")])
+    assert not (tmp_path / "new").exists()  # --status creates nothing
+    capsys.readouterr()
     main([*base, "--seeds", "1", "--json"])
     capsys.readouterr()
     main([*base, "--seeds", "2", "--status", "--json"])

@@ -521,24 +521,38 @@ def _layout(parents: Any) -> list[float]:
     return x
 
 
-def _evaluated_designs(db: Path, task: str, methods: list[str] | None) -> tuple[list[str], Any, list[str]]:
-    """(design JSONs, rewards, methods) of a task's distinct valid evaluated designs in ``db``."""
+def _evaluated_designs(
+    db: Path, task: str, methods: list[str] | None, fidelity: str | None, max_run: int | None
+) -> tuple[list[str], Any]:
+    """(design JSONs, rewards) of a task's distinct valid evaluated designs in ``db``, from the runs of
+    ``methods`` (None: all) at one fidelity, up to run id ``max_run``."""
     import numpy as np
 
     from glso.results.store import Store
 
     with Store(db, readonly=True) as store:
-        runs = [r for r in store.list_runs() if r.task == task and (methods is None or r.method in methods)]
-        seen: dict[str, tuple[str, float, str]] = {}
+        runs = [
+            r
+            for r in store.list_runs()
+            if r.task == task
+            and (methods is None or r.method in methods)
+            and (max_run is None or r.id <= max_run)
+            and (fidelity is None or r.fidelity == fidelity)
+        ]
+        fidelities = sorted({r.fidelity for r in runs})
+        if len(fidelities) > 1:
+            raise GlsoError(
+                f"{db}: runs on {task} at fidelities {', '.join(fidelities)}; choose one with --fidelity"
+            )
+        seen: dict[str, tuple[str, float]] = {}
         for run in runs:
             for rec in store.records(run.id):
                 if rec.counted and rec.valid and rec.reward is not None and rec.design_hash not in seen:
-                    seen[rec.design_hash] = (rec.design_json, float(rec.reward), run.method)
+                    seen[rec.design_hash] = (rec.design_json, float(rec.reward))
     if not seen:
         what = "" if methods is None else f" of {', '.join(methods)}"
         raise GlsoError(f"{db}: no valid evaluated designs on {task}{what}")
-    items = list(seen.values())
-    return [d for d, _, _ in items], np.array([r for _, r, _ in items]), [m for _, _, m in items]
+    return [d for d, _ in seen.values()], np.array([r for _, r in seen.values()])
 
 
 @app.command("latent-smoothness")
@@ -556,6 +570,12 @@ def latent_smoothness_cmd(
     k: Annotated[int, typer.Option("--k", min=1, help="Neighbours per design.")] = 5,
     boot: Annotated[int, typer.Option("--boot", min=10, help="Bootstrap resamples.")] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the bootstrap and permutations.")] = 0,
+    fidelity: Annotated[
+        str | None, typer.Option("--fidelity", help="Only runs at this fidelity (needed when runs mix them).")
+    ] = None,
+    max_run: Annotated[
+        int | None, typer.Option("--max-run", min=1, help="Only runs up to this id (a fixed snapshot).")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """How well each model's latent space groups designs of similar reward (k-NN agreement).
@@ -579,7 +599,7 @@ def latent_smoothness_cmd(
     wanted = None if methods.strip() == "all" else [m.strip() for m in methods.split(",") if m.strip()]
     if wanted is not None and not wanted:
         raise GlsoError("--methods: expected a comma-separated list of methods, or 'all'")
-    designs, rewards, _ = _evaluated_designs(db, task, wanted)
+    designs, rewards = _evaluated_designs(db, task, wanted, fidelity, max_run)
     paths = list(models) if models else [None]
     loaded = [_load_model(p) for p in paths]
     names = [p.name if p is not None else "shipped" for p in paths]
@@ -610,8 +630,9 @@ def latent_smoothness_cmd(
         row = {"model": name, "path": None if path is None else str(path), **score.to_dict()}
         if score is not scores[0]:
             diff, ci = paired_difference(score, scores[0], y, resamples)
-            row["spearman_minus_first"] = diff
-            row["spearman_minus_first_ci"] = list(ci)
+            finite = [float(v) if np.isfinite(v) else None for v in (diff, *ci)]
+            row["spearman_minus_first"] = finite[0]
+            row["spearman_minus_first_ci"] = finite[1:]
         out.append(row)
     skipped = len(designs) - len(common)
     if as_json:
@@ -625,13 +646,18 @@ def latent_smoothness_cmd(
     outside = f"; {skipped} outside a model's vocabulary" if skipped else ""
     print(f"{task}: {len(common)} distinct valid designs ({source}{outside}), k = {k}, {boot} resamples")
     for row in out:
+
+        def f(x: float | None, sign: str = "") -> str:
+            return "nan" if x is None else format(x, f"{sign}.3f")
+
         line = (
-            f"  {row['model']}: Spearman {row['spearman']:.3f} [{row['spearman_ci'][0]:.3f}, "
-            f"{row['spearman_ci'][1]:.3f}], R^2 {row['r2']:.3f} "
-            f"[{row['r2_ci'][0]:.3f}, {row['r2_ci'][1]:.3f}], "
-            f"shuffled {row['null_spearman_mean']:.3f} +- {row['null_spearman_sd']:.3f}"
+            f"  {row['model']}: Spearman {f(row['spearman'])} [{f(row['spearman_ci'][0])}, "
+            f"{f(row['spearman_ci'][1])}], R^2 {f(row['r2'])} [{f(row['r2_ci'][0])}, {f(row['r2_ci'][1])}], "
+            f"shuffled {f(row['null_spearman_mean'])} +- {f(row['null_spearman_sd'])}; "
+            f"{row['duplicate_latents']} designs share a latent mean with another"
         )
         if "spearman_minus_first" in row:
             lo, hi = row["spearman_minus_first_ci"]
-            line += f"; minus {out[0]['model']}: {row['spearman_minus_first']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+            diff = row["spearman_minus_first"]
+            line += f"; minus {out[0]['model']}: {f(diff, '+')} [{f(lo, '+')}, {f(hi, '+')}]"
         print(line)

@@ -500,7 +500,6 @@ def study_cmd(
         threads = max(1, (os.cpu_count() or 1) // workers)
     method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
     part = parse_shard(shard) if shard is not None else None
-    db.parent.mkdir(parents=True, exist_ok=True)
     jobs = build_jobs(
         task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
     )
@@ -515,6 +514,7 @@ def study_cmd(
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
             print(f"{job.index:3d} {job.label} budget {job.budget} {job.fidelity}{opts}")
         return
+    db.parent.mkdir(parents=True, exist_ok=True)
     live = sys.stdout.isatty() and not as_json
     if not as_json:
         share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"

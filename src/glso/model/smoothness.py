@@ -5,7 +5,9 @@ that the reward, a function of the design, is smooth in the latent space, which 
 one isotropic length scale needs. Fig. 3 shows it as two PCA scatter plots coloured by reward. This
 module measures it instead: every design's reward is predicted from its ``k`` nearest neighbours
 in the latent space (Euclidean distance between encoder means, the GP's own metric; the design
-itself left out), and the agreement between prediction and reward is scored:
+itself left out; designs tied at the k-th distance all count, so designs the encoder maps to one
+point, as it does every legless body chain, are averaged rather than picked in database order), and
+the agreement between prediction and reward is scored:
 
 * ``spearman`` -- rank correlation between the neighbours' mean reward and the design's reward;
 * ``r2`` -- 1 - mean squared prediction error / variance of the rewards (0: no better than the mean);
@@ -21,16 +23,28 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def neighbours(z: np.ndarray, k: int) -> np.ndarray:
-    """Indices (n, k) of each point's ``k`` nearest other points (Euclidean; ties by index)."""
+def neighbour_weights(z: np.ndarray, k: int) -> np.ndarray:
+    """Row-stochastic (n, n) weights of each point's ``k`` nearest other points (Euclidean).
+
+    Points tied with the k-th nearest (at the same distance, e.g. designs the encoder maps to the same
+    latent mean) all count, with equal weight, so the prediction does not depend on the order of the
+    designs; a point never counts as its own neighbour."""
+    from scipy.spatial.distance import cdist
+
     z = np.asarray(z, dtype=np.float64)
     n = len(z)
     if not 1 <= k < n:
         raise ValueError(f"k must be between 1 and the number of points - 1 ({n - 1}), got {k}")
-    sq = (z * z).sum(1)
-    d = sq[:, None] + sq[None, :] - 2.0 * (z @ z.T)
+    d = cdist(z, z)
     np.fill_diagonal(d, np.inf)
-    return np.argsort(d, axis=1, kind="stable")[:, :k]
+    kth = np.partition(d, k - 1, axis=1)[:, k - 1 : k]
+    near = d <= kth * (1 + 1e-12)
+    return near / near.sum(1, keepdims=True)
+
+
+def duplicate_points(z: np.ndarray) -> int:
+    """How many points share their exact coordinates with an earlier one."""
+    return len(z) - len(np.unique(np.asarray(z), axis=0))
 
 
 def spearman(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -66,17 +80,22 @@ class Smoothness:
     null_mean: float
     null_sd: float
     predictions: np.ndarray  # each design's neighbours' mean reward
+    duplicates: int = 0  # designs whose latent mean equals an earlier design's
 
-    def to_dict(self) -> dict[str, float | int | list[float]]:
+    def to_dict(self) -> dict[str, float | int | list[float | None] | None]:
+        def num(x: float) -> float | None:  # NaN (e.g. constant rewards) is null in JSON
+            return float(x) if np.isfinite(x) else None
+
         return {
             "designs": self.n,
+            "duplicate_latents": self.duplicates,
             "k": self.k,
-            "spearman": self.spearman,
-            "spearman_ci": list(self.spearman_ci),
-            "r2": self.r2,
-            "r2_ci": list(self.r2_ci),
-            "null_spearman_mean": self.null_mean,
-            "null_spearman_sd": self.null_sd,
+            "spearman": num(self.spearman),
+            "spearman_ci": [num(v) for v in self.spearman_ci],
+            "r2": num(self.r2),
+            "r2_ci": [num(v) for v in self.r2_ci],
+            "null_spearman_mean": num(self.null_mean),
+            "null_spearman_sd": num(self.null_sd),
         }
 
 
@@ -101,10 +120,13 @@ def latent_smoothness(
 ) -> Smoothness:
     """Score a latent space (``z``: the designs' encoder means) against the designs' ``rewards``."""
     y = np.asarray(rewards, dtype=np.float64)
-    nn = neighbours(z, k)
-    pred = y[nn].mean(1)
+    z = np.asarray(z, dtype=np.float64)
+    if len(y) != len(z) or not (np.all(np.isfinite(y)) and np.all(np.isfinite(z))):
+        raise ValueError("latent points and rewards must be finite and as many")
+    weights = neighbour_weights(z, k)
+    pred = weights @ y
     perms = np.stack([rng.permutation(len(y)) for _ in range(int(permutations))]) if permutations else None
-    null = spearman(y[perms][:, nn].mean(-1), y[perms]) if perms is not None else np.array([np.nan])
+    null = spearman(y[perms] @ weights.T, y[perms]) if perms is not None else np.array([np.nan])
     boot_s = spearman(pred[resamples], y[resamples])
     boot_r = r_squared(pred[resamples], y[resamples])
     return Smoothness(
@@ -117,6 +139,7 @@ def latent_smoothness(
         null_mean=float(np.nanmean(null)),
         null_sd=float(np.nanstd(null)),
         predictions=pred,
+        duplicates=duplicate_points(z),
     )
 
 
@@ -125,6 +148,8 @@ def paired_difference(
 ) -> tuple[float, tuple[float, float]]:
     """Spearman of ``a`` minus that of ``b`` on the same designs, with its paired bootstrap interval."""
     y = np.asarray(rewards, dtype=np.float64)
+    if not len(a.predictions) == len(b.predictions) == len(y):
+        raise ValueError("both scores must cover the same designs")
     diff = spearman(a.predictions[resamples], y[resamples]) - spearman(b.predictions[resamples], y[resamples])
     return a.spearman - b.spearman, _interval(diff)
 
@@ -132,8 +157,9 @@ def paired_difference(
 __all__ = [
     "Smoothness",
     "bootstrap_indices",
+    "duplicate_points",
     "latent_smoothness",
-    "neighbours",
+    "neighbour_weights",
     "paired_difference",
     "r_squared",
     "spearman",

@@ -257,15 +257,20 @@ def build_report(
             best_files[group.name] = files
             warnings.extend(f"{group.name}: {w}" for w in files.get("warnings", []))
         if series_designs:
+            slugs: set[str] = set()
             for name, runs in sorted(group.series.items()):
                 found = [rc for rc in runs if rc.best is not None]
                 if not found:
                     continue
                 pick = max(found, key=lambda rc: (rc.best.valid, rc.best.reward))
+                slug = series_slug(name)
+                while slug in slugs:  # two names that differ only in replaced characters
+                    slug += "_"
+                slugs.add(slug)
                 files = best_design_files(
                     store,
                     pick.run,
-                    out / "best" / group.name / "series" / series_slug(name),
+                    out / "best" / group.name / "series" / slug,
                     video=False,
                     image=image,
                     record=pick.best,
@@ -397,8 +402,18 @@ def _markdown(
                 rec, run = files.get("record"), files["run"]
                 if rec is None:
                     continue
-                links = len(json.loads(rec.design_json).get("nodes", []))
-                shown = f"[JSON]({_rel(files['json'], out)})" if "json" in files else "-"
+                try:
+                    links = str(len(json.loads(rec.design_json).get("nodes", [])))
+                except (ValueError, AttributeError):
+                    links = "-"
+                shown = (
+                    " ".join(
+                        f"[{what}]({_rel(files[key], out)})"
+                        for key, what in (("json", "JSON"), ("mjcf", "MJCF"))
+                        if key in files
+                    )
+                    or "-"
+                )
                 if "image" in files:
                     shown = f'<img src="{_rel(files["image"], out)}" width="160"> ' + shown
                 validity = "" if rec.valid else f" ({rec.reason})"

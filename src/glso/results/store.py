@@ -275,7 +275,10 @@ class Store:
                 self.conn = sqlite3.connect(uri, uri=True, timeout=30.0, isolation_level=None)
                 self.conn.row_factory = sqlite3.Row
                 version = self.conn.execute("PRAGMA user_version").fetchone()[0]
-                if version != SCHEMA_VERSION:
+                tables = {
+                    r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type='table'")
+                }
+                if version != SCHEMA_VERSION or not {"meta", "runs", "evaluations"} <= tables:
                     self.conn.close()
                     raise StoreError(
                         f"{self.path}: not a glso results database of schema version {SCHEMA_VERSION} "
