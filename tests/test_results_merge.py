@@ -6,6 +6,8 @@ import json
 from types import SimpleNamespace
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from glso.cli import main
 from glso.cli.study import build_jobs, parse_shard, select_shard
@@ -170,3 +172,30 @@ def test_sources_are_checked_against_each_other_and_left_untouched(tmp_path):
     with Store(tmp_path / "m.sqlite") as dest, pytest.raises(StoreError, match="not a glso results"):
         merge_databases(dest, [tmp_path / "empty.sqlite"])
     assert (tmp_path / "empty.sqlite").read_bytes() == b""
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    cuts=st.lists(st.integers(min_value=0, max_value=6), min_size=2, max_size=3),
+    order=st.permutations([0, 1, 2]),
+)
+def test_merging_partial_copies_in_any_order_gives_the_whole_run(tmp_path_factory, cuts, order):
+    """Copies of a run cut at different points (as interrupted machines leave them), merged in any
+    order and any number of times, give the whole run exactly once."""
+    tmp = tmp_path_factory.mktemp("merge")
+    run_into(tmp / "whole.sqlite", seeds=(0,), budget=6)
+    parts = []
+    for i, cut in enumerate(cuts):
+        path = tmp / f"part{i}.sqlite"
+        with Store(tmp / "whole.sqlite") as whole, Store(path) as part:
+            merge_databases(part, [tmp / "whole.sqlite"])
+            part.conn.execute("DELETE FROM evaluations WHERE step >= ?", (cut,))
+            if cut < whole.list_runs()[0].n_records:
+                part.set_status(1, "running")
+        parts.append(path)
+    parts.append(tmp / "whole.sqlite")
+    with Store(tmp / "merged.sqlite") as dest:
+        for k in order[: len(parts)]:
+            merge_databases(dest, [parts[k]])
+        merge_databases(dest, parts)  # again: nothing changes
+    assert contents(tmp / "merged.sqlite") == contents(tmp / "whole.sqlite")
