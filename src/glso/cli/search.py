@@ -344,6 +344,47 @@ def runs_merge_cmd(
     print(f"merged into {db}: {new} new run(s), {extended} extended, {records} record(s) copied")
 
 
+@runs_app.command("verify")
+def runs_verify_cmd(
+    run: Annotated[str, typer.Argument(help="Run id or label (see `glso runs list`).")],
+    db: DbOpt = DEFAULT_DB,
+    n: Annotated[
+        int, typer.Option("--n", "-n", min=1, help="Records to check: the best and n-1 at random.")
+    ] = 3,
+    steps: Annotated[
+        str | None, typer.Option("--steps", help="Comma-separated steps to check instead.")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the random choice of records.")] = 0,
+) -> None:
+    """Evaluate stored records of a run again and check that reward and MPPI inputs reproduce exactly."""
+    from glso.results.store import Store
+    from glso.search.verify import pick_records, verify_records
+
+    wanted = None
+    if steps is not None:
+        try:
+            wanted = [int(x) for x in steps.split(",") if x.strip()]
+        except ValueError:
+            raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers") from None
+    with Store(db, readonly=True) as store:
+        info = store.get_run(run)
+        records = pick_records(store.records(info.id), n, seed, wanted)
+        checks = verify_records(store, info, records)
+    for c in checks:
+        inputs = (
+            "no inputs stored" if c.inputs_max_diff is None else f"inputs max diff {c.inputs_max_diff:.3g}"
+        )
+        print(f"step {c.step}: stored {c.stored!r}, again {c.recomputed!r}, {inputs}: "
+              f"{'same' if c.matches else 'DIFFERENT'}")  # fmt: skip
+    bad = [c.step for c in checks if not c.matches]
+    if bad:
+        raise GlsoError(
+            f"run {info.label}: {len(bad)} of {len(checks)} records do not reproduce here "
+            f"(steps {', '.join(map(str, bad))})"
+        )
+    print(f"run {info.label}: all {len(checks)} records reproduce exactly")
+
+
 @app.command("report")
 def report_cmd(
     output: Annotated[Path, typer.Option("--output", "-o", help="Report directory.")],
