@@ -48,6 +48,7 @@ def test_report_files(tmp_path):
     assert "| random | 3 |" in md and "## Runs" in md and "anytime, 1-55 |" in md
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert rows[0]["anytime_evals"] == "55" and float(rows[0]["anytime_mean"]) > 4.0
+    assert "evals to random's best |" in md and rows[0]["seeds_reaching_random"] != ""
     assert (
         rows[0]["series"] == "random"
         and rows[0]["best_at_50_mean"] != ""
@@ -135,6 +136,27 @@ def test_anytime_score_and_budget():
     rows = {r["series"]: r for r in table_rows(group, (2, 5))}
     assert rows["a"]["anytime_at"] == 7 and rows["a"]["anytime"] == pytest.approx([4.5])
     assert rows["b"]["anytime"] == []  # b stopped before 7 evaluations
+
+
+def test_evaluations_to_reach_random_search():
+    from glso.results.report import Group, RunCurve, evaluations_to_reach, random_level, table_rows
+
+    assert evaluations_to_reach(np.array([4.0, 4.1, 4.3, 4.3]), 4.2) == 3
+    assert evaluations_to_reach(np.array([4.0, 4.1]), 4.2) is None
+    group = Group("flat", "fast")
+    assert random_level(group) is None
+    group.series["random"] = [
+        RunCurve(SimpleNamespace(seed=0), np.array([4.0, 4.1, 4.2, 4.2]), None),
+        RunCurve(SimpleNamespace(seed=1), np.array([4.0, 4.0, 4.4]), None),
+    ]
+    group.series["glso"] = [
+        RunCurve(SimpleNamespace(seed=0), np.array([4.1, 4.5]), None),
+        RunCurve(SimpleNamespace(seed=1), np.array([4.0, 4.2, 4.25]), None),
+    ]
+    level, n = random_level(group)
+    assert n == 3 and level == pytest.approx((4.2 + 4.4) / 2)  # both random seeds at 3 evaluations
+    rows = {r["series"]: r for r in table_rows(group, (2,))}
+    assert rows["glso"]["to_random"] == [2, None] and rows["random"]["to_random"] == [None, 3]
 
 
 def test_report_reference_option(tmp_path, capsys):

@@ -108,11 +108,34 @@ def anytime_budget(group: Group) -> int | None:
     return longest or None
 
 
+#: The series whose result the others are timed against (``random_level``).
+RANDOM_SERIES = "random"
+
+
+def random_level(group: Group) -> tuple[float, int] | None:
+    """(level, n): random search's best reward after n evaluations, averaged over its seeds, n being
+    the most evaluations every random seed reached; None without a ``random`` series."""
+    runs = [rc for rc in group.series.get(RANDOM_SERIES, []) if len(rc.curve)]
+    if not runs:
+        return None
+    n = min(len(rc.curve) for rc in runs)
+    values = [float(rc.curve[n - 1]) for rc in runs if np.isfinite(rc.curve[n - 1])]
+    return (float(np.mean(values)), n) if values else None
+
+
+def evaluations_to_reach(curve: np.ndarray, level: float) -> int | None:
+    """The first evaluation count at which ``curve`` reaches ``level`` (None: it never does)."""
+    hit = np.flatnonzero(np.asarray(curve, dtype=float) >= level)
+    return int(hit[0]) + 1 if len(hit) else None
+
+
 def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
-    """One row per series: best reward at each budget over the seeds that reached it, and the anytime
-    score over evaluations 1..``anytime_budget`` of the seeds that reached that many."""
+    """One row per series: best reward at each budget over the seeds that reached it, the anytime
+    score over evaluations 1..``anytime_budget`` of the seeds that reached that many, and how many
+    evaluations each seed needed to match random search (``random_level``; None: not within its run)."""
     rows = []
     horizon = anytime_budget(group)
+    target = random_level(group)
     for name, runs in group.series.items():
         row: dict[str, Any] = {
             "task": group.task,
@@ -131,6 +154,8 @@ def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list
         row["anytime_at"] = horizon
         scores = [anytime_score(rc.curve, horizon) for rc in runs] if horizon else []
         row["anytime"] = [v for v in scores if np.isfinite(v)]
+        row["random_level"] = target
+        row["to_random"] = [evaluations_to_reach(rc.curve, target[0]) for rc in runs] if target else []
         rows.append(row)
     return rows
 
@@ -291,6 +316,8 @@ def build_report(
                 "final_mean",
                 "anytime_evals",
                 "anytime_mean",
+                "evals_to_random_median",
+                "seeds_reaching_random",
             ]
         )
         for row in all_rows:
@@ -299,12 +326,30 @@ def build_report(
                 + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row[f"at_{b}"] else "" for b in budgets]
                 + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
                 + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
+                + _reach_csv(row)
             )
     markdown = out / "report.md"
     markdown.write_text(
         _markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings, duels, series_best)
     )
     return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
+
+
+def _reached(row: dict[str, Any]) -> list[int]:
+    return [v for v in row["to_random"] if v is not None]
+
+
+def _reach_csv(row: dict[str, Any]) -> list[Any]:
+    if not row["to_random"]:
+        return ["", ""]
+    hits = _reached(row)
+    return [f"{np.median(hits):g}" if hits else "", len(hits)]
+
+
+def _reach_cell(row: dict[str, Any]) -> str:
+    hits = _reached(row)
+    median = f"{np.median(hits):g}" if hits else "-"
+    return f"{median} ({len(hits)}/{len(row['to_random'])})"
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -346,14 +391,26 @@ def _markdown(
         lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
         mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
         horizon = mine[0]["anytime_at"] if mine else None
+        target = mine[0]["random_level"] if mine else None
         header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
         header += f" anytime, 1-{horizon} |" if horizon else ""
-        lines += [header, "|" + "---|" * (len(budgets) + 3 + (1 if horizon else 0))]
+        header += " evals to random's best |" if target else ""
+        extra = (1 if horizon else 0) + (1 if target else 0)
+        lines += [header, "|" + "---|" * (len(budgets) + 3 + extra)]
         for row in mine:
             evals = "/".join(str(e) for e in row["evaluations"])
             cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
             line = f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
-            lines.append(line + (f" {_cell(row['anytime'])} |" if horizon else ""))
+            line += f" {_cell(row['anytime'])} |" if horizon else ""
+            line += f" {_reach_cell(row)} |" if target else ""
+            lines.append(line)
+        if target:
+            lines += [
+                "",
+                f"Evals to random's best: the evaluations each seed needed to reach {target[0]:.4f}, random "
+                f"search's best after {target[1]} evaluations (mean over its seeds): the median over the "
+                "seeds that reached it (seeds that did / all seeds).",
+            ]
         lines.append("")
         if duels.get(group.name):
             ref = duels[group.name][0]["reference"]
@@ -450,7 +507,9 @@ __all__ = [
     "build_report",
     "collect",
     "default_reference",
+    "evaluations_to_reach",
     "head_to_head",
+    "random_level",
     "series_slug",
     "table_rows",
 ]
