@@ -234,3 +234,59 @@ def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
     ]
     main([*base, "--seeds", "2", "--status"])
     assert "2/4 runs finished, 4/8 evaluations" in capsys.readouterr().out
+
+
+def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
+    from glso.cli.study import load_plan
+
+    plan = tmp_path / "plan.toml"
+    plan.write_text(
+        'budget = 2\nfidelity = "smoke"\nseeds = 2\n'
+        '[[grid]]\ntasks = ["flat"]\nmethods = "random,mcts"\nset = { "mcts.max_tries" = 50 }\n'
+        '[[grid]]\ntasks = "frozen"\nmethods = ["random"]\nseeds = [1]\nbudget = 1\n'
+    )
+    jobs = load_plan(plan, tmp_path / "s.sqlite", 1)
+    assert [(j.seed, j.task, j.method, j.budget) for j in jobs] == [
+        (0, "flat", "random", 2),
+        (0, "flat", "mcts", 2),
+        (1, "flat", "random", 2),
+        (1, "flat", "mcts", 2),
+        (1, "frozen", "random", 1),
+    ]
+    assert [j.index for j in jobs] == list(range(5)) and jobs[1].options == {"max_tries": 50}
+    db = tmp_path / "s.sqlite"
+    main(["study", "--plan", str(plan), "--db", str(db), "--threads", "1", "--json"])
+    outcomes = json.loads(capsys.readouterr().out)
+    assert [o["status"] for o in outcomes] == ["done"] * 5
+    main(["study", "--plan", str(plan), "--db", str(db), "--status"])
+    assert "5/5 runs finished" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ('[[grid]]\ntasks = ["flat"]\n', "grid 1: methods is required"),
+        (
+            '[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nbudget = 0\n',
+            "budget must be a positive integer",
+        ),
+        ('[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nwrong = 1\n', "unknown key 'wrong'"),
+        ('tasks = ["flat"]\n', "expected one or more [[grid]] tables"),
+        ("[[grid]\n", "not a TOML plan"),
+        ('[[grid]]\ntasks = ["moon"]\nmethods = ["random"]\n', "moon"),
+    ],
+)
+def test_plan_errors_are_one_line(tmp_path, capsys, text, needle):
+    plan = tmp_path / "plan.toml"
+    plan.write_text(text)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["study", "--plan", str(plan), "--db", str(tmp_path / "s.sqlite"), "--dry-run"])
+    assert exit_info.value.code != 0
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+def test_plan_and_grid_options_do_not_mix(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--plan", str(tmp_path / "p.toml"), "--tasks", "flat", "--budget", "3"])
+    assert "drop --tasks, --budget" in capsys.readouterr().err

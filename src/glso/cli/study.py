@@ -11,6 +11,11 @@ A method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablatio
 
 ``--shard K/N`` runs only every N-th run of the grid, from run K on (K = 0 .. N-1), so N machines can
 share a grid, each into its own database; ``glso runs merge`` joins them (``glso.results.merge``).
+
+``--plan FILE`` reads the study from a TOML file instead: one or more ``[[grid]]`` tables (tasks,
+methods, seeds, and optionally budget, fidelity, model, set, max_stall, with top-level defaults), run
+as one study, seed-major across the grids (``load_plan``), e.g. a main comparison and its ablations
+with one progress view and no idle worker between them.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import json
 import os
 import sys
 import time
+import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -157,6 +163,82 @@ def build_jobs(
                     )
                 )
     return jobs
+
+
+#: Keys of a plan's ``[[grid]]`` tables (and, as defaults for every grid, of its top level).
+PLAN_KEYS = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "set", "max_stall")
+
+
+def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
+    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method."""
+    from glso.control.fidelity import get_fidelity
+    from glso.control.task import get_task
+
+    try:
+        plan = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise GlsoError(f"{path}: no such plan file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise GlsoError(f"{path}: not a TOML plan ({exc})") from None
+    grids = plan.pop("grid", None)
+    if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
+        raise GlsoError(f"{path}: expected one or more [[grid]] tables")
+    unknown = sorted(set(plan) - set(PLAN_KEYS))
+    if unknown:
+        raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, {', '.join(PLAN_KEYS)})")
+
+    def text(value: Any, where: str) -> str:
+        if isinstance(value, list) and all(isinstance(v, str | int) for v in value):
+            return ",".join(str(v) for v in value)
+        if isinstance(value, str | int) and not isinstance(value, bool):
+            return str(value)
+        raise GlsoError(f"{where}: expected a list or a comma-separated string")
+
+    keyed: list[tuple[tuple[int, int, int], Job]] = []
+    for i, raw in enumerate(grids):
+        where = f"{path}: grid {i + 1}"
+        unknown = sorted(set(raw) - set(PLAN_KEYS))
+        if unknown:
+            raise GlsoError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(PLAN_KEYS)})")
+        g = {**plan, **raw}
+        for key in ("tasks", "methods"):
+            if key not in g:
+                raise GlsoError(f"{where}: {key} is required")
+        budget, max_stall = g.get("budget", 500), g.get("max_stall", 1000)
+        for key, value in (("budget", budget), ("max_stall", max_stall)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise GlsoError(f"{where}: {key} must be a positive integer, got {value!r}")
+        sets = g.get("set", {})
+        if not isinstance(sets, dict):
+            raise GlsoError(f"{where}: set must be a table of METHOD.KEY = VALUE")
+        model = g.get("model")
+        if model is not None and not isinstance(model, str):
+            raise GlsoError(f"{where}: model must be a file name")
+        fidelity = str(g.get("fidelity", "paper"))
+        get_fidelity(fidelity)
+        task_list = [get_task(t).name for t in _split(text(g["tasks"], f"{where}: tasks"), "tasks")]
+        method_list = _split(text(g["methods"], f"{where}: methods"), "methods")
+        method_sets = parse_method_sets(
+            [f"{k}={json.dumps(v)}" for k, v in sets.items()],
+            [m.partition(":")[0] for m in method_list] + method_list,
+        )
+        raw_seeds = g.get("seeds", 3)
+        if isinstance(raw_seeds, list):  # the seeds themselves (a count is an integer)
+            if not raw_seeds or not all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw_seeds
+            ):
+                raise GlsoError(f"{where}: seeds: expected a count, a list of non-negative seeds or a range")
+            seeds = [int(v) for v in raw_seeds]
+        else:
+            seeds = parse_seeds(text(raw_seeds, f"{where}: seeds"))
+        for job in build_jobs(
+            task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
+        ):
+            keyed.append(((job.seed, i, job.index), job))
+    ordered = [job for _, job in sorted(keyed, key=lambda kv: kv[0])]
+    for index, job in enumerate(ordered):
+        job.index = index
+    return ordered
 
 
 # ----------------------------------------------------------------------------------------------
@@ -473,6 +555,10 @@ def study_cmd(
     max_stall: Annotated[
         int, typer.Option("--max-stall", help="Stop a run after this many uncounted records in a row.")
     ] = 1000,
+    plan: Annotated[
+        Path | None,
+        typer.Option("--plan", help="TOML study plan ([[grid]] tables) instead of the grid options."),
+    ] = None,
     shard: Annotated[
         str | None, typer.Option("--shard", help="K/N: run only every N-th run of the grid, from run K.")
     ] = None,
@@ -486,10 +572,28 @@ def study_cmd(
     from glso.control.fidelity import get_fidelity
     from glso.control.task import get_task
 
-    task_list = [get_task(t).name for t in _split(tasks, "tasks")]
-    method_list = _split(methods, "methods")
-    seed_list = parse_seeds(seeds)
-    get_fidelity(fidelity)
+    if plan is not None:
+        given = [
+            name
+            for name, value, default in (
+                ("--tasks", tasks, DEFAULT_TASKS),
+                ("--methods", methods, DEFAULT_METHODS),
+                ("--seeds", seeds, "3"),
+                ("--budget", budget, 500),
+                ("--fidelity", fidelity, "paper"),
+                ("--model", model, None),
+                ("--set", sets or None, None),
+                ("--max-stall", max_stall, 1000),
+            )
+            if value != default
+        ]
+        if given:
+            raise GlsoError(f"--plan {plan}: the plan file defines the grid; drop {', '.join(given)}")
+    else:
+        task_list = [get_task(t).name for t in _split(tasks, "tasks")]
+        method_list = _split(methods, "methods")
+        seed_list = parse_seeds(seeds)
+        get_fidelity(fidelity)
     if budget < 1:
         raise GlsoError("--budget must be at least 1")
     if workers < 1:
@@ -498,11 +602,14 @@ def study_cmd(
         raise GlsoError("--threads must be at least 1")
     if threads is None:
         threads = max(1, (os.cpu_count() or 1) // workers)
-    method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
     part = parse_shard(shard) if shard is not None else None
-    jobs = build_jobs(
-        task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
-    )
+    if plan is not None:
+        jobs = load_plan(plan, db, threads)
+    else:
+        method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
+        jobs = build_jobs(
+            task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
+        )
     grid = len(jobs)
     if part is not None:
         jobs = select_shard(jobs, *part)
@@ -536,6 +643,7 @@ def study_cmd(
 __all__ = [
     "Job",
     "build_jobs",
+    "load_plan",
     "parse_method_sets",
     "parse_seeds",
     "parse_shard",
