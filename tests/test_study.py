@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 
@@ -232,8 +233,26 @@ def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
         ("random/flat/s1", "not started", 0),
         ("glso[toy]/flat/s1", "not started", 0),
     ]
+    assert rows[0]["seconds_left"] == 0.0 and rows[2]["seconds_left"] is None  # done; kind not timed
     main([*base, "--seeds", "2", "--status"])
     assert "2/4 runs finished, 4/8 evaluations" in capsys.readouterr().out
+
+
+def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
+    from glso.cli.study import seconds_per_evaluation
+
+    db = tmp_path / "s.sqlite"
+    main(["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "6",
+          "--fidelity", "smoke", "--db", str(db), "--threads", "1", "--json"])  # fmt: skip
+    with Store(db) as store:  # records 10 s apart, with a stop of an hour between the 3rd and 4th
+        rows = store.conn.execute("SELECT step FROM evaluations ORDER BY step").fetchall()
+        for i, (step,) in enumerate(rows):
+            stamp = 1_000_000 + 10 * i + (3600 if i >= 3 else 0)
+            text = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(stamp))
+            store.conn.execute("UPDATE evaluations SET created_at = ? WHERE step = ?", (text, step))
+        (rate,) = seconds_per_evaluation(store).values()
+        counted = store.list_runs()[0].n_counted
+    assert rate == pytest.approx(10 * (len(rows) - 2) / counted)
 
 
 def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):

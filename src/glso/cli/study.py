@@ -20,6 +20,7 @@ with one progress view and no idle worker between them.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import sys
@@ -456,8 +457,44 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
     return [outcomes[j.index] for j in jobs if j.index in outcomes]
 
 
+#: Gaps between a run's records longer than this are the study stopped, not the run working.
+PAUSE_S = 900.0
+
+
+def _working_seconds(store: Any, run_id: int) -> float:
+    """The time a run has been working: the gaps between its consecutive records (one-second stamps),
+    those over ``PAUSE_S`` (the study stopped) left out."""
+    import calendar
+
+    stamps = [
+        calendar.timegm(time.strptime(row[0], "%Y-%m-%dT%H:%M:%SZ"))
+        for row in store.conn.execute(
+            "SELECT created_at FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
+        )
+    ]
+    return float(sum(b - a for a, b in itertools.pairwise(stamps) if b - a <= PAUSE_S))
+
+
+def _cost_key(method: str, model: str, options: dict[str, Any], task: str, fidelity: str) -> tuple:
+    return (method, model.split("@")[0], json.dumps(options, sort_keys=True), task, fidelity)
+
+
+def seconds_per_evaluation(store: Any) -> dict[tuple, float]:
+    """Measured wall seconds per counted evaluation of each kind of run (series, task, fidelity) in
+    ``store``, from runs with at least 5 evaluations: what ``--status`` estimates the rest from."""
+    totals: dict[tuple, list[float]] = {}
+    for run in store.list_runs():
+        if run.n_counted >= 5:
+            key = _cost_key(run.method, run.model, run.options, run.task, run.fidelity)
+            t = totals.setdefault(key, [0.0, 0.0])
+            t[0] += _working_seconds(store, run.id)
+            t[1] += run.n_counted
+    return {k: w / n for k, (w, n) in totals.items() if w > 0 and n > 0}
+
+
 def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
-    """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best."""
+    """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best,
+    and the estimated seconds left (``seconds_per_evaluation`` of its kind; None when unmeasured)."""
     from glso.grammar.loader import load_grammar
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner
@@ -467,8 +504,9 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     rows = []
     store = Store(db, readonly=True) if db.is_file() else None
     try:
+        rates = seconds_per_evaluation(store) if store is not None else {}
         for job in jobs:
-            run = None
+            run, rate = None, None
             if store is not None:
                 config = RunConfig(
                     job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options
@@ -477,6 +515,11 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
                 if runner.decoder is not None:  # load each VAE once
                     decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
                 run = store.find_run(runner.run_spec)
+                spec = runner.run_spec
+                rate = rates.get(_cost_key(spec.method, spec.model, spec.options, spec.task, spec.fidelity))
+            done = 0 if run is None else run.n_counted
+            finished = run is not None and run.status in ("done", "stalled")
+            left = 0.0 if finished else (None if rate is None else rate * max(0, job.budget - done))
             rows.append(
                 {
                     "index": job.index,
@@ -486,6 +529,7 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
                     "budget": job.budget,
                     "best": None if run is None else run.best_reward,
                     "run": None if run is None else run.id,
+                    "seconds_left": left,
                 }
             )
     finally:
@@ -503,11 +547,20 @@ def print_status(jobs: list[Job], db: Path, as_json: bool) -> None:
         best = "" if row["best"] is None else f" best {row['best']:.4f}"
         run = "" if row["run"] is None else f" (run {row['run']})"
         progress = f"{row['evaluations']}/{row['budget']}"
-        print(f"{row['index']:3d} {row['label']}: {row['status']} {progress}{best}{run}")
+        left = "" if not row["seconds_left"] else f", about {row['seconds_left'] / 3600:.1f} h left"
+        print(f"{row['index']:3d} {row['label']}: {row['status']} {progress}{best}{run}{left}")
     done = sum(r["status"] in ("done", "stalled") for r in rows)
     evaluations = sum(min(r["evaluations"], r["budget"]) for r in rows)
     total = sum(r["budget"] for r in rows)
     print(f"{done}/{len(rows)} runs finished, {evaluations}/{total} evaluations in {db}")
+    unmeasured = sum(1 for r in rows if r["seconds_left"] is None)
+    hours = sum(r["seconds_left"] or 0.0 for r in rows) / 3600
+    if hours or unmeasured:
+        rest = f" and {unmeasured} run(s) of a kind not timed yet" if unmeasured else ""
+        print(
+            f"left: about {hours:.1f} run-hours{rest} (the time runs of the same kind took per "
+            "evaluation in this database; divide by the workers for wall time)"
+        )
 
 
 def _summary(outcomes: list[dict[str, Any]]) -> None:
