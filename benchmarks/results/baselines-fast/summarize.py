@@ -36,13 +36,16 @@ def search_seconds(rows: list[tuple]) -> float:
 
 def main(db: str) -> None:
     con = sqlite3.connect(db)
-    runs = con.execute("SELECT id, method, task, seed, budget, status FROM runs ORDER BY id").fetchall()
+    runs = con.execute(
+        "SELECT id, method, model, task, seed, budget, status FROM runs ORDER BY id"
+    ).fetchall()
     print(
         "| run | method | task | seed | evals | records | best | evaluated invalid | repeats | "
         "rejected before evaluation | evaluation s | search s | status |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for run_id, method, task, seed, budget, status in runs:
+    for run_id, method, model, task, seed, budget, status in runs:
+        name = method + (f"[{model.split('@')[0]}]" if model else "")
         rows = con.execute(
             "SELECT counted, reward, valid, repeat, seconds, info, created_at FROM evaluations "
             "WHERE run_id = ? ORDER BY step",
@@ -58,7 +61,7 @@ def main(db: str) -> None:
         best = f"{max(rewards):.4f}" if rewards else "-"
         search = search_seconds([(r[6], r[4]) for r in rows])
         print(
-            f"| {run_id} | {method} | {task} | {seed} | {counted}/{budget} | {len(rows)} | {best} | "
+            f"| {run_id} | {name} | {task} | {seed} | {counted}/{budget} | {len(rows)} | {best} | "
             f"{invalid} | {repeats} | {rejected} | {seconds:.0f} | {search:.0f} | {status} |"
         )
 
