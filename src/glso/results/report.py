@@ -7,6 +7,8 @@
   drawn up to the shortest seed of the series;
 * a table of the best reward per series at 50/100/250/500 evaluations (mean [min, max] over the
   seeds that reached that many; "-" when none did), also as ``summary.csv``;
+* ``evaluations.csv`` -- the data behind the curves: every counted evaluation of every run (series,
+  seed, run, evaluation number, reward, validity, best so far, design hash);
 * the anytime score of each series: the mean of its best-so-far curve over evaluations 1..B (the
   area under the curve divided by B, B = the most evaluations a run of the group reached), which
   rewards finding good designs early as well as finding them at all;
@@ -38,6 +40,19 @@ import numpy as np
 from .plots import best_so_far, plot_best_so_far
 
 DEFAULT_BUDGETS = (50, 100, 250, 500)
+#: Columns of ``evaluations.csv``: every counted evaluation behind the curves, one row each.
+EVALUATION_COLUMNS = (
+    "task",
+    "fidelity",
+    "series",
+    "seed",
+    "run",
+    "evaluation",
+    "reward",
+    "valid",
+    "best_so_far",
+    "design_hash",
+)
 
 
 @dataclass
@@ -45,6 +60,7 @@ class RunCurve:
     run: Any  # RunInfo
     curve: np.ndarray  # best-so-far after each counted evaluation
     best: Any  # Record or None
+    counted: list[Any] = field(default_factory=list)  # the counted records, in order
 
 
 @dataclass
@@ -87,7 +103,7 @@ def collect(store: Any) -> list[Group]:
         counted = [r for r in records if r.counted]
         curve = best_so_far([r.reward for r in counted])
         group = groups.setdefault((run.task, run.fidelity), Group(run.task, run.fidelity))
-        group.series.setdefault(run.series, []).append(RunCurve(run, curve, best_record(records)))
+        group.series.setdefault(run.series, []).append(RunCurve(run, curve, best_record(records), counted))
     return [groups[k] for k in sorted(groups)]
 
 
@@ -302,6 +318,17 @@ def build_report(
                 )
                 files["run"] = pick.run
                 series_best.setdefault(group.name, {})[name] = files
+    evaluations_csv = out / "evaluations.csv"
+    with evaluations_csv.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(EVALUATION_COLUMNS)
+        for group in groups:
+            for name, runs in sorted(group.series.items()):
+                for rc in runs:
+                    for i, rec in enumerate(rc.counted):
+                        where = (group.task, group.fidelity, name, rc.run.seed, rc.run.id, i + 1)
+                        what = (_fmt(rec.reward, 6), int(bool(rec.valid)), _fmt(float(rc.curve[i]), 6))
+                        writer.writerow([*where, *what, rec.design_hash])
     summary_csv = out / "summary.csv"
     with summary_csv.open("w", newline="") as fh:
         writer = csv.writer(fh)
