@@ -183,3 +183,20 @@ def test_report_reference_option(tmp_path, capsys):
     assert (
         "--reference 'mcts'" in err and "random(max_depth=20)" in err and len(err.strip().splitlines()) == 1
     )
+
+
+def test_report_columns_default_to_fractions_of_the_budget(tmp_path, capsys):
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        Runner(
+            store,
+            RunConfig("random", "flat", 8, seed=0, fidelity="smoke", threads=1),
+            evaluator=fake_evaluator,
+        ).run()
+    main(["report", "--db", str(db), "-o", str(tmp_path / "r"), "--no-video", "--no-series-designs"])
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "| series | seeds | 2 evals | 4 evals | 8 evals | final (evals) |" in md
+    header = (tmp_path / "r" / "summary.csv").read_text().splitlines()[0]
+    assert "best_at_2_mean,best_at_4_mean,best_at_8_mean" in header

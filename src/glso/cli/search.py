@@ -391,8 +391,12 @@ def report_cmd(
     db: DbOpt = DEFAULT_DB,
     video: Annotated[bool, typer.Option("--video/--no-video", help="Film each task's best design.")] = True,
     at: Annotated[
-        str, typer.Option("--at", help="Comma-separated evaluation counts for the table columns.")
-    ] = "50,100,250,500",
+        str,
+        typer.Option(
+            "--at",
+            help="Evaluation counts of the table columns (comma-separated), or auto: 1/4, 1/2, all of it.",
+        ),
+    ] = "auto",
     reference: Annotated[
         str | None,
         typer.Option("--reference", help="Series of the head-to-head tables (default: glso, shipped model)."),
@@ -406,7 +410,7 @@ def report_cmd(
     from glso.results.report import build_report
     from glso.results.store import Store
 
-    budgets = _evaluation_counts(at)
+    budgets = None if at.strip() == "auto" else _evaluation_counts(at)
     with Store(db, create=False) as store:
         result = build_report(
             store, output, video=video, budgets=budgets, reference=reference, series_designs=series_designs

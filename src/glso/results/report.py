@@ -145,6 +145,12 @@ def evaluations_to_reach(curve: np.ndarray, level: float) -> int | None:
     return int(hit[0]) + 1 if len(hit) else None
 
 
+def auto_budgets(group: Group) -> tuple[int, ...]:
+    """Table columns for a group: a quarter, half and all of the largest budget of its runs."""
+    top = max((rc.run.budget for runs in group.series.values() for rc in runs), default=1)
+    return tuple(sorted({max(1, top // 4), max(1, top // 2), top}))
+
+
 def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
     """One row per series: best reward at each budget over the seeds that reached it, the anytime
     score over evaluations 1..``anytime_budget`` of the seeds that reached that many, and how many
@@ -254,12 +260,13 @@ def build_report(
     *,
     video: bool = True,
     image: bool = True,
-    budgets: tuple[int, ...] = DEFAULT_BUDGETS,
+    budgets: tuple[int, ...] | None = DEFAULT_BUDGETS,
     reference: str | None = None,
     series_designs: bool = True,
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
-    head-to-head tables (default: ``default_reference``)."""
+    head-to-head tables (default: ``default_reference``); ``budgets`` None chooses each task's table
+    columns from its runs' budgets (``auto_budgets``)."""
     from glso.search.runner import best_design_files
 
     out = Path(out_dir)
@@ -279,6 +286,7 @@ def build_report(
     all_rows: list[dict[str, Any]] = []
     duels: dict[str, list[dict[str, Any]]] = {}
     series_best: dict[str, dict[str, dict[str, Any]]] = {}
+    columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
@@ -287,7 +295,7 @@ def build_report(
         figures[group.name] = plot_best_so_far(
             series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
         )
-        all_rows.extend(table_rows(group, budgets))
+        all_rows.extend(table_rows(group, columns[group.name]))
         candidates = [rc for runs in group.series.values() for rc in runs if rc.best is not None]
         if candidates:
             top = max(candidates, key=lambda rc: (rc.best.valid, rc.best.reward))
@@ -332,7 +340,8 @@ def build_report(
     summary_csv = out / "summary.csv"
     with summary_csv.open("w", newline="") as fh:
         writer = csv.writer(fh)
-        at_columns = [f"best_at_{b}_mean" for b in budgets]
+        every = sorted({b for cols in columns.values() for b in cols})
+        at_columns = [f"best_at_{b}_mean" for b in every]
         writer.writerow(
             [
                 "task",
@@ -350,14 +359,14 @@ def build_report(
         for row in all_rows:
             writer.writerow(
                 [row["task"], row["fidelity"], row["series"], row["seeds"]]
-                + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row[f"at_{b}"] else "" for b in budgets]
+                + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row.get(f"at_{b}") else "" for b in every]
                 + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
                 + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
                 + _reach_csv(row)
             )
     markdown = out / "report.md"
     markdown.write_text(
-        _markdown(store, out, groups, all_rows, figures, best_files, budgets, warnings, duels, series_best)
+        _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
     )
     return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
 
@@ -393,7 +402,7 @@ def _markdown(
     rows: list[dict[str, Any]],
     figures: dict[str, Path],
     best_files: dict[str, dict[str, Any]],
-    budgets: tuple[int, ...],
+    columns: dict[str, tuple[int, ...]],
     warnings: list[str],
     duels: dict[str, list[dict[str, Any]]],
     series_best: dict[str, dict[str, dict[str, Any]]],
@@ -417,6 +426,7 @@ def _markdown(
         lines += [f"## {group.task} ({group.fidelity} fidelity)", ""]
         lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
         mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
+        budgets = columns[group.name]
         horizon = mine[0]["anytime_at"] if mine else None
         target = mine[0]["random_level"] if mine else None
         header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
@@ -531,6 +541,7 @@ __all__ = [
     "RunCurve",
     "anytime_budget",
     "anytime_score",
+    "auto_budgets",
     "build_report",
     "collect",
     "default_reference",
