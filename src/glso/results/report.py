@@ -5,9 +5,9 @@
 * ``<task>-<fidelity>.png`` -- best-so-far reward against evaluations, one line per series (method,
   plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4/5),
   drawn up to the shortest seed of the series;
-* a table of the best reward per series at some evaluation counts (by default a quarter, half and
-  all of the budget; mean [min, max] over the
-  seeds that reached that many; "-" when none did), also as ``summary.csv``;
+* a table of the best reward per series at the evaluation counts ``budgets`` (None: a quarter, half
+  and all of each task's largest budget, what ``glso report`` uses by default; mean [min, max] over
+  the seeds that reached that many; "-" when none did), also as ``summary.csv``;
 * ``evaluations.csv`` -- the data behind the curves: every counted evaluation of every run (series,
   seed, run, evaluation number, reward, validity, best so far, design hash);
 * the anytime score of each series: the mean of its best-so-far curve over evaluations 1..B (the
