@@ -36,7 +36,8 @@ from glso.errors import GlsoError
 
 from .app import app
 
-DEFAULT_STUDY_DB = Path("runs") / "study.sqlite"
+#: The same default database as ``glso optimize``, ``glso runs`` and ``glso report`` read.
+DEFAULT_STUDY_DB = Path("runs") / "glso.sqlite"
 DEFAULT_TASKS = "flat,frozen,ridged,wall"
 DEFAULT_METHODS = "glso,random,mcts,ghs,ga"
 
