@@ -252,7 +252,9 @@ def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
             store.conn.execute("UPDATE evaluations SET created_at = ? WHERE step = ?", (text, step))
         (rate,) = seconds_per_evaluation(store).values()
         counted = store.list_runs()[0].n_counted
-    assert rate == pytest.approx(10 * (len(rows) - 2) / counted)
+        seconds = [r[0] for r in store.conn.execute("SELECT seconds FROM evaluations ORDER BY step")]
+    # the gaps of 10 s, the first evaluation, and across the stop only the evaluation after it
+    assert rate == pytest.approx((10 * (len(rows) - 2) + seconds[0] + seconds[3]) / counted)
 
 
 def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
@@ -292,7 +294,14 @@ def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
         ('[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nwrong = 1\n', "unknown key 'wrong'"),
         ('tasks = ["flat"]\n', "expected one or more [[grid]] tables"),
         ("[[grid]\n", "not a TOML plan"),
-        ('[[grid]]\ntasks = ["moon"]\nmethods = ["random"]\n', "moon"),
+        ('[[grid]]\ntasks = ["moon"]\nmethods = ["random"]\n', "grid 1: unknown task 'moon'"),
+        ('[[grid]]\ntasks = []\nmethods = ["random"]\n', "grid 1: tasks: expected a non-empty list"),
+        ('[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nseeds = -2\n', "grid 1: seeds"),
+        ('[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nset = { "mcts.max_tries" = 3 }\n', "grid 1: set"),
+        (
+            '[[grid]]\ntasks = ["flat"]\nmethods = ["ghs"]\nset = { "ghs.x" = 1979-05-27 }\n',
+            "set ghs.x: expected",
+        ),
     ],
 )
 def test_plan_errors_are_one_line(tmp_path, capsys, text, needle):
@@ -303,6 +312,23 @@ def test_plan_errors_are_one_line(tmp_path, capsys, text, needle):
     assert exit_info.value.code != 0
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
+
+
+def test_a_plan_runs_a_run_named_twice_once_and_reads_dotted_and_default_sets(tmp_path):
+    from glso.cli.study import load_plan
+
+    plan = tmp_path / "plan.toml"
+    plan.write_text(
+        'budget = 2\nfidelity = "smoke"\nseeds = 1\nset = { "ghs.num_iterations" = 7 }\n'
+        '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "random", "ghs"]\n'
+        '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "mcts"]\n[grid.set]\nmcts.max_tries = 50\n'
+    )
+    jobs = load_plan(plan, tmp_path / "s.sqlite", 1)
+    assert [(j.method, j.options) for j in jobs] == [
+        ("random", {}),
+        ("ghs", {"num_iterations": 7}),  # the top-level set, for the grids that have ghs
+        ("mcts", {"max_tries": 50}),  # a dotted key under [grid.set]
+    ]
 
 
 def test_plan_and_grid_options_do_not_mix(tmp_path, capsys):

@@ -365,7 +365,9 @@ def runs_verify_cmd(
         try:
             wanted = [int(x) for x in steps.split(",") if x.strip()]
         except ValueError:
-            raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers") from None
+            wanted = []
+        if not wanted:
+            raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers")
     with Store(db, readonly=True) as store:
         info = store.get_run(run)
         records = pick_records(store.records(info.id), n, seed, wanted)

@@ -171,8 +171,25 @@ def build_jobs(
 PLAN_KEYS = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "set", "max_stall")
 
 
+def _flat_sets(value: Any, where: str, prefix: str = "") -> dict[str, Any]:
+    """A plan's ``set`` table as {"METHOD.KEY": value}; TOML's dotted keys (``ghs.lr = 1e-3``) nest."""
+    if not isinstance(value, dict):
+        raise GlsoError(f"{where}: set must be a table of METHOD.KEY = VALUE")
+    out: dict[str, Any] = {}
+    for key, item in value.items():
+        name = f"{prefix}{key}"
+        if isinstance(item, dict):
+            out.update(_flat_sets(item, where, name + "."))
+        elif isinstance(item, bool | int | float | str):
+            out[name] = item
+        else:
+            raise GlsoError(f"{where}: set {name}: expected a number, string or boolean, got {item!r}")
+    return out
+
+
 def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
-    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method."""
+    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method; a run
+    that two grids (or one grid twice) name is run once."""
     from glso.control.fidelity import get_fidelity
     from glso.control.task import get_task
 
@@ -188,15 +205,16 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
     unknown = sorted(set(plan) - set(PLAN_KEYS))
     if unknown:
         raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, {', '.join(PLAN_KEYS)})")
+    default_sets = _flat_sets(plan.pop("set", {}), f"{path}: set")
 
     def text(value: Any, where: str) -> str:
-        if isinstance(value, list) and all(isinstance(v, str | int) for v in value):
+        if isinstance(value, list) and value and all(isinstance(v, str | int) for v in value):
             return ",".join(str(v) for v in value)
         if isinstance(value, str | int) and not isinstance(value, bool):
             return str(value)
-        raise GlsoError(f"{where}: expected a list or a comma-separated string")
+        raise GlsoError(f"{where}: expected a non-empty list or a comma-separated string")
 
-    keyed: list[tuple[tuple[int, int, int], Job]] = []
+    keyed: dict[tuple, tuple[tuple[int, int, int], Job]] = {}
     for i, raw in enumerate(grids):
         where = f"{path}: grid {i + 1}"
         unknown = sorted(set(raw) - set(PLAN_KEYS))
@@ -210,34 +228,37 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
         for key, value in (("budget", budget), ("max_stall", max_stall)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise GlsoError(f"{where}: {key} must be a positive integer, got {value!r}")
-        sets = g.get("set", {})
-        if not isinstance(sets, dict):
-            raise GlsoError(f"{where}: set must be a table of METHOD.KEY = VALUE")
         model = g.get("model")
         if model is not None and not isinstance(model, str):
             raise GlsoError(f"{where}: model must be a file name")
-        fidelity = str(g.get("fidelity", "paper"))
-        get_fidelity(fidelity)
-        task_list = [get_task(t).name for t in _split(text(g["tasks"], f"{where}: tasks"), "tasks")]
-        method_list = _split(text(g["methods"], f"{where}: methods"), "methods")
-        method_sets = parse_method_sets(
-            [f"{k}={json.dumps(v)}" for k, v in sets.items()],
-            [m.partition(":")[0] for m in method_list] + method_list,
-        )
-        raw_seeds = g.get("seeds", 3)
-        if isinstance(raw_seeds, list):  # the seeds themselves (a count is an integer)
-            if not raw_seeds or not all(
-                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw_seeds
-            ):
-                raise GlsoError(f"{where}: seeds: expected a count, a list of non-negative seeds or a range")
-            seeds = [int(v) for v in raw_seeds]
-        else:
-            seeds = parse_seeds(text(raw_seeds, f"{where}: seeds"))
-        for job in build_jobs(
-            task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
-        ):
-            keyed.append(((job.seed, i, job.index), job))
-    ordered = [job for _, job in sorted(keyed, key=lambda kv: kv[0])]
+        try:
+            fidelity = get_fidelity(str(g.get("fidelity", "paper"))).name
+            task_list = [get_task(t).name for t in _split(text(g["tasks"], "tasks"), "tasks")]
+            method_list = _split(text(g["methods"], "methods"), "methods")
+            tokens = [m.partition(":")[0] for m in method_list] + method_list
+            sets = {k: v for k, v in default_sets.items() if k.partition(".")[0] in tokens}
+            sets.update(_flat_sets(raw.get("set", {}), "set"))
+            method_sets = parse_method_sets([f"{k}={json.dumps(v)}" for k, v in sets.items()], tokens)
+            raw_seeds = g.get("seeds", 3)
+            if isinstance(raw_seeds, list):  # the seeds themselves (a count is an integer)
+                if not raw_seeds or not all(
+                    isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw_seeds
+                ):
+                    raise GlsoError("seeds: expected a count, a list of non-negative seeds or a range")
+                seeds = [int(v) for v in raw_seeds]
+            else:
+                seeds = parse_seeds(text(raw_seeds, "seeds"))
+            jobs = build_jobs(
+                task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
+            )
+        except GlsoError as exc:  # name the file and the grid
+            message = str(exc).replace("--", "", 1) if str(exc).startswith("--") else str(exc)
+            raise GlsoError(f"{where}: {message}") from None
+        for job in jobs:
+            identity = (job.method, job.task, job.seed, job.budget, job.fidelity, job.model)
+            identity += (json.dumps(job.options, sort_keys=True),)
+            keyed.setdefault(identity, ((job.seed, i, job.index), job))
+    ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
     for index, job in enumerate(ordered):
         job.index = index
     return ordered
@@ -458,22 +479,30 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
     return [outcomes[j.index] for j in jobs if j.index in outcomes]
 
 
-#: Gaps between a run's records longer than this are the study stopped, not the run working.
+#: A gap between a run's records longer than the evaluation plus this is the study stopped.
 PAUSE_S = 900.0
 
 
 def _working_seconds(store: Any, run_id: int) -> float:
-    """The time a run has been working: the gaps between its consecutive records (one-second stamps),
-    those over ``PAUSE_S`` (the study stopped) left out."""
+    """The time a run has been working: between consecutive records (one-second stamps) the gap, unless
+    it is longer than the later record's evaluation plus ``PAUSE_S`` (the study stopped in between),
+    then only that evaluation; plus the first record's evaluation. Never less than the evaluator's
+    own time (whole-second stamps can make quick runs look instant)."""
     import calendar
 
-    stamps = [
-        calendar.timegm(time.strptime(row[0], "%Y-%m-%dT%H:%M:%SZ"))
-        for row in store.conn.execute(
-            "SELECT created_at FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
+    rows = [
+        (calendar.timegm(time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")), float(seconds))
+        for stamp, seconds in store.conn.execute(
+            "SELECT created_at, seconds FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
         )
     ]
-    return float(sum(b - a for a, b in itertools.pairwise(stamps) if b - a <= PAUSE_S))
+    if not rows:
+        return 0.0
+    work = rows[0][1]
+    for (a, _), (b, seconds) in itertools.pairwise(rows):
+        gap = b - a
+        work += gap if gap <= seconds + PAUSE_S else seconds
+    return max(work, sum(seconds for _, seconds in rows))
 
 
 def _cost_key(method: str, model: str, options: dict[str, Any], task: str, fidelity: str) -> tuple:
@@ -592,6 +621,7 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
 
 @app.command("study")
 def study_cmd(
+    ctx: typer.Context,
     tasks: Annotated[str, typer.Option("--tasks", help="Comma-separated tasks.")] = DEFAULT_TASKS,
     methods: Annotated[
         str, typer.Option("--methods", help="Comma-separated methods; glso:MODEL uses another VAE.")
@@ -627,19 +657,11 @@ def study_cmd(
     from glso.control.task import get_task
 
     if plan is not None:
+        grid_options = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "sets", "max_stall")
         given = [
-            name
-            for name, value, default in (
-                ("--tasks", tasks, DEFAULT_TASKS),
-                ("--methods", methods, DEFAULT_METHODS),
-                ("--seeds", seeds, "3"),
-                ("--budget", budget, 500),
-                ("--fidelity", fidelity, "paper"),
-                ("--model", model, None),
-                ("--set", sets or None, None),
-                ("--max-stall", max_stall, 1000),
-            )
-            if value != default
+            "--" + ("set" if name == "sets" else name.replace("_", "-"))
+            for name in grid_options
+            if getattr(ctx.get_parameter_source(name), "name", "DEFAULT") != "DEFAULT"
         ]
         if given:
             raise GlsoError(f"--plan {plan}: the plan file defines the grid; drop {', '.join(given)}")
@@ -675,6 +697,13 @@ def study_cmd(
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
             print(f"{job.index:3d} {job.label} budget {job.budget} {job.fidelity}{opts}")
         return
+    old_default = Path("runs") / "study.sqlite"
+    if getattr(ctx.get_parameter_source("db"), "name", "") == "DEFAULT" and old_default.exists():
+        print(
+            f"note: {old_default} exists (glso study's default database before it became {db}); "
+            f"pass --db {old_default} to continue the study in it",
+            file=sys.stderr,
+        )
     db.parent.mkdir(parents=True, exist_ok=True)
     live = sys.stdout.isatty() and not as_json
     if not as_json:

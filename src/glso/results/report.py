@@ -288,6 +288,7 @@ def build_report(
     duels: dict[str, list[dict[str, Any]]] = {}
     series_best: dict[str, dict[str, dict[str, Any]]] = {}
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
+    every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
@@ -296,7 +297,7 @@ def build_report(
         figures[group.name] = plot_best_so_far(
             series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
         )
-        all_rows.extend(table_rows(group, columns[group.name]))
+        all_rows.extend(table_rows(group, every))
         candidates = [rc for runs in group.series.values() for rc in runs if rc.best is not None]
         if candidates:
             top = max(candidates, key=lambda rc: (rc.best.valid, rc.best.reward))
@@ -336,12 +337,11 @@ def build_report(
                 for rc in runs:
                     for i, rec in enumerate(rc.counted):
                         where = (group.task, group.fidelity, name, rc.run.seed, rc.run.id, i + 1)
-                        what = (_fmt(rec.reward, 6), int(bool(rec.valid)), _fmt(float(rc.curve[i]), 6))
+                        what = (_csv(rec.reward), int(bool(rec.valid)), _csv(float(rc.curve[i])))
                         writer.writerow([*where, *what, rec.design_hash])
     summary_csv = out / "summary.csv"
     with summary_csv.open("w", newline="") as fh:
         writer = csv.writer(fh)
-        every = sorted({b for cols in columns.values() for b in cols})
         at_columns = [f"best_at_{b}_mean" for b in every]
         writer.writerow(
             [
@@ -387,6 +387,11 @@ def _reach_cell(row: dict[str, Any]) -> str:
     hits = _reached(row)
     median = f"{np.median(hits):g}" if hits else "-"
     return f"{median} ({len(hits)}/{len(row['to_random'])})"
+
+
+def _csv(x: float | None) -> str:
+    """A number for a CSV cell; empty when missing (as in summary.csv)."""
+    return "" if x is None or not np.isfinite(x) else f"{x:.6f}"
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -446,8 +451,8 @@ def _markdown(
             lines += [
                 "",
                 f"Evals to random's best: the evaluations each seed needed to reach {target[0]:.4f}, random "
-                f"search's best after {target[1]} evaluations (mean over its seeds): the median over the "
-                "seeds that reached it (seeds that did / all seeds).",
+                f"search's best after {target[1]} evaluations (mean over its seeds; it moves while a random "
+                "run is unfinished): the median over the seeds that reached it (seeds that did / all seeds).",
             ]
         lines.append("")
         if duels.get(group.name):

@@ -84,7 +84,8 @@ def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any =
                 diff = math.inf
             else:
                 diff = float(np.max(np.abs(np.asarray(new) - stored))) if np.size(stored) else 0.0
-        recomputed = None if result.reward is None else float(result.reward)
+        reward = None if result.reward is None else float(result.reward)
+        recomputed = reward if reward is None or math.isfinite(reward) else None  # stored as the store does
         checks.append(Check(rec.step, rec.reward, recomputed, diff))
     return checks
 
