@@ -335,3 +335,14 @@ def test_plan_and_grid_options_do_not_mix(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["study", "--plan", str(tmp_path / "p.toml"), "--tasks", "flat", "--budget", "3"])
     assert "drop --tasks, --budget" in capsys.readouterr().err
+
+
+def test_a_study_without_db_mentions_the_old_default_database(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "study.sqlite").write_bytes(b"")
+    main(["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "1",
+          "--fidelity", "smoke", "--threads", "1", "--json"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert "pass --db runs/study.sqlite to continue" in captured.err
+    assert (tmp_path / "runs" / "glso.sqlite").is_file() and json.loads(captured.out)[0]["status"] == "done"
