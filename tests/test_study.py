@@ -257,16 +257,22 @@ def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
     assert rate == pytest.approx((10 * (len(rows) - 2) + seconds[0] + seconds[3]) / counted)
 
 
-def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
+def plan_jobs(tmp_path, text):
+    """A plan file with ``text`` and the jobs it gives."""
     from glso.cli.study import load_plan
 
     plan = tmp_path / "plan.toml"
-    plan.write_text(
+    plan.write_text(text)
+    return plan, load_plan(plan, tmp_path / "s.sqlite", 1)
+
+
+def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
+    plan, jobs = plan_jobs(
+        tmp_path,
         'budget = 2\nfidelity = "smoke"\nseeds = 2\n'
         '[[grid]]\ntasks = ["flat"]\nmethods = "random,mcts"\nset = { "mcts.max_tries" = 50 }\n'
-        '[[grid]]\ntasks = "frozen"\nmethods = ["random"]\nseeds = [1]\nbudget = 1\n'
+        '[[grid]]\ntasks = "frozen"\nmethods = ["random"]\nseeds = [1]\nbudget = 1\n',
     )
-    jobs = load_plan(plan, tmp_path / "s.sqlite", 1)
     assert [(j.seed, j.task, j.method, j.budget) for j in jobs] == [
         (0, "flat", "random", 2),
         (0, "flat", "mcts", 2),
@@ -315,15 +321,12 @@ def test_plan_errors_are_one_line(tmp_path, capsys, text, needle):
 
 
 def test_a_plan_runs_a_run_named_twice_once_and_reads_dotted_and_default_sets(tmp_path):
-    from glso.cli.study import load_plan
-
-    plan = tmp_path / "plan.toml"
-    plan.write_text(
+    _, jobs = plan_jobs(
+        tmp_path,
         'budget = 2\nfidelity = "smoke"\nseeds = 1\nset = { "ghs.num_iterations" = 7 }\n'
         '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "random", "ghs"]\n'
-        '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "mcts"]\n[grid.set]\nmcts.max_tries = 50\n'
+        '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "mcts"]\n[grid.set]\nmcts.max_tries = 50\n',
     )
-    jobs = load_plan(plan, tmp_path / "s.sqlite", 1)
     assert [(j.method, j.options) for j in jobs] == [
         ("random", {}),
         ("ghs", {"num_iterations": 7}),  # the top-level set, for the grids that have ghs
