@@ -289,6 +289,31 @@ def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
     assert "5/5 runs finished" in capsys.readouterr().out
 
 
+def test_a_plan_in_grid_order_runs_the_grids_as_written(tmp_path):
+    text = (
+        'budget = 2\nfidelity = "smoke"\nseeds = 2\n'
+        '[[grid]]\ntasks = ["frozen"]\nmethods = ["mcts"]\nseeds = [1]\n'
+        '[[grid]]\ntasks = ["flat"]\nmethods = ["random", "mcts"]\n'
+        '[[grid]]\ntasks = ["frozen"]\nmethods = ["mcts", "random"]\n'
+    )
+    _, by_seed = plan_jobs(tmp_path, text)
+    _, by_grid = plan_jobs(tmp_path, 'order = "grid"\n' + text)
+    runs = [(j.seed, j.task, j.method) for j in by_grid]
+    assert runs == [
+        (1, "frozen", "mcts"),  # the first grid first, whatever its seed
+        (0, "flat", "random"),
+        (0, "flat", "mcts"),
+        (1, "flat", "random"),
+        (1, "flat", "mcts"),
+        (0, "frozen", "mcts"),
+        (0, "frozen", "random"),
+        (1, "frozen", "random"),  # frozen mcts seed 1 was named by the first grid: run once, there
+    ]
+    assert sorted(runs) == sorted((j.seed, j.task, j.method) for j in by_seed)  # the same runs
+    assert [j.seed for j in by_seed] == sorted(j.seed for j in by_seed)
+    assert [j.index for j in by_grid] == list(range(len(runs)))
+
+
 @pytest.mark.parametrize(
     "text, needle",
     [
@@ -299,6 +324,7 @@ def test_a_plan_file_runs_several_grids_seed_major(tmp_path, capsys):
         ),
         ('[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nwrong = 1\n', "unknown key 'wrong'"),
         ('tasks = ["flat"]\n', "expected one or more [[grid]] tables"),
+        ('order = "random"\n[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\n', "order 'random'"),
         ("[[grid]\n", "not a TOML plan"),
         ('[[grid]]\ntasks = ["moon"]\nmethods = ["random"]\n', "grid 1: unknown task 'moon'"),
         ('[[grid]]\ntasks = []\nmethods = ["random"]\n', "grid 1: tasks: expected a non-empty list"),

@@ -344,6 +344,31 @@ def runs_merge_cmd(
     print(f"merged into {db}: {new} new run(s), {extended} extended, {records} record(s) copied")
 
 
+@runs_app.command("archive")
+def runs_archive_cmd(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Directory of the archive files.")],
+    db: DbOpt = DEFAULT_DB,
+    finished_only: Annotated[
+        bool, typer.Option("--finished-only", help="Leave out the runs still running.")
+    ] = False,
+) -> None:
+    """Write each run into a compressed file of its own (DIR/*.sqlite.gz), to commit or copy; only
+    runs that moved are rewritten. `glso runs merge DIR/*.sqlite.gz --db DB` restores them."""
+    from glso.results.archive import archive_runs
+    from glso.results.store import Store
+
+    if output.exists() and not output.is_dir():
+        raise GlsoError(f"--output {output}: not a directory")
+    with Store(db, readonly=True) as store:
+        actions = archive_runs(store, output, finished_only=finished_only)
+    for a in actions:
+        print(f"{a.path.name}: {a.label}: {a.action} ({a.records} records, {a.status})")
+    written = sum(a.action == "written" for a in actions)
+    size = sum(a.path.stat().st_size for a in actions) / 1e6
+    print(f"archived {len(actions)} run(s) of {db} into {output}: {written} written, "
+          f"{len(actions) - written} up to date, {size:.1f} MB in all")  # fmt: skip
+
+
 @runs_app.command("verify")
 def runs_verify_cmd(
     run: Annotated[str, typer.Argument(help="Run id or label (see `glso runs list`).")],

@@ -15,7 +15,8 @@ share a grid, each into its own database; ``glso runs merge`` joins them (``glso
 ``--plan FILE`` reads the study from a TOML file instead: one or more ``[[grid]]`` tables (tasks,
 methods, seeds, and optionally budget, fidelity, model, set, max_stall, with top-level defaults), run
 as one study, seed-major across the grids (``load_plan``), e.g. a main comparison and its ablations
-with one progress view and no idle worker between them.
+with one progress view and no idle worker between them. A top-level ``order = "grid"`` runs the grids
+in the order written instead (each seed-major), to put some runs first.
 """
 
 from __future__ import annotations
@@ -187,9 +188,14 @@ def _flat_sets(value: Any, where: str, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+#: Orders of a plan's runs: by seed, then grid, task and method; or grid by grid as written.
+PLAN_ORDERS = ("seed", "grid")
+
+
 def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
-    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method; a run
-    that two grids (or one grid twice) name is run once."""
+    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method (or,
+    with ``order = "grid"``, grid by grid, each seed-major); a run that two grids (or one grid twice)
+    name is run once, where it is named first."""
     from glso.control.fidelity import get_fidelity
     from glso.control.task import get_task
 
@@ -200,11 +206,14 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise GlsoError(f"{path}: not a TOML plan ({exc})") from None
     grids = plan.pop("grid", None)
+    order = plan.pop("order", "seed")
+    if order not in PLAN_ORDERS:
+        raise GlsoError(f"{path}: order {order!r}: expected one of {', '.join(map(repr, PLAN_ORDERS))}")
     if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
         raise GlsoError(f"{path}: expected one or more [[grid]] tables")
     unknown = sorted(set(plan) - set(PLAN_KEYS))
     if unknown:
-        raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, {', '.join(PLAN_KEYS)})")
+        raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, order, {', '.join(PLAN_KEYS)})")
     default_sets = _flat_sets(plan.pop("set", {}), f"{path}: set")
 
     def text(value: Any, where: str) -> str:
@@ -257,7 +266,8 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
         for job in jobs:
             identity = (job.method, job.task, job.seed, job.budget, job.fidelity, job.model)
             identity += (json.dumps(job.options, sort_keys=True),)
-            keyed.setdefault(identity, ((job.seed, i, job.index), job))
+            rank = (job.seed, i, job.index) if order == "seed" else (i, job.index, 0)
+            keyed.setdefault(identity, (rank, job))
     ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
     for index, job in enumerate(ordered):
         job.index = index

@@ -24,12 +24,13 @@ into runs that a study is still running.
 
 from __future__ import annotations
 
+import contextlib
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .store import RunInfo, Store, StoreError, canonical_json
+from .store import RunInfo, Store, StoreError, canonical_json, open_readonly
 
 #: Columns of a record that must agree for two databases to hold the same run.
 _COMPARED = (
@@ -188,13 +189,17 @@ def check_sources(dest: Store, sources: list[Store]) -> None:
 def merge_databases(dest: Store, sources: list[Path]) -> list[MergeAction]:
     """Merge every run of each source database into ``dest`` (module docstring); the actions taken.
 
-    The sources are opened read-only and all checked (``check_sources``) before anything is written;
+    A source may be gzip-compressed (``.gz``, e.g. a file of ``glso runs archive``). The sources are
+    opened read-only and all checked (``check_sources``) before anything is written;
     then each is planned against ``dest`` as the earlier ones left it and copied run by run, one
     transaction per run."""
-    opened: list[Store] = []
+    with contextlib.ExitStack() as stack:
+        opened = [stack.enter_context(open_readonly(path)) for path in sources]
+        return _merge_opened(dest, opened)
+
+
+def _merge_opened(dest: Store, opened: list[Store]) -> list[MergeAction]:
     try:
-        for path in sources:
-            opened.append(Store(path, readonly=True))
         check_sources(dest, opened)
         actions: list[MergeAction] = []
         for source in opened:
@@ -205,9 +210,6 @@ def merge_databases(dest: Store, sources: list[Path]) -> list[MergeAction]:
         return actions
     except sqlite3.Error as exc:  # e.g. the destination locked by a running study
         raise StoreError(f"{dest.path}: merge failed ({exc}); is a study writing to it?") from None
-    finally:
-        for source in opened:
-            source.close()
 
 
 __all__ = ["MergeAction", "check_sources", "merge_databases", "plan_merge"]

@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import gzip
 import io
 import json
 import math
+import shutil
 import sqlite3
+import tempfile
 import time
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -614,6 +618,33 @@ class Store:
         return buffer.getvalue()
 
 
+@contextlib.contextmanager
+def open_readonly(path: str | Path) -> Iterator[Store]:
+    """A results database opened read-only; a gzip-compressed one (``.gz``, as ``glso runs archive``
+    writes them) is read from a temporary copy, and the store still names ``path`` in messages."""
+    path = Path(path)
+    if path.suffix != ".gz":
+        with Store(path, readonly=True) as store:
+            yield store
+        return
+    if not path.is_file():
+        raise StoreError(f"{path}: no such results database")
+    with tempfile.TemporaryDirectory(prefix="glso-db-") as tmp:
+        plain = Path(tmp) / path.name.removesuffix(".gz")
+        try:
+            with gzip.open(path, "rb") as src, open(plain, "wb") as dst:
+                shutil.copyfileobj(src, dst)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise StoreError(f"{path}: not a gzip-compressed results database ({exc})") from None
+        try:
+            store = Store(plain, readonly=True)
+        except StoreError as exc:
+            raise StoreError(str(exc).replace(str(plain), str(path))) from None
+        store.path = path
+        with store:
+            yield store
+
+
 __all__ = [
     "DEFAULT_DB",
     "EXPORT_COLUMNS",
@@ -623,4 +654,5 @@ __all__ = [
     "Store",
     "StoreError",
     "canonical_json",
+    "open_readonly",
 ]
