@@ -2,12 +2,22 @@
 # The baselines-fast study (issue 7): run from the repository root. Resumable: rerun to continue
 # (finished runs are skipped, an interrupted run resumes where it stopped).
 #   sh benchmarks/results/baselines-fast/run.sh [WORKERS]
-# plan.toml holds the study: stage 2 (the issue's grid: flat and frozen, all five methods, 3 seeds,
-# 200 evaluations each, GHS's epsilon schedule scaled to the budget) and stage 3 (the ablations: glso
-# with the nopred and nogram VAEs of models/ on flat), run as one study, seed-major across both.
-# Stage 1 (session 1): flat, the four baselines, seed 0, 50 evaluations (deleted since).
+# plan.toml holds the study: the issue's grid (flat and frozen, all five methods, 3 seeds, 200
+# evaluations each, GHS's epsilon schedule scaled to the budget) and the ablations (glso with the
+# nopred and nogram VAEs of models/ on flat), as one study, in the order the plan gives.
+# The database is not committed; records/ is (one compressed file per run, `glso runs archive`).
+# This script first restores records/ into the database (nothing changes for runs the database
+# already holds as far), and archives the database into records/ when the study stops; to keep the
+# records of a study that is still running, run the archive line below by hand and commit records/.
 # Progress without running anything: add --status to the glso study line.
 set -e
 WORKERS=${1:-2}
-nice -n 19 glso study --plan benchmarks/results/baselines-fast/plan.toml \
-  --db benchmarks/results/baselines-fast/study.sqlite --workers "$WORKERS" --threads 1
+D=benchmarks/results/baselines-fast
+if ls "$D"/records/*.sqlite.gz > /dev/null 2>&1; then
+  glso runs merge "$D"/records/*.sqlite.gz --db "$D/study.sqlite" | tail -n 1
+fi
+status=0
+nice -n 19 glso study --plan "$D/plan.toml" --db "$D/study.sqlite" --workers "$WORKERS" --threads 1 \
+  || status=$?
+glso runs archive --db "$D/study.sqlite" -o "$D/records" | tail -n 1
+exit "$status"
