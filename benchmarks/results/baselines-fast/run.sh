@@ -12,6 +12,8 @@
 # Progress without running anything: add --status to the glso study line.
 set -e
 WORKERS=${1:-2}
+# the numerical stack the study was started with (constraints.txt); other versions give other records
+python benchmarks/check_versions.py
 D=benchmarks/results/baselines-fast
 if ls "$D"/records/*.sqlite.gz > /dev/null 2>&1; then
   glso runs merge "$D"/records/*.sqlite.gz --db "$D/study.sqlite" | tail -n 1
