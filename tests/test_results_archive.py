@@ -74,12 +74,11 @@ def test_finished_only_and_refusals(tmp_path):
             archive_runs(store, out)
         merge_databases(store, sorted(out.iterdir()))  # as the message says
         assert [a.action for a in archive_runs(store, out)] == ["up to date", "up to date"]
-        (reward,) = store.conn.execute(
-            "SELECT reward FROM evaluations WHERE step = 1 AND run_id = 1"
-        ).fetchone()
-        store.conn.execute("UPDATE evaluations SET reward = ? WHERE step = 1 AND run_id = 1", (reward + 1,))
+        # run 1 moves (its file would be rewritten), run 2's records change: nothing may be written
+        store.conn.execute("UPDATE runs SET status = 'stalled' WHERE id = 1")
+        store.conn.execute("UPDATE evaluations SET reward = reward + 1 WHERE step = 0 AND run_id = 2")
         before = digests(out)
-        with pytest.raises(StoreError, match=r"disagrees with .* at step 1"):
+        with pytest.raises(StoreError, match=r"disagrees with .*-s1-.* at step 0 \(if that run was deleted"):
             archive_runs(store, out)
         assert digests(out) == before  # every file is checked before any is written
     bad = tmp_path / "bad.sqlite.gz"
@@ -111,3 +110,119 @@ def test_archive_cli(tmp_path, capsys):
         assert exit_info.value.code != 0
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and ("no such" in err or "not a directory" in err)
+
+
+def test_a_study_keeps_its_runs_in_an_archive(tmp_path, capsys):
+    db, out = tmp_path / "study.sqlite", tmp_path / "records"
+    base = ["study", "--tasks", "flat", "--methods", "random,mcts", "--seeds", "1", "--budget", "2",
+            "--fidelity", "smoke", "--threads", "1", "--db", str(db)]  # fmt: skip
+    main([*base, "--archive", str(out)])
+    assert "archived 2 run(s) into" in capsys.readouterr().out
+    assert len(list(out.iterdir())) == 2
+    restored = tmp_path / "restored.sqlite"
+    main(["runs", "merge", *map(str, sorted(out.iterdir())), "--db", str(restored)])
+    assert contents(restored) == contents(db)
+    with Store(db) as store:  # the database now disagrees with its archive: the study refuses to start
+        store.conn.execute("UPDATE evaluations SET reward = reward + 1 WHERE step = 0")
+    before = digests(out)
+    for args, needle in (
+        ([*base, "--archive", str(out)], "disagrees with"),
+        ([*base, "--archive", str(tmp_path / "study.sqlite")], "not a directory"),
+        ([*base, "--archive", str(out), "--archive-every", "0"], "--archive-every"),
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            main(args)
+        assert exit_info.value.code != 0
+        err = capsys.readouterr().err.strip()
+        assert needle in err and len(err.splitlines()) == 1
+    assert digests(out) == before
+
+
+def test_periodic_archive_passes_while_a_run_writes(tmp_path):
+    import time
+
+    from glso.results.archive import PeriodicArchive
+
+    db, out = tmp_path / "study.sqlite", tmp_path / "records"
+    run_into(db, seeds=(0,), budget=2)
+    archiver = PeriodicArchive(db, out, every_s=0.05).start()
+    with Store(db) as store:  # a run writing while the thread archives
+        config = RunConfig("random", "flat", 30, seed=3, fidelity="smoke", threads=1)
+        Runner(store, config, evaluator=fake_evaluator).run()
+    deadline = time.monotonic() + 10
+    while archiver.passes < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert archiver.passes >= 3
+    last = archiver.stop()
+    assert [a.records for a in last] == [r.n_records for r in Store(db, readonly=True).list_runs()]
+    restored = tmp_path / "restored.sqlite"
+    with Store(restored) as dest:
+        merge_databases(dest, sorted(out.iterdir()))
+    assert contents(restored) == contents(db)
+
+
+def test_a_pass_is_one_snapshot_and_its_files_are_ordinary(tmp_path, monkeypatch):
+    import os
+
+    import glso.results.archive as archive
+
+    db, out = tmp_path / "study.sqlite", tmp_path / "records"
+    config = RunConfig("random", "flat", 9, seed=0, fidelity="smoke", threads=1)
+    with Store(db) as store:
+        Runner(store, config, evaluator=fake_evaluator).run(max_new=3)
+    writer = Store(db)
+    checked = archive._archived_state
+
+    def check_then_write(path, run, store):  # the run goes on writing while the pass runs
+        Runner(writer, config, evaluator=fake_evaluator).run(max_new=2)
+        return checked(path, run, store)
+
+    monkeypatch.setattr(archive, "_archived_state", check_then_write)
+    with Store(db, readonly=True) as store:
+        (action,) = archive_runs(store, out)
+    monkeypatch.undo()
+    writer.close()
+    with open_readonly(action.path) as single:
+        (run,) = single.list_runs()
+        assert run.n_records == action.records == 3  # what the pass saw, not the 2 records after it
+    with Store(db, readonly=True) as store:
+        assert store.list_runs()[0].n_records == 5
+    mask = os.umask(0)
+    os.umask(mask)
+    assert all((p.stat().st_mode & 0o777) == 0o666 & ~mask for p in out.iterdir())
+    assert not [p for p in out.iterdir() if p.name.startswith(archive.TEMP_PREFIX)]
+    with gzip.open(action.path) as f:
+        assert f.read(16) == b"SQLite format 3\x00"
+
+
+def test_damaged_files_stray_files_and_bad_outputs_are_one_line(tmp_path, capsys):
+    db, out = tmp_path / "study.sqlite", tmp_path / "records"
+    run_into(db, seeds=(0, 1), budget=3)
+    main(["runs", "archive", "--db", str(db), "-o", str(out)])
+    first = sorted(out.iterdir())[0]
+    raw = bytearray(gzip.decompress(first.read_bytes()))
+    raw[4096:8192] = b"\xff" * 4096  # a damaged page inside a well-formed gzip stream
+    damaged = tmp_path / "damaged.sqlite.gz"
+    damaged.write_bytes(gzip.compress(bytes(raw)))
+    capsys.readouterr()
+    with Store(db) as store:
+        store.delete_run(2)
+    main(["runs", "archive", "--db", str(db), "-o", str(out)])
+    assert "1 file(s) in" in capsys.readouterr().err  # run 2's file: a restore would bring it back
+    (tmp_path / "file").write_text("x")
+    for args, needle in (
+        (["runs", "merge", str(damaged), "--db", str(tmp_path / "m.sqlite")], "damaged.sqlite.gz: "),
+        (["runs", "archive", "--db", str(db), "-o", str(tmp_path / "file" / "sub")], "cannot be made"),
+    ):
+        with pytest.raises(SystemExit) as exit_info:
+            main(args)
+        assert exit_info.value.code != 0
+        err = capsys.readouterr().err.strip()
+        assert needle in err and len(err.splitlines()) == 1
+    with Store(db, readonly=True) as store:
+        run1 = out / archive_name(store.list_runs()[0])
+    run1.write_bytes(damaged.read_bytes())  # the archive's own file of run 1, damaged
+    with pytest.raises(SystemExit):
+        main(["runs", "archive", "--db", str(db), "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert run1.name in err and len(err.splitlines()) == 1

@@ -7,8 +7,8 @@
 # nopred and nogram VAEs of models/ on flat), as one study, in the order the plan gives.
 # The database is not committed; records/ is (one compressed file per run, `glso runs archive`).
 # This script first restores records/ into the database (nothing changes for runs the database
-# already holds as far), and archives the database into records/ when the study stops; to keep the
-# records of a study that is still running, run the archive line below by hand and commit records/.
+# already holds as far); the study archives the database into records/ every 10 minutes and when it
+# stops (and the last line again, for a study that was killed). Commit records/ to keep them.
 # Progress without running anything: add --status to the glso study line.
 set -e
 WORKERS=${1:-2}
@@ -20,6 +20,6 @@ if ls "$D"/records/*.sqlite.gz > /dev/null 2>&1; then
 fi
 status=0
 nice -n 19 glso study --plan "$D/plan.toml" --db "$D/study.sqlite" --workers "$WORKERS" --threads 1 \
-  || status=$?
+  --archive "$D/records" --archive-every 10 || status=$?
 glso runs archive --db "$D/study.sqlite" -o "$D/records" | tail -n 1
 exit "$status"

@@ -354,19 +354,26 @@ def runs_archive_cmd(
 ) -> None:
     """Write each run into a compressed file of its own (DIR/*.sqlite.gz), to commit or copy; only
     runs that moved are rewritten. `glso runs merge DIR/*.sqlite.gz --db DB` restores them."""
-    from glso.results.archive import archive_runs
+    from glso.results.archive import archive_runs, orphans
     from glso.results.store import Store
 
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: not a directory")
     with Store(db, readonly=True) as store:
         actions = archive_runs(store, output, finished_only=finished_only)
+        stray = orphans(output, store.list_runs())
     for a in actions:
         print(f"{a.path.name}: {a.label}: {a.action} ({a.records} records, {a.status})")
     written = sum(a.action == "written" for a in actions)
     size = sum(a.path.stat().st_size for a in actions) / 1e6
     print(f"archived {len(actions)} run(s) of {db} into {output}: {written} written, "
           f"{len(actions) - written} up to date, {size:.1f} MB in all")  # fmt: skip
+    if stray:
+        note = (
+            f"note: {len(stray)} file(s) in {output} hold runs that {db} lacks ({stray[0].name}, ...); "
+            f"a restore brings them back: delete them if those runs were deleted"
+        )
+        print(note, file=sys.stderr)
 
 
 @runs_app.command("verify")

@@ -17,6 +17,11 @@ methods, seeds, and optionally budget, fidelity, model, set, max_stall, with top
 as one study, seed-major across the grids (``load_plan``), e.g. a main comparison and its ablations
 with one progress view and no idle worker between them. A top-level ``order = "grid"`` runs the grids
 in the order written instead (each seed-major), to put some runs first.
+
+``--archive DIR`` keeps the study's runs in DIR as well, one compressed file per run
+(``glso.results.archive``): once before the first run (a conflict stops the study there), every
+``--archive-every`` minutes while it runs, and when it ends; ``glso runs merge DIR/*.sqlite.gz``
+restores them on another machine.
 """
 
 from __future__ import annotations
@@ -661,6 +666,13 @@ def study_cmd(
         bool, typer.Option("--status", help="Show each run's progress in --db and exit (runs nothing).")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the outcomes as JSON.")] = False,
+    archive: Annotated[
+        Path | None,
+        typer.Option("--archive", help="Also keep the runs in DIR, one file each (glso runs archive)."),
+    ] = None,
+    archive_every: Annotated[
+        float, typer.Option("--archive-every", help="Minutes between archive passes.")
+    ] = 10.0,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.control.fidelity import get_fidelity
@@ -714,14 +726,34 @@ def study_cmd(
             f"pass --db {old_default} to continue the study in it",
             file=sys.stderr,
         )
+    if archive_every <= 0:
+        raise GlsoError("--archive-every must be a positive number of minutes")
+    if archive is not None and archive.exists() and not archive.is_dir():
+        raise GlsoError(f"--archive {archive}: not a directory")
     db.parent.mkdir(parents=True, exist_ok=True)
+    archiver = None
+    if archive is not None:
+        from glso.results.archive import PeriodicArchive
+        from glso.results.store import Store
+
+        Store(db).close()  # a new study's database exists before the first pass reads it
+        archiver = PeriodicArchive(db, archive, archive_every * 60.0)
+        archiver.archive()  # a conflict with the archive stops the study before it runs anything
+        archiver.start()
     live = sys.stdout.isatty() and not as_json
     if not as_json:
         share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"
         print(
             f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
         )
-    outcomes = run_study(jobs, workers, live, quiet=as_json)
+    try:
+        outcomes = run_study(jobs, workers, live, quiet=as_json)
+    finally:
+        if archiver is not None:
+            actions = archiver.stop()
+            if not as_json:
+                written = sum(a.action == "written" for a in actions)
+                print(f"archived {len(actions)} run(s) into {archive} ({written} rewritten)")
     if as_json:
         print(json.dumps(outcomes, indent=1))
         return

@@ -625,15 +625,23 @@ def open_readonly(path: str | Path) -> Iterator[Store]:
     path = Path(path)
     if path.suffix != ".gz":
         with Store(path, readonly=True) as store:
+            _check_intact(store)
             yield store
         return
+    if path.is_dir():
+        raise StoreError(f"{path}: is a directory, not a results database")
     if not path.is_file():
         raise StoreError(f"{path}: no such results database")
     with tempfile.TemporaryDirectory(prefix="glso-db-") as tmp:
         plain = Path(tmp) / path.name.removesuffix(".gz")
         try:
             with gzip.open(path, "rb") as src, open(plain, "wb") as dst:
-                shutil.copyfileobj(src, dst)
+                try:
+                    shutil.copyfileobj(src, dst)
+                except OSError as exc:
+                    if exc.errno is not None:  # writing the copy failed (e.g. disk full), not reading
+                        raise StoreError(f"{path}: cannot decompress into {tmp} ({exc.strerror})") from None
+                    raise
         except (OSError, EOFError, zlib.error) as exc:
             raise StoreError(f"{path}: not a gzip-compressed results database ({exc})") from None
         try:
@@ -642,7 +650,18 @@ def open_readonly(path: str | Path) -> Iterator[Store]:
             raise StoreError(str(exc).replace(str(plain), str(path))) from None
         store.path = path
         with store:
+            _check_intact(store)
             yield store
+
+
+def _check_intact(store: Store) -> None:
+    """Raise ``StoreError`` naming the store's file when SQLite finds it damaged."""
+    try:
+        verdict = store.conn.execute("PRAGMA quick_check").fetchone()[0]
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{store.path}: a damaged results database ({exc})") from None
+    if verdict != "ok":
+        raise StoreError(f"{store.path}: a damaged results database ({verdict})")
 
 
 __all__ = [
