@@ -55,6 +55,38 @@ def test_evaluate_json_and_replay(capsys, design_path, tmp_path):
     assert json.loads(out)["reward"] == result["reward"]
 
 
+def test_evaluate_several_seeds_gives_each_episode_and_the_spread(capsys, design_path):
+    code, out, _ = run(
+        capsys,
+        "evaluate",
+        str(design_path),
+        "-t",
+        "flat",
+        "-f",
+        "smoke",
+        "-j",
+        "1",
+        "--seeds",
+        "1,2",
+        "--json",
+    )
+    assert code == 0
+    spread = json.loads(out)
+    assert spread["seeds"] == [1, 2] and spread["n"] == spread["n_valid"] == 2
+    alone = []
+    for seed in ("1", "2"):  # each episode is the one --seed gives
+        _, out, _ = run(capsys, "evaluate", str(design_path), "-t", "flat", "-f", "smoke", "-j", "1",
+                        "--seed", seed, "--json")  # fmt: skip
+        alone.append(json.loads(out)["reward"])
+    assert [r["reward"] for r in spread["results"]] == alone
+    assert spread["mean"] == pytest.approx(np.mean(alone)) and spread["max"] == max(alone)
+    assert spread["std"] == pytest.approx(np.std(alone, ddof=1))
+    code, out, _ = run(
+        capsys, "evaluate", str(design_path), "-t", "flat", "-f", "smoke", "-j", "1", "--seeds", "1-2"
+    )
+    assert code == 0 and "over 2 of 2 seed(s)" in out.splitlines()[-1]
+
+
 def test_evaluate_human_summary(capsys, design_path):
     code, out, _ = run(capsys, "evaluate", str(design_path), "-t", "ridged", "-f", "smoke", "-j", "1")
     assert code == 0
@@ -99,6 +131,9 @@ def test_videos_and_render(capsys, design_path, tmp_path):
         (["replay", "{design}", "--task", "flat", "--inputs", "{bad}"], "shape"),
         (["replay", "{design}", "--task", "flat", "--inputs", "nothing.npy"], "no such file"),
         (["render", "{design}", "-o", "robot.jpg"], ".png"),
+        (["evaluate", "{design}", "--task", "flat", "--seeds", "2", "--seed", "3"], "--seeds"),
+        (["evaluate", "{design}", "--task", "flat", "--seeds", "2", "--video", "a.mp4"], "--seeds"),
+        (["evaluate", "{design}", "--task", "flat", "--seeds", "-1"], "--seeds"),
     ],
 )
 def test_bad_input_is_one_line_error(capsys, design_path, tmp_path, argv, message):

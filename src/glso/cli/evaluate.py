@@ -93,6 +93,12 @@ def evaluate_cmd(
         ),
     ] = "reject",
     terrain_seed: TerrainSeedOpt = 0,
+    seeds: Annotated[
+        str | None,
+        typer.Option(
+            "--seeds", help="Several MPPI seeds (count 5, list 0,4,7 or range 1-4): the score's spread."
+        ),
+    ] = None,
 ) -> None:
     """Optimise a design's gait with MPPI on a task and report its score."""
     import numpy as np
@@ -105,6 +111,15 @@ def evaluate_cmd(
     _check_video(video)
     if threads is not None and threads < 1:
         raise GlsoError("--threads must be at least 1")
+    if seeds is not None:
+        from .study import parse_seeds
+
+        if video is not None or save_inputs is not None or seed != 0:
+            raise GlsoError("--seeds runs several episodes; --seed, --video and --save-inputs are for one")
+        seed_list = parse_seeds(seeds.strip())
+        robot = _load(design)
+        _evaluate_seeds(design, robot, the_task, fid, seed_list, threads, invalid_policy, as_json)
+        return
     robot = _load(design)
     if as_json:
         result = evaluate(robot, the_task, fid, seed, threads, invalid_policy)
@@ -154,6 +169,59 @@ def evaluate_cmd(
         print(f"inputs ({result.inputs.shape[0]} x {result.inputs.shape[1]}) saved to {save_inputs}")
     if video is not None and result.inputs is not None:
         print(f"video written to {video}")
+
+
+def seed_spread(rewards: list[float | None]) -> dict[str, Any]:
+    """Mean, standard deviation (n - 1), min and max of the valid rewards of several MPPI seeds."""
+    import numpy as np
+
+    valid = np.array([r for r in rewards if r is not None], dtype=float)
+    out: dict[str, Any] = {"n": len(rewards), "n_valid": int(valid.size)}
+    if valid.size:
+        out.update(
+            mean=float(valid.mean()),
+            std=float(valid.std(ddof=1)) if valid.size > 1 else 0.0,
+            min=float(valid.min()),
+            max=float(valid.max()),
+        )
+    return out
+
+
+def _evaluate_seeds(
+    design: Path,
+    robot: Any,
+    task: Any,
+    fid: Any,
+    seeds: list[int],
+    threads: int | None,
+    invalid_policy: str,
+    as_json: bool,
+) -> None:
+    """``glso evaluate --seeds``: one MPPI episode per seed, then the spread of the scores."""
+    from glso.control.evaluate import evaluate
+
+    results = []
+    for seed in seeds:
+        result = evaluate(robot, task, fid, seed, threads, invalid_policy)
+        results.append(result)
+        if not as_json:
+            shown = "invalid" if not result.valid else f"reward {result.reward:.4f}"
+            print(f"{design.name} on {result.task} [{result.fidelity}, seed {seed}]: {shown}; "
+                  f"{result.seconds:.1f} s")  # fmt: skip
+    spread = seed_spread([r.reward if r.valid else None for r in results])
+    if as_json:
+        out = {"design": str(design), "task": task.name, "fidelity": fid.name, "seeds": seeds, **spread}
+        out["results"] = [r.to_dict() for r in results]
+        print(json.dumps(out))
+        return
+    if not spread["n_valid"]:
+        print(f"{design.name}: no valid episode in {len(seeds)} seed(s)")
+        return
+    print(
+        f"{design.name} on {task.name} [{fid.name}]: reward {spread['mean']:.4f} +- {spread['std']:.4f} "
+        f"(sd; min {spread['min']:.4f}, max {spread['max']:.4f}) over {spread['n_valid']} of "
+        f"{len(seeds)} seed(s)"
+    )
 
 
 def _load_inputs(path: Path):
