@@ -200,3 +200,91 @@ def test_report_columns_default_to_fractions_of_the_budget(tmp_path, capsys):
     assert "| series | seeds | 2 evals | 4 evals | 8 evals | final (evals) |" in md
     header = (tmp_path / "r" / "summary.csv").read_text().splitlines()[0]
     assert "best_at_2_mean,best_at_4_mean,best_at_8_mean" in header
+
+
+def seeded_evaluator(calls):
+    """The fake evaluator's reward plus a seed-dependent luck term; counts its calls."""
+
+    def evaluate(graph, task, fidelity, seed, threads, policy):
+        calls.append(seed)
+        result = fake_evaluator(graph, task, fidelity, seed, threads, policy)
+        result.reward += 0.01 * (seed % 7) - 0.02
+        return result
+
+    return evaluate
+
+
+def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path, capsys):
+    from glso.results.rescore import load_cache
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for method in ("random", "mcts"):
+            for seed in (0, 1):
+                config = RunConfig(method, "flat", 6, seed=seed, fidelity="smoke", threads=1)
+                Runner(store, config, evaluator=fake_evaluator).run()
+        calls: list[int] = []
+        out = tmp_path / "r"
+        result = build_report(
+            store, out, video=False, image=False, reference="random", rescore=[0, 1, 2],
+            evaluator=seeded_evaluator(calls),
+        )  # fmt: skip
+        runs = store.list_runs()
+    rows = list(csv.DictReader((out / "rescore.csv").open()))
+    assert sorted((r["series"], r["seed"]) for r in rows) == [
+        ("mcts", "0"),
+        ("mcts", "1"),
+        ("random", "0"),
+        ("random", "1"),
+    ]
+    assert len(calls) == 3 * len({r["design_hash"] for r in rows})  # a design shared by runs: once
+    for row in rows:
+        run = next(r for r in runs if str(r.id) == row["run"])
+        assert float(row["recorded"]) == pytest.approx(run.best_reward)
+        # seeds 0, 1, 2 add -0.02, -0.01, 0.0 to the design's own reward: the mean is 0.01 below it
+        assert float(row["again_mean"]) == pytest.approx(run.best_reward - 0.01, abs=1e-6)
+        assert row["again_valid"] == row["again_seeds"] == "3"
+    md = result.markdown.read_text()
+    assert "Best designs scored again" in md and md.index("Best designs scored again") < md.index(
+        "Head to head"
+    )
+    table = md.split("Best designs scored again")[1].split("\n\n")[1]
+    assert table.splitlines()[0].startswith("| series | runs | recorded best | again |")
+    assert "| random | 2 |" in table and " - | - | - | - |" in table  # the reference has no pair with itself
+    # a second report evaluates nothing new, even after a killed writer left half a line
+    (out / "rescore.jsonl").open("a").write('{"task": "flat", "fid')
+    again: list[int] = []
+    with Store(db) as store:
+        build_report(
+            store, out, video=False, image=False, rescore=[0, 1, 2], evaluator=seeded_evaluator(again)
+        )
+        assert again == []
+        build_report(
+            store, out, video=False, image=False, rescore=[0, 1, 2, 3], evaluator=seeded_evaluator(again)
+        )
+    assert again and set(again) == {3}  # only the new seed
+    assert len(load_cache(out / "rescore.jsonl")) == len(calls) + len(again)
+
+
+def test_report_rescore_cli_runs_real_episodes(tmp_path, capsys):
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        Runner(store, RunConfig("random", "flat", 2, seed=0, fidelity="smoke", threads=1)).run()
+    main(
+        [
+            "report",
+            "--db",
+            str(db),
+            "-o",
+            str(tmp_path / "r"),
+            "--no-video",
+            "--rescore",
+            "2",
+            "--threads",
+            "1",
+        ]
+    )
+    (row,) = list(csv.DictReader((tmp_path / "r" / "rescore.csv").open()))
+    assert row["again_seeds"] == "2" and "rescore:" in capsys.readouterr().err

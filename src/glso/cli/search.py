@@ -439,15 +439,37 @@ def report_cmd(
         bool,
         typer.Option("--series-designs/--no-series-designs", help="Also show each series' best design."),
     ] = True,
+    rescore: Annotated[
+        int,
+        typer.Option(
+            "--rescore", min=0, help="Score each run's best design again with N other MPPI seeds (cached)."
+        ),
+    ] = 0,
+    threads: Annotated[
+        int | None,
+        typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default: all CPUs)."),
+    ] = None,
 ) -> None:
     """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
 
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
+
+    def progress(line: str) -> None:
+        print(f"  rescore: {line}", file=sys.stderr, flush=True)
+
     with Store(db, create=False) as store:
         result = build_report(
-            store, output, video=video, budgets=budgets, reference=reference, series_designs=series_designs
+            store,
+            output,
+            video=video,
+            budgets=budgets,
+            reference=reference,
+            series_designs=series_designs,
+            rescore=list(range(rescore)) if rescore else None,
+            threads=threads,
+            progress=progress,
         )
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():

@@ -41,6 +41,20 @@ import numpy as np
 from .plots import best_so_far, plot_best_so_far
 
 DEFAULT_BUDGETS = (50, 100, 250, 500)
+#: Columns of ``rescore.csv`` (``--rescore``): each run's best design, recorded and scored again.
+RESCORE_COLUMNS = (
+    "task",
+    "fidelity",
+    "series",
+    "seed",
+    "run",
+    "design_hash",
+    "recorded",
+    "again_mean",
+    "again_std",
+    "again_valid",
+    "again_seeds",
+)
 #: Columns of ``evaluations.csv``: every counted evaluation behind the curves, one row each.
 EVALUATION_COLUMNS = (
     "task",
@@ -242,6 +256,39 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
     return rows
 
 
+def rescore_rows(group: Group, rescored: list[Any], reference: str | None) -> list[dict[str, Any]]:
+    """One row per series of ``group``: its runs' recorded best rewards and the means of their best
+    designs scored again (``glso.results.rescore``); against ``reference``, the paired differences of
+    the re-scored means, seed by seed."""
+    by_run = {r.run.id: r for r in rescored if r.mean is not None}
+    rows = []
+    mine: dict[str, dict[int, float]] = {}
+    for name, runs in sorted(group.series.items()):
+        hits = [by_run[rc.run.id] for rc in runs if rc.run.id in by_run]
+        mine[name] = {h.run.seed: float(h.mean) for h in hits}
+        rows.append(
+            {
+                "series": name,
+                "runs": len(hits),
+                "recorded": [h.recorded for h in hits],
+                "again": [float(h.mean) for h in hits],
+                "spread": [h.std for h in hits if h.std is not None],
+            }
+        )
+    for row in rows:
+        row["reference"] = reference
+        row["paired"], row["wins"], row["losses"], row["difference"] = 0, 0, 0, None
+        if reference is None or row["series"] == reference or reference not in mine:
+            continue
+        ref, other = mine[reference], mine[row["series"]]
+        diffs = [ref[s] - other[s] for s in sorted(set(ref) & set(other))]
+        row["paired"] = len(diffs)
+        row["wins"] = sum(d > TIE_TOLERANCE for d in diffs)
+        row["losses"] = sum(d < -TIE_TOLERANCE for d in diffs)
+        row["difference"] = float(np.mean(diffs)) if diffs else None
+    return rows
+
+
 def _cell(values: list[float]) -> str:
     if not values:
         return "-"
@@ -264,10 +311,17 @@ def build_report(
     budgets: tuple[int, ...] | None = DEFAULT_BUDGETS,
     reference: str | None = None,
     series_designs: bool = True,
+    rescore: list[int] | None = None,
+    threads: int | None = None,
+    evaluator: Any = None,
+    progress: Any = None,
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
     head-to-head tables (default: ``default_reference``); ``budgets`` None chooses each task's table
-    columns from its runs' budgets (``auto_budgets``)."""
+    columns from its runs' budgets (``auto_budgets``). ``rescore`` (MPPI seeds) scores every run's
+    best design again with those seeds (``glso.results.rescore``; ``threads`` MPPI threads,
+    ``evaluator`` for tests, ``progress`` called with a line per new episode) and adds the table and
+    ``rescore.csv``."""
     from glso.search.runner import best_design_files
 
     out = Path(out_dir)
@@ -287,12 +341,23 @@ def build_report(
     all_rows: list[dict[str, Any]] = []
     duels: dict[str, list[dict[str, Any]]] = {}
     series_best: dict[str, dict[str, dict[str, Any]]] = {}
+    rescored: dict[str, list[Any]] = {}
+    again_rows: dict[str, list[dict[str, Any]]] = {}
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
             duels[group.name] = head_to_head(group, ref)
+        if rescore:
+            from .rescore import CACHE_NAME, rescore_runs
+
+            pairs = [(rc.run, rc.best) for runs in group.series.values() for rc in runs]
+            done = rescore_runs(
+                pairs, rescore, out / CACHE_NAME, threads=threads, evaluator=evaluator, progress=progress
+            )
+            rescored[group.name] = done
+            again_rows[group.name] = rescore_rows(group, done, ref)
         series = {name: [rc.curve for rc in runs] for name, runs in group.series.items()}
         figures[group.name] = plot_best_so_far(
             series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
@@ -365,10 +430,29 @@ def build_report(
                 + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
                 + _reach_csv(row)
             )
+    if rescore:
+        with (out / "rescore.csv").open("w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(RESCORE_COLUMNS)
+            for group in groups:
+                for r in rescored.get(group.name, []):
+                    cells = [_csv(r.recorded), _csv(r.mean), _csv(r.std), len(r.valid), len(r.rewards)]
+                    writer.writerow(
+                        [
+                            group.task,
+                            group.fidelity,
+                            r.run.series,
+                            r.run.seed,
+                            r.run.id,
+                            r.design_hash,
+                            *cells,
+                        ]
+                    )
     markdown = out / "report.md"
-    markdown.write_text(
-        _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
-    )
+    text = _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
+    if rescore:
+        text = _with_rescore(text, groups, again_rows, rescore)
+    markdown.write_text(text)
     return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
 
 
@@ -399,6 +483,55 @@ def _rel(path: Path, base: Path) -> str:
         return str(Path(path).resolve().relative_to(base.resolve()))
     except ValueError:
         return str(path)
+
+
+def _with_rescore(
+    text: str, groups: list[Group], again_rows: dict[str, list[dict[str, Any]]], seeds: list[int]
+) -> str:
+    """``text`` with each task's re-scored table inserted before that task's head-to-head table
+    (or at the end of the task's section)."""
+    sections = text.split("\n## ")
+    for group in groups:
+        rows = again_rows.get(group.name)
+        if not rows:
+            continue
+        ref = rows[0]["reference"]
+        table = [
+            f"Best designs scored again: each run's best design evaluated with {len(seeds)} other MPPI "
+            f"seeds ({', '.join(map(str, seeds))}); recorded = the run's best reward (one episode, the "
+            "maximum of the search), again = the mean of the new episodes; cells: mean [min, max] over "
+            "the runs. "
+            + (f"Against {ref}: the re-scored means paired by seed (wins / losses of {ref})." if ref else ""),
+            "",
+            "| series | runs | recorded best | again | recorded - again | seed sd of again |"
+            + (" paired seeds | wins | losses | mean difference |" if ref else ""),
+            "|---|---|---|---|---|---|" + ("---|---|---|---|" if ref else ""),
+        ]
+        for row in sorted(rows, key=lambda r: -np.mean(r["again"]) if r["again"] else np.inf):
+            gap = [a - b for a, b in zip(row["recorded"], row["again"], strict=True)]
+            sd = _fmt(float(np.mean(row["spread"]))) if row["spread"] else "-"
+            line = (
+                f"| {row['series']} | {row['runs']} | {_cell(row['recorded'])} | {_cell(row['again'])} "
+                f"| {_cell(gap)} | {sd} |"
+            )
+            if ref:
+                if row["series"] == ref:
+                    line += " - | - | - | - |"
+                else:
+                    line += (
+                        f" {row['paired']} | {row['wins']} | {row['losses']} | {_fmt(row['difference'])} |"
+                    )
+            table.append(line)
+        block = "\n".join(table) + "\n\n"
+        head = f"{group.task} ({group.fidelity} fidelity)"
+        for i, sec in enumerate(sections):
+            if sec.startswith(head + "\n"):
+                marker = "Head to head: "
+                at = sec.find(marker)
+                if at < 0:
+                    at = sec.find("Best design: ")
+                sections[i] = sec + "\n" + block if at < 0 else sec[:at] + block + sec[at:]
+    return "\n## ".join(sections)
 
 
 def _markdown(
@@ -542,6 +675,7 @@ def _markdown(
 
 __all__ = [
     "DEFAULT_BUDGETS",
+    "RESCORE_COLUMNS",
     "Group",
     "ReportResult",
     "RunCurve",
@@ -554,6 +688,7 @@ __all__ = [
     "evaluations_to_reach",
     "head_to_head",
     "random_level",
+    "rescore_rows",
     "series_slug",
     "table_rows",
 ]
