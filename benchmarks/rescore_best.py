@@ -24,27 +24,28 @@ from glso.cli.study import parse_seeds
 from glso.control.evaluate import as_robot, evaluate
 from glso.control.fidelity import get_fidelity
 from glso.control.task import get_task
+from glso.results.report import series_slug
 
 
 def best_designs(report: Path) -> list[dict]:
-    """(task, fidelity, series, design file, recorded reward) of every series' best design."""
-    recorded: dict[tuple[str, str, str], tuple[float, str]] = {}
+    """(task, fidelity, series, design file, recorded reward) of every series' best design: the
+    series named by its folder (``series_slug``), its reward the best that series recorded for it."""
+    recorded: dict[tuple[str, str, str, str], float] = {}
+    names: dict[tuple[str, str, str], str] = {}
     with open(report / "evaluations.csv") as f:
         for row in csv.DictReader(f):
+            names[(row["task"], row["fidelity"], series_slug(row["series"]))] = row["series"]
             if not row["reward"]:
                 continue
-            key = (row["task"], row["fidelity"], row["design_hash"])
-            reward = float(row["reward"])
-            if key not in recorded or reward > recorded[key][0]:
-                recorded[key] = (reward, row["series"])
+            key = (row["task"], row["fidelity"], row["series"], row["design_hash"])
+            recorded[key] = max(recorded.get(key, -float("inf")), float(row["reward"]))
     out = []
     for path in sorted(report.glob("best/*/series/*/best.json")):
         task, _, fidelity = path.parent.parent.parent.name.rpartition("-")
+        series = names[(task, fidelity, path.parent.name)]
         digest = json.loads(path.read_text())["hash"]
-        reward, series = recorded[(task, fidelity, digest)]
-        out.append(
-            dict(task=task, fidelity=fidelity, series=series, design=path, hash=digest, recorded=reward)
-        )
+        out.append(dict(task=task, fidelity=fidelity, series=series, design=path, hash=digest,
+                        recorded=recorded[(task, fidelity, series, digest)]))  # fmt: skip
     return out
 
 
@@ -53,28 +54,39 @@ def main() -> None:
     parser.add_argument("--report", type=Path, required=True, help="a glso report directory")
     parser.add_argument("--seeds", default="0-3", help="MPPI seeds: a count, list or range")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--log", type=Path, default=None, help="JSON lines (default: REPORT/rescore.jsonl)")
+    parser.add_argument(
+        "--log", type=Path, default=None, help="JSON lines (default: REPORT/rescore-best.jsonl)"
+    )
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
-    log = args.log or args.report / "rescore.jsonl"
+    log = args.log or args.report / "rescore-best.jsonl"  # not glso report's rescore.jsonl: other keys
     done: dict[tuple[str, str, int], dict] = {}
     if log.exists():
         for line in log.read_text().splitlines():
             if line.strip():
                 entry = json.loads(line)
-                done[(entry["task"], entry["hash"], entry["seed"])] = entry
+                key = (
+                    entry["task"],
+                    entry.get("fidelity", "fast"),
+                    entry["hash"],
+                    entry["seed"],
+                    entry.get("threads", 1),
+                )
+                done[key] = entry
     designs = best_designs(args.report)
     for d in designs:
         robot, task, fid = as_robot(d["design"]), get_task(d["task"]), get_fidelity(d["fidelity"])
         for seed in seeds:
-            if (d["task"], d["hash"], seed) in done:
+            key = (d["task"], d["fidelity"], d["hash"], seed, args.threads)
+            if key in done:
                 continue
             result = evaluate(robot, task, fid, seed, args.threads, "reject")
-            entry = dict(task=d["task"], series=d["series"], hash=d["hash"], seed=seed,
-                         reward=result.reward if result.valid else None, seconds=result.seconds)  # fmt: skip
+            entry = {k: d[k] for k in ("task", "fidelity", "series", "hash")}
+            entry.update(seed=seed, threads=args.threads, seconds=result.seconds)
+            entry["reward"] = result.reward if result.valid else None
             with open(log, "a") as f:
                 f.write(json.dumps(entry) + "\n")
-            done[(d["task"], d["hash"], seed)] = entry
+            done[key] = entry
             print(
                 f"{d['task']} {d['series']} seed {seed}: {entry['reward']} ({result.seconds:.0f} s)",
                 flush=True,
@@ -83,7 +95,7 @@ def main() -> None:
     print("| task | series | recorded | again: mean +- sd | min | max | recorded - mean |")
     print("|---|---|---|---|---|---|---|")
     for d in designs:
-        rewards = [done[(d["task"], d["hash"], s)]["reward"] for s in seeds]
+        rewards = [done[(d["task"], d["fidelity"], d["hash"], s, args.threads)]["reward"] for s in seeds]
         spread = seed_spread(rewards)
         if not spread["n_valid"]:
             print(f"| {d['task']} | {d['series']} | {d['recorded']:.4f} | invalid | | | |")

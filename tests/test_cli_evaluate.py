@@ -134,6 +134,7 @@ def test_videos_and_render(capsys, design_path, tmp_path):
         (["evaluate", "{design}", "--task", "flat", "--seeds", "2", "--seed", "3"], "--seeds"),
         (["evaluate", "{design}", "--task", "flat", "--seeds", "2", "--video", "a.mp4"], "--seeds"),
         (["evaluate", "{design}", "--task", "flat", "--seeds", "-1"], "--seeds"),
+        (["evaluate", "{design}", "--task", "flat", "--seeds", "1,1"], "a seed twice"),
     ],
 )
 def test_bad_input_is_one_line_error(capsys, design_path, tmp_path, argv, message):

@@ -202,68 +202,121 @@ def test_report_columns_default_to_fractions_of_the_budget(tmp_path, capsys):
     assert "best_at_2_mean,best_at_4_mean,best_at_8_mean" in header
 
 
-def seeded_evaluator(calls):
-    """The fake evaluator's reward plus a seed-dependent luck term; counts its calls."""
+def luck(digest, seed):
+    """A design's re-scored episode: its fake reward plus luck that differs by design and seed, or
+    None (invalid) for some (design, seed) pairs."""
+    v = int(digest[:6], 16)
+    if (v + seed) % 5 == 0:
+        return None
+    return 4.0 + (v % 89) / 89 + 0.05 * ((v * 7 + seed * 13) % 11) / 11 - 0.02
 
+
+def seeded_evaluator(calls):
     def evaluate(graph, task, fidelity, seed, threads, policy):
         calls.append(seed)
-        result = fake_evaluator(graph, task, fidelity, seed, threads, policy)
-        result.reward += 0.01 * (seed % 7) - 0.02
-        return result
+        reward = luck(design_hash(graph), seed)
+        return SimpleNamespace(
+            reward=reward, valid=reward is not None, reason=None, physics_steps=3, inputs=None
+        )
 
     return evaluate
 
 
-def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path, capsys):
+def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path):
     from glso.results.rescore import load_cache
 
-    db = tmp_path / "g.sqlite"
+    db, out, seeds = tmp_path / "g.sqlite", tmp_path / "r", [0, 1, 2, 3]
     with Store(db) as store:
-        for method in ("random", "mcts"):
-            for seed in (0, 1):
-                config = RunConfig(method, "flat", 6, seed=seed, fidelity="smoke", threads=1)
-                Runner(store, config, evaluator=fake_evaluator).run()
+        for method, task, seed in [(m, "flat", s) for m in ("random", "mcts") for s in (0, 1, 2)] + [
+            ("random", "frozen", 0)
+        ]:
+            config = RunConfig(method, task, 6, seed=seed, fidelity="smoke", threads=1)
+            Runner(store, config, evaluator=fake_evaluator).run()
         calls: list[int] = []
-        out = tmp_path / "r"
         result = build_report(
-            store, out, video=False, image=False, reference="random", rescore=[0, 1, 2],
+            store,
+            out,
+            video=False,
+            image=False,
+            reference="mcts",
+            rescore=seeds,
             evaluator=seeded_evaluator(calls),
-        )  # fmt: skip
-        runs = store.list_runs()
+        )
+        runs = {r.id: r for r in store.list_runs()}
     rows = list(csv.DictReader((out / "rescore.csv").open()))
-    assert sorted((r["series"], r["seed"]) for r in rows) == [
-        ("mcts", "0"),
-        ("mcts", "1"),
-        ("random", "0"),
-        ("random", "1"),
-    ]
-    assert len(calls) == 3 * len({r["design_hash"] for r in rows})  # a design shared by runs: once
+    designs = {(r["task"], r["design_hash"]) for r in rows}  # a design best in two runs of a task: once
+    assert len(rows) == 7 and len(calls) == len(seeds) * len(designs)
+    again = {}
     for row in rows:
-        run = next(r for r in runs if str(r.id) == row["run"])
+        run = runs[int(row["run"])]
         assert float(row["recorded"]) == pytest.approx(run.best_reward)
-        # seeds 0, 1, 2 add -0.02, -0.01, 0.0 to the design's own reward: the mean is 0.01 below it
-        assert float(row["again_mean"]) == pytest.approx(run.best_reward - 0.01, abs=1e-6)
-        assert row["again_valid"] == row["again_seeds"] == "3"
+        episodes = [luck(row["design_hash"], s) for s in seeds]
+        valid = [e for e in episodes if e is not None]
+        assert row["again_valid"] == str(len(valid)) and row["again_seeds"] == "4"
+        assert float(row["again_mean"]) == pytest.approx(np.mean(valid), abs=1e-6)
+        assert float(row["again_std"]) == pytest.approx(np.std(valid, ddof=1), abs=1e-6)
+        again[(row["task"], row["series"], run.seed)] = np.mean(valid)
     md = result.markdown.read_text()
-    assert "Best designs scored again" in md and md.index("Best designs scored again") < md.index(
-        "Head to head"
+    flat, frozen = md.split("## flat (smoke fidelity)")[1], md.split("## frozen (smoke fidelity)")[1]
+    flat = flat.split("\n## ")[0]
+    assert flat.index("Best designs scored again") < flat.index("Head to head")
+    table = flat.split("Best designs scored again")[1].split("\n\n")[1].splitlines()
+    assert table[0].startswith("| series | runs | recorded best | again | recorded - again |")
+    diffs = [again[("flat", "mcts", s)] - again[("flat", "random", s)] for s in (0, 1, 2)]
+    (random_row,) = [line for line in table if line.startswith("| random |")]
+    cells = [c.strip() for c in random_row.strip("|").split("|")]
+    assert cells[1] == "3" and cells[7:10] == ["3", str(sum(d > 0 for d in diffs)), "0"]
+    assert cells[10] == str(sum(d < 0 for d in diffs)) and float(cells[11]) == pytest.approx(
+        np.mean(diffs), abs=1e-4
     )
-    table = md.split("Best designs scored again")[1].split("\n\n")[1]
-    assert table.splitlines()[0].startswith("| series | runs | recorded best | again |")
-    assert "| random | 2 |" in table and " - | - | - | - |" in table  # the reference has no pair with itself
+    recorded = [
+        runs[int(r["run"])].best_reward for r in rows if r["task"] == "flat" and r["series"] == "random"
+    ]
+    assert cells[2].startswith(f"{np.mean(recorded):.4f}")
+    # frozen has no mcts run: its table has no paired columns
+    frozen_table = frozen.split("Best designs scored again")[1].split("\n\n")[1].splitlines()
+    assert "paired" not in frozen_table[0] and frozen_table[2].startswith("| random | 1 |")
     # a second report evaluates nothing new, even after a killed writer left half a line
     (out / "rescore.jsonl").open("a").write('{"task": "flat", "fid')
-    again: list[int] = []
+    more: list[int] = []
     with Store(db) as store:
+        build_report(store, out, video=False, image=False, rescore=seeds, evaluator=seeded_evaluator(more))
+        assert more == []
         build_report(
-            store, out, video=False, image=False, rescore=[0, 1, 2], evaluator=seeded_evaluator(again)
+            store, out, video=False, image=False, rescore=[*seeds, 9], evaluator=seeded_evaluator(more)
         )
-        assert again == []
+        assert more and set(more) == {9}  # only the new seed
         build_report(
-            store, out, video=False, image=False, rescore=[0, 1, 2, 3], evaluator=seeded_evaluator(again)
+            store, out, video=False, image=False, rescore=seeds, threads=2, evaluator=seeded_evaluator(more)
         )
-    assert again and set(again) == {3}  # only the new seed
-    assert len(load_cache(out / "rescore.jsonl")) == len(calls) + len(again)
+        assert more.count(0) == len(designs)  # other threads: other episodes
+    assert len(load_cache(out / "rescore.jsonl")) == len(calls) + len(more)
+
+
+def test_rescore_leaves_out_a_design_that_fails_with_a_warning(tmp_path):
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for seed in (0, 1):
+            Runner(
+                store,
+                RunConfig("random", "flat", 4, seed=seed, fidelity="smoke", threads=1),
+                evaluator=fake_evaluator,
+            ).run()
+        runs = store.list_runs()
+        bad = store.records(runs[0].id)
+        doomed = max((r for r in bad if r.counted), key=lambda r: r.reward).design_hash
+
+        def evaluator(graph, task, fidelity, seed, threads, policy):
+            if design_hash(graph) == doomed:
+                raise RuntimeError("the simulator fell over")
+            return seeded_evaluator([])(graph, task, fidelity, seed, threads, policy)
+
+        result = build_report(
+            store, tmp_path / "r", video=False, image=False, rescore=[0, 1], evaluator=evaluator
+        )
+    assert any("rescore: " in w and "the simulator fell over" in w for w in result.warnings)
+    rows = list(csv.DictReader((tmp_path / "r" / "rescore.csv").open()))
+    assert [r["run"] for r in rows] == [str(runs[1].id)]
 
 
 def test_report_rescore_cli_runs_real_episodes(tmp_path, capsys):

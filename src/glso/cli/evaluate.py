@@ -117,6 +117,8 @@ def evaluate_cmd(
         if video is not None or save_inputs is not None or seed != 0:
             raise GlsoError("--seeds runs several episodes; --seed, --video and --save-inputs are for one")
         seed_list = parse_seeds(seeds.strip())
+        if len(set(seed_list)) != len(seed_list):
+            raise GlsoError(f"--seeds {seeds!r}: a seed twice gives the same episode twice; name each once")
         robot = _load(design)
         _evaluate_seeds(design, robot, the_task, fid, seed_list, threads, invalid_policy, as_json)
         return

@@ -447,7 +447,7 @@ def report_cmd(
     ] = 0,
     threads: Annotated[
         int | None,
-        typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default: all CPUs)."),
+        typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default 1)."),
     ] = None,
 ) -> None:
     """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""

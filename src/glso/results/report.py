@@ -258,33 +258,42 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
 
 def rescore_rows(group: Group, rescored: list[Any], reference: str | None) -> list[dict[str, Any]]:
     """One row per series of ``group``: its runs' recorded best rewards and the means of their best
-    designs scored again (``glso.results.rescore``); against ``reference``, the paired differences of
-    the re-scored means, seed by seed."""
-    by_run = {r.run.id: r for r in rescored if r.mean is not None}
+    designs scored again (``glso.results.rescore``; runs none of whose new episodes was valid are
+    counted apart, in ``no_valid``); against ``reference``, the differences (reference - other) of
+    the re-scored means of runs paired by seed at the same evaluation count."""
+    by_run = {r.run.id: r for r in rescored}
     rows = []
-    mine: dict[str, dict[int, float]] = {}
+    mine: dict[str, dict[tuple[int, int], float]] = {}
     for name, runs in sorted(group.series.items()):
         hits = [by_run[rc.run.id] for rc in runs if rc.run.id in by_run]
-        mine[name] = {h.run.seed: float(h.mean) for h in hits}
+        scored = [h for h in hits if h.mean is not None]
+        pairs: dict[tuple[int, int], list[float]] = {}
+        for h in scored:
+            pairs.setdefault((h.run.seed, h.run.n_counted), []).append(float(h.mean))
+        mine[name] = {k: v[0] for k, v in pairs.items() if len(v) == 1}  # a seed run twice: unpaired
         rows.append(
             {
                 "series": name,
-                "runs": len(hits),
-                "recorded": [h.recorded for h in hits],
-                "again": [float(h.mean) for h in hits],
-                "spread": [h.std for h in hits if h.std is not None],
+                "runs": len(scored),
+                "no_valid": len(hits) - len(scored),
+                "episodes": sum(len(h.rewards) for h in hits),
+                "invalid": sum(len(h.rewards) - len(h.valid) for h in hits),
+                "recorded": [h.recorded for h in scored],
+                "again": [float(h.mean) for h in scored],
+                "spread": [h.std for h in scored if h.std is not None],
             }
         )
     for row in rows:
         row["reference"] = reference
-        row["paired"], row["wins"], row["losses"], row["difference"] = 0, 0, 0, None
+        row["paired"], row["wins"], row["ties"], row["losses"], row["difference"] = 0, 0, 0, 0, None
         if reference is None or row["series"] == reference or reference not in mine:
             continue
         ref, other = mine[reference], mine[row["series"]]
-        diffs = [ref[s] - other[s] for s in sorted(set(ref) & set(other))]
+        diffs = [ref[k] - other[k] for k in sorted(set(ref) & set(other))]
         row["paired"] = len(diffs)
         row["wins"] = sum(d > TIE_TOLERANCE for d in diffs)
         row["losses"] = sum(d < -TIE_TOLERANCE for d in diffs)
+        row["ties"] = len(diffs) - row["wins"] - row["losses"]
         row["difference"] = float(np.mean(diffs)) if diffs else None
     return rows
 
@@ -354,7 +363,13 @@ def build_report(
 
             pairs = [(rc.run, rc.best) for runs in group.series.values() for rc in runs]
             done = rescore_runs(
-                pairs, rescore, out / CACHE_NAME, threads=threads, evaluator=evaluator, progress=progress
+                pairs,
+                rescore,
+                out / CACHE_NAME,
+                threads=1 if threads is None else threads,
+                evaluator=evaluator,
+                progress=progress,
+                warnings=warnings,
             )
             rescored[group.name] = done
             again_rows[group.name] = rescore_rows(group, done, ref)
@@ -496,30 +511,41 @@ def _with_rescore(
         if not rows:
             continue
         ref = rows[0]["reference"]
+        if ref is not None and not any(r["series"] == ref for r in rows):
+            ref = None  # the reference has no run on this task
         table = [
             f"Best designs scored again: each run's best design evaluated with {len(seeds)} other MPPI "
             f"seeds ({', '.join(map(str, seeds))}); recorded = the run's best reward (one episode, the "
-            "maximum of the search), again = the mean of the new episodes; cells: mean [min, max] over "
-            "the runs. "
-            + (f"Against {ref}: the re-scored means paired by seed (wins / losses of {ref})." if ref else ""),
+            "maximum of the search), again = the mean of the new valid episodes; cells: mean [min, max] "
+            "over the runs with a valid new episode (runs with none: counted under invalid). "
+            + (
+                f"Against {ref}: the re-scored means of runs paired by seed at the same evaluation count "
+                f"(wins / ties / losses of {ref}; difference = {ref} - other)."
+                if ref
+                else ""
+            ),
             "",
-            "| series | runs | recorded best | again | recorded - again | seed sd of again |"
-            + (" paired seeds | wins | losses | mean difference |" if ref else ""),
-            "|---|---|---|---|---|---|" + ("---|---|---|---|" if ref else ""),
+            "| series | runs | recorded best | again | recorded - again | seed sd of again "
+            "| invalid episodes |" + (" paired | wins | ties | losses | mean difference |" if ref else ""),
+            "|---|---|---|---|---|---|---|" + ("---|---|---|---|---|" if ref else ""),
         ]
         for row in sorted(rows, key=lambda r: -np.mean(r["again"]) if r["again"] else np.inf):
             gap = [a - b for a, b in zip(row["recorded"], row["again"], strict=True)]
             sd = _fmt(float(np.mean(row["spread"]))) if row["spread"] else "-"
+            invalid = f"{row['invalid']}/{row['episodes']}"
+            if row["no_valid"]:
+                invalid += f" ({row['no_valid']} run(s) with none valid)"
             line = (
                 f"| {row['series']} | {row['runs']} | {_cell(row['recorded'])} | {_cell(row['again'])} "
-                f"| {_cell(gap)} | {sd} |"
+                f"| {_cell(gap)} | {sd} | {invalid} |"
             )
             if ref:
                 if row["series"] == ref:
-                    line += " - | - | - | - |"
+                    line += " - | - | - | - | - |"
                 else:
                     line += (
-                        f" {row['paired']} | {row['wins']} | {row['losses']} | {_fmt(row['difference'])} |"
+                        f" {row['paired']} | {row['wins']} | {row['ties']} | {row['losses']} "
+                        f"| {_fmt(row['difference'])} |"
                     )
             table.append(line)
         block = "\n".join(table) + "\n\n"

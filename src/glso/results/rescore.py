@@ -9,8 +9,9 @@ episodes beside the recorded best. Comparing methods on the re-scored value comp
 rather than their luck.
 
 Episodes are cached in ``rescore.jsonl`` in the report directory (one line per design, task,
-fidelity, policy and seed, appended as soon as it is known), so a report drawn again, or after more
-runs finished, evaluates only what is new, and a killed report loses at most one episode.
+fidelity, policy, seed, thread count and MuJoCo version, appended as soon as it is known), so a
+report drawn again, or after more runs finished, evaluates only what is new, and a killed report
+loses at most one episode. One MPPI thread by default, as the study's runs use.
 """
 
 from __future__ import annotations
@@ -50,8 +51,15 @@ class Rescored:
         return float(np.std(self.valid, ddof=1)) if len(self.valid) > 1 else None
 
 
-def _key(task: str, fidelity: str, policy: str, design_hash: str, seed: int) -> tuple:
-    return (task, fidelity, policy, design_hash, int(seed))
+#: What an episode depends on besides the design: the cache's key (the MuJoCo version included, so
+#: episodes of another build are not reused, as they would not reproduce).
+KEY_FIELDS = ("task", "fidelity", "policy", "design_hash", "seed", "threads", "mujoco")
+
+
+def _mujoco_version() -> str:
+    import mujoco
+
+    return str(mujoco.__version__)
 
 
 def load_cache(path: Path) -> dict[tuple, float | None]:
@@ -62,7 +70,7 @@ def load_cache(path: Path) -> dict[tuple, float | None]:
     for line in path.read_text().splitlines():
         try:
             e = json.loads(line)
-            cache[_key(e["task"], e["fidelity"], e["policy"], e["design_hash"], e["seed"])] = e["reward"]
+            cache[tuple(e[k] for k in KEY_FIELDS)] = e["reward"]
         except (ValueError, KeyError, TypeError):
             continue
     return cache
@@ -85,41 +93,50 @@ def rescore_runs(
     seeds: list[int],
     cache_path: Path,
     *,
-    threads: int | None = None,
+    threads: int = 1,
     evaluator: Callable[..., Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    warnings: list[str] | None = None,
 ) -> list[Rescored]:
-    """Score each (run, best record) of ``runs`` again with every seed of ``seeds`` (module
-    docstring); runs without a valid best record are left out."""
+    """Score each (run, best record) of ``runs`` again with every seed of ``seeds`` and ``threads``
+    MPPI threads (module docstring). Runs without a valid best record are left out, and so is a run
+    whose design does not load or whose evaluation fails, with a line in ``warnings``."""
     from glso.design.design_file import loads_design
     from glso.search.runner import default_evaluator
 
     evaluate = evaluator or default_evaluator
     cache = load_cache(cache_path)
+    version = _mujoco_version()
     out = []
     for run, best in runs:
         if best is None or not best.valid or best.reward is None:
             continue
         rewards: list[float | None] = []
         graph = None
-        for seed in seeds:
-            key = _key(run.task, run.fidelity, run.invalid_policy, best.design_hash, seed)
-            if key not in cache:
-                if graph is None:
-                    graph = loads_design(best.design_json, f"<run {run.id} step {best.step}>").graph
-                result = evaluate(graph, run.task, run.fidelity, seed, threads, run.invalid_policy)
-                reward = None
-                if result.valid and result.reward is not None and math.isfinite(float(result.reward)):
-                    reward = float(result.reward)
-                cache[key] = reward
-                entry = dict(zip(("task", "fidelity", "policy", "design_hash", "seed"), key, strict=True))
-                entry["reward"] = reward
-                _append(cache_path, json.dumps(entry))
-                if progress is not None:
-                    progress(f"{run.label}: best design, MPPI seed {seed}: {reward}")
-            rewards.append(cache[key])
+        try:
+            for seed in seeds:
+                values = (run.task, run.fidelity, run.invalid_policy, best.design_hash, int(seed))
+                key = (*values, int(threads), version)
+                if key not in cache:
+                    if graph is None:
+                        graph = loads_design(best.design_json, f"<run {run.id} step {best.step}>").graph
+                    result = evaluate(graph, run.task, run.fidelity, seed, threads, run.invalid_policy)
+                    reward = None
+                    if result.valid and result.reward is not None and math.isfinite(float(result.reward)):
+                        reward = float(result.reward)
+                    cache[key] = reward
+                    entry = dict(zip(KEY_FIELDS, key, strict=True))
+                    entry["reward"] = reward
+                    _append(cache_path, json.dumps(entry))
+                    if progress is not None:
+                        progress(f"{run.label}: best design, MPPI seed {seed}: {reward}")
+                rewards.append(cache[key])
+        except Exception as exc:  # one bad design must not cost the whole report
+            if warnings is not None:
+                warnings.append(f"rescore: {run.label}: left out ({type(exc).__name__}: {exc})")
+            continue
         out.append(Rescored(run, best.design_hash, float(best.reward), rewards))
     return out
 
 
-__all__ = ["CACHE_NAME", "Rescored", "load_cache", "rescore_runs"]
+__all__ = ["CACHE_NAME", "KEY_FIELDS", "Rescored", "load_cache", "rescore_runs"]
