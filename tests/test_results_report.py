@@ -232,6 +232,8 @@ def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path):
         ]:
             config = RunConfig(method, task, 6, seed=seed, fidelity="smoke", threads=1)
             Runner(store, config, evaluator=fake_evaluator).run()
+        unfinished = RunConfig("random", "flat", 50, seed=7, fidelity="smoke", threads=1)
+        Runner(store, unfinished, evaluator=fake_evaluator).run(max_new=3)  # still running: not re-scored
         calls: list[int] = []
         result = build_report(
             store,

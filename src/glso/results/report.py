@@ -361,7 +361,13 @@ def build_report(
         if rescore:
             from .rescore import CACHE_NAME, rescore_runs
 
-            pairs = [(rc.run, rc.best) for runs in group.series.values() for rc in runs]
+            # finished runs only: a running run's best design is still moving
+            pairs = [
+                (rc.run, rc.best)
+                for runs in group.series.values()
+                for rc in runs
+                if rc.run.status != "running"
+            ]
             done = rescore_runs(
                 pairs,
                 rescore,
@@ -514,10 +520,11 @@ def _with_rescore(
         if ref is not None and not any(r["series"] == ref for r in rows):
             ref = None  # the reference has no run on this task
         table = [
-            f"Best designs scored again: each run's best design evaluated with {len(seeds)} other MPPI "
-            f"seeds ({', '.join(map(str, seeds))}); recorded = the run's best reward (one episode, the "
-            "maximum of the search), again = the mean of the new valid episodes; cells: mean [min, max] "
-            "over the runs with a valid new episode (runs with none: counted under invalid). "
+            "Best designs scored again: each finished run's best design evaluated with "
+            f"{len(seeds)} other MPPI seeds ({', '.join(map(str, seeds))}); recorded = the run's best "
+            "reward (one episode, the maximum of the search), again = the mean of the new valid "
+            "episodes; cells: mean [min, max] over the runs with a valid new episode (runs with none: "
+            "counted under invalid). "
             + (
                 f"Against {ref}: the re-scored means of runs paired by seed at the same evaluation count "
                 f"(wins / ties / losses of {ref}; difference = {ref} - other)."
