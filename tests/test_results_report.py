@@ -278,6 +278,17 @@ def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path):
     # frozen has no mcts run: its table has no paired columns
     frozen_table = frozen.split("Best designs scored again")[1].split("\n\n")[1].splitlines()
     assert "paired" not in frozen_table[0] and frozen_table[2].startswith("| random | 1 |")
+    unfinished_only = tmp_path / "u.sqlite"
+    with Store(unfinished_only) as store:  # no finished run: no table at all
+        Runner(
+            store,
+            RunConfig("random", "flat", 50, seed=7, fidelity="smoke", threads=1),
+            evaluator=fake_evaluator,
+        ).run(max_new=3)
+        md_u = build_report(
+            store, tmp_path / "u", video=False, image=False, rescore=seeds, evaluator=seeded_evaluator([])
+        )
+    assert "Best designs scored again" not in md_u.markdown.read_text()
     # a second report evaluates nothing new, even after a killed writer left half a line
     (out / "rescore.jsonl").open("a").write('{"task": "flat", "fid')
     more: list[int] = []

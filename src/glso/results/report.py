@@ -513,8 +513,8 @@ def _with_rescore(
     (or at the end of the task's section)."""
     sections = text.split("\n## ")
     for group in groups:
-        rows = again_rows.get(group.name)
-        if not rows:
+        rows = [r for r in again_rows.get(group.name, []) if r["runs"] or r["no_valid"]]
+        if not rows:  # no finished run on this task yet
             continue
         ref = rows[0]["reference"]
         if ref is not None and not any(r["series"] == ref for r in rows):
