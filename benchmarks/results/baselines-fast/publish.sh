@@ -6,7 +6,9 @@
 #   sh benchmarks/results/baselines-fast/publish.sh
 set -e
 D=benchmarks/results/baselines-fast
-glso runs archive --db "$D/study.sqlite" -o "$D/records" | tail -n 1
+mkdir -p "$D/logs"
+glso runs archive --db "$D/study.sqlite" -o "$D/records" > "$D/logs/archive.log"
+tail -n 1 "$D/logs/archive.log"
 cache=$(mktemp)
 if [ -f "$D/report/rescore.jsonl" ]; then cp "$D/report/rescore.jsonl" "$cache"; fi
 rm -rf "$D/report"

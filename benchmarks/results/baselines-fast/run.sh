@@ -15,11 +15,14 @@ WORKERS=${1:-2}
 # the numerical stack the study was started with (constraints.txt); other versions give other records
 python benchmarks/check_versions.py
 D=benchmarks/results/baselines-fast
-if ls "$D"/records/*.sqlite.gz > /dev/null 2>&1; then
-  glso runs merge "$D"/records/*.sqlite.gz --db "$D/study.sqlite" | tail -n 1
+mkdir -p "$D/logs"
+if ls "$D"/records/*.sqlite.gz > /dev/null 2>&1; then  # a failed restore stops here (set -e)
+  glso runs merge "$D"/records/*.sqlite.gz --db "$D/study.sqlite" > "$D/logs/restore.log"
+  tail -n 1 "$D/logs/restore.log"
 fi
 status=0
 nice -n 19 glso study --plan "$D/plan.toml" --db "$D/study.sqlite" --workers "$WORKERS" --threads 1 \
   --archive "$D/records" --archive-every 10 || status=$?
-glso runs archive --db "$D/study.sqlite" -o "$D/records" | tail -n 1
+glso runs archive --db "$D/study.sqlite" -o "$D/records" > "$D/logs/archive.log" || status=$?
+tail -n 1 "$D/logs/archive.log"
 exit "$status"
