@@ -213,6 +213,86 @@ def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
         assert all(r.status == "running" and r.n_counted < 400 for r in store.list_runs())
 
 
+def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_path, capsys):
+    """SIGTERM on the study process: each worker stops right after its current record, runs not
+    started stay unstarted, the last archive pass holds every record and the exit status is 143."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from glso.cli.study import STOPPED_EXIT
+    from glso.results.store import open_readonly
+
+    if os.name != "posix":
+        pytest.skip("needs POSIX signals")
+    db, records = tmp_path / "s.sqlite", tmp_path / "records"
+    args = ["study", "--tasks", "flat", "--methods", "random", "--seeds", "3", "--budget", "400",
+            "--fidelity", "smoke", "--db", str(db), "--workers", "2", "--threads", "1",
+            "--archive", str(records), "--archive-every", "60"]  # fmt: skip
+    code = f"import sys\nfrom glso.cli import main\nsys.exit(main({args!r}))\n"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # wait until both workers have written records
+            if db.exists():
+                with Store(db, create=False) as store:
+                    if sum(1 for r in store.list_runs() if r.n_records > 0) == 2:
+                        break
+            time.sleep(0.5)
+        else:
+            pytest.fail("the study wrote no records")
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == STOPPED_EXIT, err
+    assert "study stopped (SIGTERM): 3 of 3 run(s) unfinished" in err, out
+    assert "archived 2 run(s)" in out
+    with Store(db, create=False) as store:
+        runs = store.list_runs()
+        assert len(runs) == 2 and all(r.status == "running" and 0 < r.n_counted < 400 for r in runs)
+        counts = {r.key: r.n_records for r in runs}
+    for path in sorted(records.glob("*.sqlite.gz")):  # the final pass has each run's last record
+        with open_readonly(path) as archived:
+            (run,) = archived.list_runs()
+            assert run.n_records == counts[run.key]
+    main([*args[:-4], "--status", "--json"])  # a rerun resumes them (resuming is tested above)
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["status"] for r in rows] == ["running", "running", "not started"]
+
+
+def test_run_job_ends_after_the_record_during_which_stop_was_set(tmp_path):
+    import threading
+
+    from glso.cli.study import NOT_STARTED, build_jobs, run_job
+
+    db = tmp_path / "s.sqlite"
+    (job,) = build_jobs(["flat"], ["random"], [0], 50, "smoke", db, None, 1, {}, 100)
+    stop = threading.Event()
+    events: list[tuple] = []
+
+    class _Events:
+        def put(self, item: tuple) -> None:
+            events.append(item)
+            if item[1] == "record" and item[2] == 3:
+                stop.set()  # as SIGTERM would, while the third evaluation is recorded
+
+    outcome = run_job(job, _Events(), stop=stop)
+    assert (outcome["status"], outcome["evaluations"]) == ("stopped", 3)
+    assert events[-1][1:3] == ("end", 3) and events[-1][-1] == "stopped"
+    with Store(db, create=False) as store:
+        (run,) = store.list_runs()
+        assert run.status == "running" and run.n_counted == 3
+    assert run_job(job, None, stop=stop)["status"] == NOT_STARTED  # nothing begins once stopped
+    with Store(db, create=False) as store:
+        assert store.list_runs()[0].n_counted == 3
+
+
 def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
     db = tmp_path / "study.sqlite"
     base = ["study", "--tasks", "flat", "--methods", "random,glso", "--model", "toy", "--fidelity", "smoke",

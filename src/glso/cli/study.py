@@ -22,6 +22,10 @@ in the order written instead (each seed-major), to put some runs first.
 (``glso.results.archive``): once before the first run (a conflict stops the study there), every
 ``--archive-every`` minutes while it runs, and when it ends; ``glso runs merge DIR/*.sqlite.gz``
 restores them on another machine.
+
+SIGTERM (``kill``, a batch system's time limit) stops a study gracefully: each running run stops
+right after its current evaluation is recorded, runs not started are not, the last archive pass is
+written, and the study exits with status 143; a rerun resumes every stopped run where it stopped.
 """
 
 from __future__ import annotations
@@ -29,7 +33,9 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import signal
 import sys
+import threading
 import time
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -285,14 +291,25 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
 
 #: Exit status of a worker that found its study process gone.
 ORPHAN_EXIT = 3
+#: Exit status of a study stopped by SIGTERM (128 + the signal's number, as a shell reports it).
+STOPPED_EXIT = 128 + int(signal.SIGTERM)
 
 
-def run_job(job: Job, events: Any = None, parent_pid: int | None = None) -> dict[str, Any]:
+#: The outcome status of a job the study was stopped before (``run_study`` leaves these out).
+NOT_STARTED = "not started"
+
+
+class _Stopped(Exception):
+    """Raised from a run's record callback when the study was asked to stop."""
+
+
+def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None) -> dict[str, Any]:
     """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples.
 
     With ``parent_pid`` (set for worker processes) the job stops, right after writing its latest
     record, once its parent is no longer that process: a killed study leaves no worker running on
-    (a rerun of the study resumes the run where the worker stopped)."""
+    (a rerun of the study resumes the run where the worker stopped). With ``stop`` (an event), the
+    job ends right after the record during which it was set, with status ``stopped``."""
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner
 
@@ -316,6 +333,8 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None) -> dict
         threads=job.threads,
     )
     start = time.perf_counter()
+    if stop is not None and stop.is_set():  # a job a worker took up after the study was stopped
+        return _outcome(job, NOT_STARTED, 0, None, 0.0, True)
     try:
         with Store(job.db) as store:
             runner = Runner(store, config, max_stall=job.max_stall)
@@ -325,14 +344,22 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None) -> dict
                 return _outcome(job, existing.status, existing.n_counted, existing.best_reward, 0.0, True)
             done = 0 if existing is None else existing.n_counted
             emit("start", done, None if existing is None else existing.best_reward)
+            latest: list[Any] = [done, None if existing is None else existing.best_reward]
 
             def on_record(record: Any, n_counted: int, best: Any) -> None:
                 if parent_pid is not None and os.getppid() != parent_pid:
                     os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
-                emit("record", n_counted, None if best is None else best.reward)
+                latest[:] = [n_counted, None if best is None else best.reward]
+                emit("record", *latest)
+                if stop is not None and stop.is_set():
+                    raise _Stopped  # the record is committed; the run resumes from the next one
 
             runner.on_record = on_record
-            result = runner.run()
+            try:
+                result = runner.run()
+            except _Stopped:
+                emit("end", *latest, "stopped")
+                return _outcome(job, "stopped", latest[0], latest[1], time.perf_counter() - start, False)
             best = None if result.best is None else result.best.reward
             emit("end", result.n_counted, best, result.status)
             return _outcome(job, result.status, result.n_counted, best, time.perf_counter() - start, False)
@@ -434,22 +461,47 @@ class StudyView:
 
 
 _worker_events: Any = None
+_worker_stop: Any = None
 
 
-def _worker_init(events: Any) -> None:
-    """Pool initializer: keep the study's event queue for the jobs this worker process runs."""
-    global _worker_events
-    _worker_events = events
+def _worker_init(events: Any, stop: Any = None) -> None:
+    """Pool initializer: keep the study's event queue and stop event for the jobs this worker runs."""
+    global _worker_events, _worker_stop
+    _worker_events, _worker_stop = events, stop
 
 
 def _worker_run_job(job: Job, parent_pid: int) -> dict[str, Any]:
-    return run_job(job, _worker_events, parent_pid)
+    return run_job(job, _worker_events, parent_pid, _worker_stop)
 
 
-def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) -> list[dict[str, Any]]:
-    """Run every job (``workers`` at a time) and return their outcomes in grid order."""
+class _SigtermStop:
+    """While active, SIGTERM sets ``event`` (a graceful stop, module docstring) instead of killing
+    the process. Only the main thread can take a signal; elsewhere this does nothing."""
+
+    def __init__(self, event: Any) -> None:
+        self.event = event
+        self.previous: Any = None
+        self.active = threading.current_thread() is threading.main_thread()
+
+    def __enter__(self) -> _SigtermStop:
+        if self.active:
+            self.previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.event.set())
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.active:
+            signal.signal(signal.SIGTERM, self.previous)
+
+
+def run_study(
+    jobs: list[Job], workers: int, live: bool, quiet: bool = False, stop: Any = None
+) -> list[dict[str, Any]]:
+    """Run every job (``workers`` at a time) and return their outcomes in grid order. Once ``stop``
+    (an event, set e.g. by SIGTERM) is set, running jobs end after their current record and jobs not
+    started are left out of the outcomes."""
     view = StudyView(jobs, live and not quiet, quiet)
     outcomes: dict[int, dict[str, Any]] = {}
+    stop = stop if stop is not None else threading.Event()
     try:
         if workers <= 1:
 
@@ -457,8 +509,13 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
                 def put(self, item: tuple) -> None:
                     view.event(*item)
 
-            for job in jobs:
-                outcomes[job.index] = run_job(job, _Direct())
+            with _SigtermStop(stop):
+                for job in jobs:
+                    if stop.is_set():
+                        break
+                    outcomes[job.index] = run_job(job, _Direct(), stop=stop)
+                    if outcomes[job.index]["status"] == NOT_STARTED:
+                        del outcomes[job.index]
         else:
             import multiprocessing as mp
             import queue as queue_mod
@@ -468,21 +525,34 @@ def run_study(jobs: list[Job], workers: int, live: bool, quiet: bool = False) ->
             # The event queue reaches the workers when they start (pool initializer), not through a
             # Manager: a Manager is a server process of its own, which outlived a killed study.
             events = ctx.Queue()
-            with ProcessPoolExecutor(
-                max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(events,)
-            ) as pool:
+            worker_stop = ctx.Event()  # the workers' copy of ``stop``
+            with (
+                _SigtermStop(stop),
+                ProcessPoolExecutor(
+                    max_workers=workers,
+                    mp_context=ctx,
+                    initializer=_worker_init,
+                    initargs=(events, worker_stop),
+                ) as pool,
+            ):
                 me = os.getpid()
                 futures = {pool.submit(_worker_run_job, job, me): job for job in jobs}
                 pending = set(futures)
                 while pending:
+                    until = time.monotonic() + 0.2  # a busy queue must not delay a stop or a result
                     try:
-                        while True:
+                        while time.monotonic() < until:
                             view.event(*events.get(timeout=0.2))
                     except queue_mod.Empty:
                         pass
+                    if stop.is_set() and not worker_stop.is_set():
+                        worker_stop.set()
+                        for fut in pending:
+                            fut.cancel()  # only jobs no worker has begun; running ones stop themselves
                     for fut in [f for f in pending if f.done()]:
                         pending.discard(fut)
-                        outcomes[futures[fut].index] = fut.result()
+                        if not fut.cancelled() and (outcome := fut.result())["status"] != NOT_STARTED:
+                            outcomes[futures[fut].index] = outcome
             try:  # the last events of the jobs (a worker flushes its queue before it exits)
                 while True:
                     view.event(*events.get(timeout=0.05))
@@ -746,8 +816,9 @@ def study_cmd(
         print(
             f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
         )
+    stop = threading.Event()
     try:
-        outcomes = run_study(jobs, workers, live, quiet=as_json)
+        outcomes = run_study(jobs, workers, live, quiet=as_json, stop=stop)
     finally:
         if archiver is not None:
             actions = archiver.stop()
@@ -756,11 +827,18 @@ def study_cmd(
                 print(f"archived {len(actions)} run(s) into {archive} ({written} rewritten)")
     if as_json:
         print(json.dumps(outcomes, indent=1))
-        return
-    _summary(outcomes)
-    errors = [o for o in outcomes if o["status"] == "error"]
+    else:
+        _summary(outcomes)
+    errors = [] if as_json else [o for o in outcomes if o["status"] == "error"]  # JSON carries them
     for o in errors:
         print(f"error: {o['label']}: {o['error']}", file=sys.stderr)
+    if stop.is_set():
+        left = len(jobs) - sum(o["status"] in ("done", "stalled") for o in outcomes)
+        print(
+            f"study stopped (SIGTERM): {left} of {len(jobs)} run(s) unfinished; rerun to resume",
+            file=sys.stderr,
+        )
+        raise typer.Exit(STOPPED_EXIT)
     if errors:
         raise typer.Exit(1)
 
