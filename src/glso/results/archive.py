@@ -27,7 +27,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from .merge import MergeAction, _compared, _copy_run, _first_difference, _settings
+from .runcopy import compared_records, copy_run, first_difference, run_settings
 from .store import RunInfo, Store, StoreError, open_readonly
 
 #: Suffix of an archived run's file.
@@ -70,19 +70,19 @@ def _archived_state(path: Path, run: RunInfo, db: Store) -> tuple[int, str] | No
             runs = archived.list_runs()
             if len(runs) != 1 or runs[0].key != run.key:
                 raise StoreError(f"{path}: holds other runs than {run.label}; not an archive of it")
-            theirs = _compared(archived, runs[0].id)
-            settings = _settings(archived, runs[0])
+            theirs = compared_records(archived, runs[0].id)
+            settings = run_settings(archived, runs[0])
         except sqlite3.Error as exc:
             raise StoreError(f"{path}: not a usable results database ({exc})") from None
-    mine = _compared(db, run.id)
-    if settings != _settings(db, run):
+    mine = compared_records(db, run.id)
+    if settings != run_settings(db, run):
         raise StoreError(f"{path}: holds {run.label} started under other settings than {db.path}'s")
     if len(theirs) > len(mine):
         raise StoreError(
             f"{path}: holds {len(theirs)} records of {run.label}, the database {len(mine)}; "
             f"merge the archive into the database first (glso runs merge)"
         )
-    step = _first_difference(theirs, mine)
+    step = first_difference(theirs, mine)
     if step is not None:
         raise StoreError(
             f"{path}: disagrees with {db.path}: {run.label} at step {step} "
@@ -97,8 +97,7 @@ def _write(db: Store, run: RunInfo, path: Path) -> None:
     with tempfile.TemporaryDirectory(prefix="glso-archive-") as tmp:
         plain = Path(tmp) / "run.sqlite"
         with Store(plain) as single:
-            action = MergeAction(db.path, run.key, run.label, "new", run.n_records, run.status)
-            _copy_run(single, db, run, None, action)
+            copy_run(single, db, run, None, run.status)
             single.conn.execute("PRAGMA journal_mode=DELETE")
             single.conn.execute("VACUUM")
         partial = path.parent / f"{TEMP_PREFIX}{secrets.token_hex(6)}"

@@ -30,20 +30,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .store import RunInfo, Store, StoreError, canonical_json, open_readonly
-
-#: Columns of a record that must agree for two databases to hold the same run.
-_COMPARED = (
-    "step",
-    "eval_index",
-    "design_hash",
-    "reward",
-    "valid",
-    "repeat",
-    "repeat_of",
-    "counted",
-    "latent",
-)
+from .runcopy import compared_records, copy_run, first_difference, run_settings
+from .store import RunInfo, Store, StoreError, open_readonly
 
 
 @dataclass
@@ -56,38 +44,6 @@ class MergeAction:
     action: str
     records: int  # records copied
     status: str  # the run's status in the destination afterwards
-
-
-def _columns(store: Store, table: str) -> list[str]:
-    return [row[1] for row in store.conn.execute(f"PRAGMA table_info({table})")]
-
-
-def _compared(store: Store, run_id: int) -> list[tuple[Any, ...]]:
-    cols = ", ".join(_COMPARED)
-    return [
-        tuple(row)
-        for row in store.conn.execute(
-            f"SELECT {cols} FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
-        )
-    ]
-
-
-def _settings(store: Store, run: RunInfo) -> tuple[Any, ...]:
-    """What the run was started under; options it predates count at their compatible values."""
-    from glso.search.base import SearchError, get_method
-
-    try:
-        options = get_method(run.method).stored_options(run.resolved_options)
-    except SearchError:  # a method of a plugin that is not installed here: compare as stored
-        options = run.resolved_options
-    return canonical_json(options), run.invalid_policy, run.counts_invalid
-
-
-def _first_difference(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> int | None:
-    for step, (x, y) in enumerate(zip(a, b, strict=False)):
-        if x != y:
-            return step
-    return None
 
 
 def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None, MergeAction]]:
@@ -113,46 +69,6 @@ def plan_merge(dest: Store, source: Store) -> list[tuple[RunInfo, RunInfo | None
     return plan
 
 
-def _copy_run(dest: Store, source: Store, run: RunInfo, mine: RunInfo | None, action: MergeAction) -> None:
-    run_cols = [c for c in _columns(source, "runs") if c != "id"]
-    eval_cols = _columns(source, "evaluations")
-    if run_cols != [c for c in _columns(dest, "runs") if c != "id"] or eval_cols != _columns(
-        dest, "evaluations"
-    ):
-        raise StoreError(f"{source.path} and {dest.path} have different table layouts")
-    with dest.transaction() as conn:
-        if mine is None:
-            row = source.conn.execute(
-                f"SELECT {', '.join(run_cols)} FROM runs WHERE id = ?", (run.id,)
-            ).fetchone()
-            marks = ", ".join("?" for _ in run_cols)
-            cursor = conn.execute(f"INSERT INTO runs ({', '.join(run_cols)}) VALUES ({marks})", tuple(row))
-            run_id, start = int(cursor.lastrowid), 0
-        else:
-            run_id, start = mine.id, mine.n_records
-            if (
-                conn.execute("SELECT COUNT(*) FROM evaluations WHERE run_id = ?", (run_id,)).fetchone()[0]
-                != start
-            ):
-                raise StoreError(
-                    f"{dest.path}: {mine.label} changed during the merge; is a study running it?"
-                )
-        rows = source.conn.execute(
-            f"SELECT {', '.join(eval_cols)} FROM evaluations WHERE run_id = ? AND step >= ? ORDER BY step",
-            (run.id, start),
-        ).fetchall()
-        at = eval_cols.index("run_id")
-        marks = ", ".join("?" for _ in eval_cols)
-        conn.executemany(
-            f"INSERT INTO evaluations ({', '.join(eval_cols)}) VALUES ({marks})",
-            [(*row[:at], run_id, *row[at + 1 :]) for row in rows],
-        )
-        conn.execute(
-            "UPDATE runs SET status = ?, updated_at = MAX(updated_at, ?) WHERE id = ?",
-            (action.status, run.updated_at, run_id),
-        )
-
-
 def check_sources(dest: Store, sources: list[Store]) -> None:
     """Raise ``StoreError`` on the first conflict among ``dest`` and the sources, before any write:
     a run of a source checked against the longest copy of it seen so far (in ``dest`` or in an
@@ -167,16 +83,17 @@ def check_sources(dest: Store, sources: list[Store]) -> None:
                 if target is not None:
                     mine = dest.get_run(int(target[0]))
                     seen[run.key] = (
-                        _settings(dest, mine),
-                        _compared(dest, mine.id),
+                        run_settings(dest, mine),
+                        compared_records(dest, mine.id),
                         f"{dest.path}: {mine.label}",
                     )
-            theirs = (_settings(source, run), _compared(source, run.id), f"{source.path}: {run.label}")
+            where_theirs = f"{source.path}: {run.label}"
+            theirs = (run_settings(source, run), compared_records(source, run.id), where_theirs)
             if run.key in seen:
                 settings, rows, where = seen[run.key]
                 if settings != theirs[0]:
                     raise StoreError(f"{theirs[2]} and {where} have the same identity but other settings")
-                step = _first_difference(theirs[1], rows)
+                step = first_difference(theirs[1], rows)
                 if step is not None:
                     raise StoreError(
                         f"{theirs[2]} and {where} disagree at step {step}; they are not the same run"
@@ -205,7 +122,7 @@ def _merge_opened(dest: Store, opened: list[Store]) -> list[MergeAction]:
         for source in opened:
             for run, mine, action in plan_merge(dest, source):
                 if action.action != "up to date" or (mine is not None and action.status != mine.status):
-                    _copy_run(dest, source, run, mine, action)
+                    copy_run(dest, source, run, mine, action.status)
                 actions.append(action)
         return actions
     except sqlite3.Error as exc:  # e.g. the destination locked by a running study
