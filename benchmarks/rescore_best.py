@@ -1,15 +1,16 @@
 """The best designs of a report, scored again with other MPPI seeds: how much of each method's best
 reward is the design, and how much the one MPPI episode that found it (issue 7).
 
-A search keeps the maximum over its evaluations, and every evaluation is one seeded MPPI episode, so
-the best reward a run reports is biased upwards by the episode's luck (the winner's curse). This
-script takes every best design that ``glso report`` wrote (``DIR/best/<task>-<fidelity>/series/*/
-best.json``), evaluates it with each of ``--seeds`` (MPPI seeds other than the search's, which come
-from a hash of the run seed and step), and prints, per task and series, the reward the search
-recorded against the mean, spread and range of the new episodes. Each episode is appended to a
-JSON-lines log as soon as it is known; rerunning with the same log skips the episodes done.
+``glso report --rescore N`` does this for the runs of a database. This script does it from a report
+directory alone (``evaluations.csv`` and ``best/<task>-<fidelity>/series/*/best.json``), for a report
+whose database is gone: it takes every series' best design, evaluates it with each of ``--seeds``
+(MPPI seeds other than the search's, which come from a hash of the run seed and step) through the
+same code as ``glso report --rescore`` (``glso.results.rescore``, whose cache ``REPORT/rescore.jsonl``
+it shares, so a killed run loses at most one episode and a rerun evaluates only what is missing), and
+prints, per task and series, the reward the search recorded against the mean, spread and range of
+the new episodes.
 
-Usage: python benchmarks/rescore_best.py --report DIR [--seeds 0-3] [--threads 1] [--log FILE]
+Usage: python benchmarks/rescore_best.py --report DIR [--seeds 0-3] [--threads 1] [--policy reject]
 """
 
 from __future__ import annotations
@@ -18,13 +19,11 @@ import argparse
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
-from glso.cli.evaluate import seed_spread
 from glso.cli.study import parse_seeds
-from glso.control.evaluate import as_robot, evaluate
-from glso.control.fidelity import get_fidelity
-from glso.control.task import get_task
 from glso.results.report import series_slug
+from glso.results.rescore import CACHE_NAME, rescore_runs
 
 
 def best_designs(report: Path) -> list[dict]:
@@ -49,60 +48,50 @@ def best_designs(report: Path) -> list[dict]:
     return out
 
 
+def as_run(d: dict, policy: str) -> tuple[SimpleNamespace, SimpleNamespace]:
+    """A series' best design as the (run, best record) pair ``rescore_runs`` takes."""
+    run = SimpleNamespace(id=0, label=f"{d['task']} {d['series']}", task=d["task"],
+                          fidelity=d["fidelity"], invalid_policy=policy)  # fmt: skip
+    best = SimpleNamespace(valid=True, reward=d["recorded"], design_hash=d["hash"], step=0,
+                           design_json=d["design"].read_text())  # fmt: skip
+    return run, best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--report", type=Path, required=True, help="a glso report directory")
     parser.add_argument("--seeds", default="0-3", help="MPPI seeds: a count, list or range")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument(
-        "--log", type=Path, default=None, help="JSON lines (default: REPORT/rescore-best.jsonl)"
-    )
+    parser.add_argument("--policy", default="reject", help="invalid-design policy of the episodes")
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
-    log = args.log or args.report / "rescore-best.jsonl"  # not glso report's rescore.jsonl: other keys
-    done: dict[tuple[str, str, int], dict] = {}
-    if log.exists():
-        for line in log.read_text().splitlines():
-            if line.strip():
-                entry = json.loads(line)
-                key = (
-                    entry["task"],
-                    entry.get("fidelity", "fast"),
-                    entry["hash"],
-                    entry["seed"],
-                    entry.get("threads", 1),
-                )
-                done[key] = entry
     designs = best_designs(args.report)
-    for d in designs:
-        robot, task, fid = as_robot(d["design"]), get_task(d["task"]), get_fidelity(d["fidelity"])
-        for seed in seeds:
-            key = (d["task"], d["fidelity"], d["hash"], seed, args.threads)
-            if key in done:
-                continue
-            result = evaluate(robot, task, fid, seed, args.threads, "reject")
-            entry = {k: d[k] for k in ("task", "fidelity", "series", "hash")}
-            entry.update(seed=seed, threads=args.threads, seconds=result.seconds)
-            entry["reward"] = result.reward if result.valid else None
-            with open(log, "a") as f:
-                f.write(json.dumps(entry) + "\n")
-            done[key] = entry
-            print(
-                f"{d['task']} {d['series']} seed {seed}: {entry['reward']} ({result.seconds:.0f} s)",
-                flush=True,
-            )
+    warnings: list[str] = []
+    scored = rescore_runs(
+        [as_run(d, args.policy) for d in designs],
+        seeds,
+        args.report / CACHE_NAME,
+        threads=args.threads,
+        progress=lambda line: print(line, flush=True),
+        warnings=warnings,
+    )
+    for line in warnings:
+        print(line)
     print(f"\nseeds {seeds}; recorded = the search's best reward (one MPPI episode)\n")
     print("| task | series | recorded | again: mean +- sd | min | max | recorded - mean |")
     print("|---|---|---|---|---|---|---|")
+    by_label = {r.run.label: r for r in scored}
     for d in designs:
-        rewards = [done[(d["task"], d["fidelity"], d["hash"], s, args.threads)]["reward"] for s in seeds]
-        spread = seed_spread(rewards)
-        if not spread["n_valid"]:
+        r = by_label.get(f"{d['task']} {d['series']}")
+        if r is None:
+            print(f"| {d['task']} | {d['series']} | {d['recorded']:.4f} | not scored | | | |")
+            continue
+        if r.mean is None:
             print(f"| {d['task']} | {d['series']} | {d['recorded']:.4f} | invalid | | | |")
             continue
-        print(f"| {d['task']} | {d['series']} | {d['recorded']:.4f} | {spread['mean']:.4f} +- "
-              f"{spread['std']:.4f} | {spread['min']:.4f} | {spread['max']:.4f} | "
-              f"{d['recorded'] - spread['mean']:+.4f} |")  # fmt: skip
+        sd = "-" if r.std is None else f"{r.std:.4f}"
+        print(f"| {d['task']} | {d['series']} | {d['recorded']:.4f} | {r.mean:.4f} +- {sd} | "
+              f"{min(r.valid):.4f} | {max(r.valid):.4f} | {d['recorded'] - r.mean:+.4f} |")  # fmt: skip
 
 
 if __name__ == "__main__":
