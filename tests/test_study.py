@@ -168,6 +168,20 @@ def test_orphaned_worker_stops_after_its_record(tmp_path):
         assert run.status == "done" and run.n_counted == 6
 
 
+def _wait_for_running_runs(db, n: int, timeout: float = 240.0) -> None:
+    """Wait until ``n`` runs of the study database ``db`` hold records (fail after ``timeout`` s)."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if db.exists():
+            with Store(db, create=False) as store:
+                if sum(1 for r in store.list_runs() if r.n_records > 0) >= n:
+                    return
+        time.sleep(0.5)
+    pytest.fail(f"the study did not write records of {n} runs within {timeout:.0f} s")
+
+
 def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
     """SIGKILL on the study process: its workers stop after their next record and nothing of the
     study (workers, queue helpers) lives on in its process group."""
@@ -186,15 +200,7 @@ def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
     code = f"import sys\nfrom glso.cli import main\nsys.exit(main({args!r}))\n"
     proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:  # wait until both workers have written records
-            if db.exists():
-                with Store(db, create=False) as store:
-                    if sum(1 for r in store.list_runs() if r.n_records > 0) == 2:
-                        break
-            time.sleep(0.5)
-        else:
-            pytest.fail("the study wrote no records")
+        _wait_for_running_runs(db, 2)  # both workers have written records
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
         deadline = time.monotonic() + 120
@@ -220,7 +226,6 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
     import signal
     import subprocess
     import sys
-    import time
 
     from glso.cli.study import STOPPED_EXIT
     from glso.results.store import open_readonly
@@ -236,15 +241,7 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
         [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:  # wait until both workers have written records
-            if db.exists():
-                with Store(db, create=False) as store:
-                    if sum(1 for r in store.list_runs() if r.n_records > 0) == 2:
-                        break
-            time.sleep(0.5)
-        else:
-            pytest.fail("the study wrote no records")
+        _wait_for_running_runs(db, 2)  # both workers have written records
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=120)
     finally:
