@@ -3,7 +3,7 @@
 # run.sh): the records (one file per run), the report with every run's best design scored again with
 # 4 other MPPI seeds (episodes cached in report/rescore.jsonl, kept across reports), runs.json and the
 # per-run table of the README (summarize.py, printed), and the README's second-db section
-# (readme_section.py).
+# (readme_section.py), and combined/ (combine.py: the first and second databases as one grid).
 #   WHEN="at the end of session N" sh benchmarks/results/baselines-fast/publish.sh
 set -e
 D=benchmarks/results/baselines-fast
@@ -29,3 +29,5 @@ for run in runs:
         run["model_path"] = path[len(root) + 1 :]
 print(json.dumps(runs, indent=1))' > "$D/runs.json"
 python "$D/summarize.py"
+# both databases as one grid (combined/): every (task, series, seed) from the database that finished it
+python "$D/combine.py"

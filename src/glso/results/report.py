@@ -567,6 +567,56 @@ def _with_rescore(
     return "\n## ".join(sections)
 
 
+def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> list[str]:
+    """The lines of a group's best-reward table (``table_rows``' rows of one group, columns at
+    ``budgets``), with the note on its evals-to-random column; ends with a blank line."""
+    horizon = rows[0]["anytime_at"] if rows else None
+    target = rows[0]["random_level"] if rows else None
+    header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
+    header += f" anytime, 1-{horizon} |" if horizon else ""
+    header += " evals to random's best |" if target else ""
+    extra = (1 if horizon else 0) + (1 if target else 0)
+    lines = [header, "|" + "---|" * (len(budgets) + 3 + extra)]
+    for row in rows:
+        evals = "/".join(str(e) for e in row["evaluations"])
+        cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
+        line = f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
+        line += f" {_cell(row['anytime'])} |" if horizon else ""
+        line += f" {_reach_cell(row)} |" if target else ""
+        lines.append(line)
+    if target:
+        lines += [
+            "",
+            f"Evals to random's best: the evaluations each seed needed to reach {target[0]:.4f}, random "
+            f"search's best after {target[1]} evaluations (mean over its seeds; it moves while a random "
+            "run is unfinished): the median over the seeds that reached it (seeds that did / all seeds).",
+        ]
+    return [*lines, ""]
+
+
+def head_to_head_markdown(duels: list[dict[str, Any]]) -> list[str]:
+    """The lines of a group's head-to-head table (``head_to_head``'s rows); none without rows."""
+    if not duels:
+        return []
+    lines = [
+        f"Head to head: {duels[0]['reference']} against each series, seed by seed at the evaluation "
+        "count both runs reached (wins / ties / losses of the reference; difference = reference best - "
+        "other best), on the best reward and on the anytime score over that count.",
+        "",
+        "| series | paired seeds | at evals | wins | ties | losses | mean difference "
+        "| anytime w/t/l | anytime mean difference |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for d in duels:
+        at = "-" if d["at"] is None else str(d["at"])
+        wtl = f"{d['anytime_wins']}/{d['anytime_ties']}/{d['anytime_losses']}"
+        lines.append(
+            f"| {d['series']} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
+            f"| {_fmt(d['mean_difference'])} | {wtl} | {_fmt(d['anytime_mean_difference'])} |"
+        )
+    return [*lines, ""]
+
+
 def _markdown(
     store: Any,
     out: Path,
@@ -598,48 +648,8 @@ def _markdown(
         lines += [f"## {group.task} ({group.fidelity} fidelity)", ""]
         lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
         mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
-        budgets = columns[group.name]
-        horizon = mine[0]["anytime_at"] if mine else None
-        target = mine[0]["random_level"] if mine else None
-        header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
-        header += f" anytime, 1-{horizon} |" if horizon else ""
-        header += " evals to random's best |" if target else ""
-        extra = (1 if horizon else 0) + (1 if target else 0)
-        lines += [header, "|" + "---|" * (len(budgets) + 3 + extra)]
-        for row in mine:
-            evals = "/".join(str(e) for e in row["evaluations"])
-            cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
-            line = f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
-            line += f" {_cell(row['anytime'])} |" if horizon else ""
-            line += f" {_reach_cell(row)} |" if target else ""
-            lines.append(line)
-        if target:
-            lines += [
-                "",
-                f"Evals to random's best: the evaluations each seed needed to reach {target[0]:.4f}, random "
-                f"search's best after {target[1]} evaluations (mean over its seeds; it moves while a random "
-                "run is unfinished): the median over the seeds that reached it (seeds that did / all seeds).",
-            ]
-        lines.append("")
-        if duels.get(group.name):
-            ref = duels[group.name][0]["reference"]
-            lines += [
-                f"Head to head: {ref} against each series, seed by seed at the evaluation count both "
-                "runs reached (wins / ties / losses of the reference; difference = reference best - "
-                "other best), on the best reward and on the anytime score over that count.",
-                "",
-                "| series | paired seeds | at evals | wins | ties | losses | mean difference "
-                "| anytime w/t/l | anytime mean difference |",
-                "|---|---|---|---|---|---|---|---|---|",
-            ]
-            for d in duels[group.name]:
-                at = "-" if d["at"] is None else str(d["at"])
-                wtl = f"{d['anytime_wins']}/{d['anytime_ties']}/{d['anytime_losses']}"
-                lines.append(
-                    f"| {d['series']} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
-                    f"| {_fmt(d['mean_difference'])} | {wtl} | {_fmt(d['anytime_mean_difference'])} |"
-                )
-            lines.append("")
+        lines += curve_table_markdown(mine, columns[group.name])
+        lines += head_to_head_markdown(duels.get(group.name, []))
         files = best_files.get(group.name)
         if files and files.get("record") is not None:
             rec, run = files["record"], files["run"]
@@ -717,9 +727,11 @@ __all__ = [
     "auto_budgets",
     "build_report",
     "collect",
+    "curve_table_markdown",
     "default_reference",
     "evaluations_to_reach",
     "head_to_head",
+    "head_to_head_markdown",
     "random_level",
     "rescore_rows",
     "series_slug",
