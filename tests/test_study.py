@@ -219,9 +219,12 @@ def test_a_killed_parallel_study_leaves_no_process_behind(tmp_path):
         assert all(r.status == "running" and r.n_counted < 400 for r in store.list_runs())
 
 
-def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_path, capsys):
-    """SIGTERM on the study process: each worker stops right after its current record, runs not
-    started stay unstarted, the last archive pass holds every record and the exit status is 143."""
+@pytest.mark.parametrize("to", ["process", "group"])
+def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_path, capsys, to):
+    """SIGTERM on the study process, or on its whole process group (as a batch system's time limit
+    or ``timeout`` sends it, so the workers get it too): each worker stops right after its current
+    record, runs not started stay unstarted, the last archive pass holds every record and the exit
+    status is 143."""
     import os
     import signal
     import subprocess
@@ -238,11 +241,18 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
             "--archive", str(records), "--archive-every", "60"]  # fmt: skip
     code = f"import sys\nfrom glso.cli import main\nsys.exit(main({args!r}))\n"
     proc = subprocess.Popen(
-        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )
     try:
         _wait_for_running_runs(db, 2)  # both workers have written records
-        proc.send_signal(signal.SIGTERM)
+        if to == "group":
+            os.killpg(proc.pid, signal.SIGTERM)
+        else:
+            proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
@@ -288,6 +298,12 @@ def test_run_job_ends_after_the_record_during_which_stop_was_set(tmp_path):
     assert run_job(job, None, stop=stop)["status"] == NOT_STARTED  # nothing begins once stopped
     with Store(db, create=False) as store:
         assert store.list_runs()[0].n_counted == 3
+    # a stop during the record that completes the budget: the run is marked done, not stopped
+    (short,) = build_jobs(["flat"], ["random"], [1], 3, "smoke", db, None, 1, {}, 100)
+    stop.clear()
+    assert run_job(short, _Events(), stop=stop)["status"] == "done"
+    with Store(db, create=False) as store:
+        assert [r.status for r in store.list_runs()] == ["running", "done"]
 
 
 def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):

@@ -23,13 +23,15 @@ in the order written instead (each seed-major), to put some runs first.
 ``--archive-every`` minutes while it runs, and when it ends; ``glso runs merge DIR/*.sqlite.gz``
 restores them on another machine.
 
-SIGTERM (``kill``, a batch system's time limit) stops a study gracefully: each running run stops
-right after its current evaluation is recorded, runs not started are not, the last archive pass is
-written, and the study exits with status 143; a rerun resumes every stopped run where it stopped.
+SIGTERM (``kill``, ``timeout``, a batch system's time limit; to the study process or its process
+group) stops a study gracefully: each running run stops right after its current evaluation is
+recorded, runs not started are not, the last archive pass is written, and the study exits with
+status 143; a rerun resumes every stopped run where it stopped.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -38,6 +40,7 @@ import sys
 import threading
 import time
 import tomllib
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -351,8 +354,10 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
                     os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
                 latest[:] = [n_counted, None if best is None else best.reward]
                 emit("record", *latest)
-                if stop is not None and stop.is_set():
-                    raise _Stopped  # the record is committed; the run resumes from the next one
+                if stop is not None and stop.is_set() and n_counted < job.budget:
+                    # the record is committed; the run resumes from the next one (a run whose budget
+                    # this record completed goes on to be marked done instead)
+                    raise _Stopped
 
             runner.on_record = on_record
             try:
@@ -465,43 +470,69 @@ _worker_stop: Any = None
 
 
 def _worker_init(events: Any, stop: Any = None) -> None:
-    """Pool initializer: keep the study's event queue and stop event for the jobs this worker runs."""
+    """Pool initializer: keep the study's event queue and stop event for the jobs this worker runs.
+    A worker ignores SIGTERM: a signal to the whole process group (a batch system's time limit,
+    ``timeout``) reaches the study process, which stops the workers through ``stop``."""
     global _worker_events, _worker_stop
     _worker_events, _worker_stop = events, stop
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _worker_run_job(job: Job, parent_pid: int) -> dict[str, Any]:
     return run_job(job, _worker_events, parent_pid, _worker_stop)
 
 
-class _SigtermStop:
-    """While active, SIGTERM sets ``event`` (a graceful stop, module docstring) instead of killing
-    the process. Only the main thread can take a signal; elsewhere this does nothing."""
+class StudyStop:
+    """A request to stop a study gracefully (module docstring): ``request()`` sets it, here and in
+    every copy ``shared`` handed to worker processes; ``on_sigterm()`` makes SIGTERM request it while
+    its block runs (in the main thread only; elsewhere, and where there is no SIGTERM, it does
+    nothing). The main thread only ever sets the workers' copies, from ``request``, so a signal
+    arriving at any moment cannot deadlock on their locks."""
 
-    def __init__(self, event: Any) -> None:
-        self.event = event
-        self.previous: Any = None
-        self.active = threading.current_thread() is threading.main_thread()
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self._copies: list[Any] = []
 
-    def __enter__(self) -> _SigtermStop:
-        if self.active:
-            self.previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.event.set())
-        return self
+    def is_set(self) -> bool:
+        return self.event.is_set()
 
-    def __exit__(self, *exc: Any) -> None:
-        if self.active:
-            signal.signal(signal.SIGTERM, self.previous)
+    def request(self) -> None:
+        if self.event.is_set():
+            return
+        self.event.set()
+        for copy in self._copies:
+            copy.set()
+
+    def shared(self, ctx: Any) -> Any:
+        """An event of the multiprocessing context ``ctx`` that ``request`` sets too."""
+        copy = ctx.Event()
+        self._copies.append(copy)
+        if self.event.is_set():  # requested before the copy existed
+            copy.set()
+        return copy
+
+    @contextlib.contextmanager
+    def on_sigterm(self) -> Iterator[StudyStop]:
+        if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
+            yield self
+            return
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.request())
+        try:
+            yield self
+        finally:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 def run_study(
-    jobs: list[Job], workers: int, live: bool, quiet: bool = False, stop: Any = None
+    jobs: list[Job], workers: int, live: bool, quiet: bool = False, stop: StudyStop | None = None
 ) -> list[dict[str, Any]]:
     """Run every job (``workers`` at a time) and return their outcomes in grid order. Once ``stop``
-    (an event, set e.g. by SIGTERM) is set, running jobs end after their current record and jobs not
-    started are left out of the outcomes."""
+    is requested (e.g. by SIGTERM, ``StudyStop.on_sigterm``), running jobs end after their current
+    record and jobs not started are left out of the outcomes. A worker process that dies gives its
+    job an ``error`` outcome."""
     view = StudyView(jobs, live and not quiet, quiet)
     outcomes: dict[int, dict[str, Any]] = {}
-    stop = stop if stop is not None else threading.Event()
+    stop = stop if stop is not None else StudyStop()
     try:
         if workers <= 1:
 
@@ -509,13 +540,12 @@ def run_study(
                 def put(self, item: tuple) -> None:
                     view.event(*item)
 
-            with _SigtermStop(stop):
-                for job in jobs:
-                    if stop.is_set():
-                        break
-                    outcomes[job.index] = run_job(job, _Direct(), stop=stop)
-                    if outcomes[job.index]["status"] == NOT_STARTED:
-                        del outcomes[job.index]
+            for job in jobs:
+                if stop.is_set():
+                    break
+                outcomes[job.index] = run_job(job, _Direct(), stop=stop.event)
+                if outcomes[job.index]["status"] == NOT_STARTED:
+                    del outcomes[job.index]
         else:
             import multiprocessing as mp
             import queue as queue_mod
@@ -525,16 +555,13 @@ def run_study(
             # The event queue reaches the workers when they start (pool initializer), not through a
             # Manager: a Manager is a server process of its own, which outlived a killed study.
             events = ctx.Queue()
-            worker_stop = ctx.Event()  # the workers' copy of ``stop``
-            with (
-                _SigtermStop(stop),
-                ProcessPoolExecutor(
-                    max_workers=workers,
-                    mp_context=ctx,
-                    initializer=_worker_init,
-                    initargs=(events, worker_stop),
-                ) as pool,
-            ):
+            from concurrent.futures.process import BrokenProcessPool
+
+            worker_stop = stop.shared(ctx)
+            cancelled = False
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(events, worker_stop)
+            ) as pool:
                 me = os.getpid()
                 futures = {pool.submit(_worker_run_job, job, me): job for job in jobs}
                 pending = set(futures)
@@ -545,14 +572,23 @@ def run_study(
                             view.event(*events.get(timeout=0.2))
                     except queue_mod.Empty:
                         pass
-                    if stop.is_set() and not worker_stop.is_set():
-                        worker_stop.set()
+                    if stop.is_set() and not cancelled:
+                        cancelled = True
                         for fut in pending:
                             fut.cancel()  # only jobs no worker has begun; running ones stop themselves
                     for fut in [f for f in pending if f.done()]:
                         pending.discard(fut)
-                        if not fut.cancelled() and (outcome := fut.result())["status"] != NOT_STARTED:
-                            outcomes[futures[fut].index] = outcome
+                        if fut.cancelled():
+                            continue
+                        job = futures[fut]
+                        try:
+                            outcome = fut.result()
+                        except BrokenProcessPool as exc:  # a worker killed (signal, out of memory)
+                            message = f"worker process died ({exc})"
+                            view.event(job.index, "error", message)
+                            outcome = {**_outcome(job, "error", 0, None, 0.0, False), "error": message}
+                        if outcome["status"] != NOT_STARTED:
+                            outcomes[job.index] = outcome
             try:  # the last events of the jobs (a worker flushes its queue before it exits)
                 while True:
                     view.event(*events.get(timeout=0.05))
@@ -816,15 +852,16 @@ def study_cmd(
         print(
             f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
         )
-    stop = threading.Event()
-    try:
-        outcomes = run_study(jobs, workers, live, quiet=as_json, stop=stop)
-    finally:
-        if archiver is not None:
-            actions = archiver.stop()
-            if not as_json:
-                written = sum(a.action == "written" for a in actions)
-                print(f"archived {len(actions)} run(s) into {archive} ({written} rewritten)")
+    stop = StudyStop()
+    with stop.on_sigterm():  # through the last archive pass, which a second SIGTERM must not cut
+        try:
+            outcomes = run_study(jobs, workers, live, quiet=as_json, stop=stop)
+        finally:
+            if archiver is not None:
+                actions = archiver.stop()
+                if not as_json:
+                    written = sum(a.action == "written" for a in actions)
+                    print(f"archived {len(actions)} run(s) into {archive} ({written} rewritten)")
     if as_json:
         print(json.dumps(outcomes, indent=1))
     else:
@@ -833,18 +870,22 @@ def study_cmd(
     for o in errors:
         print(f"error: {o['label']}: {o['error']}", file=sys.stderr)
     if stop.is_set():
-        left = len(jobs) - sum(o["status"] in ("done", "stalled") for o in outcomes)
-        print(
-            f"study stopped (SIGTERM): {left} of {len(jobs)} run(s) unfinished; rerun to resume",
-            file=sys.stderr,
-        )
-        raise typer.Exit(STOPPED_EXIT)
+        left = [r for r in job_progress(jobs, db) if r["status"] not in ("done", "stalled")]
+        if left:
+            print(
+                f"study stopped (SIGTERM): {len(left)} of {len(jobs)} run(s) unfinished "
+                f"(first: {left[0]['label']}); rerun to resume",
+                file=sys.stderr,
+            )
+            raise typer.Exit(STOPPED_EXIT)
     if errors:
         raise typer.Exit(1)
 
 
 __all__ = [
+    "STOPPED_EXIT",
     "Job",
+    "StudyStop",
     "build_jobs",
     "load_plan",
     "parse_method_sets",
