@@ -12,10 +12,11 @@ both finished it (so that the combined report turns into the second database's a
 fills up), and else the longest run; the report names the database each seed came from.
 
 Tables and head-to-head comparisons are those of ``glso report`` (``glso.results.report``), computed on
-the evaluations' best-so-far curves. *Scored again*: the mean of the run's best design over MPPI seeds
-0-3, where it is known: for the second database every finished run's (``report/rescore.csv``); for the
-first, the runs whose best design was also their series' best there (``report-first-db/rescore.jsonl``,
-``benchmarks/rescore_best.py``), scored on the second machine.
+the evaluations' best-so-far curves. A run counts as finished when ``runs.json`` says so and the report's
+curve has all the evaluations ``runs.json`` counts (the two are written minutes apart). *Scored again*:
+the mean over MPPI seeds 0-3 of each finished run's best design, known for the second database's runs
+only (``report/rescore.csv``): the first database's runs are gone but for their series' best designs
+(``benchmarks/rescore_best.py``), and those, picked as the best, would bias the table.
 
 Usage (from the repository root, after publish.sh): python benchmarks/results/baselines-fast/combine.py
 """
@@ -44,7 +45,6 @@ from glso.results.report import (
     head_to_head_markdown,
     table_rows,
 )
-from glso.results.rescore import load_cache
 
 D = Path("benchmarks/results/baselines-fast")
 FINISHED = ("done", "stalled")
@@ -80,30 +80,19 @@ class Source:
     def status(self, run_id: int) -> str:
         return str(self.runs.get(run_id, {}).get("status", "unknown"))
 
-    def best_hash(self, run_id: int) -> str | None:
-        """The design hash of the run's best valid counted evaluation (the first of equal rewards)."""
-        valid = [(r, -i, h) for i, (r, _, v, h) in enumerate(self.curves[run_id]) if v and np.isfinite(r)]
-        return max(valid)[2] if valid else None
+    def finished(self, run_id: int) -> bool:
+        evaluations = int(self.runs.get(run_id, {}).get("evaluations", -1))
+        return self.status(run_id) in FINISHED and len(self.curves[run_id]) >= evaluations
 
 
-def load_again(first: Source, second: Source) -> None:
-    """Fill in ``again`` (module docstring)."""
-    path = second.report / "rescore.csv"
+def load_again(source: Source) -> None:
+    """``source.again`` from its report's ``rescore.csv`` (module docstring)."""
+    path = source.report / "rescore.csv"
     if path.exists():
         with open(path) as f:
             for row in csv.DictReader(f):
                 if row["again_mean"]:
-                    second.again[int(row["run"])] = float(row["again_mean"])
-    episodes: dict[tuple[str, str, str], list[float]] = defaultdict(list)
-    for (task, fidelity, _policy, digest, _seed, _threads, _mujoco), reward in load_cache(
-        first.report / "rescore.jsonl"
-    ).items():
-        if reward is not None:
-            episodes[(task, fidelity, digest)].append(float(reward))
-    for run_id, (task, fidelity, _, _) in first.keys.items():
-        digest = first.best_hash(run_id)
-        if first.status(run_id) in FINISHED and (task, fidelity, digest) in episodes:
-            first.again[run_id] = float(np.mean(episodes[(task, fidelity, digest)]))
+                    source.again[int(row["run"])] = float(row["again_mean"])
 
 
 def choose(sources: list[Source]) -> dict[tuple[str, str, str, int], tuple[Source, int]]:
@@ -115,7 +104,7 @@ def choose(sources: list[Source]) -> dict[tuple[str, str, str, int], tuple[Sourc
 
     def rank(item: tuple[Source, int]) -> tuple[bool, int, bool]:
         source, run_id = item
-        finished = source.status(run_id) in FINISHED
+        finished = source.finished(run_id)
         return finished, 0 if finished else len(source.curves[run_id]), source.name == "second"
 
     return {key: max(items, key=rank) for key, items in candidates.items()}
@@ -126,7 +115,8 @@ def groups_of(chosen: dict[tuple[str, str, str, int], tuple[Source, int]]) -> li
     for (task, fidelity, series, seed), (source, run_id) in sorted(chosen.items()):
         run = SimpleNamespace(id=f"{source.name}:{run_id}", seed=seed, series=series, source=source.name,
                               budget=int(source.runs.get(run_id, {}).get("budget", 0)),
-                              status=source.status(run_id), again=source.again.get(run_id))  # fmt: skip
+                              status=source.status(run_id) if source.finished(run_id) else "running",
+                              again=source.again.get(run_id))  # fmt: skip
         curve = np.array([best for _, best, _, _ in source.curves[run_id]], dtype=float)
         group = groups.setdefault((task, fidelity), Group(task, fidelity))
         group.series.setdefault(series, []).append(RunCurve(run, curve, None))
@@ -163,13 +153,16 @@ def provenance_lines(group: Group) -> list[str]:
 
 
 def again_lines(group: Group, reference: str | None) -> list[str]:
-    """Recorded and scored-again bests per series, and the reference against each, paired by seed
-    where both runs' best designs were scored again."""
+    """Recorded and scored-again bests per series, and the reference against each, paired by seed and
+    evaluation count where both runs' best designs were scored again (as ``glso report`` pairs)."""
     ref = {
-        rc.run.seed: rc.run.again for rc in group.series.get(reference or "", []) if rc.run.again is not None
+        (rc.run.seed, len(rc.curve)): rc.run.again
+        for rc in group.series.get(reference or "", [])
+        if rc.run.again is not None and rc.run.status in FINISHED
     }
     lines = [
-        "| series | finished runs | scored again | recorded best (those runs) | again | recorded - again "
+        "| series | finished runs | scored again (second database) | recorded best (those runs) | again "
+        "| recorded - again "
         f"| paired with {reference} | wins | ties | losses | mean difference |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -187,7 +180,11 @@ def again_lines(group: Group, reference: str | None) -> list[str]:
             ]
         else:
             cells += ["-", "-", "-"]
-        diffs = [ref[rc.run.seed] - rc.run.again for rc in known if rc.run.seed in ref]
+        diffs = [
+            ref[(rc.run.seed, len(rc.curve))] - rc.run.again
+            for rc in known
+            if (rc.run.seed, len(rc.curve)) in ref
+        ]
         if name == reference or not diffs:
             cells += ["-"] * 5
         else:
@@ -207,7 +204,7 @@ def main() -> None:
         "first", "Intel Xeon, MuJoCo 4.0.1", D / "report-first-db", D / "report-first-db/runs.json"
     ).load()
     second = Source("second", "AMD EPYC, constraints.txt", D / "report", D / "runs.json").load()
-    load_again(first, second)
+    load_again(second)
     chosen = choose([first, second])
     groups = groups_of(chosen)
     args.out.mkdir(parents=True, exist_ok=True)
