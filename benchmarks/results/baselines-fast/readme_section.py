@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 D = Path("benchmarks/results/baselines-fast")
-TASKS = ("flat", "frozen")
+TASKS = ("flat", "frozen", "ridged")
 #: The report's tables the README shows, by their header's first columns.
 TABLES = ("| series | seeds |", "| series | runs |", "| series | paired seeds |")
 START, END = "<!-- second-db:start -->", "<!-- second-db:end -->"
@@ -30,10 +30,10 @@ plan resumes later):"""
 
 
 def report_tables(report_md: str, task: str) -> str:
-    """The README's tables of one task's section of ``report.md``."""
+    """The README's tables of one task's section of ``report.md`` ("" when it has none yet)."""
     marker = f"## {task} (fast fidelity)"
     if marker not in report_md:
-        return f"**{task}**\n\nNo runs yet."
+        return ""
     section = report_md.split(marker, 1)[1].split("\n## ", 1)[0]
     blocks = [b.strip() for b in section.split("\n\n")]
     return f"**{task}**\n\n" + "\n\n".join(b for b in blocks if b.startswith(TABLES))
@@ -41,7 +41,7 @@ def report_tables(report_md: str, task: str) -> str:
 
 def section(when: str) -> str:
     report_md = (D / "report" / "report.md").read_text()
-    tables = "\n\n".join(report_tables(report_md, task) for task in TASKS)
+    tables = "\n\n".join(t for t in (report_tables(report_md, task) for task in TASKS) if t)
     per_run = subprocess.run(
         [sys.executable, str(D / "summarize.py")], capture_output=True, text=True, check=True
     ).stdout.strip()
