@@ -468,3 +468,14 @@ def test_a_study_without_db_mentions_the_old_default_database(tmp_path, monkeypa
     captured = capsys.readouterr()
     assert "pass --db runs/study.sqlite to continue" in captured.err
     assert (tmp_path / "runs" / "glso.sqlite").is_file() and json.loads(captured.out)[0]["status"] == "done"
+
+
+def test_summary_shows_model_labels_literally(tmp_path, capsys):
+    """Labels such as ``glso[toy]`` reach the rich summary as text, not as markup tags (which rich
+    would swallow, leaving two ablations both shown as ``glso``)."""
+    main(["study", "--tasks", "flat", "--methods", "glso:toy", "--seeds", "1", "--budget", "2",
+          "--fidelity", "smoke", "--db", str(tmp_path / "s.sqlite"), "--threads", "1",
+          "--set", "glso.init=1"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert "glso[toy]/flat/s0: done" in out
+    assert "│ glso[toy] " in out

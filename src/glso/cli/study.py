@@ -429,6 +429,8 @@ class StudyView:
             )
 
     def event(self, index: int, kind: str, *args: Any) -> None:
+        from rich.markup import escape  # labels like glso[nopred.pt] are not markup
+
         job = self.by_index[index]
         if kind in ("start", "record", "end", "skip"):
             self.done[index] = min(job.budget, int(args[0]))
@@ -436,14 +438,15 @@ class StudyView:
         note = "" if best is None else f"best {best:.4f}"
         if self.progress is not None:
             if kind in ("start", "record") and index not in self.rows:
-                self.rows[index] = self.progress.add_task(job.label, total=job.budget, note=note)
+                self.rows[index] = self.progress.add_task(escape(job.label), total=job.budget, note=note)
             if index in self.rows:
                 self.progress.update(self.rows[index], completed=self.done[index], note=note)
                 if kind in ("end", "error"):
                     self.progress.remove_task(self.rows.pop(index))
             if kind in ("skip", "end", "error"):
                 status = args[-1] if kind != "error" else f"error: {args[0]}"
-                self.progress.console.print(f"{job.label}: {status} ({self.done[index]}/{job.budget}) {note}")
+                line = f"{job.label}: {status} ({self.done[index]}/{job.budget}) {note}"
+                self.progress.console.print(escape(line))
             self._refresh_overall()
         elif not self.quiet and kind in ("skip", "end", "error", "start"):
             status = {"start": "started", "skip": f"already {args[-1]}", "end": args[-1]}.get(kind)
@@ -723,6 +726,7 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
         model = f"[{Path(job['model']).name}]" if job["model"] else ""
         groups[(job["task"], job["method"] + model)].append(o)
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="study: best reward per run (mean over seeds, min-max)")
@@ -736,7 +740,7 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
             row += [f"{sum(bests) / len(bests):.4f}", f"{min(bests):.4f}", f"{max(bests):.4f}"]
         else:
             row += ["-", "-", "-"]
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))  # labels like glso[nopred.pt] are not markup
     Console(width=max(100, Console().width)).print(table)
 
 
