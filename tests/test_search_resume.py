@@ -3,6 +3,7 @@ as an uninterrupted run (nothing lost, repeated or double counted)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sqlite3
@@ -134,3 +135,86 @@ def test_cli_kill9_then_rerun_same_command(tmp_path):
     )
     assert "resuming after" in out.stdout
     assert rows(db) == rows(reference)
+
+
+def test_a_run_is_run_by_one_process_at_a_time(tmp_path):
+    """Two runners of one run (a study restarted while the previous one's worker still finishes its
+    evaluation): the second waits for the first's lock, then resumes from its last record, instead
+    of both appending the same step."""
+    import threading
+    from types import SimpleNamespace
+
+    from glso.design.canonical import design_hash
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner
+
+    def evaluator(graph, task, fidelity, seed, threads, policy):
+        v = int(design_hash(graph)[:6], 16)
+        return SimpleNamespace(
+            reward=4.0 + (v % 89) / 89, valid=True, reason=None, physics_steps=3, inputs=None
+        )
+
+    db = tmp_path / "s.sqlite"
+    config = RunConfig("random", "flat", 8, seed=0, fidelity="smoke", threads=1)
+    first_wrote, second_waits = threading.Event(), threading.Event()
+
+    def on_record(record, n_counted, best):
+        first_wrote.set()
+        second_waits.wait(timeout=30)  # the first holds the run while the second asks for it
+
+    def first() -> None:
+        with Store(db) as store:
+            runner = Runner(store, config, evaluator=evaluator, on_record=on_record)
+            runner.run(max_new=3)
+
+    thread = threading.Thread(target=first)
+    thread.start()
+    assert first_wrote.wait(timeout=60)
+    with Store(db) as store:
+        runner = Runner(store, config, evaluator=evaluator)
+        waited = []
+        original = store.run_lock
+
+        def run_lock(key, **kw):
+            kw["on_wait"] = lambda: (waited.append(True), second_waits.set())
+            kw["poll_s"] = 0.01
+            return original(key, **kw)
+
+        store.run_lock = run_lock
+        result = runner.run()
+    thread.join(timeout=60)
+    assert waited == [True]
+    assert result.resumed_from == 3 and result.status == "done"
+    with Store(db, create=False) as store:
+        (run,) = store.list_runs()
+        assert [r.step for r in store.records(run.id)] == list(range(len(store.records(run.id))))
+        assert run.n_counted == 8
+
+
+@contextlib.contextmanager
+def _alarm(seconds: float):
+    """Raise TimeoutError in the main thread after ``seconds``."""
+
+    def ring(signum, frame):
+        raise TimeoutError
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_run_locks_of_other_runs_do_not_wait(tmp_path):
+    from glso.results.store import Store
+
+    def never() -> None:
+        pytest.fail("waited for another run's lock")
+
+    with Store(tmp_path / "s.sqlite") as a, Store(tmp_path / "s.sqlite") as b, a.run_lock("run one"):
+        with b.run_lock("run two", on_wait=never):
+            pass
+        with pytest.raises(TimeoutError), _alarm(1.0), b.run_lock("run one", poll_s=0.01):
+            pass  # the same run's lock does wait

@@ -19,15 +19,17 @@ from __future__ import annotations
 import contextlib
 import csv
 import gzip
+import hashlib
 import io
 import json
 import math
+import os
 import shutil
 import sqlite3
 import tempfile
 import time
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -323,6 +325,40 @@ class Store:
                     "INSERT OR IGNORE INTO meta (key, value) VALUES ('created_at', ?)", (_now(),)
                 )
                 self.conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    @contextlib.contextmanager
+    def run_lock(
+        self, key: str, *, poll_s: float = 0.5, on_wait: Callable[[], None] | None = None
+    ) -> Iterator[None]:
+        """Hold the lock of one run (by its key) of this database while the block runs. A process
+        asking for a run's lock that another holds waits (``on_wait`` called once) until that one
+        releases it or ends, so two processes never append to one run: e.g. a study restarted while
+        the workers of the one before still finish their evaluations. The lock is ``flock`` on
+        ``<database>-locks/<digest>.lock``, released by the system when its process dies; where the
+        platform has no ``flock`` (Windows) there is none."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            yield
+            return
+        folder = self.path.with_name(self.path.name + "-locks")
+        folder.mkdir(exist_ok=True)
+        digest = hashlib.sha256(key.encode()).hexdigest()[:20]
+        fd = os.open(folder / f"{digest}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            told = False
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if on_wait is not None and not told:
+                        on_wait()
+                        told = True
+                    time.sleep(poll_s)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -299,7 +300,19 @@ class Runner:
         )
 
     def run(self, max_new: int | None = None) -> RunResult:
-        """Run until the budget is used (or ``max_new`` new records were written)."""
+        """Run until the budget is used (or ``max_new`` new records were written). The run's lock in
+        the store (``Store.run_lock``) is held throughout: another process running the same run is
+        waited for, and this one then resumes from where that one stopped."""
+
+        def waiting() -> None:
+            spec = self.run_spec
+            label = f"{spec.method}/{spec.task}/s{spec.seed}"
+            print(f"note: {self.store.path}: waiting for another process running {label}", file=sys.stderr)
+
+        with self.store.run_lock(self.run_spec.key, on_wait=waiting):
+            return self._run(max_new)
+
+    def _run(self, max_new: int | None) -> RunResult:
         run, records = self.open()
         resumed_from = len(records)
         searcher = self.spec.build(self.context())
