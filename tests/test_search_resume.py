@@ -218,3 +218,25 @@ def test_run_locks_of_other_runs_do_not_wait(tmp_path):
             pass
         with pytest.raises(TimeoutError), _alarm(1.0), b.run_lock("run one", poll_s=0.01):
             pass  # the same run's lock does wait
+
+
+def test_a_run_waiting_for_its_lock_stops_when_asked(tmp_path):
+    """``should_stop`` ends the wait for another process's run (a study asked to stop), before the
+    waiting runner evaluates anything; asked once more when the lock is taken."""
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner, RunStopped
+
+    db = tmp_path / "s.sqlite"
+    config = RunConfig("random", "flat", 4, seed=0, fidelity="smoke", threads=1)
+    with Store(db) as holder, Store(db) as store:
+        runner = Runner(store, config)
+        waited: list[bool] = []
+        runner.on_wait = lambda: waited.append(True)
+        runner.should_stop = lambda: bool(waited)  # stop once the wait has begun
+        with holder.run_lock(runner.run_spec.key), pytest.raises(RunStopped, match="waiting"):
+            runner.run()
+        assert waited == [True] and store.list_runs() == []
+        runner.should_stop = lambda: True  # the lock is free now: stopped right after taking it
+        with pytest.raises(RunStopped, match="before it began"):
+            runner.run()
+        assert store.list_runs() == []

@@ -142,7 +142,8 @@ def test_plain_log_prints_a_line_per_tenth_of_the_budget(capsys):
 
 def test_orphaned_worker_stops_after_its_record(tmp_path):
     """A study worker whose study process is gone (its parent is not the recorded one) exits right
-    after committing a record, so a killed study leaves nothing running; the run resumes later."""
+    after committing a record, so a killed study leaves nothing running; the run resumes later. One
+    orphaned before its run began exits before evaluating anything."""
     import subprocess
     import sys
 
@@ -150,13 +151,24 @@ def test_orphaned_worker_stops_after_its_record(tmp_path):
 
     db = tmp_path / "s.sqlite"
     code = (
-        "import sys\n"
+        "import os, sys\n"
         "from glso.cli.study import build_jobs, run_job\n"
         f"jobs = build_jobs(['flat'], ['random'], [0], 6, 'smoke', {str(db)!r}, None, 1, {{}}, 100)\n"
-        "run_job(jobs[0], None, parent_pid=-1)\n"  # -1 is nobody's parent: orphaned from the start
+        "calls = []\n"
+        "real = os.getppid\n"
+        "def getppid():\n"  # the parent is the recorded one until the first record is written
+        "    calls.append(1)\n"
+        "    return real() if len(calls) == 1 else -1\n"
+        "os.getppid = getppid\n"
+        "run_job(jobs[0], None, parent_pid=real() if sys.argv[1] == 'later' else -1)\n"
         "sys.exit(0)\n"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    run = [sys.executable, "-c", code]
+    proc = subprocess.run([*run, "from-start"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == ORPHAN_EXIT, proc.stderr
+    with Store(db, create=False) as store:
+        assert store.list_runs() == []  # orphaned from the start: nothing begun
+    proc = subprocess.run([*run, "later"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == ORPHAN_EXIT, proc.stderr
     with Store(db, create=False) as store:
         (run,) = store.list_runs()

@@ -314,7 +314,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
     (a rerun of the study resumes the run where the worker stopped). With ``stop`` (an event), the
     job ends right after the record during which it was set, with status ``stopped``."""
     from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner
+    from glso.search.runner import RunConfig, Runner, RunStopped
 
     if job.threads is not None:
         import torch
@@ -359,10 +359,17 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
                     # this record completed goes on to be marked done instead)
                     raise _Stopped
 
+            def should_stop() -> bool:  # asked while the run waits for another process to let go of it
+                if parent_pid is not None and os.getppid() != parent_pid:
+                    os._exit(ORPHAN_EXIT)  # nothing of this run was written by this process
+                return stop is not None and stop.is_set()
+
             runner.on_record = on_record
+            runner.on_wait = lambda: emit("waiting")
+            runner.should_stop = should_stop
             try:
                 result = runner.run()
-            except _Stopped:
+            except (_Stopped, RunStopped):
                 emit("end", *latest, "stopped")
                 return _outcome(job, "stopped", latest[0], latest[1], time.perf_counter() - start, False)
             best = None if result.best is None else result.best.reward
@@ -432,6 +439,13 @@ class StudyView:
         from rich.markup import escape  # labels like glso[nopred.pt] are not markup
 
         job = self.by_index[index]
+        if kind == "waiting":  # the run's lock is held by another process (Runner.run)
+            line = f"{job.label}: waiting for another process running it"
+            if self.progress is not None:
+                self.progress.console.print(escape(line))
+            elif not self.quiet:
+                print(line, flush=True)
+            return
         if kind in ("start", "record", "end", "skip"):
             self.done[index] = min(job.budget, int(args[0]))
         best = args[1] if kind in ("start", "record", "end", "skip") and len(args) > 1 else None

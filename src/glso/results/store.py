@@ -28,6 +28,7 @@ import shutil
 import sqlite3
 import tempfile
 import time
+import warnings
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -130,6 +131,10 @@ _RECORD_COLUMNS = (
 
 class StoreError(GlsoError):
     """The results database cannot be opened or used."""
+
+
+class LockWaitStopped(Exception):
+    """Raised by ``Store.run_lock`` when its ``should_stop`` ended the wait for a run's lock."""
 
 
 def _now() -> str:
@@ -328,23 +333,37 @@ class Store:
 
     @contextlib.contextmanager
     def run_lock(
-        self, key: str, *, poll_s: float = 0.5, on_wait: Callable[[], None] | None = None
+        self,
+        key: str,
+        *,
+        poll_s: float = 0.5,
+        on_wait: Callable[[], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> Iterator[None]:
         """Hold the lock of one run (by its key) of this database while the block runs. A process
         asking for a run's lock that another holds waits (``on_wait`` called once) until that one
         releases it or ends, so two processes never append to one run: e.g. a study restarted while
-        the workers of the one before still finish their evaluations. The lock is ``flock`` on
-        ``<database>-locks/<digest>.lock``, released by the system when its process dies; where the
-        platform has no ``flock`` (Windows) there is none."""
+        the workers of the one before still finish their evaluations. ``should_stop``, asked at every
+        poll, ends the wait with ``LockWaitStopped``. The lock is ``flock`` on
+        ``<database>-locks/<digest>.lock`` (beside the database's real path), released by the
+        system when its process dies. Where the platform has no ``flock`` (Windows), or the lock
+        file cannot be made (a read-only folder), there is none (with a warning in the latter case);
+        two processes running one run then fail at the second one's first write instead."""
         try:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX
             yield
             return
-        folder = self.path.with_name(self.path.name + "-locks")
-        folder.mkdir(exist_ok=True)
+        real = self.path.resolve()
+        folder = real.with_name(real.name + "-locks")
         digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-        fd = os.open(folder / f"{digest}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            folder.mkdir(exist_ok=True)
+            fd = os.open(folder / f"{digest}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
+        except OSError as exc:
+            warnings.warn(f"{folder}: no run lock ({exc.strerror}); running without one", stacklevel=3)
+            yield
+            return
         try:
             told = False
             while True:
@@ -352,6 +371,10 @@ class Store:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                     break
                 except BlockingIOError:
+                    if should_stop is not None and should_stop():
+                        raise LockWaitStopped(
+                            f"{self.path}: stopped while waiting for a run's lock"
+                        ) from None
                     if on_wait is not None and not told:
                         on_wait()
                         told = True
@@ -704,6 +727,7 @@ __all__ = [
     "DEFAULT_DB",
     "EXPORT_COLUMNS",
     "SCHEMA_VERSION",
+    "LockWaitStopped",
     "RunInfo",
     "RunSpec",
     "Store",

@@ -51,6 +51,10 @@ def mppi_seed(seed: int, step: int) -> int:
     return int(state) & 0x7FFFFFFF
 
 
+class RunStopped(Exception):
+    """``Runner.run`` ended by its ``should_stop`` before it evaluated anything."""
+
+
 def default_evaluator(graph: Any, task: Any, fidelity: str, seed: int, threads: int | None, policy: str):
     from glso.control.evaluate import evaluate
 
@@ -175,6 +179,9 @@ class Runner:
         self.options = self.spec.resolve_options(config.options)
         self.evaluator = evaluator or default_evaluator
         self.on_record = on_record
+        #: Called once when the run's lock is held by another process (``run``); asked while waiting.
+        self.on_wait: Callable[[], None] = self._note_waiting
+        self.should_stop: Callable[[], bool] | None = None
         self.max_stall = int(max_stall)
         self.decoder = decoder
         self.model_label = model_label or ""
@@ -302,15 +309,27 @@ class Runner:
     def run(self, max_new: int | None = None) -> RunResult:
         """Run until the budget is used (or ``max_new`` new records were written). The run's lock in
         the store (``Store.run_lock``) is held throughout: another process running the same run is
-        waited for, and this one then resumes from where that one stopped."""
+        waited for (``on_wait`` is called, by default a note on stderr), and this one then resumes
+        from where that one stopped. ``should_stop``, when set, is asked while waiting and once more
+        when the lock is taken; a true answer raises ``RunStopped`` before anything is evaluated."""
+        from glso.results.store import LockWaitStopped
 
-        def waiting() -> None:
-            spec = self.run_spec
-            label = f"{spec.method}/{spec.task}/s{spec.seed}"
-            print(f"note: {self.store.path}: waiting for another process running {label}", file=sys.stderr)
+        try:
+            with self.store.run_lock(self.run_spec.key, on_wait=self.on_wait, should_stop=self.should_stop):
+                if self.should_stop is not None and self.should_stop():
+                    raise RunStopped(f"{self.label}: stopped before it began")
+                return self._run(max_new)
+        except LockWaitStopped:
+            raise RunStopped(f"{self.label}: stopped while waiting for another process running it") from None
 
-        with self.store.run_lock(self.run_spec.key, on_wait=waiting):
-            return self._run(max_new)
+    @property
+    def label(self) -> str:
+        spec = self.run_spec
+        model = f"[{spec.model.split('@')[0]}]" if spec.model else ""
+        return f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget})"
+
+    def _note_waiting(self) -> None:
+        print(f"note: {self.store.path}: waiting for another process running {self.label}", file=sys.stderr)
 
     def _run(self, max_new: int | None) -> RunResult:
         run, records = self.open()
@@ -447,6 +466,7 @@ __all__ = [
     "BUILD_ERROR_REWARD",
     "RunConfig",
     "RunResult",
+    "RunStopped",
     "Runner",
     "best_design_files",
     "best_record",
