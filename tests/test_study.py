@@ -491,3 +491,18 @@ def test_summary_shows_model_labels_literally(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "glso[toy]/flat/s0: done" in out
     assert "│ glso[toy] " in out
+
+
+def test_status_guesses_a_task_not_timed_yet_from_the_same_kind_on_other_tasks(tmp_path, capsys):
+    db = tmp_path / "study.sqlite"
+    base = ["study", "--methods", "random", "--seeds", "1", "--budget", "6", "--fidelity", "smoke",
+            "--db", str(db), "--threads", "1"]  # fmt: skip
+    main([*base, "--tasks", "flat", "--json"])
+    capsys.readouterr()
+    main([*base, "--tasks", "flat,frozen", "--status", "--json"])
+    flat, frozen = json.loads(capsys.readouterr().out)
+    assert (flat["status"], flat["seconds_left"], flat["guessed"]) == ("done", 0.0, False)
+    assert frozen["status"] == "not started" and frozen["guessed"] and frozen["seconds_left"] > 0
+    main([*base, "--tasks", "flat,frozen", "--status"])
+    out = capsys.readouterr().out
+    assert "(guessed from its other tasks)" in out and "guessed from other tasks" in out.splitlines()[-1]

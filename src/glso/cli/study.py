@@ -660,9 +660,19 @@ def seconds_per_evaluation(store: Any) -> dict[tuple, float]:
     return {k: w / n for k, (w, n) in totals.items() if w > 0 and n > 0}
 
 
+def _other_tasks_rates(rates: dict[tuple, float]) -> dict[tuple, float]:
+    """Seconds per evaluation of each kind of run without its task (the mean over the tasks it was
+    measured on): the guess ``--status`` makes for a task the kind has not run on yet."""
+    pooled: dict[tuple, list[float]] = {}
+    for (method, model, options, _task, fidelity), rate in rates.items():
+        pooled.setdefault((method, model, options, fidelity), []).append(rate)
+    return {k: sum(v) / len(v) for k, v in pooled.items()}
+
+
 def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best,
-    and the estimated seconds left (``seconds_per_evaluation`` of its kind; None when unmeasured)."""
+    and the estimated seconds left (``seconds_per_evaluation`` of its kind; a kind not timed on its
+    task yet is guessed from its other tasks, with ``"guessed": true``; None when unmeasured)."""
     from glso.grammar.loader import load_grammar
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner
@@ -673,8 +683,9 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     store = Store(db, readonly=True) if db.is_file() else None
     try:
         rates = seconds_per_evaluation(store) if store is not None else {}
+        elsewhere = _other_tasks_rates(rates)
         for job in jobs:
-            run, rate = None, None
+            run, rate, guessed = None, None, False
             if store is not None:
                 config = RunConfig(
                     job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options
@@ -684,7 +695,10 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
                     decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
                 run = store.find_run(runner.run_spec)
                 spec = runner.run_spec
-                rate = rates.get(_cost_key(spec.method, spec.model, spec.options, spec.task, spec.fidelity))
+                key = _cost_key(spec.method, spec.model, spec.options, spec.task, spec.fidelity)
+                rate = rates.get(key)
+                if rate is None and (key[:3] + key[4:]) in elsewhere:
+                    rate, guessed = elsewhere[key[:3] + key[4:]], True
             done = 0 if run is None else run.n_counted
             finished = run is not None and run.status in ("done", "stalled")
             left = 0.0 if finished else (None if rate is None else rate * max(0, job.budget - done))
@@ -698,6 +712,7 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
                     "best": None if run is None else run.best_reward,
                     "run": None if run is None else run.id,
                     "seconds_left": left,
+                    "guessed": guessed and not finished,
                 }
             )
     finally:
@@ -716,17 +731,20 @@ def print_status(jobs: list[Job], db: Path, as_json: bool) -> None:
         run = "" if row["run"] is None else f" (run {row['run']})"
         progress = f"{row['evaluations']}/{row['budget']}"
         left = "" if not row["seconds_left"] else f", about {row['seconds_left'] / 3600:.1f} h left"
+        left += " (guessed from its other tasks)" if left and row["guessed"] else ""
         print(f"{row['index']:3d} {row['label']}: {row['status']} {progress}{best}{run}{left}")
     done = sum(r["status"] in ("done", "stalled") for r in rows)
     evaluations = sum(min(r["evaluations"], r["budget"]) for r in rows)
     total = sum(r["budget"] for r in rows)
     print(f"{done}/{len(rows)} runs finished, {evaluations}/{total} evaluations in {db}")
     unmeasured = sum(1 for r in rows if r["seconds_left"] is None)
-    hours = sum(r["seconds_left"] or 0.0 for r in rows) / 3600
-    if hours or unmeasured:
+    hours = sum(r["seconds_left"] or 0.0 for r in rows if not r["guessed"]) / 3600
+    guessed = sum(r["seconds_left"] or 0.0 for r in rows if r["guessed"]) / 3600
+    if hours or guessed or unmeasured:
+        more = f" + about {guessed:.1f} guessed from other tasks" if guessed else ""
         rest = f" and {unmeasured} run(s) of a kind not timed yet" if unmeasured else ""
         print(
-            f"left: about {hours:.1f} run-hours{rest} (the time runs of the same kind took per "
+            f"left: about {hours:.1f} run-hours{more}{rest} (the time runs of the same kind took per "
             "evaluation in this database; divide by the workers for wall time)"
         )
 
