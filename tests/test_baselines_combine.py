@@ -8,6 +8,8 @@ import json
 import sys
 from pathlib import Path
 
+from glso.results.report import EVALUATION_COLUMNS
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -26,20 +28,7 @@ def write_source(folder: Path, runs: list[dict]) -> tuple[Path, Path]:
     folder.mkdir(parents=True)
     with open(folder / "evaluations.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(
-            [
-                "task",
-                "fidelity",
-                "series",
-                "seed",
-                "run",
-                "evaluation",
-                "reward",
-                "valid",
-                "best_so_far",
-                "design_hash",
-            ]
-        )
+        w.writerow(EVALUATION_COLUMNS)
         for run in runs:
             best = float("-inf")
             for i, r in enumerate(run["rewards"]):
