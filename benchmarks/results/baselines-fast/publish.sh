@@ -29,7 +29,7 @@ for run in runs:
         run["model_path"] = path[len(root) + 1 :]
 print(json.dumps(runs, indent=1))' > "$D/runs.json"
 python "$D/summarize.py"
-# the README's second-db section from the report, summarize.py and --status
-python "$D/readme_section.py" --when "${WHEN:-when this section was written}"
 # both databases as one grid (combined/): every (task, series, seed) from the database that finished it
 python "$D/combine.py"
+# the README's sections from the reports, summarize.py and --status
+python "$D/readme_section.py" --when "${WHEN:-when this section was written}"

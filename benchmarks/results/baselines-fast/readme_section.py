@@ -1,8 +1,12 @@
-"""Write the second database's results into this folder's README, between the markers
-``<!-- second-db:start -->`` and ``<!-- second-db:end -->``: per task the report's tables (best so
-far, best designs scored again, head to head; from ``report/report.md``), the per-run table of
-``summarize.py`` and the last two lines of ``glso study --status`` (run from the repository root,
-after ``publish.sh``).
+"""Write the study's results into this folder's README between markers (run from the repository
+root, after ``glso report`` and ``combine.py``; ``publish.sh`` runs it):
+
+* ``<!-- second-db:start -->`` ... ``<!-- second-db:end -->``: per task the second database's report
+  tables (best so far, best designs scored again, head to head; ``report/report.md``), the per-run
+  table of ``summarize.py`` and the last two lines of ``glso study --status``;
+* ``<!-- combined:start -->`` ... ``<!-- combined:end -->``, when the README has them: per task the
+  tables of ``combined/report.md`` (where each seed comes from, best so far, head to head, scored
+  again).
 
 Usage: python benchmarks/results/baselines-fast/readme_section.py [--when "at the end of session 8"]
 """
@@ -19,7 +23,15 @@ D = Path("benchmarks/results/baselines-fast")
 TASKS = ("flat", "frozen", "ridged")
 #: The report's tables the README shows, by their header's first columns.
 TABLES = ("| series | seeds |", "| series | runs |", "| series | paired seeds |")
+#: The same for combined/report.md.
+COMBINED_TABLES = (
+    "| series | seed 0",
+    "| series | seeds |",
+    "| series | paired seeds |",
+    "| series | finished runs |",
+)
 START, END = "<!-- second-db:start -->", "<!-- second-db:end -->"
+COMBINED = ("<!-- combined:start -->", "<!-- combined:end -->")
 
 PER_RUN = """Per run (`summarize.py`; *records* = everything written: counted evaluations, resampled invalid
 designs, repeats answered from the cache; *evaluated invalid* = designs sent to the evaluator that came
@@ -29,14 +41,14 @@ runs 1 and 2 are the first minutes of seed-0 runs started by mistake early in se
 plan resumes later):"""
 
 
-def report_tables(report_md: str, task: str) -> str:
-    """The README's tables of one task's section of ``report.md`` ("" when it has none yet)."""
+def report_tables(report_md: str, task: str, tables: tuple[str, ...] = TABLES) -> str:
+    """The README's ``tables`` of one task's section of ``report_md`` ("" when it has none yet)."""
     marker = f"## {task} (fast fidelity)"
     if marker not in report_md:
         return ""
     section = report_md.split(marker, 1)[1].split("\n## ", 1)[0]
     blocks = [b.strip() for b in section.split("\n\n")]
-    return f"**{task}**\n\n" + "\n\n".join(b for b in blocks if b.startswith(TABLES))
+    return f"**{task}**\n\n" + "\n\n".join(b for b in blocks if b.startswith(tables))
 
 
 def section(when: str) -> str:
@@ -56,6 +68,16 @@ def section(when: str) -> str:
     return f"{START}\n{tables}\n\n{PER_RUN}\n\n{per_run}\n\n{status_block}\n{END}"
 
 
+def combined_section() -> str:
+    report_md = (D / "combined" / "report.md").read_text()
+    found = (report_tables(report_md, task, COMBINED_TABLES) for task in TASKS)
+    return f"{COMBINED[0]}\n" + "\n\n".join(t for t in found if t) + f"\n{COMBINED[1]}"
+
+
+def replace_block(readme: str, start: str, end: str, new: str) -> str:
+    return re.sub(re.escape(start) + ".*" + re.escape(end), lambda _: new, readme, flags=re.S)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--when", default="when this section was written", help="the status's caption")
@@ -64,10 +86,13 @@ def main() -> None:
     readme = readme_path.read_text()
     if readme.count(START) != 1 or readme.count(END) != 1:
         raise SystemExit(f"{readme_path}: needs one {START} and one {END} marker")
-    new = section(args.when)
-    readme = re.sub(re.escape(START) + ".*" + re.escape(END), lambda _: new, readme, flags=re.S)
+    readme = replace_block(readme, START, END, section(args.when))
+    written = ["second-db"]
+    if readme.count(COMBINED[0]) == 1 and readme.count(COMBINED[1]) == 1:
+        readme = replace_block(readme, *COMBINED, combined_section())
+        written.append("combined")
     readme_path.write_text(readme)
-    print(f"{readme_path}: second-db section written")
+    print(f"{readme_path}: {' and '.join(written)} section(s) written")
 
 
 if __name__ == "__main__":
