@@ -1,15 +1,16 @@
 """The baselines-fast study over both of its databases: every (task, series, seed) once, from whichever
 database finished it, in one report (``combined/``).
 
-The first database (sessions 2-6, Intel Xeon, MuJoCo 4.0.1) is gone, but its report kept every counted
-evaluation (``report-first-db/evaluations.csv``) and its runs (``report-first-db/runs.json``); the
-second database (session 7 on, AMD EPYC, ``constraints.txt``) is reported by ``publish.sh`` into
-``report/``. The two machines give the same design rewards within a few thousandths and the same
-designs through the searches' random phase (README, "Across machines"), so a run of either is a sample
-of the same distribution, and the grid is complete once every (task, series, seed) is finished in one
-of them. For each (task, fidelity, series, seed) this takes a finished run, the second database's if
-both finished it (so that the combined report turns into the second database's alone as that one
-fills up), and else the longest run; the report names the database each seed came from.
+The first database (sessions 2-6, Intel Xeon; MuJoCo 4.0.1 as far as recorded) is gone, but its
+report kept every counted evaluation (``report-first-db/evaluations.csv``) and its runs
+(``report-first-db/runs.json``); the second database (session 7 on, AMD EPYC, ``constraints.txt``)
+is reported by ``publish.sh`` into ``report/``. The two machines give the same design rewards within
+a few thousandths and the same designs through the searches' random phase (README, "Machines,
+versions and reproducibility"), so a run of either is a sample of the same distribution, and the
+grid is complete once every (task, series, seed) is finished in one of them. For each (task,
+fidelity, series, seed) this takes a finished run, the second database's if both finished it (so
+that the combined report turns into the second database's alone as that one fills up), and else the
+longest run; the report names the database each seed came from.
 
 Tables and head-to-head comparisons are those of ``glso report`` (``glso.results.report``), computed on
 the evaluations' best-so-far curves. A run counts as finished when ``runs.json`` says so and the report's
@@ -200,9 +201,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=D / "combined")
     args = parser.parse_args()
-    first = Source(
-        "first", "Intel Xeon, MuJoCo 4.0.1", D / "report-first-db", D / "report-first-db/runs.json"
-    ).load()
+    machine = "Intel Xeon, MuJoCo 4.0.1 as far as recorded"
+    first = Source("first", machine, D / "report-first-db", D / "report-first-db/runs.json").load()
     second = Source("second", "AMD EPYC, constraints.txt", D / "report", D / "runs.json").load()
     load_again(second)
     chosen = choose([first, second])

@@ -3,8 +3,10 @@
 # (finished runs are skipped, an interrupted run resumes where it stopped).
 #   sh benchmarks/results/baselines-fast/run.sh [WORKERS]
 # plan.toml holds the study: the grid (flat and frozen, all five methods, 3 seeds, 200
-# evaluations each, GHS's epsilon schedule scaled to the budget) and the ablations (glso with the
-# nopred and nogram VAEs of models/ on flat), as one study, in the order the plan gives.
+# evaluations each, GHS's epsilon schedule scaled to the budget), the ablations (glso with the
+# nopred and nogram VAEs of models/ on flat) and, since session 8, the five methods on ridged, as
+# one study, in the order the plan gives. Stop it with SIGTERM (pkill -f "glso study"): each run
+# stops at its next record and the study archives before it exits.
 # The database is not committed; records/ is (one compressed file per run, `glso runs archive`).
 # This script first restores records/ into the database (nothing changes for runs the database
 # already holds as far); the study archives the database into records/ every 10 minutes and when it
