@@ -506,3 +506,22 @@ def test_status_guesses_a_task_not_timed_yet_from_the_same_kind_on_other_tasks(t
     main([*base, "--tasks", "flat,frozen", "--status"])
     out = capsys.readouterr().out
     assert "(guessed from its other tasks)" in out and "guessed from other tasks" in out.splitlines()[-1]
+
+
+def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
+    """``--stop-after`` asks the study to stop as SIGTERM does: the run stops after its record and
+    the exit status is 143; the option must be positive."""
+    from glso.cli.study import STOPPED_EXIT
+
+    db = tmp_path / "s.sqlite"
+    args = ["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "300",
+            "--fidelity", "smoke", "--db", str(db), "--threads", "1"]  # fmt: skip
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--stop-after", "0.1"])  # 6 s, a part of the 300 evaluations
+    assert exc.value.code == STOPPED_EXIT
+    assert "study stopped (--stop-after 0.1): 1 of 1 run(s) unfinished" in capsys.readouterr().err
+    with Store(db, create=False) as store:
+        assert all(r.status == "running" and r.n_counted < 300 for r in store.list_runs())
+    with pytest.raises(SystemExit) as exc:
+        main([*args, "--stop-after", "0"])
+    assert exc.value.code != 0 and "--stop-after must be a positive number" in capsys.readouterr().err

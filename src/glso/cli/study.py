@@ -24,9 +24,9 @@ in the order written instead (each seed-major), to put some runs first.
 restores them on another machine.
 
 SIGTERM (``kill``, ``timeout``, a batch system's time limit; to the study process or its process
-group) stops a study gracefully: each running run stops right after its current evaluation is
-recorded, runs not started are not, the last archive pass is written, and the study exits with
-status 143; a rerun resumes every stopped run where it stopped.
+group), or ``--stop-after MINUTES``, stops a study gracefully: each running run stops right after its
+next record, runs not started are not, the last archive pass is written, and with runs unfinished
+the study exits with status 143; a rerun resumes every stopped run where it stopped.
 """
 
 from __future__ import annotations
@@ -508,14 +508,16 @@ class StudyStop:
 
     def __init__(self) -> None:
         self.event = threading.Event()
+        self.reason = ""
         self._copies: list[Any] = []
 
     def is_set(self) -> bool:
         return self.event.is_set()
 
-    def request(self) -> None:
+    def request(self, reason: str = "asked to") -> None:
         if self.event.is_set():
             return
+        self.reason = reason
         self.event.set()
         for copy in self._copies:
             copy.set()
@@ -533,7 +535,7 @@ class StudyStop:
         if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
             yield self
             return
-        previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.request())
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.request("SIGTERM"))
         try:
             yield self
         finally:
@@ -815,6 +817,13 @@ def study_cmd(
     archive_every: Annotated[
         float, typer.Option("--archive-every", help="Minutes between archive passes.")
     ] = 10.0,
+    stop_after: Annotated[
+        float | None,
+        typer.Option(
+            "--stop-after",
+            help="Stop gracefully after this many minutes, as SIGTERM does (runs resume on a rerun).",
+        ),
+    ] = None,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.control.fidelity import get_fidelity
@@ -870,6 +879,8 @@ def study_cmd(
         )
     if archive_every <= 0:
         raise GlsoError("--archive-every must be a positive number of minutes")
+    if stop_after is not None and not stop_after > 0:
+        raise GlsoError("--stop-after must be a positive number of minutes")
     if archive is not None and archive.exists() and not archive.is_dir():
         raise GlsoError(f"--archive {archive}: not a directory")
     db.parent.mkdir(parents=True, exist_ok=True)
@@ -889,10 +900,17 @@ def study_cmd(
             f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
         )
     stop = StudyStop()
+    timer = None
+    if stop_after is not None:
+        timer = threading.Timer(stop_after * 60.0, stop.request, args=(f"--stop-after {stop_after:g}",))
+        timer.daemon = True
+        timer.start()
     with stop.on_sigterm():  # through the last archive pass, which a second SIGTERM must not cut
         try:
             outcomes = run_study(jobs, workers, live, quiet=as_json, stop=stop)
         finally:
+            if timer is not None:
+                timer.cancel()
             if archiver is not None:
                 actions = archiver.stop()
                 if not as_json:
@@ -909,7 +927,7 @@ def study_cmd(
         left = [r for r in job_progress(jobs, db) if r["status"] not in ("done", "stalled")]
         if left:
             print(
-                f"study stopped (SIGTERM): {len(left)} of {len(jobs)} run(s) unfinished "
+                f"study stopped ({stop.reason}): {len(left)} of {len(jobs)} run(s) unfinished "
                 f"(first: {left[0]['label']}); rerun to resume",
                 file=sys.stderr,
             )
