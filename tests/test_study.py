@@ -525,3 +525,9 @@ def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*args, "--stop-after", "0"])
     assert exc.value.code != 0 and "--stop-after must be a positive number" in capsys.readouterr().err
+
+
+def test_help_shows_the_plan_tables_literally(capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    assert "[[grid]] tables" in capsys.readouterr().out  # not taken for rich markup

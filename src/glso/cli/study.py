@@ -800,7 +800,7 @@ def study_cmd(
     ] = 1000,
     plan: Annotated[
         Path | None,
-        typer.Option("--plan", help="TOML study plan ([[grid]] tables) instead of the grid options."),
+        typer.Option("--plan", help="TOML study plan (\\[\\[grid]] tables) instead of the grid options."),
     ] = None,
     shard: Annotated[
         str | None, typer.Option("--shard", help="K/N: run only every N-th run of the grid, from run K.")
