@@ -528,6 +528,5 @@ def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
 
 
 def test_help_shows_the_plan_tables_literally(capsys):
-    with pytest.raises(SystemExit):
-        main(["study", "--help"])
+    main(["study", "--help"])
     assert "[[grid]] tables" in capsys.readouterr().out  # not taken for rich markup
