@@ -506,6 +506,8 @@ def test_status_guesses_a_task_not_timed_yet_from_the_same_kind_on_other_tasks(t
     main([*base, "--tasks", "flat,frozen", "--status"])
     out = capsys.readouterr().out
     assert "(guessed from its other tasks)" in out and "guessed from other tasks" in out.splitlines()[-1]
+    main([*base, "--tasks", "flat,frozen", "--status", "--workers", "2"])
+    assert "h of wall time with 2 workers" in capsys.readouterr().out.splitlines()[-1]
 
 
 def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):

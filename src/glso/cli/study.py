@@ -723,7 +723,7 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def print_status(jobs: list[Job], db: Path, as_json: bool) -> None:
+def print_status(jobs: list[Job], db: Path, as_json: bool, workers: int = 1) -> None:
     rows = job_progress(jobs, db)
     if as_json:
         print(json.dumps(rows, indent=1))
@@ -745,9 +745,14 @@ def print_status(jobs: list[Job], db: Path, as_json: bool) -> None:
     if hours or guessed or unmeasured:
         more = f" + about {guessed:.1f} guessed from other tasks" if guessed else ""
         rest = f" and {unmeasured} run(s) of a kind not timed yet" if unmeasured else ""
+        wall = (
+            f"; about {(hours + guessed) / workers:.1f} h of wall time with {workers} workers"
+            if workers > 1
+            else "; divide by the workers for wall time"
+        )
         print(
             f"left: about {hours:.1f} run-hours{more}{rest} (the time runs of the same kind took per "
-            "evaluation in this database; divide by the workers for wall time)"
+            f"evaluation in this database{wall})"
         )
 
 
@@ -863,7 +868,7 @@ def study_cmd(
     if part is not None:
         jobs = select_shard(jobs, *part)
     if status:
-        print_status(jobs, db, as_json)
+        print_status(jobs, db, as_json, workers)
         return
     if dry_run:
         for job in jobs:
