@@ -349,8 +349,11 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
             emit("start", done, None if existing is None else existing.best_reward)
             latest: list[Any] = [done, None if existing is None else existing.best_reward]
 
+            def orphaned() -> bool:  # the study process that started this worker is gone
+                return parent_pid is not None and os.getppid() != parent_pid
+
             def on_record(record: Any, n_counted: int, best: Any) -> None:
-                if parent_pid is not None and os.getppid() != parent_pid:
+                if orphaned():
                     os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
                 latest[:] = [n_counted, None if best is None else best.reward]
                 emit("record", *latest)
@@ -360,7 +363,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
                     raise _Stopped
 
             def should_stop() -> bool:  # asked while the run waits for another process to let go of it
-                if parent_pid is not None and os.getppid() != parent_pid:
+                if orphaned():
                     os._exit(ORPHAN_EXIT)  # nothing of this run was written by this process
                 return stop is not None and stop.is_set()
 
