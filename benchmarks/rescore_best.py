@@ -21,9 +21,9 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
-from glso.cli.study import parse_seeds
 from glso.results.report import series_slug
 from glso.results.rescore import CACHE_NAME, rescore_runs
+from glso.study import parse_seeds
 
 
 def best_designs(report: Path) -> list[dict]:

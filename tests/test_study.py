@@ -8,9 +8,9 @@ import time
 import pytest
 
 from glso.cli import main
-from glso.cli.study import build_jobs, parse_method_sets, parse_seeds
 from glso.errors import GlsoError
 from glso.results.store import Store
+from glso.study import build_jobs, parse_method_sets, parse_seeds
 
 
 def test_seed_and_option_parsing(tmp_path):
@@ -147,12 +147,12 @@ def test_orphaned_worker_stops_after_its_record(tmp_path):
     import subprocess
     import sys
 
-    from glso.cli.study import ORPHAN_EXIT
+    from glso.study import ORPHAN_EXIT
 
     db = tmp_path / "s.sqlite"
     code = (
         "import os, sys\n"
-        "from glso.cli.study import build_jobs, run_job\n"
+        "from glso.study import build_jobs, run_job\n"
         f"jobs = build_jobs(['flat'], ['random'], [0], 6, 'smoke', {str(db)!r}, None, 1, {{}}, 100)\n"
         "calls = []\n"
         "real = os.getppid\n"
@@ -242,8 +242,8 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
     import subprocess
     import sys
 
-    from glso.cli.study import STOPPED_EXIT
     from glso.results.store import open_readonly
+    from glso.study import STOPPED_EXIT
 
     if os.name != "posix":
         pytest.skip("needs POSIX signals")
@@ -288,7 +288,7 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
 def test_run_job_ends_after_the_record_during_which_stop_was_set(tmp_path):
     import threading
 
-    from glso.cli.study import NOT_STARTED, build_jobs, run_job
+    from glso.study import NOT_STARTED, build_jobs, run_job
 
     db = tmp_path / "s.sqlite"
     (job,) = build_jobs(["flat"], ["random"], [0], 50, "smoke", db, None, 1, {}, 100)
@@ -344,7 +344,7 @@ def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
 
 
 def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
-    from glso.cli.study import seconds_per_evaluation
+    from glso.study import seconds_per_evaluation
 
     db = tmp_path / "s.sqlite"
     main(["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "6",
@@ -364,7 +364,7 @@ def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
 
 def plan_jobs(tmp_path, text):
     """A plan file with ``text`` and the jobs it gives."""
-    from glso.cli.study import load_plan
+    from glso.study import load_plan
 
     plan = tmp_path / "plan.toml"
     plan.write_text(text)
@@ -513,7 +513,7 @@ def test_status_guesses_a_task_not_timed_yet_from_the_same_kind_on_other_tasks(t
 def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
     """``--stop-after`` asks the study to stop as SIGTERM does: the run stops after its record and
     the exit status is 143; the option must be positive."""
-    from glso.cli.study import STOPPED_EXIT
+    from glso.study import STOPPED_EXIT
 
     db = tmp_path / "s.sqlite"
     args = ["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "300",
@@ -532,3 +532,23 @@ def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
 def test_help_shows_the_plan_tables_literally(capsys):
     main(["study", "--help"])
     assert "[[grid]] tables" in capsys.readouterr().out  # not taken for rich markup
+
+
+def test_the_study_runs_from_python_without_the_command_line(tmp_path):
+    """glso.study is a library: a grid built, run with an event callback, then its progress read."""
+    from glso.study import build_jobs, job_progress, run_study
+
+    db = tmp_path / "lib.sqlite"
+    jobs = build_jobs(["flat"], ["random"], [0, 1], 2, "smoke", db, None, 1, {}, 100)
+    events: list[tuple] = []
+    outcomes = run_study(jobs, workers=1, on_event=lambda *event: events.append(event))
+    assert [(o["label"], o["status"], o["evaluations"]) for o in outcomes] == [
+        ("random/flat/s0", "done", 2),
+        ("random/flat/s1", "done", 2),
+    ]
+    for job in jobs:  # each job: start, one event per record, end
+        kinds = [e[1] for e in events if e[0] == job.index]
+        assert kinds[0] == "start" and kinds[-1] == "end" and kinds.count("record") >= 2
+    rows = job_progress(jobs, db)
+    assert [(r["status"], r["evaluations"], r["seconds_left"]) for r in rows] == [("done", 2, 0.0)] * 2
+    assert run_study(jobs, workers=1)[0]["skipped"]  # a rerun skips finished runs; no callback needed

@@ -2,8 +2,9 @@
 
 Every run of the grid is an ordinary run of the runner (``glso.search.runner``), so the study is
 resumable at every level: a finished run is skipped, an interrupted one resumes where it stopped, and
-``glso report`` draws the figures from the same database. ``--workers W`` runs W different runs at once
-in separate processes (each with ``--threads`` MPPI threads, by default the CPUs divided by W); one
+``glso report`` draws the figures from the same database; this module is the command line over
+``glso.study`` (plan, execution, progress). ``--workers W`` runs W different runs at once in separate
+processes (each with ``--threads`` MPPI threads, by default the CPUs divided by W); one
 rich progress view shows the whole grid.
 
 A method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablations: ``glso:nopred.pt``);
@@ -31,23 +32,31 @@ the study exits with status 143; a rerun resumes every stopped run where it stop
 
 from __future__ import annotations
 
-import contextlib
-import itertools
 import json
 import os
-import signal
 import sys
 import threading
 import time
-import tomllib
-from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from glso.errors import GlsoError
+from glso.study import (
+    STOPPED_EXIT,
+    Job,
+    StudyStop,
+    build_jobs,
+    job_progress,
+    load_plan,
+    parse_method_sets,
+    parse_seeds,
+    parse_shard,
+    run_study,
+    select_shard,
+    split_list,
+)
 
 from .app import app
 
@@ -55,351 +64,6 @@ from .app import app
 DEFAULT_STUDY_DB = Path("runs") / "glso.sqlite"
 DEFAULT_TASKS = "flat,frozen,ridged,wall"
 DEFAULT_METHODS = "glso,random,mcts,ghs,ga"
-
-
-@dataclass
-class Job:
-    """One run of the grid."""
-
-    index: int
-    method: str
-    task: str
-    seed: int
-    budget: int
-    fidelity: str
-    db: str
-    model: str | None = None
-    threads: int | None = None
-    options: dict[str, Any] = field(default_factory=dict)
-    max_stall: int = 1000
-
-    @property
-    def label(self) -> str:
-        model = f"[{Path(self.model).name}]" if self.model else ""
-        return f"{self.method}{model}/{self.task}/s{self.seed}"
-
-
-def _split(text: str, what: str) -> list[str]:
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    if not items:
-        raise GlsoError(f"--{what}: expected a comma-separated list")
-    return items
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``3`` -> seeds 0, 1, 2; ``0,4,7`` -> those seeds; ``2-4`` -> 2, 3, 4."""
-    text = text.strip()
-    try:
-        if "," in text:
-            seeds = [int(x) for x in _split(text, "seeds")]
-        elif "-" in text[1:]:
-            lo, _, hi = text.partition("-")
-            seeds = list(range(int(lo), int(hi) + 1))
-        else:
-            seeds = list(range(int(text)))
-    except ValueError:
-        raise GlsoError(f"--seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise GlsoError(f"--seeds {text!r}: expected at least one non-negative seed")
-    return seeds
-
-
-def parse_shard(text: str) -> tuple[int, int]:
-    """``K/N`` -> (K, N) with 0 <= K < N: the share of a grid that one of N machines runs."""
-    k, sep, n = text.strip().partition("/")
-    try:
-        shard, count = int(k), int(n)
-    except ValueError:
-        shard, count = -1, 0
-    if not sep or count < 1 or not 0 <= shard < count:
-        raise GlsoError(f"--shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4 ... 3/4)")
-    return shard, count
-
-
-def select_shard(jobs: list[Job], shard: int, count: int) -> list[Job]:
-    """Every ``count``-th job from ``shard`` on, keeping the grid's indices (round robin over the
-    seed-major order, so each shard gets a mix of methods and tasks)."""
-    return [job for job in jobs if job.index % count == shard]
-
-
-def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
-    """``--set METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
-    out: dict[str, dict[str, Any]] = {}
-    for item in values or []:
-        key, sep, text = item.partition("=")
-        method, dot, name = key.strip().partition(".")
-        if not sep or not dot or not method or not name:
-            raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
-        if method not in methods:
-            raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        out.setdefault(method, {})[name] = value
-    return out
-
-
-def build_jobs(
-    tasks: list[str],
-    methods: list[str],
-    seeds: list[int],
-    budget: int,
-    fidelity: str,
-    db: Path,
-    model: str | None,
-    threads: int | None,
-    sets: dict[str, dict[str, Any]],
-    max_stall: int,
-) -> list[Job]:
-    """The grid, ordered seed-major so that a partial study covers every method and task evenly."""
-    from glso.search import get_method
-
-    for token in methods:
-        get_method(token.partition(":")[0])  # unknown methods fail before anything runs
-    jobs: list[Job] = []
-    for seed in seeds:
-        for task in tasks:
-            for token in methods:
-                name, _, token_model = token.partition(":")
-                spec = get_method(name)
-                run_model = (token_model or model) if spec.uses_model else None
-                jobs.append(
-                    Job(
-                        index=len(jobs),
-                        method=spec.name,
-                        task=task,
-                        seed=seed,
-                        budget=budget,
-                        fidelity=fidelity,
-                        db=str(db),
-                        model=run_model,
-                        threads=threads,
-                        options=dict(sets.get(token, sets.get(name, {}))),
-                        max_stall=max_stall,
-                    )
-                )
-    return jobs
-
-
-#: Keys of a plan's ``[[grid]]`` tables (and, as defaults for every grid, of its top level).
-PLAN_KEYS = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "set", "max_stall")
-
-
-def _flat_sets(value: Any, where: str, prefix: str = "") -> dict[str, Any]:
-    """A plan's ``set`` table as {"METHOD.KEY": value}; TOML's dotted keys (``ghs.lr = 1e-3``) nest."""
-    if not isinstance(value, dict):
-        raise GlsoError(f"{where}: set must be a table of METHOD.KEY = VALUE")
-    out: dict[str, Any] = {}
-    for key, item in value.items():
-        name = f"{prefix}{key}"
-        if isinstance(item, dict):
-            out.update(_flat_sets(item, where, name + "."))
-        elif isinstance(item, bool | int | float | str):
-            out[name] = item
-        else:
-            raise GlsoError(f"{where}: set {name}: expected a number, string or boolean, got {item!r}")
-    return out
-
-
-#: Orders of a plan's runs: by seed, then grid, task and method; or grid by grid as written.
-PLAN_ORDERS = ("seed", "grid")
-
-
-def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
-    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method (or,
-    with ``order = "grid"``, grid by grid, each seed-major); a run that two grids (or one grid twice)
-    name is run once, where it is named first."""
-    from glso.control.fidelity import get_fidelity
-    from glso.control.task import get_task
-
-    try:
-        plan = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise GlsoError(f"{path}: no such plan file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise GlsoError(f"{path}: not a TOML plan ({exc})") from None
-    grids = plan.pop("grid", None)
-    order = plan.pop("order", "seed")
-    if order not in PLAN_ORDERS:
-        raise GlsoError(f"{path}: order {order!r}: expected one of {', '.join(map(repr, PLAN_ORDERS))}")
-    if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
-        raise GlsoError(f"{path}: expected one or more [[grid]] tables")
-    unknown = sorted(set(plan) - set(PLAN_KEYS))
-    if unknown:
-        raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, order, {', '.join(PLAN_KEYS)})")
-    default_sets = _flat_sets(plan.pop("set", {}), f"{path}: set")
-
-    def text(value: Any, where: str) -> str:
-        if isinstance(value, list) and value and all(isinstance(v, str | int) for v in value):
-            return ",".join(str(v) for v in value)
-        if isinstance(value, str | int) and not isinstance(value, bool):
-            return str(value)
-        raise GlsoError(f"{where}: expected a non-empty list or a comma-separated string")
-
-    keyed: dict[tuple, tuple[tuple[int, int, int], Job]] = {}
-    for i, raw in enumerate(grids):
-        where = f"{path}: grid {i + 1}"
-        unknown = sorted(set(raw) - set(PLAN_KEYS))
-        if unknown:
-            raise GlsoError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(PLAN_KEYS)})")
-        g = {**plan, **raw}
-        for key in ("tasks", "methods"):
-            if key not in g:
-                raise GlsoError(f"{where}: {key} is required")
-        budget, max_stall = g.get("budget", 500), g.get("max_stall", 1000)
-        for key, value in (("budget", budget), ("max_stall", max_stall)):
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise GlsoError(f"{where}: {key} must be a positive integer, got {value!r}")
-        model = g.get("model")
-        if model is not None and not isinstance(model, str):
-            raise GlsoError(f"{where}: model must be a file name")
-        try:
-            fidelity = get_fidelity(str(g.get("fidelity", "paper"))).name
-            task_list = [get_task(t).name for t in _split(text(g["tasks"], "tasks"), "tasks")]
-            method_list = _split(text(g["methods"], "methods"), "methods")
-            tokens = [m.partition(":")[0] for m in method_list] + method_list
-            sets = {k: v for k, v in default_sets.items() if k.partition(".")[0] in tokens}
-            sets.update(_flat_sets(raw.get("set", {}), "set"))
-            method_sets = parse_method_sets([f"{k}={json.dumps(v)}" for k, v in sets.items()], tokens)
-            raw_seeds = g.get("seeds", 3)
-            if isinstance(raw_seeds, list):  # the seeds themselves (a count is an integer)
-                if not raw_seeds or not all(
-                    isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw_seeds
-                ):
-                    raise GlsoError("seeds: expected a count, a list of non-negative seeds or a range")
-                seeds = [int(v) for v in raw_seeds]
-            else:
-                seeds = parse_seeds(text(raw_seeds, "seeds"))
-            jobs = build_jobs(
-                task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
-            )
-        except GlsoError as exc:  # name the file and the grid
-            message = str(exc).replace("--", "", 1) if str(exc).startswith("--") else str(exc)
-            raise GlsoError(f"{where}: {message}") from None
-        for job in jobs:
-            identity = (job.method, job.task, job.seed, job.budget, job.fidelity, job.model)
-            identity += (json.dumps(job.options, sort_keys=True),)
-            rank = (job.seed, i, job.index) if order == "seed" else (i, job.index, 0)
-            keyed.setdefault(identity, (rank, job))
-    ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
-    for index, job in enumerate(ordered):
-        job.index = index
-    return ordered
-
-
-# ----------------------------------------------------------------------------------------------
-# Running one job (in this process or a worker)
-
-
-#: Exit status of a worker that found its study process gone.
-ORPHAN_EXIT = 3
-#: Exit status of a study stopped by SIGTERM (128 + the signal's number, as a shell reports it).
-STOPPED_EXIT = 128 + int(signal.SIGTERM)
-
-
-#: The outcome status of a job the study was stopped before (``run_study`` leaves these out).
-NOT_STARTED = "not started"
-
-
-class _Stopped(Exception):
-    """Raised from a run's record callback when the study was asked to stop."""
-
-
-def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None) -> dict[str, Any]:
-    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples.
-
-    With ``parent_pid`` (set for worker processes) the job stops, right after writing its latest
-    record, once its parent is no longer that process: a killed study leaves no worker running on
-    (a rerun of the study resumes the run where the worker stopped). With ``stop`` (an event), the
-    job ends right after the record during which it was set, with status ``stopped``."""
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner, RunStopped
-
-    if job.threads is not None:
-        import torch
-
-        torch.set_num_threads(job.threads)
-
-    def emit(*event: Any) -> None:
-        if events is not None:
-            events.put((job.index, *event))
-
-    config = RunConfig(
-        method=job.method,
-        task=job.task,
-        budget=job.budget,
-        seed=job.seed,
-        fidelity=job.fidelity,
-        model=job.model,
-        options=dict(job.options),
-        threads=job.threads,
-    )
-    start = time.perf_counter()
-    if stop is not None and stop.is_set():  # a job a worker took up after the study was stopped
-        return _outcome(job, NOT_STARTED, 0, None, 0.0, True)
-    try:
-        with Store(job.db) as store:
-            runner = Runner(store, config, max_stall=job.max_stall)
-            existing = store.find_run(runner.run_spec)
-            if existing is not None and existing.status != "running":
-                emit("skip", existing.n_counted, existing.best_reward, existing.status)
-                return _outcome(job, existing.status, existing.n_counted, existing.best_reward, 0.0, True)
-            done = 0 if existing is None else existing.n_counted
-            emit("start", done, None if existing is None else existing.best_reward)
-            latest: list[Any] = [done, None if existing is None else existing.best_reward]
-
-            def orphaned() -> bool:  # the study process that started this worker is gone
-                return parent_pid is not None and os.getppid() != parent_pid
-
-            def on_record(record: Any, n_counted: int, best: Any) -> None:
-                if orphaned():
-                    os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
-                latest[:] = [n_counted, None if best is None else best.reward]
-                emit("record", *latest)
-                if stop is not None and stop.is_set() and n_counted < job.budget:
-                    # the record is committed; the run resumes from the next one (a run whose budget
-                    # this record completed goes on to be marked done instead)
-                    raise _Stopped
-
-            def should_stop() -> bool:  # asked while the run waits for another process to let go of it
-                if orphaned():
-                    os._exit(ORPHAN_EXIT)  # nothing of this run was written by this process
-                return stop is not None and stop.is_set()
-
-            runner.on_record = on_record
-            runner.on_wait = lambda: emit("waiting")
-            runner.should_stop = should_stop
-            try:
-                result = runner.run()
-            except (_Stopped, RunStopped):
-                emit("end", *latest, "stopped")
-                return _outcome(job, "stopped", latest[0], latest[1], time.perf_counter() - start, False)
-            best = None if result.best is None else result.best.reward
-            emit("end", result.n_counted, best, result.status)
-            return _outcome(job, result.status, result.n_counted, best, time.perf_counter() - start, False)
-    except (GlsoError, ValueError, RuntimeError) as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        emit("error", message)
-        return {**_outcome(job, "error", 0, None, time.perf_counter() - start, False), "error": message}
-
-
-def _outcome(
-    job: Job, status: str, n: int, best: float | None, seconds: float, skipped: bool
-) -> dict[str, Any]:
-    return {
-        "job": asdict(job),
-        "label": job.label,
-        "status": status,
-        "evaluations": n,
-        "best": best,
-        "seconds": seconds,
-        "skipped": skipped,
-    }
-
-
-# ----------------------------------------------------------------------------------------------
-# The progress view
 
 
 class StudyView:
@@ -483,247 +147,6 @@ class StudyView:
     def stop(self) -> None:
         if self.progress is not None:
             self.progress.stop()
-
-
-_worker_events: Any = None
-_worker_stop: Any = None
-
-
-def _worker_init(events: Any, stop: Any = None) -> None:
-    """Pool initializer: keep the study's event queue and stop event for the jobs this worker runs.
-    A worker ignores SIGTERM: a signal to the whole process group (a batch system's time limit,
-    ``timeout``) reaches the study process, which stops the workers through ``stop``."""
-    global _worker_events, _worker_stop
-    _worker_events, _worker_stop = events, stop
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-
-
-def _worker_run_job(job: Job, parent_pid: int) -> dict[str, Any]:
-    return run_job(job, _worker_events, parent_pid, _worker_stop)
-
-
-class StudyStop:
-    """A request to stop a study gracefully (module docstring): ``request()`` sets it, here and in
-    every copy ``shared`` handed to worker processes; ``on_sigterm()`` makes SIGTERM request it while
-    its block runs (in the main thread only; elsewhere, and where there is no SIGTERM, it does
-    nothing). The main thread only ever sets the workers' copies, from ``request``, so a signal
-    arriving at any moment cannot deadlock on their locks."""
-
-    def __init__(self) -> None:
-        self.event = threading.Event()
-        self.reason = ""
-        self._copies: list[Any] = []
-
-    def is_set(self) -> bool:
-        return self.event.is_set()
-
-    def request(self, reason: str = "asked to") -> None:
-        if self.event.is_set():
-            return
-        self.reason = reason
-        self.event.set()
-        for copy in self._copies:
-            copy.set()
-
-    def shared(self, ctx: Any) -> Any:
-        """An event of the multiprocessing context ``ctx`` that ``request`` sets too."""
-        copy = ctx.Event()
-        self._copies.append(copy)
-        if self.event.is_set():  # requested before the copy existed
-            copy.set()
-        return copy
-
-    @contextlib.contextmanager
-    def on_sigterm(self) -> Iterator[StudyStop]:
-        if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGTERM"):
-            yield self
-            return
-        previous = signal.signal(signal.SIGTERM, lambda signum, frame: self.request("SIGTERM"))
-        try:
-            yield self
-        finally:
-            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
-
-
-def run_study(
-    jobs: list[Job], workers: int, live: bool, quiet: bool = False, stop: StudyStop | None = None
-) -> list[dict[str, Any]]:
-    """Run every job (``workers`` at a time) and return their outcomes in grid order. Once ``stop``
-    is requested (e.g. by SIGTERM, ``StudyStop.on_sigterm``), running jobs end after their current
-    record and jobs not started are left out of the outcomes. A worker process that dies gives its
-    job an ``error`` outcome."""
-    view = StudyView(jobs, live and not quiet, quiet)
-    outcomes: dict[int, dict[str, Any]] = {}
-    stop = stop if stop is not None else StudyStop()
-    try:
-        if workers <= 1:
-
-            class _Direct:
-                def put(self, item: tuple) -> None:
-                    view.event(*item)
-
-            for job in jobs:
-                if stop.is_set():
-                    break
-                outcomes[job.index] = run_job(job, _Direct(), stop=stop.event)
-                if outcomes[job.index]["status"] == NOT_STARTED:
-                    del outcomes[job.index]
-        else:
-            import multiprocessing as mp
-            import queue as queue_mod
-            from concurrent.futures import ProcessPoolExecutor
-
-            ctx = mp.get_context("spawn")
-            # The event queue reaches the workers when they start (pool initializer), not through a
-            # Manager: a Manager is a server process of its own, which outlived a killed study.
-            events = ctx.Queue()
-            from concurrent.futures.process import BrokenProcessPool
-
-            worker_stop = stop.shared(ctx)
-            cancelled = False
-            with ProcessPoolExecutor(
-                max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(events, worker_stop)
-            ) as pool:
-                me = os.getpid()
-                futures = {pool.submit(_worker_run_job, job, me): job for job in jobs}
-                pending = set(futures)
-                while pending:
-                    until = time.monotonic() + 0.2  # a busy queue must not delay a stop or a result
-                    try:
-                        while time.monotonic() < until:
-                            view.event(*events.get(timeout=0.2))
-                    except queue_mod.Empty:
-                        pass
-                    if stop.is_set() and not cancelled:
-                        cancelled = True
-                        for fut in pending:
-                            fut.cancel()  # only jobs no worker has begun; running ones stop themselves
-                    for fut in [f for f in pending if f.done()]:
-                        pending.discard(fut)
-                        if fut.cancelled():
-                            continue
-                        job = futures[fut]
-                        try:
-                            outcome = fut.result()
-                        except BrokenProcessPool as exc:  # a worker killed (signal, out of memory)
-                            message = f"worker process died ({exc})"
-                            view.event(job.index, "error", message)
-                            outcome = {**_outcome(job, "error", 0, None, 0.0, False), "error": message}
-                        if outcome["status"] != NOT_STARTED:
-                            outcomes[job.index] = outcome
-            try:  # the last events of the jobs (a worker flushes its queue before it exits)
-                while True:
-                    view.event(*events.get(timeout=0.05))
-            except queue_mod.Empty:
-                pass
-            events.close()
-    finally:
-        view.stop()
-    return [outcomes[j.index] for j in jobs if j.index in outcomes]
-
-
-#: A gap between a run's records longer than the evaluation plus this is the study stopped.
-PAUSE_S = 900.0
-
-
-def _working_seconds(store: Any, run_id: int) -> float:
-    """The time a run has been working: between consecutive records (one-second stamps) the gap, unless
-    it is longer than the later record's evaluation plus ``PAUSE_S`` (the study stopped in between),
-    then only that evaluation; plus the first record's evaluation. Never less than the evaluator's
-    own time (whole-second stamps can make quick runs look instant)."""
-    import calendar
-
-    rows = [
-        (calendar.timegm(time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")), float(seconds))
-        for stamp, seconds in store.conn.execute(
-            "SELECT created_at, seconds FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
-        )
-    ]
-    if not rows:
-        return 0.0
-    work = rows[0][1]
-    for (a, _), (b, seconds) in itertools.pairwise(rows):
-        gap = b - a
-        work += gap if gap <= seconds + PAUSE_S else seconds
-    return max(work, sum(seconds for _, seconds in rows))
-
-
-def _cost_key(method: str, model: str, options: dict[str, Any], task: str, fidelity: str) -> tuple:
-    return (method, model.split("@")[0], json.dumps(options, sort_keys=True), task, fidelity)
-
-
-def seconds_per_evaluation(store: Any) -> dict[tuple, float]:
-    """Measured wall seconds per counted evaluation of each kind of run (series, task, fidelity) in
-    ``store``, from runs with at least 5 evaluations: what ``--status`` estimates the rest from."""
-    totals: dict[tuple, list[float]] = {}
-    for run in store.list_runs():
-        if run.n_counted >= 5:
-            key = _cost_key(run.method, run.model, run.options, run.task, run.fidelity)
-            t = totals.setdefault(key, [0.0, 0.0])
-            t[0] += _working_seconds(store, run.id)
-            t[1] += run.n_counted
-    return {k: w / n for k, (w, n) in totals.items() if w > 0 and n > 0}
-
-
-def _other_tasks_rates(rates: dict[tuple, float]) -> dict[tuple, float]:
-    """Seconds per evaluation of each kind of run without its task (the mean over the tasks it was
-    measured on): the guess ``--status`` makes for a task the kind has not run on yet."""
-    pooled: dict[tuple, list[float]] = {}
-    for (method, model, options, _task, fidelity), rate in rates.items():
-        pooled.setdefault((method, model, options, fidelity), []).append(rate)
-    return {k: sum(v) / len(v) for k, v in pooled.items()}
-
-
-def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
-    """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best,
-    and the estimated seconds left (``seconds_per_evaluation`` of its kind; a kind not timed on its
-    task yet is guessed from its other tasks, with ``"guessed": true``; None when unmeasured)."""
-    from glso.grammar.loader import load_grammar
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner
-
-    grammar = load_grammar(None)
-    decoders: dict[str | None, Any] = {}
-    rows = []
-    store = Store(db, readonly=True) if db.is_file() else None
-    try:
-        rates = seconds_per_evaluation(store) if store is not None else {}
-        elsewhere = _other_tasks_rates(rates)
-        for job in jobs:
-            run, rate, guessed = None, None, False
-            if store is not None:
-                config = RunConfig(
-                    job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options
-                )
-                runner = Runner(store, config, grammar=grammar, **decoders.get(job.model, {}))
-                if runner.decoder is not None:  # load each VAE once
-                    decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
-                run = store.find_run(runner.run_spec)
-                spec = runner.run_spec
-                key = _cost_key(spec.method, spec.model, spec.options, spec.task, spec.fidelity)
-                rate = rates.get(key)
-                if rate is None and (key[:3] + key[4:]) in elsewhere:
-                    rate, guessed = elsewhere[key[:3] + key[4:]], True
-            done = 0 if run is None else run.n_counted
-            finished = run is not None and run.status in ("done", "stalled")
-            left = 0.0 if finished else (None if rate is None else rate * max(0, job.budget - done))
-            rows.append(
-                {
-                    "index": job.index,
-                    "label": job.label,
-                    "status": "not started" if run is None else run.status,
-                    "evaluations": 0 if run is None else run.n_counted,
-                    "budget": job.budget,
-                    "best": None if run is None else run.best_reward,
-                    "run": None if run is None else run.id,
-                    "seconds_left": left,
-                    "guessed": guessed and not finished,
-                }
-            )
-    finally:
-        if store is not None:
-            store.close()
-    return rows
 
 
 def print_status(jobs: list[Job], db: Path, as_json: bool, workers: int = 1) -> None:
@@ -847,8 +270,8 @@ def study_cmd(
         if given:
             raise GlsoError(f"--plan {plan}: the plan file defines the grid; drop {', '.join(given)}")
     else:
-        task_list = [get_task(t).name for t in _split(tasks, "tasks")]
-        method_list = _split(methods, "methods")
+        task_list = [get_task(t).name for t in split_list(tasks, "tasks")]
+        method_list = split_list(methods, "methods")
         seed_list = parse_seeds(seeds)
         get_fidelity(fidelity)
     if budget < 1:
@@ -915,7 +338,11 @@ def study_cmd(
         timer.start()
     with stop.on_sigterm():  # through the last archive pass, which a second SIGTERM must not cut
         try:
-            outcomes = run_study(jobs, workers, live, quiet=as_json, stop=stop)
+            view = StudyView(jobs, live and not as_json, quiet=as_json)
+            try:
+                outcomes = run_study(jobs, workers, view.event, stop=stop)
+            finally:
+                view.stop()
         finally:
             if timer is not None:
                 timer.cancel()
@@ -944,16 +371,4 @@ def study_cmd(
         raise typer.Exit(1)
 
 
-__all__ = [
-    "STOPPED_EXIT",
-    "Job",
-    "StudyStop",
-    "build_jobs",
-    "load_plan",
-    "parse_method_sets",
-    "parse_seeds",
-    "parse_shard",
-    "run_job",
-    "run_study",
-    "select_shard",
-]
+__all__ = ["StudyView", "study_cmd"]

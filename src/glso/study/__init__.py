@@ -1,0 +1,50 @@
+"""Studies: grids of search runs (tasks x methods x seeds) into one results database.
+
+A study is the layer above ``glso.search``: its plan (``glso.study.plan``) lists the runs, each an
+ordinary resumable run of ``glso.search.runner``; ``glso.study.execute`` runs them, several at once in
+worker processes, and stops them gracefully; ``glso.study.progress`` says how far they have come and
+how long the rest will take. ``glso study`` is the command line over these pieces, and
+``glso report`` (``glso.results.report``) draws the study's figures from the same database.
+
+    from glso.study import build_jobs, run_study
+
+    jobs = build_jobs(["flat"], ["random", "mcts"], [0, 1], budget=20, fidelity="smoke", db=db)
+    outcomes = run_study(jobs, workers=2)
+"""
+
+from .execute import NOT_STARTED, ORPHAN_EXIT, STOPPED_EXIT, StudyStop, run_job, run_study
+from .plan import (
+    PLAN_KEYS,
+    PLAN_ORDERS,
+    Job,
+    build_jobs,
+    load_plan,
+    parse_method_sets,
+    parse_seeds,
+    parse_shard,
+    select_shard,
+    split_list,
+)
+from .progress import PAUSE_S, job_progress, seconds_per_evaluation
+
+__all__ = [
+    "NOT_STARTED",
+    "ORPHAN_EXIT",
+    "PAUSE_S",
+    "PLAN_KEYS",
+    "PLAN_ORDERS",
+    "STOPPED_EXIT",
+    "Job",
+    "StudyStop",
+    "build_jobs",
+    "job_progress",
+    "load_plan",
+    "parse_method_sets",
+    "parse_seeds",
+    "parse_shard",
+    "run_job",
+    "run_study",
+    "seconds_per_evaluation",
+    "select_shard",
+    "split_list",
+]

@@ -1,0 +1,276 @@
+"""A study's plan: the runs of a grid (tasks x methods x seeds) or of a TOML plan file, as jobs.
+
+``build_jobs`` orders a grid seed-major, so that a partial study covers every method and task evenly;
+a method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablations:
+``glso:nopred.pt``), and ``parse_method_sets`` reads ``METHOD.KEY=VALUE`` options for one method.
+``select_shard`` takes every N-th run, so that N machines can share a grid, each into its own database
+(``glso runs merge`` joins them).
+
+``load_plan`` reads one or more ``[[grid]]`` tables (tasks, methods, seeds, and optionally budget,
+fidelity, model, set, max_stall, with top-level defaults) as one study, seed-major across the grids,
+e.g. a main comparison and its ablations with no idle worker between them; a top-level
+``order = "grid"`` keeps the grids in the order written instead (each seed-major), to put some runs
+first. A run that two grids name is run once.
+
+Errors name the option (``--seeds``) or the plan file and its grid.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from glso.errors import GlsoError
+
+
+@dataclass
+class Job:
+    """One run of the grid."""
+
+    index: int
+    method: str
+    task: str
+    seed: int
+    budget: int
+    fidelity: str
+    db: str
+    model: str | None = None
+    threads: int | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    max_stall: int = 1000
+
+    @property
+    def label(self) -> str:
+        model = f"[{Path(self.model).name}]" if self.model else ""
+        return f"{self.method}{model}/{self.task}/s{self.seed}"
+
+
+def split_list(text: str, what: str) -> list[str]:
+    """``a, b,c`` -> [a, b, c]; an empty list is an error naming the option ``--WHAT``."""
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise GlsoError(f"--{what}: expected a comma-separated list")
+    return items
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``3`` -> seeds 0, 1, 2; ``0,4,7`` -> those seeds; ``2-4`` -> 2, 3, 4."""
+    text = text.strip()
+    try:
+        if "," in text:
+            seeds = [int(x) for x in split_list(text, "seeds")]
+        elif "-" in text[1:]:
+            lo, _, hi = text.partition("-")
+            seeds = list(range(int(lo), int(hi) + 1))
+        else:
+            seeds = list(range(int(text)))
+    except ValueError:
+        raise GlsoError(f"--seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise GlsoError(f"--seeds {text!r}: expected at least one non-negative seed")
+    return seeds
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``K/N`` -> (K, N) with 0 <= K < N: the share of a grid that one of N machines runs."""
+    k, sep, n = text.strip().partition("/")
+    try:
+        shard, count = int(k), int(n)
+    except ValueError:
+        shard, count = -1, 0
+    if not sep or count < 1 or not 0 <= shard < count:
+        raise GlsoError(f"--shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4 ... 3/4)")
+    return shard, count
+
+
+def select_shard(jobs: list[Job], shard: int, count: int) -> list[Job]:
+    """Every ``count``-th job from ``shard`` on, keeping the grid's indices (round robin over the
+    seed-major order, so each shard gets a mix of methods and tasks)."""
+    return [job for job in jobs if job.index % count == shard]
+
+
+def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
+    """``--set METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in values or []:
+        key, sep, text = item.partition("=")
+        method, dot, name = key.strip().partition(".")
+        if not sep or not dot or not method or not name:
+            raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
+        if method not in methods:
+            raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out.setdefault(method, {})[name] = value
+    return out
+
+
+def build_jobs(
+    tasks: list[str],
+    methods: list[str],
+    seeds: list[int],
+    budget: int,
+    fidelity: str,
+    db: Path,
+    model: str | None = None,
+    threads: int | None = None,
+    sets: dict[str, dict[str, Any]] | None = None,
+    max_stall: int = 1000,
+) -> list[Job]:
+    """The grid, ordered seed-major so that a partial study covers every method and task evenly:
+    ``db`` the results database, ``model`` the VAE for ``glso`` (a token ``glso:MODEL`` names its
+    own), ``threads`` the MPPI threads per run, ``sets`` each method's options ({method: {key:
+    value}}, ``parse_method_sets``), ``max_stall`` the runner's limit of uncounted records in a row."""
+    from glso.search import get_method
+
+    sets = sets or {}
+    for token in methods:
+        get_method(token.partition(":")[0])  # unknown methods fail before anything runs
+    jobs: list[Job] = []
+    for seed in seeds:
+        for task in tasks:
+            for token in methods:
+                name, _, token_model = token.partition(":")
+                spec = get_method(name)
+                run_model = (token_model or model) if spec.uses_model else None
+                jobs.append(
+                    Job(
+                        index=len(jobs),
+                        method=spec.name,
+                        task=task,
+                        seed=seed,
+                        budget=budget,
+                        fidelity=fidelity,
+                        db=str(db),
+                        model=run_model,
+                        threads=threads,
+                        options=dict(sets.get(token, sets.get(name, {}))),
+                        max_stall=max_stall,
+                    )
+                )
+    return jobs
+
+
+#: Keys of a plan's ``[[grid]]`` tables (and, as defaults for every grid, of its top level).
+PLAN_KEYS = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "set", "max_stall")
+
+
+def _flat_sets(value: Any, where: str, prefix: str = "") -> dict[str, Any]:
+    """A plan's ``set`` table as {"METHOD.KEY": value}; TOML's dotted keys (``ghs.lr = 1e-3``) nest."""
+    if not isinstance(value, dict):
+        raise GlsoError(f"{where}: set must be a table of METHOD.KEY = VALUE")
+    out: dict[str, Any] = {}
+    for key, item in value.items():
+        name = f"{prefix}{key}"
+        if isinstance(item, dict):
+            out.update(_flat_sets(item, where, name + "."))
+        elif isinstance(item, bool | int | float | str):
+            out[name] = item
+        else:
+            raise GlsoError(f"{where}: set {name}: expected a number, string or boolean, got {item!r}")
+    return out
+
+
+#: Orders of a plan's runs: by seed, then grid, task and method; or grid by grid as written.
+PLAN_ORDERS = ("seed", "grid")
+
+
+def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
+    """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method (or,
+    with ``order = "grid"``, grid by grid, each seed-major); a run that two grids (or one grid twice)
+    name is run once, where it is named first."""
+    from glso.control.fidelity import get_fidelity
+    from glso.control.task import get_task
+
+    try:
+        plan = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise GlsoError(f"{path}: no such plan file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise GlsoError(f"{path}: not a TOML plan ({exc})") from None
+    grids = plan.pop("grid", None)
+    order = plan.pop("order", "seed")
+    if order not in PLAN_ORDERS:
+        raise GlsoError(f"{path}: order {order!r}: expected one of {', '.join(map(repr, PLAN_ORDERS))}")
+    if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
+        raise GlsoError(f"{path}: expected one or more [[grid]] tables")
+    unknown = sorted(set(plan) - set(PLAN_KEYS))
+    if unknown:
+        raise GlsoError(f"{path}: unknown key {unknown[0]!r} (keys: grid, order, {', '.join(PLAN_KEYS)})")
+    default_sets = _flat_sets(plan.pop("set", {}), f"{path}: set")
+
+    def text(value: Any, where: str) -> str:
+        if isinstance(value, list) and value and all(isinstance(v, str | int) for v in value):
+            return ",".join(str(v) for v in value)
+        if isinstance(value, str | int) and not isinstance(value, bool):
+            return str(value)
+        raise GlsoError(f"{where}: expected a non-empty list or a comma-separated string")
+
+    keyed: dict[tuple, tuple[tuple[int, int, int], Job]] = {}
+    for i, raw in enumerate(grids):
+        where = f"{path}: grid {i + 1}"
+        unknown = sorted(set(raw) - set(PLAN_KEYS))
+        if unknown:
+            raise GlsoError(f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(PLAN_KEYS)})")
+        g = {**plan, **raw}
+        for key in ("tasks", "methods"):
+            if key not in g:
+                raise GlsoError(f"{where}: {key} is required")
+        budget, max_stall = g.get("budget", 500), g.get("max_stall", 1000)
+        for key, value in (("budget", budget), ("max_stall", max_stall)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise GlsoError(f"{where}: {key} must be a positive integer, got {value!r}")
+        model = g.get("model")
+        if model is not None and not isinstance(model, str):
+            raise GlsoError(f"{where}: model must be a file name")
+        try:
+            fidelity = get_fidelity(str(g.get("fidelity", "paper"))).name
+            task_list = [get_task(t).name for t in split_list(text(g["tasks"], "tasks"), "tasks")]
+            method_list = split_list(text(g["methods"], "methods"), "methods")
+            tokens = [m.partition(":")[0] for m in method_list] + method_list
+            sets = {k: v for k, v in default_sets.items() if k.partition(".")[0] in tokens}
+            sets.update(_flat_sets(raw.get("set", {}), "set"))
+            method_sets = parse_method_sets([f"{k}={json.dumps(v)}" for k, v in sets.items()], tokens)
+            raw_seeds = g.get("seeds", 3)
+            if isinstance(raw_seeds, list):  # the seeds themselves (a count is an integer)
+                if not raw_seeds or not all(
+                    isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in raw_seeds
+                ):
+                    raise GlsoError("seeds: expected a count, a list of non-negative seeds or a range")
+                seeds = [int(v) for v in raw_seeds]
+            else:
+                seeds = parse_seeds(text(raw_seeds, "seeds"))
+            jobs = build_jobs(
+                task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
+            )
+        except GlsoError as exc:  # name the file and the grid
+            message = str(exc).replace("--", "", 1) if str(exc).startswith("--") else str(exc)
+            raise GlsoError(f"{where}: {message}") from None
+        for job in jobs:
+            identity = (job.method, job.task, job.seed, job.budget, job.fidelity, job.model)
+            identity += (json.dumps(job.options, sort_keys=True),)
+            rank = (job.seed, i, job.index) if order == "seed" else (i, job.index, 0)
+            keyed.setdefault(identity, (rank, job))
+    ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
+    for index, job in enumerate(ordered):
+        job.index = index
+    return ordered
+
+
+__all__ = [
+    "PLAN_KEYS",
+    "PLAN_ORDERS",
+    "Job",
+    "build_jobs",
+    "load_plan",
+    "parse_method_sets",
+    "parse_seeds",
+    "parse_shard",
+    "select_shard",
+    "split_list",
+]
