@@ -362,6 +362,44 @@ def test_seconds_per_evaluation_leaves_out_the_pauses(tmp_path):
     assert rate == pytest.approx((10 * (len(rows) - 2) + seconds[0] + seconds[3]) / counted)
 
 
+def test_a_run_under_way_is_estimated_at_its_own_latest_pace(tmp_path, monkeypatch):
+    import threading
+
+    import glso.study.progress as progress
+    from glso.study import build_jobs, job_progress, recent_seconds_per_evaluation, run_job
+
+    db = tmp_path / "s.sqlite"
+    (job,) = build_jobs(["flat"], ["random"], [0], 12, "smoke", db, threads=1)
+    stop = threading.Event()
+
+    class _Events:
+        def put(self, item: tuple) -> None:
+            if item[1] == "record" and item[2] == 6:
+                stop.set()
+
+    assert run_job(job, _Events(), stop=stop)["status"] == "stopped"
+    with Store(db) as store:  # records 10 s apart, then 100 s apart from the 4th counted one on
+        rows = store.conn.execute("SELECT step, counted, seconds FROM evaluations ORDER BY step").fetchall()
+        stamp, counted, marks = 1_000_000, 0, []
+        for step, is_counted, _ in rows:
+            stamp += 100 if counted >= 4 else 10
+            counted += is_counted
+            marks.append((stamp, counted))
+            text = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(stamp))
+            store.conn.execute("UPDATE evaluations SET created_at = ? WHERE step = ?", (text, step))
+        (run,) = store.list_runs()
+        assert (run.status, run.n_counted) == ("running", 6)
+        assert recent_seconds_per_evaluation(store, run, last=4) is None  # fewer than 2 x 4 yet
+        start = next(t for t, c in marks if c == 4)  # the 4th counted record starts the window
+        recent = recent_seconds_per_evaluation(store, run, last=2)
+        assert recent == pytest.approx((marks[-1][0] - start) / 2)
+        assert recent >= 100  # the slower latest pace, not the run's average
+    monkeypatch.setattr(progress, "RECENT_EVALUATIONS", 2)
+    (row,) = job_progress([job], db)
+    assert (row["status"], row["guessed"]) == ("running", False)
+    assert row["seconds_left"] == pytest.approx(recent * 6)
+
+
 def plan_jobs(tmp_path, text):
     """A plan file with ``text`` and the jobs it gives."""
     from glso.study import load_plan

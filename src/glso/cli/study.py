@@ -44,6 +44,7 @@ import typer
 
 from glso.errors import GlsoError
 from glso.study import (
+    RECENT_EVALUATIONS,
     STOPPED_EXIT,
     Job,
     StudyStop,
@@ -178,7 +179,8 @@ def print_status(jobs: list[Job], db: Path, as_json: bool, workers: int = 1) -> 
         )
         print(
             f"left: about {hours:.1f} run-hours{more}{rest} (the time runs of the same kind took per "
-            f"evaluation in this database{wall})"
+            f"evaluation in this database; a run under way: its own pace over its latest "
+            f"{RECENT_EVALUATIONS} evaluations{wall})"
         )
 
 

@@ -25,7 +25,13 @@ from .plan import (
     select_shard,
     split_list,
 )
-from .progress import PAUSE_S, job_progress, seconds_per_evaluation
+from .progress import (
+    PAUSE_S,
+    RECENT_EVALUATIONS,
+    job_progress,
+    recent_seconds_per_evaluation,
+    seconds_per_evaluation,
+)
 
 __all__ = [
     "NOT_STARTED",
@@ -33,6 +39,7 @@ __all__ = [
     "PAUSE_S",
     "PLAN_KEYS",
     "PLAN_ORDERS",
+    "RECENT_EVALUATIONS",
     "STOPPED_EXIT",
     "Job",
     "StudyStop",
@@ -42,6 +49,7 @@ __all__ = [
     "parse_method_sets",
     "parse_seeds",
     "parse_shard",
+    "recent_seconds_per_evaluation",
     "run_job",
     "run_study",
     "seconds_per_evaluation",

@@ -15,19 +15,23 @@ from .plan import Job
 PAUSE_S = 900.0
 
 
-def _working_seconds(store: Any, run_id: int) -> float:
+def _working_seconds(store: Any, run_id: int, since_counted: int = 0) -> float:
     """The time a run has been working: between consecutive records (one-second stamps) the gap, unless
     it is longer than the later record's evaluation plus ``PAUSE_S`` (the study stopped in between),
     then only that evaluation; plus the first record's evaluation. Never less than the evaluator's
-    own time (whole-second stamps can make quick runs look instant)."""
+    own time (whole-second stamps can make quick runs look instant). With ``since_counted`` N > 0,
+    only the time since the run's N-th counted evaluation was recorded."""
     import calendar
 
-    rows = [
-        (calendar.timegm(time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")), float(seconds))
-        for stamp, seconds in store.conn.execute(
-            "SELECT created_at, seconds FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
-        )
-    ]
+    rows, counted = [], 0
+    for stamp, seconds, is_counted in store.conn.execute(
+        "SELECT created_at, seconds, counted FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
+    ):
+        counted += int(is_counted)
+        if counted >= since_counted:  # from the N-th counted record on: it only marks the start
+            rows.append((calendar.timegm(time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ")), float(seconds)))
+    if since_counted > 0 and rows:
+        rows[0] = (rows[0][0], 0.0)
     if not rows:
         return 0.0
     work = rows[0][1]
@@ -35,6 +39,20 @@ def _working_seconds(store: Any, run_id: int) -> float:
         gap = b - a
         work += gap if gap <= seconds + PAUSE_S else seconds
     return max(work, sum(seconds for _, seconds in rows))
+
+
+#: A running run's estimate uses its own pace over its latest this many counted evaluations, once it
+#: has twice as many (a glso run slows down as its GP grows and its records repeat designs).
+RECENT_EVALUATIONS = 20
+
+
+def recent_seconds_per_evaluation(store: Any, run: Any, last: int = RECENT_EVALUATIONS) -> float | None:
+    """Working seconds per counted evaluation over ``run``'s latest ``last`` counted evaluations (and
+    the uncounted records among them); None while it has fewer than ``2 * last``."""
+    if run.n_counted < 2 * last:
+        return None
+    work = _working_seconds(store, run.id, since_counted=run.n_counted - last)
+    return work / last if work > 0 else None
 
 
 def _cost_key(method: str, model: str, options: dict[str, Any], task: str, fidelity: str) -> tuple:
@@ -95,6 +113,13 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
                     rate, guessed = elsewhere[key[:3] + key[4:]], True
             done = 0 if run is None else run.n_counted
             finished = run is not None and run.status in ("done", "stalled")
+            recent = (
+                None
+                if run is None or finished
+                else recent_seconds_per_evaluation(store, run, RECENT_EVALUATIONS)
+            )
+            if recent is not None:  # a run under way: its own latest pace
+                rate, guessed = recent, False
             left = 0.0 if finished else (None if rate is None else rate * max(0, job.budget - done))
             rows.append(
                 {
@@ -115,4 +140,10 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     return rows
 
 
-__all__ = ["PAUSE_S", "job_progress", "seconds_per_evaluation"]
+__all__ = [
+    "PAUSE_S",
+    "RECENT_EVALUATIONS",
+    "job_progress",
+    "recent_seconds_per_evaluation",
+    "seconds_per_evaluation",
+]
