@@ -1,9 +1,11 @@
 """The architecture's one rule, checked: lower layers never import higher ones (README, Development).
 
-Every ``import glso...`` in the package counts, at module level or inside a function (the lazy ones
-too). A module's layer is its subpackage's, except for the two modules that the search and the results
-store share: ``glso.search.base`` (the searcher interface and ``Record``) sits below the store, and
-``glso.results.store`` below the runner that writes to it.
+Every ``import``/``from ... import`` statement of a glso module counts, at module level or inside a
+function (the lazy ones too); the method registry's ``importlib`` loading of the built-in methods by
+name (``glso.search.base``) is not a statement and is not seen. A module's layer is its subpackage's,
+except for the two modules that the search and the results store share: ``glso.search.base`` (the
+searcher interface and ``Record``) sits below the store, and ``glso.results.store`` below the runner
+that writes to it.
 """
 
 from __future__ import annotations
@@ -62,16 +64,14 @@ def imports(source: str, name: str, is_package: bool = False) -> list[tuple[int,
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            if target.split(".")[0] == "glso":
-                found.append((node.lineno, target))
+            if target.split(".")[0] == "glso":  # each name, as it may be a module of the package
+                found += [(node.lineno, f"{target}.{a.name}") for a in node.names]
     return found
 
 
 def upward(source: str, name: str, is_package: bool = False) -> list[tuple[int, str]]:
     """The imports of ``source`` (module ``name``) that reach a higher layer than its own."""
-    return [
-        (line, t) for line, t in imports(source, name, is_package) if t != "glso" and layer(t) > layer(name)
-    ]
+    return [(line, t) for line, t in imports(source, name, is_package) if layer(t) > layer(name)]
 
 
 def test_every_module_has_a_layer():
@@ -93,8 +93,12 @@ def test_the_check_sees_upward_imports():
     """The test above can fail: absolute, relative and lazy imports of a higher layer are reported."""
     source = "from glso.design import robot\nfrom ..search import runner\n\n"
     source += "def f():\n    import glso.results.report\n"
-    assert upward(source, "glso.sim.terrain") == [(2, "glso.search"), (5, "glso.results.report")]
+    assert upward(source, "glso.sim.terrain") == [(2, "glso.search.runner"), (5, "glso.results.report")]
     assert upward("from .model import x\n", "glso.sim", is_package=True) == []
-    assert upward("from ..study import plan\n", "glso.search.runner") == [(1, "glso.study")]
+    assert upward("from ..study import plan\n", "glso.search.runner") == [(1, "glso.study.plan")]
+    # a module imported from its package, by name
+    assert upward("from .. import study\n", "glso.search.runner") == [(1, "glso.study")]
+    assert upward("from glso import cli\n", "glso.sim.terrain") == [(1, "glso.cli")]
+    assert upward("from glso.results import store\n", "glso.search.runner") == []  # the store: below
     assert layer("glso.search.base") < layer("glso.results.store") < layer("glso.search.runner")
     assert layer("glso.results.report") > layer("glso.study.execute") > layer("glso.results.store")

@@ -8,8 +8,9 @@ how long the rest will take. ``glso study`` is the command line over these piece
 
     from glso.study import build_jobs, run_study
 
-    jobs = build_jobs(["flat"], ["random", "mcts"], [0, 1], budget=20, fidelity="smoke", db=db)
-    outcomes = run_study(jobs, workers=2)
+    if __name__ == "__main__":  # worker processes are spawned: they import this script again
+        jobs = build_jobs(["flat"], ["random", "mcts"], [0, 1], budget=20, fidelity="smoke", db=db)
+        outcomes = run_study(jobs, workers=2)
 """
 
 from .execute import NOT_STARTED, ORPHAN_EXIT, STOPPED_EXIT, StudyStop, run_job, run_study

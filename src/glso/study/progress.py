@@ -49,6 +49,8 @@ RECENT_EVALUATIONS = 20
 def recent_seconds_per_evaluation(store: Any, run: Any, last: int = RECENT_EVALUATIONS) -> float | None:
     """Working seconds per counted evaluation over ``run``'s latest ``last`` counted evaluations (and
     the uncounted records among them); None while it has fewer than ``2 * last``."""
+    if last < 1:
+        raise ValueError(f"last must be at least 1, got {last}")
     if run.n_counted < 2 * last:
         return None
     work = _working_seconds(store, run.id, since_counted=run.n_counted - last)
