@@ -297,3 +297,46 @@ def test_runs_stored_before_an_option_existed_resume_with_its_compatible_value(t
         )
     with pytest.raises(Exception, match="gp_scan 0 -> 32"):
         run_bo(db, grammar, budget=4, options={"init": 3, **FAST}, evaluator=FakeEvaluator())
+
+
+def test_ranked_acquisition_points_leave_the_maximum_unchanged():
+    import torch
+
+    from glso.search.latent_bo import maximize_acquisition
+
+    def acq(x):  # one bump at 0.3 in every dimension
+        return -((x - 0.3) ** 2).sum(dim=-1)
+
+    bounds = np.tile([-1.0, 1.0], (3, 1))
+    plain = maximize_acquisition(acq, bounds, np.random.default_rng(4), 200, 3)
+    ranked: list = []
+    again = maximize_acquisition(acq, bounds, np.random.default_rng(4), 200, 3, ranked=ranked)
+    assert np.array_equal(plain[0], again[0]) and plain[1] == again[1]
+    assert np.array_equal(ranked[0][0], plain[0]) and len(ranked) >= 200
+    values = [v for _, v in ranked]
+    assert values == sorted(values, reverse=True)
+    best = acq(torch.as_tensor(np.stack([x for x, _ in ranked[:5]]))).numpy()
+    assert np.allclose(best, values[:5])
+
+
+def test_novel_tries_takes_the_best_new_design_and_resumes_exactly(tmp_path, grammar):
+    base = {"init": 3, "explore_every": 0, **FAST}
+    decoder = ProjectionDecoder(grammar, levels=3)  # few designs: EI maxima often decode to a seen one
+    plain = run_bo(tmp_path / "a.sqlite", grammar, 12, base, FakeEvaluator(), decoder=decoder, max_stall=200)
+    novel_options = {**base, "novel_tries": 30}
+    novel = run_bo(
+        tmp_path / "b.sqlite", grammar, 12, novel_options, FakeEvaluator(), decoder=decoder, max_stall=200
+    )
+    assert novel.run.options["novel_tries"] == 30  # a changed option: its own run
+    ei = [r for r in novel.records if r.info.get("phase") == "ei"]
+    assert ei and all("novel" in r.info for r in ei)
+    assert all(not r.repeat for r in ei if r.info["novel"] >= 0)  # a new design whenever one was found
+    assert any(r.info["novel"] > 0 for r in ei)  # ... below the EI maximum at least once
+    assert sum(r.repeat for r in novel.records) < sum(r.repeat for r in plain.records)
+    assert all("novel" not in r.info for r in plain.records)  # off by default: GLSO's EI maximum
+    context = SearchContext("glso", get_task("flat"), 2, 12, grammar, novel_options, decoder)
+    fresh = LatentBO(context)
+    fresh.restore(novel.records[:-1])
+    assert np.array_equal(fresh.ask().latent, novel.records[-1].latent)
+    with pytest.raises(Exception, match="novel_tries must be non-negative"):
+        LatentBO(SearchContext("glso", get_task("flat"), 2, 12, grammar, {"novel_tries": -1}, decoder))

@@ -47,9 +47,12 @@ GLSO_DEFAULTS = {
     # glso's addition (not GLSO's), off by default: refit the GP in full (the starts above) only every
     # gp_warm-th iteration and otherwise run L-BFGS-B from the previous step's length scale alone
     "gp_warm": 0,
+    # glso's addition (not GLSO's), off by default: an EI step takes the best-EI point of at most
+    # novel_tries decoded designs that the run has not recorded yet (0: the EI maximum, as GLSO)
+    "novel_tries": 0,
 }
 #: glso options added after runs were stored, at the values that reproduce the earlier behaviour.
-GLSO_COMPATIBLE = {"gp_warm": 0}
+GLSO_COMPATIBLE = {"gp_warm": 0, "novel_tries": 0}
 
 register_method(
     MethodSpec(

@@ -14,6 +14,12 @@ As in GLSO's ``run_bo.py`` (bayes_opt + scikit-learn), per run:
   budget here, unlike GLSO's, where every call counts) the domain-reduction window restarts from the
   whole box, as a new transformer would, and shrinks again around the incumbent; without it a window
   that has collapsed onto one decoded design proposes repeats until the runner stops the run as stalled;
+* glso's ``novel_tries`` = K (off by default): an EI step decodes the K best points its
+  maximisation looked at (the uniform tries and the local optima, ranked by EI) in order and takes
+  the first whose design the run has not recorded yet, instead of the maximum when that decodes to
+  a design already evaluated; the maximum when none of the K is new (``info["novel"]``: the rank
+  taken, -1 for none). A window that has collapsed onto the incumbent otherwise spends many BO steps
+  (each a GP fit over every point so far) on repeats;
 * each point is greedily decoded into a design, which the runner evaluates (GLSO's invalid scores:
   3.8 self-collision, 4.0 blow-up) or answers from the run's repeat cache; every point and its reward
   are registered into the GP.
@@ -340,8 +346,12 @@ def maximize_acquisition(
     n_warmup: int = 10000,
     n_starts: int = 10,
     chunk: int = 2000,
+    ranked: list[tuple[np.ndarray, float]] | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Maximise ``acq`` (torch n x d -> n) in ``bounds`` like bayes_opt's ``acq_max``; (x, value)."""
+    """Maximise ``acq`` (torch n x d -> n) in ``bounds`` like bayes_opt's ``acq_max``; (x, value).
+
+    With ``ranked`` (a list), also fill it with every point this looked at (the uniform tries and
+    the local optima), best first, the returned maximum at its head; nothing else changes."""
     import torch
     from scipy.optimize import minimize
 
@@ -366,14 +376,22 @@ def maximize_acquisition(
         (grad,) = torch.autograd.grad(value, xt)
         return -float(value.item()), -grad.reshape(-1).numpy().astype(float)
 
+    optima = []
     for seed in seeds:
         res = minimize(negative, seed, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)))
         if not res.success:
             continue
         value = -float(np.squeeze(res.fun))
+        optima.append((np.clip(np.asarray(res.x, dtype=float), lo, hi), value))
         if value >= v_best:
             x_best, v_best = np.asarray(res.x, dtype=float), value
-    return np.clip(x_best, lo, hi), v_best
+    x_best = np.clip(x_best, lo, hi)
+    if ranked is not None:
+        order = np.argsort(-values, kind="stable") if len(values) else np.zeros(0, dtype=int)
+        rest = optima + [(tries[k], float(values[k])) for k in order]
+        rest.sort(key=lambda item: -item[1])  # stable: local optima before equal uniform tries
+        ranked[:] = [(x_best, v_best)] + [(x, v) for x, v in rest if not np.array_equal(x, x_best)]
+    return x_best, v_best
 
 
 # -- the searcher ------------------------------------------------------------------------------
@@ -403,6 +421,11 @@ class LatentBO(Searcher):
         if self.gp_warm < 0:
             raise SearchError("glso options: gp_warm must be non-negative (0: a full GP fit every step)")
         self.last_lengthscale: float | None = None  # of the latest EI step (gp_warm's start)
+        self.novel_tries = int(o.get("novel_tries", 0))
+        if self.novel_tries < 0:
+            raise SearchError("glso options: novel_tries must be non-negative (0: the EI maximum, as GLSO)")
+        self.seen: set[str] = set()  # the design hashes of this run's records (novel_tries)
+        self._decoded: tuple[np.ndarray, Any] | None = None  # (z, graph) that suggest decoded already
         bound = float(o.get("bound", 3.0))
         if bound <= 0 or self.n_init < 0 or self.explore_every < 0:
             raise SearchError("glso options: bound must be positive, init and explore_every non-negative")
@@ -472,16 +495,45 @@ class LatentBO(Searcher):
             mu, sigma = gp.predict(xt)
             return expected_improvement(mu, sigma, y_max, self.xi)
 
+        ranked: list[tuple[np.ndarray, float]] | None = [] if self.novel_tries else None
         z, value = maximize_acquisition(
-            acq, self.bounds, self.context.rng(step, 2), self.n_warmup, self.n_starts
+            acq, self.bounds, self.context.rng(step, 2), self.n_warmup, self.n_starts, ranked=ranked
         )
+        if ranked:
+            z, value, info["novel"] = self.first_novel(ranked)
         info["ei"] = value
         info["lengthscale"] = gp.lengthscale
         return z, info
 
+    def first_novel(self, ranked: list[tuple[np.ndarray, float]]) -> tuple[np.ndarray, float, int]:
+        """``novel_tries`` (glso's addition): of the ``novel_tries`` best points by EI, the first
+        whose design decodes and is not among this run's records yet, with its rank; the EI maximum
+        and rank -1 when none is."""
+        from .runner import describe_candidate
+
+        for rank, (z, value) in enumerate(ranked[: self.novel_tries]):
+            graph = self._decode(z)
+            if graph is None:  # a failed decode is not a new design
+                continue
+            digest = describe_candidate(Candidate(graph, latent=z), self.context.grammar)[1]
+            if digest not in self.seen:
+                self._decoded = (z, graph)
+                return z, value, rank
+        self._decoded = None
+        return ranked[0][0], ranked[0][1], -1
+
+    def _decode(self, z: np.ndarray) -> Any:
+        try:
+            return self.decoder.decode(z)
+        except GlsoError:
+            return None
+
     def ask(self) -> Candidate:
         with torch_threads(1):
+            self._decoded = None
             z, info = self.suggest(self.n_told)
+            if self._decoded is not None and self._decoded[0] is z:  # novel_tries decoded it
+                return Candidate(self._decoded[1], latent=z, info=info)
             try:
                 graph = self.decoder.decode(z)
             except GlsoError as exc:  # the runner records it as a build error (GLSO score 3.8)
@@ -494,6 +546,8 @@ class LatentBO(Searcher):
         if record.latent is None:
             raise SearchError(f"step {record.step} has no latent point; not a glso record")
         phase = self.phase(self.n_told)
+        if self.novel_tries:
+            self.seen.add(record.design_hash)
         self.x.append(np.asarray(record.latent, dtype=float))
         self.y.append(MISSING_REWARD if record.reward is None else float(record.reward))
         if "lengthscale" in record.info:  # an EI step (also when restored from the store)
