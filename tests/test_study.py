@@ -118,7 +118,11 @@ def test_dry_run_lists_the_grid(tmp_path, capsys):
         ]
     )
     out = capsys.readouterr().out.splitlines()
-    assert len(out) == 8 and "ghs/wall/s1 budget 7 paper" in out[-1] and '"num_iterations": 7' in out[-1]
+    assert (
+        len(out) == 8
+        and "ghs(num_iterations=7)/wall/s1 budget 7 paper" in out[-1]
+        and '"num_iterations": 7' in out[-1]
+    )
 
 
 def test_plain_log_prints_a_line_per_tenth_of_the_budget(capsys):
@@ -334,9 +338,9 @@ def test_status_shows_each_runs_progress_without_running(tmp_path, capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [(r["label"], r["status"], r["evaluations"]) for r in rows] == [
         ("random/flat/s0", "done", 2),
-        ("glso[toy]/flat/s0", "done", 2),
+        ("glso[toy](init=1)/flat/s0", "done", 2),
         ("random/flat/s1", "not started", 0),
-        ("glso[toy]/flat/s1", "not started", 0),
+        ("glso[toy](init=1)/flat/s1", "not started", 0),
     ]
     assert rows[0]["seconds_left"] == 0.0 and rows[2]["seconds_left"] is None  # done; kind not timed
     main([*base, "--seeds", "2", "--status"])
@@ -527,8 +531,8 @@ def test_summary_shows_model_labels_literally(tmp_path, capsys):
           "--fidelity", "smoke", "--db", str(tmp_path / "s.sqlite"), "--threads", "1",
           "--set", "glso.init=1"])  # fmt: skip
     out = capsys.readouterr().out
-    assert "glso[toy]/flat/s0: done" in out
-    assert "│ glso[toy] " in out
+    assert "glso[toy](init=1)/flat/s0: done" in out
+    assert "│ glso[toy](init=1) " in out
 
 
 def test_status_guesses_a_task_not_timed_yet_from_the_same_kind_on_other_tasks(tmp_path, capsys):

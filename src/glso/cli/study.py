@@ -189,9 +189,8 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for o in outcomes:
-        job = o["job"]
-        model = f"[{Path(job['model']).name}]" if job["model"] else ""
-        groups[(job["task"], job["method"] + model)].append(o)
+        job = Job(**o["job"])
+        groups[(job.task, job.series)].append(o)
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table

@@ -44,8 +44,14 @@ class Job:
 
     @property
     def label(self) -> str:
+        """``method[model](option=value,...)/task/sSEED``, as the reports name a series."""
+        return f"{self.series}/{self.task}/s{self.seed}"
+
+    @property
+    def series(self) -> str:
         model = f"[{Path(self.model).name}]" if self.model else ""
-        return f"{self.method}{model}/{self.task}/s{self.seed}"
+        options = ",".join(f"{k}={v}" for k, v in sorted(self.options.items()))
+        return f"{self.method}{model}" + (f"({options})" if options else "")
 
 
 def split_list(text: str, what: str) -> list[str]:
