@@ -12,14 +12,17 @@ from hypothesis import strategies as st
 
 from glso.design.design_file import (
     design_from_graph,
+    design_record,
     design_to_dict,
     dumps_design,
     load_design,
     loads_design,
+    record_key,
     save_design,
 )
 from glso.errors import DesignError
 from glso.grammar.derive import random_derivation, random_walk
+from glso.grammar.graph import Edge, Graph
 
 
 @settings(max_examples=40, deadline=None)
@@ -120,3 +123,17 @@ def test_edited_hash_warns_and_files_are_world_readable(apr30, tmp_path):
     d = random_derivation(apr30, random.Random(1))
     path = save_design(design_from_graph(d.graph, apr30, d.rules), tmp_path / "p.json")
     assert path.stat().st_mode & 0o044  # group/other can read (mkstemp alone gives 0600)
+
+
+def test_record_keys_are_design_hashes_or_marked_digests(apr30):
+    d = random_derivation(apr30, random.Random(2))
+    data, key, error = design_record(d.graph, apr30, d.rules)
+    assert key == design_from_graph(d.graph).hash == record_key(d.graph, apr30) and error is None
+    assert data == design_to_dict(design_from_graph(d.graph, apr30, d.rules))
+    first = d.graph.edges[0]
+    cyclic = Graph(list(d.graph.nodes), [*d.graph.edges, Edge(first.head, first.tail, first.attrs)])
+    data, key, error = design_record(cyclic, apr30)
+    assert data is None and key.startswith("x") and "cycle" in error
+    assert record_key(cyclic, apr30) == key != record_key(d.graph, apr30)
+    dangling = Graph(list(d.graph.nodes), [*d.graph.edges, Edge(0, 999, first.attrs)])
+    assert record_key(dangling) not in (key, record_key(d.graph))

@@ -319,6 +319,28 @@ def test_ranked_acquisition_points_leave_the_maximum_unchanged():
     assert np.allclose(best, values[:5])
 
 
+@pytest.mark.parametrize("limit", [1, 5, 30])
+def test_a_rank_limit_keeps_the_same_first_points(limit):
+    from glso.search.latent_bo import maximize_acquisition
+
+    def acq(x):  # flat (tied at 0) outside a bump at 0.3, so the cut falls among ties
+        return (0.4 - ((x - 0.3) ** 2).sum(dim=-1)).clamp_min(0.0)
+
+    bounds = np.tile([-1.0, 1.0], (3, 1))
+    full: list = []
+    maximize_acquisition(acq, bounds, np.random.default_rng(5), 300, 3, ranked=full)
+    assert sum(v == 0.0 for _, v in full) > limit  # ties at the cut for every limit
+    short: list = []
+    maximize_acquisition(acq, bounds, np.random.default_rng(5), 300, 3, ranked=short, rank_limit=limit)
+    assert len(short) == limit
+    assert all(np.array_equal(a[0], b[0]) and a[1] == b[1] for a, b in zip(short, full[:limit], strict=True))
+    nonzero = sum(v > 0.0 for _, v in full)
+    tied: list = []  # a limit that cuts into the zeros: the zeros come in the same (index) order
+    rng = np.random.default_rng(5)
+    maximize_acquisition(acq, bounds, rng, 300, 3, ranked=tied, rank_limit=nonzero + limit)
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(tied, full[: nonzero + limit], strict=True))
+
+
 def test_novel_tries_takes_the_best_new_design_and_resumes_exactly(tmp_path, grammar):
     base = {"init": 3, "explore_every": 0, **FAST}
     decoder = ProjectionDecoder(grammar, levels=3)  # few designs: EI maxima often decode to a seen one

@@ -20,6 +20,7 @@ readers; it is not needed to load the design.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -31,7 +32,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-from glso.errors import DesignError
+from glso.errors import DesignError, GlsoError
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
     DEFAULT_NODE_ATTRS,
@@ -369,10 +370,12 @@ __all__ = [
     "Shape",
     "design_from_dict",
     "design_from_graph",
+    "design_record",
     "design_to_dict",
     "dumps_design",
     "load_design",
     "loads_design",
+    "record_key",
     "save_design",
 ]
 
@@ -394,3 +397,28 @@ def design_from_graph(graph: Graph, grammar: Any = None, rules: Any = None) -> D
             "edges": [components.joint_name(e.attrs) for e in graph.edges],
         },
     )
+
+
+# What a graph that does not make a design file raises on its way (decoded graphs can be malformed).
+BUILD_ERRORS = (GlsoError, ValueError, KeyError, IndexError, AssertionError)
+
+
+def design_record(
+    graph: Graph, grammar: Any = None, rules: Any = None
+) -> tuple[dict[str, Any] | None, str, str | None]:
+    """How a results store keys a design graph: ``(design dict, canonical hash, None)``, or, for a
+    graph that does not make a design file, ``(None, "x" + a digest of the graph, the error)``.
+
+    Two graphs get the same key exactly when they are the same design, so a searcher can tell
+    whether a graph was evaluated before by the keys of its run's records."""
+    try:
+        data = design_to_dict(design_from_graph(graph, grammar, rules))
+        return data, data["hash"], None
+    except BUILD_ERRORS as exc:
+        digest = "x" + hashlib.sha256(repr(graph).encode()).hexdigest()[:15]
+        return None, digest, " ".join(str(exc).split()) or type(exc).__name__
+
+
+def record_key(graph: Graph, grammar: Any = None) -> str:
+    """The key a results store gives ``graph`` (``design_record``'s hash)."""
+    return design_record(graph, grammar)[1]

@@ -347,11 +347,14 @@ def maximize_acquisition(
     n_starts: int = 10,
     chunk: int = 2000,
     ranked: list[tuple[np.ndarray, float]] | None = None,
+    rank_limit: int | None = None,
 ) -> tuple[np.ndarray, float]:
     """Maximise ``acq`` (torch n x d -> n) in ``bounds`` like bayes_opt's ``acq_max``; (x, value).
 
     With ``ranked`` (a list), also fill it with every point this looked at (the uniform tries and
-    the local optima), best first, the returned maximum at its head; nothing else changes."""
+    the local optima), best first, the returned maximum at its head; nothing else changes. With
+    ``rank_limit`` K, only the first K of them (the same K, ties included, without sorting all
+    the tries)."""
     import torch
     from scipy.optimize import minimize
 
@@ -387,10 +390,18 @@ def maximize_acquisition(
             x_best, v_best = np.asarray(res.x, dtype=float), value
     x_best = np.clip(x_best, lo, hi)
     if ranked is not None:
-        order = np.argsort(-values, kind="stable") if len(values) else np.zeros(0, dtype=int)
+        top = np.arange(len(values))
+        if rank_limit is not None and rank_limit + 1 < len(values):
+            # the K + 1 best tries (one of them may be the maximum) and every try tied with them,
+            # in index order, so that the stable sort below orders them as it orders all the tries
+            cut = len(values) - (rank_limit + 1)
+            top = np.flatnonzero(values >= np.partition(values, cut)[cut])
+        order = top[np.argsort(-values[top], kind="stable")]
         rest = optima + [(tries[k], float(values[k])) for k in order]
         rest.sort(key=lambda item: -item[1])  # stable: local optima before equal uniform tries
         ranked[:] = [(x_best, v_best)] + [(x, v) for x, v in rest if not np.array_equal(x, x_best)]
+        if rank_limit is not None:
+            del ranked[rank_limit:]
     return x_best, v_best
 
 
@@ -497,7 +508,13 @@ class LatentBO(Searcher):
 
         ranked: list[tuple[np.ndarray, float]] | None = [] if self.novel_tries else None
         z, value = maximize_acquisition(
-            acq, self.bounds, self.context.rng(step, 2), self.n_warmup, self.n_starts, ranked=ranked
+            acq,
+            self.bounds,
+            self.context.rng(step, 2),
+            self.n_warmup,
+            self.n_starts,
+            ranked=ranked,
+            rank_limit=self.novel_tries or None,
         )
         if ranked:
             z, value, info["novel"] = self.first_novel(ranked)
@@ -509,14 +526,13 @@ class LatentBO(Searcher):
         """``novel_tries`` (glso's addition): of the ``novel_tries`` best points by EI, the first
         whose design decodes and is not among this run's records yet, with its rank; the EI maximum
         and rank -1 when none is."""
-        from .runner import describe_candidate
+        from glso.design.design_file import record_key
 
         for rank, (z, value) in enumerate(ranked[: self.novel_tries]):
             graph = self._decode(z)
             if graph is None:  # a failed decode is not a new design
                 continue
-            digest = describe_candidate(Candidate(graph, latent=z), self.context.grammar)[1]
-            if digest not in self.seen:
+            if record_key(graph, self.context.grammar) not in self.seen:
                 self._decoded = (z, graph)
                 return z, value, rank
         self._decoded = None

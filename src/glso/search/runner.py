@@ -120,7 +120,7 @@ class _Unbuildable:
 
 def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, str | None]:
     """(compact design JSON, canonical hash, build error or None) of a candidate."""
-    from glso.design.design_file import design_from_graph, design_to_dict
+    from glso.design.design_file import design_record
 
     if candidate.graph is None:  # the searcher could not produce a graph (e.g. a failed decode)
         message = str(candidate.info.get("error") or "no design graph")
@@ -135,14 +135,10 @@ def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, st
             "edges": [],
         }
         return json.dumps(data, separators=(",", ":")), digest, message
-    try:
-        design = design_from_graph(candidate.graph, grammar, candidate.rules)
-        data = design_to_dict(design)
-        return json.dumps(data, separators=(",", ":")), data["hash"], None
-    except (GlsoError, ValueError, KeyError, IndexError, AssertionError) as exc:
-        digest = "x" + hashlib.sha256(repr(candidate.graph).encode()).hexdigest()[:15]
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, message
+    data, digest, error = design_record(candidate.graph, grammar, candidate.rules)
+    if data is not None:
+        return json.dumps(data, separators=(",", ":")), digest, None
+    return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, error
 
 
 class Runner:
