@@ -143,3 +143,39 @@ def test_max_stall_defaults_agree():
     for command in (optimize_cmd, study_cmd):
         assert inspect.signature(command).parameters["max_stall"].default == DEFAULT_MAX_STALL
     assert MCTS_DEFAULTS["max_tries"] <= DEFAULT_MAX_STALL
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--method", "glso", "--model", "toy", "--init", "-1"], "init must be non-negative, got -1"),
+        (["--method", "glso", "--model", "toy", "--set", "bound=-1"], "bound must be positive"),
+        (["--method", "random", "--set", "max_depth=0"], "max_depth must be at least 1"),
+        (["--method", "mcts", "--set", "max_tries=0"], "max_tries must be at least 1"),
+    ],
+)
+def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv, needle):
+    db = tmp_path / "o.sqlite"
+    err = fails(capsys, "optimize", *argv, "--budget", "2", *BASE, "--db", str(db))
+    assert err.startswith("error: ") and needle in err and err.count("\n") == 1, err
+    assert "started" not in capsys.readouterr().out
+    if db.exists():  # nothing stored: no run stays "running" forever
+        from glso.results.store import Store
+
+        with Store(db) as store:
+            assert store.list_runs() == []
+
+
+def test_report_and_verify_reject_bad_lists_and_outputs(tmp_path, capsys):
+    db = str(tmp_path / "r.sqlite")
+    cli(capsys, "optimize", "--method", "random", "--budget", "2", *BASE, "--db", db, "--no-video")
+    (tmp_path / "file.txt").write_text("x")
+    cases = [
+        (["report", "--db", db, "-o", str(tmp_path / "file.txt"), "--no-video"], "exists and is not a dir"),
+        (["report", "--db", db, "-o", str(tmp_path / "rep"), "--at", "1,,2"], "--at"),
+        (["runs", "verify", "1", "--db", db, "--steps", "0,0"], "a step twice"),
+        (["runs", "verify", "1", "--db", db, "--steps", "0,,1"], "expected comma-separated step numbers"),
+    ]
+    for argv, needle in cases:
+        err = fails(capsys, *argv)
+        assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)

@@ -594,3 +594,64 @@ def test_the_study_runs_from_python_without_the_command_line(tmp_path):
     rows = job_progress(jobs, db)
     assert [(r["status"], r["evaluations"], r["seconds_left"]) for r in rows] == [("done", 2, 0.0)] * 2
     assert run_study(jobs, workers=1)[0]["skipped"]  # a rerun skips finished runs; no callback needed
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--tasks", "flat,flat"], "--tasks: 'flat' twice"),
+        (["--tasks", "flat,,wall"], "an empty item"),
+        (["--methods", "random,random"], "--methods: 'random' twice"),
+        (["--seeds", "1,1"], "--seeds: 1 twice"),
+        (["--methods", "random:foo"], "random uses no model"),
+        (["--methods", "glso:"], "expected glso:MODEL"),
+        (["--methods", "glso:nofile.pt"], "nofile.pt: no such model file"),
+        (["--methods", "random", "--set", "random.foo=1"], "random has no option 'foo'"),
+        (["--methods", "glso:toy", "--set", "glso.bound=-1"], "glso[toy](bound=-1)/flat/s0: glso options: bound"),
+        (["--max-stall", "0"], "--max-stall must be at least 1"),
+        (["--archive-every", "nan"], "--archive-every must be a positive number"),
+        (["--stop-after", "-1"], "--stop-after must be a positive number"),
+    ],
+)
+def test_a_bad_grid_fails_in_one_line_even_in_a_dry_run(tmp_path, capsys, argv, needle):
+    defaults = {"--tasks": "flat", "--methods": "random", "--seeds": "1"}
+    args = argv + [item for key, value in defaults.items() if key not in argv for item in (key, value)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(
+            [
+                "study",
+                *args,
+                "--budget",
+                "2",
+                "--fidelity",
+                "smoke",
+                "--db",
+                str(tmp_path / "s.sqlite"),
+                "--dry-run",
+            ]
+        )
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "s.sqlite").exists()
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        (
+            'set = { "foo" = 1 }\n[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\n',
+            "set foo: expected METHOD.KEY",
+        ),
+        (
+            'set = { "mcts.max_tries" = 3 }\n[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\n',
+            "no grid runs 'mcts'",
+        ),
+        (
+            '[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nset = { "random.max_depth" = 0 }\n',
+            "max_depth must be",
+        ),
+    ],
+)
+def test_plan_sets_are_checked(tmp_path, capsys, text, needle):
+    test_plan_errors_are_one_line(tmp_path, capsys, text, needle)

@@ -395,11 +395,13 @@ def runs_verify_cmd(
     wanted = None
     if steps is not None:
         try:
-            wanted = [int(x) for x in steps.split(",") if x.strip()]
+            wanted = [int(x) for x in steps.split(",")]
         except ValueError:
             wanted = []
-        if not wanted:
+        if not wanted or any(w < 0 for w in wanted):
             raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers")
+        if len(set(wanted)) < len(wanted):
+            raise GlsoError(f"--steps {steps!r}: a step twice")
     with Store(db, readonly=True) as store:
         info = store.get_run(run)
         records = pick_records(store.records(info.id), n, seed, wanted)
@@ -455,6 +457,8 @@ def report_cmd(
     from glso.results.store import Store
 
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
+    if output.exists() and not output.is_dir():
+        raise GlsoError(f"--output {output}: exists and is not a directory")
 
     def progress(line: str) -> None:
         print(f"  rescore: {line}", file=sys.stderr, flush=True)
@@ -481,7 +485,7 @@ def report_cmd(
 def _evaluation_counts(text: str) -> tuple[int, ...]:
     """``--at``: positive integers, comma-separated, increasing."""
     try:
-        counts = tuple(int(part) for part in text.split(",") if part.strip())
+        counts = tuple(int(part) for part in text.split(","))
     except ValueError:
         raise GlsoError(f"--at: expected comma-separated integers, got {text!r}") from None
     if not counts or any(c < 1 for c in counts) or list(counts) != sorted(set(counts)):

@@ -33,6 +33,7 @@ the study exits with status 143; a rerun resumes every stopped run where it stop
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import threading
@@ -49,8 +50,10 @@ from glso.study import (
     Job,
     StudyStop,
     build_jobs,
+    check_jobs,
     job_progress,
     load_plan,
+    no_repeats,
     parse_method_sets,
     parse_seeds,
     parse_shard,
@@ -274,6 +277,8 @@ def study_cmd(
         task_list = [get_task(t).name for t in split_list(tasks, "tasks")]
         method_list = split_list(methods, "methods")
         seed_list = parse_seeds(seeds)
+        for items, what in ((task_list, "tasks"), (method_list, "methods"), (seed_list, "seeds")):
+            no_repeats(items, what)
         get_fidelity(fidelity)
     if budget < 1:
         raise GlsoError("--budget must be at least 1")
@@ -283,6 +288,14 @@ def study_cmd(
         raise GlsoError("--threads must be at least 1")
     if threads is None:
         threads = max(1, (os.cpu_count() or 1) // workers)
+    if max_stall < 1:
+        raise GlsoError("--max-stall must be at least 1")
+    if not (math.isfinite(archive_every) and archive_every > 0):
+        raise GlsoError("--archive-every must be a positive number of minutes")
+    if stop_after is not None and not (math.isfinite(stop_after) and stop_after > 0):
+        raise GlsoError("--stop-after must be a positive number of minutes")
+    if archive is not None and archive.exists() and not archive.is_dir():
+        raise GlsoError(f"--archive {archive}: not a directory")
     part = parse_shard(shard) if shard is not None else None
     if plan is not None:
         jobs = load_plan(plan, db, threads)
@@ -297,6 +310,7 @@ def study_cmd(
     if status:
         print_status(jobs, db, as_json, workers)
         return
+    check_jobs(jobs)  # bad option values and models fail here, before any run starts
     if dry_run:
         for job in jobs:
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
@@ -309,12 +323,6 @@ def study_cmd(
             f"pass --db {old_default} to continue the study in it",
             file=sys.stderr,
         )
-    if archive_every <= 0:
-        raise GlsoError("--archive-every must be a positive number of minutes")
-    if stop_after is not None and not stop_after > 0:
-        raise GlsoError("--stop-after must be a positive number of minutes")
-    if archive is not None and archive.exists() and not archive.is_dir():
-        raise GlsoError(f"--archive {archive}: not a directory")
     db.parent.mkdir(parents=True, exist_ok=True)
     archiver = None
     if archive is not None:

@@ -438,8 +438,11 @@ class LatentBO(Searcher):
         self.seen: set[str] = set()  # the design hashes of this run's records (novel_tries)
         self._decoded: tuple[np.ndarray, Any] | None = None  # (z, graph) that suggest decoded already
         bound = float(o.get("bound", 3.0))
-        if bound <= 0 or self.n_init < 0 or self.explore_every < 0:
-            raise SearchError("glso options: bound must be positive, init and explore_every non-negative")
+        if not bound > 0:
+            raise SearchError(f"glso options: bound must be positive, got {bound}")
+        if self.n_init < 0 or self.explore_every < 0:
+            name, value = ("init", self.n_init) if self.n_init < 0 else ("explore_every", self.explore_every)
+            raise SearchError(f"glso options: {name} must be non-negative, got {value}")
         self.global_bounds = np.tile([-bound, bound], (self.dim, 1)).astype(float)
         self.reduction: SequentialDomainReduction | None = None
         if o.get("domain_reduction", True):

@@ -301,6 +301,9 @@ class MCTSSearcher(ReplaySearcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         opts = context.options
+        for name, default in (("max_depth", MAX_DEPTH), ("max_tries", MAX_TRIES)):
+            if int(opts.get(name, default)) < 1:
+                raise SearchError(f"mcts options: {name} must be at least 1, got {opts[name]}")
         self.tree = TreeSearch(
             context.grammar,
             int(opts.get("max_depth", MAX_DEPTH)),

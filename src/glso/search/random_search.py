@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from glso.grammar.derive import random_derivation
 
-from .base import Candidate, SearchContext, Searcher
+from .base import Candidate, SearchContext, Searcher, SearchError
 
 
 class RandomSearch(Searcher):
@@ -20,6 +20,8 @@ class RandomSearch(Searcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         self.max_depth = int(context.options.get("max_depth", 40))
+        if self.max_depth < 1:
+            raise SearchError(f"random options: max_depth must be at least 1, got {self.max_depth}")
 
     def ask(self) -> Candidate:
         derivation = random_derivation(

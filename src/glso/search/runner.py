@@ -32,7 +32,7 @@ import numpy as np
 
 from glso.errors import GlsoError
 
-from .base import Candidate, MethodSpec, Record, SearchContext, SearchError, get_method
+from .base import Candidate, MethodSpec, Record, SearchContext, Searcher, SearchError, get_method
 
 #: Reward given under the ``glso`` policy to a decoded graph that cannot be built into a robot.
 BUILD_ERROR_REWARD = 3.8
@@ -142,7 +142,8 @@ def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, st
 
 
 class Runner:
-    """Runs (or resumes) one search run against a results store."""
+    """Runs (or resumes) one search run against a results store (``store`` None: a runner that only
+    checks its configuration, as ``glso study`` does before it starts any run)."""
 
     def __init__(
         self,
@@ -199,6 +200,8 @@ class Runner:
             budget=int(config.budget),
             options=self.spec.changed_options(self.options),
         )
+        # Built now so that bad option values fail before the run's row exists; the first run() uses it.
+        self._fresh: Searcher | None = self.spec.build(self.context())
 
     def context(self) -> SearchContext:
         return SearchContext(
@@ -330,7 +333,7 @@ class Runner:
     def _run(self, max_new: int | None) -> RunResult:
         run, records = self.open()
         resumed_from = len(records)
-        searcher = self.spec.build(self.context())
+        searcher, self._fresh = self._fresh or self.spec.build(self.context()), None
         searcher.restore(records)
         cache: dict[str, Record] = {}
         for r in records:

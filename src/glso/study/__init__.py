@@ -13,13 +13,14 @@ how long the rest will take. ``glso study`` is the command line over these piece
         outcomes = run_study(jobs, workers=2)
 """
 
-from .execute import NOT_STARTED, ORPHAN_EXIT, STOPPED_EXIT, StudyStop, run_job, run_study
+from .execute import NOT_STARTED, ORPHAN_EXIT, STOPPED_EXIT, StudyStop, check_jobs, run_job, run_study
 from .plan import (
     PLAN_KEYS,
     PLAN_ORDERS,
     Job,
     build_jobs,
     load_plan,
+    no_repeats,
     parse_method_sets,
     parse_seeds,
     parse_shard,
@@ -45,8 +46,10 @@ __all__ = [
     "Job",
     "StudyStop",
     "build_jobs",
+    "check_jobs",
     "job_progress",
     "load_plan",
+    "no_repeats",
     "parse_method_sets",
     "parse_seeds",
     "parse_shard",

@@ -41,6 +41,34 @@ class _Stopped(Exception):
     """Raised from a run's record callback when the study was asked to stop."""
 
 
+def check_jobs(jobs: list[Job]) -> None:
+    """Set up each distinct series of ``jobs`` once (its model loaded, its searcher built, nothing
+    stored), so that a bad option value fails, naming the run, before any run starts."""
+    import json
+
+    from glso.grammar.loader import load_grammar
+    from glso.search.runner import RunConfig, Runner
+
+    grammar = load_grammar(None)
+    decoders: dict[str | None, dict[str, Any]] = {}
+    checked: set[tuple[Any, ...]] = set()
+    for job in jobs:
+        key = (job.method, job.model, json.dumps(job.options, sort_keys=True), job.budget, job.max_stall)
+        if key in checked:
+            continue
+        checked.add(key)
+        config = RunConfig(
+            job.method, job.task, job.budget, job.seed, job.fidelity, job.model, dict(job.options)
+        )
+        loaded = decoders.get(job.model, {})
+        try:
+            runner = Runner(None, config, grammar=grammar, max_stall=job.max_stall, **loaded)
+        except GlsoError as exc:
+            raise GlsoError(f"{job.label}: {exc}") from None
+        if runner.decoder is not None:  # each VAE loaded once
+            decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
+
+
 def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None) -> dict[str, Any]:
     """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples.
 
@@ -276,6 +304,7 @@ __all__ = [
     "ORPHAN_EXIT",
     "STOPPED_EXIT",
     "StudyStop",
+    "check_jobs",
     "run_job",
     "run_study",
 ]

@@ -55,11 +55,24 @@ class Job:
 
 
 def split_list(text: str, what: str) -> list[str]:
-    """``a, b,c`` -> [a, b, c]; an empty list is an error naming the option ``--WHAT``."""
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    if not items:
+    """``a, b,c`` -> [a, b, c]; an empty list or an empty item (``a,,b``) is an error naming the
+    option ``--WHAT``."""
+    items = [x.strip() for x in text.split(",")]
+    if not any(items):
         raise GlsoError(f"--{what}: expected a comma-separated list")
+    if not all(items):
+        raise GlsoError(f"--{what} {text!r}: an empty item")
     return items
+
+
+def no_repeats(items: list[Any], what: str) -> None:
+    """An error naming ``--WHAT`` and the first item that ``items`` has twice (the command line's
+    grid; a plan file runs a run it names twice once)."""
+    seen: set[Any] = set()
+    for item in items:
+        if item in seen:
+            raise GlsoError(f"--{what}: {item!r} twice")
+        seen.add(item)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -135,8 +148,17 @@ def build_jobs(
     from glso.search import get_method
 
     sets = sets or {}
-    for token in methods:
-        get_method(token.partition(":")[0])  # unknown methods fail before anything runs
+    for token in methods:  # unknown methods, misplaced models and options fail before anything runs
+        name, colon, token_model = token.partition(":")
+        spec = get_method(name)
+        if colon and not spec.uses_model:
+            raise GlsoError(f"--methods {token!r}: {spec.name} uses no model")
+        if colon and not token_model.strip():
+            raise GlsoError(f"--methods {token!r}: expected {name}:MODEL (a VAE checkpoint)")
+        for key in {**sets.get(name, {}), **sets.get(token, {})}:
+            if key not in spec.defaults:
+                known = ", ".join(sorted(spec.defaults)) or "none"
+                raise GlsoError(f"--set {name}.{key}: {spec.name} has no option {key!r} (options: {known})")
     jobs: list[Job] = []
     for seed in seeds:
         for task in tasks:
@@ -175,6 +197,8 @@ def _flat_sets(value: Any, where: str, prefix: str = "") -> dict[str, Any]:
         name = f"{prefix}{key}"
         if isinstance(item, dict):
             out.update(_flat_sets(item, where, name + "."))
+        elif "." not in name:
+            raise GlsoError(f"{where}: set {name}: expected METHOD.KEY = VALUE (e.g. ghs.num_iterations)")
         elif isinstance(item, bool | int | float | str):
             out[name] = item
         else:
@@ -262,6 +286,15 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
             identity += (json.dumps(job.options, sort_keys=True),)
             rank = (job.seed, i, job.index) if order == "seed" else (i, job.index, 0)
             keyed.setdefault(identity, (rank, job))
+    used = {
+        token
+        for raw in grids
+        for m in split_list(text(raw.get("methods", plan.get("methods")), "methods"), "methods")
+        for token in (m, m.partition(":")[0])
+    }
+    for key in default_sets:
+        if key.partition(".")[0] not in used:
+            raise GlsoError(f"{path}: set {key}: no grid runs {key.partition('.')[0]!r}")
     ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
     for index, job in enumerate(ordered):
         job.index = index
@@ -274,6 +307,7 @@ __all__ = [
     "Job",
     "build_jobs",
     "load_plan",
+    "no_repeats",
     "parse_method_sets",
     "parse_seeds",
     "parse_shard",
