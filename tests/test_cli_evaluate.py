@@ -135,13 +135,41 @@ def test_videos_and_render(capsys, design_path, tmp_path):
         (["evaluate", "{design}", "--task", "flat", "--seeds", "2", "--video", "a.mp4"], "--seeds"),
         (["evaluate", "{design}", "--task", "flat", "--seeds", "-1"], "--seeds"),
         (["evaluate", "{design}", "--task", "flat", "--seeds", "1,1"], "a seed twice"),
+        (["render", "{design}", "-o", "r.png", "-t", "wall", "--terrain-seed", "-7"], "--terrain-seed"),
+        (["replay", "{design}", "-t", "ridged", "-i", "{bad}", "--terrain-seed", "4294967296"], "seed"),
+        (["evaluate", "{design}", "-t", "hill", "-f", "smoke", "--terrain-seed", "-1"], "--terrain-seed"),
+        (["replay", "{design}", "--task", "flat", "--inputs", "{empty}"], "empty.txt: not a .npy input"),
+        (["replay", "{design}", "-t", "flat", "-i", "{design}"], "ridged.json: not a .npy input array (sa"),
+        (["replay", "{design}", "-t", "flat", "-i", "{npz}"], "z.npz: not a .npy input array (saved"),
+        (["replay", "{design}", "--task", "flat", "--inputs", "{zero}"], "zero.npy: inputs have no control"),
+        (["evaluate", "{design}", "-t", "flat", "-f", "smoke", "--save-inputs", "{tmp}"], "is a directory"),
+        (["evaluate", "{design}", "-t", "flat", "-f", "smoke", "--save-inputs", "{tmp}/x.txt"], ".npy file"),
+        (["evaluate", "{partial}", "-t", "flat", "-f", "smoke"], "partial.json: link 0 has no shape"),
+        (["render", "{partial}", "-o", "{tmp}/p.png"], "partial.json: link 0 has no shape"),
     ],
 )
 def test_bad_input_is_one_line_error(capsys, design_path, tmp_path, argv, message):
+    from glso.design.design_file import design_from_graph, save_design
+    from glso.design.robot import build_robot
+    from glso.grammar.derive import derive
+    from glso.grammar.loader import load_grammar
+
     bad = tmp_path / "bad.npy"
     np.save(bad, np.zeros((3, 4)))
-    argv = [a.format(design=design_path, bad=bad) for a in argv]
+    (tmp_path / "empty.txt").write_bytes(b"")
+    (tmp_path / "z.npz").write_text("a,b\n")
+    grammar = load_grammar(None)
+    n_dofs = build_robot(derive(grammar, RIDGED)).n_dofs
+    np.save(tmp_path / "zero.npy", np.zeros((n_dofs, 0)))  # the right DOF count, but no steps
+    partial = design_from_graph(derive(grammar, RIDGED[:3]), grammar, RIDGED[:3])
+    save_design(partial, tmp_path / "partial.json")
+    names = {k: tmp_path / f for k, f in [("empty", "empty.txt"), ("npz", "z.npz"), ("zero", "zero.npy")]}
+    argv = [
+        a.format(design=design_path, bad=bad, tmp=tmp_path, partial=tmp_path / "partial.json", **names)
+        for a in argv
+    ]
     code, _out, err = run(capsys, *argv)
-    assert code != 0
+    assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
+    assert not list(tmp_path.glob("*.txt.npy")) and not list(tmp_path.glob("*.png"))

@@ -144,6 +144,8 @@ def test_bad_arguments(robot):
         check_inputs(np.zeros((3, 8)), robot.n_dofs)
     with pytest.raises(SimulationError, match="non-finite"):
         check_inputs(np.full((robot.n_dofs, 2), np.nan), robot.n_dofs)
+    with pytest.raises(SimulationError, match="no control steps"):
+        check_inputs(np.zeros((robot.n_dofs, 0)), robot.n_dofs)
     with pytest.raises(SimulationError, match="shape"):
         replay(robot, "flat", np.zeros(5))
 

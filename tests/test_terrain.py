@@ -32,6 +32,14 @@ def test_every_terrain_builds():
         make_terrain("moon")
 
 
+@pytest.mark.parametrize("seed", [-7, 2**32])
+def test_terrain_seed_out_of_range_is_a_glso_error(seed):
+    for name in TERRAINS:
+        with pytest.raises(SimulationError, match=r"terrain seed: must be in 0\.\.4294967295"):
+            make_terrain(name, seed)
+    assert make_terrain("wall", 2**32 - 1).seed == 2**32 - 1
+
+
 def test_flat_and_frozen_floors():
     (floor,) = make_terrain("flat").boxes
     assert floor.centre == (0.0, -1.0, 0.0) and floor.half_extents == (40.0, 1.0, 10.0)

@@ -17,15 +17,27 @@ TaskOpt = Annotated[
     str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped or hill.")
 ]
 TerrainSeedOpt = Annotated[
-    int, typer.Option("--terrain-seed", help="Seed of the task's random terrain (default 0).")
+    int,
+    typer.Option(
+        "--terrain-seed", min=0, max=2**32 - 1, help="Seed of the task's random terrain (default 0)."
+    ),
 ]
 VIDEO_SUFFIXES = (".mp4", ".gif")
+#: The first bytes of every .npy file.
+NPY_MAGIC = b"\x93NUMPY"
 
 
 def _load(design: Path) -> Any:
+    """The design file's robot, checked up front so a design that cannot be simulated names its file."""
     from glso.control.evaluate import as_robot
+    from glso.design.mjcf import check_simulable
 
-    return as_robot(design)
+    robot = as_robot(design)
+    try:
+        check_simulable(robot)
+    except SimulationError as exc:
+        raise SimulationError(f"{design}: {exc}") from None
+    return robot
 
 
 def _check_task(task: str, terrain_seed: int):
@@ -37,6 +49,16 @@ def _check_task(task: str, terrain_seed: int):
 def _check_video(path: Path | None) -> None:
     if path is not None and path.suffix.lower() not in VIDEO_SUFFIXES:
         raise GlsoError(f"--video: {path}: expected a .mp4 or .gif file name")
+
+
+def _check_save_inputs(path: Path | None) -> None:
+    # np.save appends ".npy" to any other name, so the file written would not be the one named.
+    if path is None:
+        return
+    if path.is_dir():
+        raise GlsoError(f"--save-inputs: {path}: is a directory, expected a .npy file name")
+    if path.suffix != ".npy":
+        raise GlsoError(f"--save-inputs: {path}: expected a .npy file name")
 
 
 def _write_video(robot: Any, task: Any, inputs: Any, path: Path) -> float:
@@ -83,7 +105,7 @@ def evaluate_cmd(
     ] = None,
     save_inputs: Annotated[
         Path | None,
-        typer.Option("--save-inputs", help="Save the executed inputs (dof x steps) as .npy."),
+        typer.Option("--save-inputs", help="Save the executed inputs (dof x steps) to this .npy file."),
     ] = None,
     invalid_policy: Annotated[
         str,
@@ -109,6 +131,7 @@ def evaluate_cmd(
     fid = get_fidelity(fidelity)
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
+    _check_save_inputs(save_inputs)
     if threads is not None and threads < 1:
         raise GlsoError("--threads must be at least 1")
     if seeds is not None:
@@ -231,9 +254,15 @@ def _load_inputs(path: Path):
 
     if not path.exists():
         raise GlsoError(f"{path}: no such file")
+    if path.is_dir():
+        raise GlsoError(f"{path}: is a directory, expected a .npy input array")
+    with path.open("rb") as fh:
+        magic = fh.read(len(NPY_MAGIC))
+    if magic != NPY_MAGIC:
+        raise GlsoError(f"{path}: not a .npy input array (saved by `glso evaluate --save-inputs`)")
     try:
         return np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise GlsoError(f"{path}: not a .npy input array ({exc})") from None
 
 
@@ -259,7 +288,10 @@ def replay_cmd(
     _check_video(video)
     arr = _load_inputs(inputs)
     robot = _load(design)
-    check_inputs(arr, robot.n_dofs)
+    try:
+        arr = check_inputs(arr, robot.n_dofs)
+    except SimulationError as exc:
+        raise SimulationError(f"{inputs}: {exc}") from None
     start = time.perf_counter()
     if video is not None:
         reward = _write_video(robot, the_task, arr, video)

@@ -329,13 +329,15 @@ def _result(episode: Episode, task: Task, policy: str, seconds: float, common: d
 
 
 def check_inputs(inputs: Any, n_dofs: int) -> np.ndarray:
-    """Validate a saved input sequence: a finite ``dof x n`` array of floats."""
+    """Validate a saved input sequence: a finite ``dof x n`` array of floats, ``n >= 1``."""
     try:
         arr = np.asarray(inputs, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise SimulationError(f"inputs are not a numeric array ({exc})") from None
     if arr.ndim != 2 or arr.shape[0] != n_dofs:
         raise SimulationError(f"inputs have shape {arr.shape}; this design needs ({n_dofs}, control steps)")
+    if arr.shape[1] == 0:
+        raise SimulationError("inputs have no control steps")
     if not np.isfinite(arr).all():
         raise SimulationError("inputs contain non-finite values")
     return arr

@@ -26,6 +26,8 @@ GROUND_FRICTION = 0.5
 ICE_FRICTION = 0.05
 #: Half depth (RoboGrammar z) of every ground box and ridge: 10 m either side of the track.
 _HALF_WIDTH = 10.0
+#: Largest terrain seed: numpy's legacy ``RandomState`` takes seeds 0..2**32 - 1.
+MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -208,4 +210,6 @@ def make_terrain(name: str, seed: int = 0) -> Terrain:
         builder = _BUILDERS[name]
     except KeyError:
         raise SimulationError(f"unknown terrain {name!r}; expected one of {', '.join(TERRAINS)}") from None
+    if not 0 <= int(seed) <= MAX_SEED:
+        raise SimulationError(f"terrain seed: must be in 0..{MAX_SEED}, got {seed}")
     return builder(int(seed))
