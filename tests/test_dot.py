@@ -372,6 +372,18 @@ def test_shape_is_a_node_key_only():
         ("digraph r {\n subgraph L { a } subgraph R { a } }\nnode r { }", "3:1", "expected 'digraph'"),
         ("digraph {\n}", "1:9", "expected a rule name"),
         ("digraph r ;", "1:11", "expected '{'"),
+        # out-of-range values (the ranges design files are checked against)
+        ("digraph r {\n subgraph L { a [length=-1] }}", "2:25", "'length': must be positive, got -1.0"),
+        ("digraph r {\n subgraph L { a [radius=0] }}", "2:25", "'radius': must be positive"),
+        ("digraph r {\n subgraph L { a [density=-3.0] }}", "2:26", "'density': must be positive"),
+        ("digraph r {\n subgraph L { a [friction=-1] }}", "2:27", "'friction': must not be negative"),
+        ('digraph r {\n subgraph L { a [color="0 5 0"] }}', "2:24", "'color': components must be in 0..1"),
+        ("digraph r {\n subgraph L { a -> b [offset=5] }}", "2:30", "'offset': must be in 0..1"),
+        ("digraph r {\n subgraph L { a -> b [kd=-0.5] }}", "2:26", "'kd': must not be negative"),
+        ('digraph r {\n subgraph L { a -> b [axis_angle="0 0 0 90"] }}', "2:34", "axis (x y z) must not"),
+        ('digraph r {\n subgraph L { a -> b [joint_axis="0 0 0"] }}', "2:34", "must be a non-zero axis"),
+        ('digraph r {\n subgraph L { a -> b [limits="1 -1"] }}', "2:30", "lower limit must not be above"),
+        ("digraph r {\n edge [torque=-1] }", "2:15", "'torque': must not be negative"),
     ],
 )
 def test_syntax_and_value_errors(text, where, what):

@@ -19,6 +19,7 @@ from glso.grammar.graph import (
     JointType,
     NodeAttrs,
     Shape,
+    attr_value_error,
     axis_angle_to_quat,
 )
 from glso.grammar.loader import default_grammar, load_grammar
@@ -258,25 +259,30 @@ def test_write_parse_round_trip_default():
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 small = st.floats(-1e6, 1e6, allow_nan=False)
 text = st.text(st.characters(exclude_categories=("Cs",)), max_size=8)
-vec3 = st.tuples(finite, finite, finite)
+# Values within the ranges the readers check (glso.grammar.graph.attr_value_error).
+positive = st.floats(min_value=0.0, exclude_min=True, allow_infinity=False)
+nonnegative = st.floats(min_value=0.0, allow_infinity=False)
+unit = st.floats(0.0, 1.0)
+color = st.tuples(unit, unit, unit)
+vec3 = st.tuples(finite, finite, finite).filter(lambda v: attr_value_error("joint_axis", v) is None)
 quat = st.one_of(
-    st.tuples(small, small, small, small).map(lambda a: axis_angle_to_quat(*a)),
+    st.tuples(small, small, small, small).filter(lambda a: any(a[:3])).map(lambda a: axis_angle_to_quat(*a)),
     st.tuples(finite, finite, finite, finite),
-)
+).filter(lambda q: attr_value_error("joint_rot", q) is None)
 limits = st.one_of(
-    st.tuples(small, small).map(lambda t: (math.radians(t[0]), math.radians(t[1]))),
-    st.tuples(finite, finite),
+    st.tuples(small, small).map(sorted).map(lambda t: (math.radians(t[0]), math.radians(t[1]))),
+    st.tuples(finite, finite).map(lambda t: tuple(sorted(t))),
 )
 node_attrs = st.builds(
     NodeAttrs,
     label=text,
     shape=st.sampled_from(Shape),
-    length=finite,
-    radius=finite,
-    density=finite,
-    friction=finite,
+    length=positive,
+    radius=positive,
+    density=positive,
+    friction=nonnegative,
     base=st.booleans(),
-    color=vec3,
+    color=color,
     require_label=text,
 )
 edge_attrs = st.builds(
@@ -284,17 +290,17 @@ edge_attrs = st.builds(
     id=st.just(""),
     label=text,
     type=st.sampled_from(JointType),
-    offset=finite,
+    offset=unit,
     joint_rot=quat,
     joint_axis=vec3,
-    kp=finite,
-    kd=finite,
-    torque=finite,
+    kp=nonnegative,
+    kd=nonnegative,
+    torque=nonnegative,
     limits=limits,
     control_mode=st.sampled_from(ControlMode),
     scale=finite,
     mirror=st.booleans(),
-    color=vec3,
+    color=color,
     require_label=text,
 )
 
@@ -424,6 +430,29 @@ def test_random_grammars_round_trip(data):
         ("[components.links]\nseg = { kp = 1 }\n" + SIMPLE_RULE, 4, "unknown key 'kp'"),
         ("[components]\nmotors = {}\n" + SIMPLE_RULE, 4, "components.motors: unknown key"),
         ("", None, "no rules"),
+        # out-of-range values (the ranges design files are checked against)
+        ("[components.links]\nseg = { length = -0.15 }\n" + SIMPLE_RULE, 4, "seg.length: must be positive"),
+        ("[components.links]\nseg = { radius = 0 }\n" + SIMPLE_RULE, 4, "seg.radius: must be positive"),
+        ("[components.links]\nseg = { density = -3.0 }\n" + SIMPLE_RULE, 4, "density: must be positive"),
+        ("[components.links]\nseg = { friction = -1 }\n" + SIMPLE_RULE, 4, "must not be negative"),
+        ("[components.links]\nseg = { color = [0, 5, 0] }\n" + SIMPLE_RULE, 4, "color: components must"),
+        ("[components.joints]\nj = { offset = 5 }\n" + SIMPLE_RULE, 4, "j.offset: must be in 0..1"),
+        ("[components.joints]\nj = { kp = -1 }\n" + SIMPLE_RULE, 4, "j.kp: must not be negative"),
+        ("[components.joints]\nj = { axis_angle = [0, 0, 0, 90] }\n" + SIMPLE_RULE, 4, "axis (x, y, z)"),
+        ("[components.joints]\nj = { quaternion = [0, 0, 0, 0] }\n" + SIMPLE_RULE, 4, "non-zero quaternion"),
+        ("[components.joints]\nj = { joint_axis = [0, 0, 0] }\n" + SIMPLE_RULE, 4, "must be a non-zero axis"),
+        ("[components.joints]\nj = { limits = [1, -1] }\n" + SIMPLE_RULE, 4, "j.limits: the lower limit"),
+        ("[components.joints]\nj = { limits_rad = [1, -1] }\n" + SIMPLE_RULE, 4, "limits_rad: the lower"),
+        (
+            SIMPLE_RULE.replace('side = "R" }', 'side = "R", length = -1 }'),
+            8,
+            "rule[0].nodes[1].length (rule 'r'): must be positive, got -1.0",
+        ),
+        (
+            SIMPLE_RULE.replace('type = "hinge"', "offset = 1.5"),
+            11,
+            "rule[0].edges[0].offset (rule 'r'): must be in 0..1",
+        ),
     ],
 )
 def test_schema_errors(body, line, what):

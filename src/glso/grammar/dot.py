@@ -36,6 +36,7 @@ import re
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
@@ -45,6 +46,7 @@ from glso.grammar.graph import (
     JointType,
     NodeAttrs,
     Shape,
+    attr_value_error,
     axis_angle_to_quat,
 )
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
@@ -250,17 +252,25 @@ def _choice(value: str, table: dict, what: str):
         raise _BadValue(f"unknown {what} {value!r} (expected one of: {expected})") from None
 
 
+def _in_range(key: str, value: Any) -> Any:
+    """``value`` if attribute ``key`` may take it (the ranges design files are checked against)."""
+    problem = attr_value_error(key, value)
+    if problem is not None:
+        raise _BadValue(problem)
+    return value
+
+
 def _node_change(key: str, value: str) -> dict[str, object]:
     if key in ("label", "require_label"):
         return {key: value}
     if key in _NODE_FLOATS:
-        return {key: _float(value)}
+        return {key: _in_range(key, _float(value))}
     if key == "shape":
         return {"shape": _choice(value, _SHAPES, "shape")}
     if key == "base":
         return {"base": _bool(value)}
     if key == "color":
-        return {"color": _floats(value, 3, "r g b")}
+        return {"color": _in_range(key, _floats(value, 3, "r g b"))}
     raise AssertionError(key)
 
 
@@ -268,7 +278,7 @@ def _edge_change(key: str, value: str) -> dict[str, object]:
     if key in ("id", "label", "require_label"):
         return {key: value}
     if key in _EDGE_FLOATS:
-        return {key: _float(value)}
+        return {key: _in_range(key, _float(value))}
     if key == "type":
         return {"type": _choice(value, _JOINT_TYPES, "joint type")}
     if key == "control_mode":
@@ -277,13 +287,15 @@ def _edge_change(key: str, value: str) -> dict[str, object]:
         return {"mirror": _bool(value)}
     if key == "axis_angle":
         ax, ay, az, deg = _floats(value, 4, "axis x y z and angle in degrees")
+        if not (ax or ay or az):
+            raise _BadValue(f"the rotation axis (x y z) must not be zero, got {value!r}")
         return {"joint_rot": axis_angle_to_quat(ax, ay, az, deg)}
     if key == "joint_axis":
-        return {"joint_axis": _floats(value, 3, "x y z")}
+        return {"joint_axis": _in_range(key, _floats(value, 3, "x y z"))}
     if key == "color":
-        return {"color": _floats(value, 3, "r g b")}
+        return {"color": _in_range(key, _floats(value, 3, "r g b"))}
     if key == "limits":
-        lo, hi = _floats(value, 2, "lower and upper limit in degrees")
+        lo, hi = _in_range(key, _floats(value, 2, "lower and upper limit in degrees"))
         return {"limits": (math.radians(lo), math.radians(hi))}
     raise AssertionError(key)
 

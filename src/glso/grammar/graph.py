@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 from enum import Enum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]  # (w, x, y, z)
@@ -94,6 +94,44 @@ class EdgeAttrs:
 
     def replace(self, **changes: object) -> EdgeAttrs:
         return replace(self, **changes)
+
+
+#: Attributes that must be positive, and those that must not be negative (nodes and edges).
+POSITIVE_ATTRS: tuple[str, ...] = ("length", "radius", "density")
+NONNEGATIVE_ATTRS: tuple[str, ...] = ("friction", "kp", "kd", "torque")
+
+
+def attr_value_error(key: str, value: Any) -> str | None:
+    """What is wrong with the value of node or edge attribute ``key``, or None if it is in range.
+
+    The one set of ranges that grammar files and design files are checked against: sizes and
+    densities positive; friction, gains and torque not negative; ``offset`` and colour components in
+    0..1; rotations (quaternions) and axes not zero; joint limits (lower, upper) not reversed. Keys
+    without a range (labels, ``scale``, enums) are never wrong here.
+    """
+    if key in POSITIVE_ATTRS:
+        if not value > 0.0:
+            return f"must be positive, got {value}"
+    elif key in NONNEGATIVE_ATTRS:
+        if value < 0.0:
+            return f"must not be negative, got {value}"
+    elif key == "offset":
+        if not 0.0 <= value <= 1.0:
+            return f"must be in 0..1 (0 = start, 1 = end of the parent link), got {value}"
+    elif key == "color":
+        if not all(0.0 <= c <= 1.0 for c in value):
+            return f"components must be in 0..1, got {list(value)}"
+    elif key == "joint_rot":
+        if math.fsum(q * q for q in value) < 1e-12:
+            return "must be a non-zero quaternion"
+    elif key == "joint_axis":
+        if math.fsum(a * a for a in value) < 1e-12:
+            return "must be a non-zero axis"
+    elif key == "limits":
+        lo, hi = value
+        if lo > hi:
+            return f"the lower limit must not be above the upper, got {list(value)}"
+    return None
 
 
 DEFAULT_NODE_ATTRS = NodeAttrs()

@@ -39,6 +39,7 @@ from glso.grammar.graph import (
     JointType,
     NodeAttrs,
     Shape,
+    attr_value_error,
     axis_angle_to_quat,
 )
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
@@ -378,10 +379,18 @@ def _node_changes(table: dict[str, Any], path: Path_) -> dict[str, Any]:
         elif key == "base":
             changes[key] = _bool(v, p)
         elif key == "color":
-            changes[key] = _nums(v, p, 3, "r, g, b")
+            changes[key] = _in_range(key, _nums(v, p, 3, "r, g, b"), p)
         else:
-            changes[key] = _num(v, p)
+            changes[key] = _in_range(key, _num(v, p), p)
     return changes
+
+
+def _in_range(key: str, value: Any, path: Path_) -> Any:
+    """``value`` if attribute ``key`` may take it (the ranges design files are checked against)."""
+    problem = attr_value_error(key, value)
+    if problem is not None:
+        raise _Fail(path, problem)
+    return value
 
 
 def _edge_changes(table: dict[str, Any], path: Path_) -> dict[str, Any]:
@@ -403,20 +412,23 @@ def _edge_changes(table: dict[str, Any], path: Path_) -> dict[str, Any]:
         elif key == "mirror":
             changes[key] = _bool(v, p)
         elif key == "axis_angle":
-            changes["joint_rot"] = axis_angle_to_quat(*_nums(v, p, 4, "x, y, z, degrees"))
+            ax, ay, az, deg = _nums(v, p, 4, "x, y, z, degrees")
+            if not (ax or ay or az):
+                raise _Fail(p, "the rotation axis (x, y, z) must not be zero")
+            changes["joint_rot"] = axis_angle_to_quat(ax, ay, az, deg)
         elif key == "quaternion":
-            changes["joint_rot"] = _nums(v, p, 4, "w, x, y, z")
+            changes["joint_rot"] = _in_range("joint_rot", _nums(v, p, 4, "w, x, y, z"), p)
         elif key == "joint_axis":
-            changes[key] = _nums(v, p, 3, "x, y, z")
+            changes[key] = _in_range(key, _nums(v, p, 3, "x, y, z"), p)
         elif key == "color":
-            changes[key] = _nums(v, p, 3, "r, g, b")
+            changes[key] = _in_range(key, _nums(v, p, 3, "r, g, b"), p)
         elif key == "limits":
-            lo, hi = _nums(v, p, 2, "lower, upper in degrees")
+            lo, hi = _in_range(key, _nums(v, p, 2, "lower, upper in degrees"), p)
             changes["limits"] = (math.radians(lo), math.radians(hi))
         elif key == "limits_rad":
-            changes["limits"] = _nums(v, p, 2, "lower, upper in radians")
+            changes["limits"] = _in_range("limits", _nums(v, p, 2, "lower, upper in radians"), p)
         else:
-            changes[key] = _num(v, p)
+            changes[key] = _in_range(key, _num(v, p), p)
     return changes
 
 
