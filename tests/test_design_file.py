@@ -73,6 +73,7 @@ def _base(apr30):
         (lambda d: d["edges"][0].update(mirror="yes"), "edges[0].mirror: expected true or false"),
         (lambda d: d.update(nodes=[]), "nodes: expected a non-empty list"),
         (lambda d: d.update(rules=["a"]), "rules: expected a list of rule indices"),
+        (lambda d: d.update(rules=[0, -1]), "rules[1]: a rule index must not be negative, got -1"),
     ],
 )
 def test_bad_fields_are_named(apr30, mutate, message):
@@ -106,6 +107,11 @@ def test_cycles_and_bad_json_are_rejected(apr30, tmp_path):
         (lambda d: d["nodes"][0].update(friction=-0.1), "nodes[0].friction: must not be negative"),
         (lambda d: d["edges"][0].update(joint_rot=[0, 0, 0, 0]), "edges[0].joint_rot: must be a non-zero"),
         (lambda d: d["edges"][0].update(torque=-1.0), "edges[0].torque: must not be negative"),
+        (lambda d: d["edges"][0].update(offset=7), "edges[0].offset: must be in 0..1"),
+        (lambda d: d["edges"][0].update(offset=-0.5), "edges[0].offset: must be in 0..1"),
+        (lambda d: d["edges"][0].update(limits=[1, -1]), "edges[0].limits: the lower limit must not"),
+        (lambda d: d["nodes"][0].update(color=[5, -1, 0]), "nodes[0].color: components must be in 0..1"),
+        (lambda d: d["edges"][1].update(color=[0, 0, 2]), "edges[1].color: components must be in 0..1"),
     ],
 )
 def test_unphysical_values_are_named(apr30, mutate, message):
@@ -113,6 +119,39 @@ def test_unphysical_values_are_named(apr30, mutate, message):
     mutate(data)
     with pytest.raises(DesignError, match=re.escape(message)):
         loads_design(json.dumps(data), "d.json")
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        # the base design's root is node 1; its first two edges are node 1 -> node 0 (parallel)
+        (lambda d: d.update(edges=d["edges"][2:]), "edges: node 1 is not connected to the root (node 0)"),
+        (lambda d: d.update(edges=[]), "edges: node 1 is not connected to the root (node 0)"),
+        (lambda d: d["nodes"].append(dict(d["nodes"][1])), "edges: node 14 is not connected to the root"),
+        (lambda d: d["nodes"][2].update(base=True), "edges: node 0 is not connected to the root (node 2)"),
+        (
+            lambda d: d["edges"].append({**d["edges"][-1], "tail": 1}),
+            "edges[15]: node 13 already has parent node 12; a node has one parent",
+        ),
+    ],
+)
+def test_nodes_not_in_one_tree_are_rejected(apr30, mutate, message):
+    data = _base(apr30)
+    assert [(e["tail"], e["head"]) for e in data["edges"][:2]] == [(1, 0), (1, 0)]
+    assert (data["edges"][-1]["tail"], data["edges"][-1]["head"], len(data["nodes"])) == (12, 13, 14)
+    mutate(data)
+    with pytest.raises(DesignError, match=re.escape(message)) as info:
+        loads_design(json.dumps(data), "d.json")
+    assert str(info.value).startswith("d.json: edges")
+
+
+def test_one_node_design_and_parallel_edges_load(apr30):
+    data = _base(apr30)
+    design = loads_design(json.dumps(data))
+    pairs = [(e.tail, e.head) for e in design.graph.edges]
+    assert len(set(pairs)) < len(pairs)  # apr30's mirrored legs: two edges from one parent to one child
+    data.update(nodes=data["nodes"][:1], edges=[], hash=None)
+    assert len(loads_design(json.dumps(data)).graph.nodes) == 1
 
 
 def test_edited_hash_warns_and_files_are_world_readable(apr30, tmp_path):

@@ -32,6 +32,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from glso.design.robot import find_root
 from glso.errors import DesignError, GlsoError
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
@@ -44,6 +45,7 @@ from glso.grammar.graph import (
     Node,
     NodeAttrs,
     Shape,
+    attr_value_error,
 )
 
 FORMAT = "glso-design"
@@ -268,6 +270,9 @@ def design_from_dict(data: Any, source: str = "<design>") -> Design:
     if rules is not None:
         if not isinstance(rules, list) or any(isinstance(x, bool) or not isinstance(x, int) for x in rules):
             raise r.fail("rules", "expected a list of rule indices")
+        for k, x in enumerate(rules):
+            if x < 0:
+                raise r.fail(f"rules[{k}]", f"a rule index must not be negative, got {x}")
         rules = tuple(rules)
     grammar = data.get("grammar") or {}
     if not isinstance(grammar, dict):
@@ -292,32 +297,32 @@ def design_from_dict(data: Any, source: str = "<design>") -> Design:
     return design
 
 
-_POSITIVE_NODE = ("length", "radius", "density")
-_NONNEGATIVE_NODE = ("friction",)
-_NONNEGATIVE_EDGE = ("kp", "kd", "torque")
+_NODE_RANGED = ("length", "radius", "density", "friction", "color")
+_EDGE_RANGED = ("offset", "joint_rot", "kp", "kd", "torque", "limits", "color")
 
 
 def _check_values(graph: Graph, r: _Reader) -> None:
-    """Physical sanity: sizes and densities positive, gains non-negative, rotations non-zero."""
+    """Physical sanity, with the ranges grammar files are checked against (``attr_value_error``):
+    sizes and densities positive, gains non-negative, offsets and colours in 0..1, rotations non-zero,
+    limits not reversed."""
     for i, node in enumerate(graph.nodes):
-        for key in _POSITIVE_NODE:
-            if not getattr(node.attrs, key) > 0.0:
-                raise r.fail(f"nodes[{i}].{key}", f"must be positive, got {getattr(node.attrs, key)}")
-        for key in _NONNEGATIVE_NODE:
-            if getattr(node.attrs, key) < 0.0:
-                raise r.fail(f"nodes[{i}].{key}", f"must not be negative, got {getattr(node.attrs, key)}")
+        for key in _NODE_RANGED:
+            problem = attr_value_error(key, getattr(node.attrs, key))
+            if problem is not None:
+                raise r.fail(f"nodes[{i}].{key}", problem)
     for m, edge in enumerate(graph.edges):
-        for key in _NONNEGATIVE_EDGE:
-            if getattr(edge.attrs, key) < 0.0:
-                raise r.fail(f"edges[{m}].{key}", f"must not be negative, got {getattr(edge.attrs, key)}")
-        if math.fsum(q * q for q in edge.attrs.joint_rot) < 1e-12:
-            raise r.fail(f"edges[{m}].joint_rot", "must be a non-zero quaternion")
+        for key in _EDGE_RANGED:
+            problem = attr_value_error(key, getattr(edge.attrs, key))
+            if problem is not None:
+                raise r.fail(f"edges[{m}].{key}", problem)
         if edge.attrs.type is JointType.HINGE and math.fsum(a * a for a in edge.attrs.joint_axis) < 1e-12:
             raise r.fail(f"edges[{m}].joint_axis", "a hinge needs a non-zero axis")
 
 
 def _check_tree(graph: Graph, r: _Reader) -> None:
-    """Reject graphs that cannot form a robot: self-loops and directed cycles."""
+    """Reject graphs that cannot form one robot: self-loops, directed cycles, a node with edges from two
+    parents (parallel edges from one parent are fine: they instantiate the subtree twice), and nodes
+    the root does not reach (``build_robot`` would leave them out)."""
     children: list[list[int]] = [[] for _ in graph.nodes]
     for m, edge in enumerate(graph.edges):
         if edge.tail == edge.head:
@@ -340,6 +345,24 @@ def _check_tree(graph: Graph, r: _Reader) -> None:
             elif state[nxt] == 0:
                 state[nxt] = 1
                 stack.append((nxt, iter(children[nxt])))
+    parent: dict[int, int] = {}
+    for m, edge in enumerate(graph.edges):
+        if parent.setdefault(edge.head, edge.tail) != edge.tail:
+            raise r.fail(
+                f"edges[{m}]",
+                f"node {edge.head} already has parent node {parent[edge.head]}; a node has one parent",
+            )
+    root = find_root(graph)
+    reached = {root}
+    todo = [root]
+    while todo:
+        for child in children[todo.pop()]:
+            if child not in reached:
+                reached.add(child)
+                todo.append(child)
+    for i in range(len(graph.nodes)):
+        if i not in reached:
+            raise r.fail("edges", f"node {i} is not connected to the root (node {root})")
 
 
 def loads_design(text: str, source: str = "<design>") -> Design:
