@@ -81,6 +81,10 @@ def test_sample_is_seeded(tmp_path, capsys):
         (["grammar", "show", "{tmp}/bad.dot"], "bad.dot:1:"),
         (["export", "{tmp}/bad.json", "--format", "mjcf", "-o", "{tmp}/o.xml"], "bad.json:1:"),
         (["export", "{tmp}/ok.json", "--format", "sdf", "-o", "{tmp}/o.xml"], "expected mjcf or urdf"),
+        (["derive", "--rules", "0,7,6,3", "-o", "{tmp}/x.txt"], "-o: {tmp}/x.txt: expected a .json file"),
+        (["export", "{tmp}/ok.json", "-f", "mjcf", "-o", "{tmp}/x.png"], "x.png: expected a .xml file name"),
+        (["export", "{tmp}/ok.json", "-f", "urdf", "-o", "{tmp}/x.xml"], "x.xml: expected a .urdf file"),
+        (["export", "{tmp}/ok.json", "-f", "mjcf", "-o", "{tmp}"], "is a directory, expected a .xml file"),
     ],
 )
 def test_bad_input_gives_one_line_error(tmp_path, capsys, args, message):
@@ -91,7 +95,8 @@ def test_bad_input_gives_one_line_error(tmp_path, capsys, args, message):
     assert code != 0
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ")
-    assert message in lines[0]
+    assert message.format(tmp=tmp_path) in lines[0]
+    assert not list(tmp_path.glob("x.*"))
 
 
 def test_console_script_runs():

@@ -30,6 +30,14 @@ def _load_grammar(path: Path | None):
     return load_grammar(path)
 
 
+def _check_output(path: Path, suffix: str) -> None:
+    """``-o`` must name a file ending in ``suffix`` (as render wants .png), not a folder."""
+    if path.is_dir():
+        raise GlsoError(f"-o: {path}: is a directory, expected a {suffix} file name")
+    if path.suffix.lower() != suffix:
+        raise GlsoError(f"-o: {path}: expected a {suffix} file name")
+
+
 def _parse_rules(text: str) -> list[int]:
     parts = [p.strip() for p in text.split(",")] if "," in text else text.split()
     if not parts or not all(parts):
@@ -78,7 +86,7 @@ def grammar_show(
 @app.command()
 def derive(
     rules: Annotated[str, typer.Option("--rules", "-r", help='Rule sequence, e.g. "0,12,7".')],
-    output: Annotated[Path, typer.Option("--output", "-o", help="Design JSON file to write.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Design file to write (.json).")],
     grammar: GrammarOpt = None,
     allow_partial: Annotated[
         bool, typer.Option("--allow-partial", help="Write the design even if it is not terminal.")
@@ -88,6 +96,7 @@ def derive(
     from glso.design.design_file import design_from_graph, save_design
     from glso.grammar.derive import derive as run
 
+    _check_output(output, ".json")
     g = _load_grammar(grammar)
     seq = _parse_rules(rules)
     graph = run(g, seq)
@@ -172,7 +181,9 @@ def inspect(
 def export(
     design: Annotated[Path, typer.Argument(help="Design JSON file.")],
     fmt: Annotated[str, typer.Option("--format", "-f", help="mjcf or urdf.")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="File to write.")],
+    output: Annotated[
+        Path, typer.Option("--output", "-o", help="File to write (.xml for mjcf, .urdf for urdf).")
+    ],
 ) -> None:
     """Export a design's robot to MJCF (MuJoCo) or URDF."""
     from glso.design.design_file import load_design
@@ -181,6 +192,7 @@ def export(
     fmt = fmt.lower()
     if fmt not in ("mjcf", "urdf"):
         raise GlsoError(f"--format: expected mjcf or urdf, got {fmt!r}")
+    _check_output(output, ".xml" if fmt == "mjcf" else ".urdf")
     d = load_design(design)
     robot = build_robot(d.graph)
     if not robot.is_complete():
@@ -194,8 +206,6 @@ def export(
         from glso.design.urdf import robot_to_urdf
 
         text = robot_to_urdf(robot, name=name)
-    if output.is_dir():
-        raise GlsoError(f"{output}: is a directory, expected a file name")
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_text(text)
     print(f"wrote {output}")
