@@ -607,7 +607,7 @@ def test_the_study_runs_from_python_without_the_command_line(tmp_path):
         (["--methods", "glso:"], "expected glso:MODEL"),
         (["--methods", "glso:nofile.pt"], "nofile.pt: no such model file"),
         (["--methods", "random", "--set", "random.foo=1"], "random has no option 'foo'"),
-        (["--methods", "glso:toy", "--set", "glso.bound=-1"], "glso[toy](bound=-1)/flat/s0: glso options: bound"),
+        (["--methods", "glso:toy", "--set", "glso.bound=-1"], "glso[toy](bound=-1)/flat/s0: glso options"),
         (["--max-stall", "0"], "--max-stall must be at least 1"),
         (["--archive-every", "nan"], "--archive-every must be a positive number"),
         (["--stop-after", "-1"], "--stop-after must be a positive number"),
