@@ -90,6 +90,9 @@ def test_bad_files(vocab, tmp_path):
         load_dataset(tmp_path / "text.npz")
     with pytest.raises(DatasetError, match="is a directory"):
         load_dataset(tmp_path)
+    np.save(tmp_path / "array.npy", np.arange(3))
+    with pytest.raises(DatasetError, match=r"array\.npy: not a glso dataset file \(a single \.npy array"):
+        load_dataset(tmp_path / "array.npy")
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
     with pytest.raises(DatasetError, match="no metadata"):
         load_dataset(tmp_path / "other.npz")

@@ -342,7 +342,10 @@ def save_dataset(ds: Dataset, path: str | os.PathLike[str]) -> Path:
 def read_npz(path: Path) -> dict[str, np.ndarray]:
     """All ``.npy`` members of an archive (no pickles); DatasetError on anything else."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a single .npy array
+            raise DatasetError(f"{path}: not a glso dataset file (a single .npy array, not an .npz archive)")
+        with loaded as npz:
             return {name: npz[name] for name in npz.files}
     except FileNotFoundError:
         raise DatasetError(f"{path}: no such file") from None
