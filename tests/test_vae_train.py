@@ -150,6 +150,44 @@ def test_not_a_model_file(tmp_path):
         load_model(tmp_path / "missing.pt")
 
 
+def test_malformed_model_files_are_one_line_errors(tmp_path):
+    train(make_data(16), tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=2, progress=False)
+    good = read_model_file(tmp_path / "m.pt")
+
+    def variant(name, change):
+        obj = dict(good, config=dict(good["config"]), model=dict(good["model"]))
+        change(obj)
+        torch.save(obj, tmp_path / name)
+        return tmp_path / name
+
+    def poisoned(obj):
+        w = obj["model"]["decoder.W_o.weight"].clone()
+        w[0, 0] = float("inf")
+        obj["model"]["decoder.W_o.weight"] = w
+
+    def narrower(obj):  # a consistent model of fewer labels than its vocabulary
+        n = good["config"]["vocab_size"] - 4
+        obj["config"].update(vocab_size=n, body_labels=[0])
+        obj["model"] = {k: v[:n] if v.shape[:1] == (n + 4,) else v for k, v in good["model"].items()}
+
+    cases = [
+        (lambda o: o.pop("vocabulary"), "no 'vocabulary' entry"),
+        (lambda o: o.pop("config"), "no 'config' entry"),
+        (lambda o: o.update(config=[1]), "'config' is not a dictionary"),
+        (narrower, "config.vocab_size is 38, the vocabulary has 42 labels"),
+        (lambda o: o["config"].update(body_labels=[999]), "config.body_labels has 999"),
+        (lambda o: o["model"].pop("encoder.W_o.bias"), "weight 'encoder.W_o.bias' is missing"),
+        (lambda o: o["model"].update(extra=torch.zeros(1)), "unexpected weight 'extra'"),
+        (lambda o: o["config"].update(hidden=25), r"weight 'encoder.embedding.weight' has shape \(42, 24\)"),
+        (poisoned, "non-finite weights in decoder.W_o.weight"),
+    ]
+    for i, (change, message) in enumerate(cases):
+        path = variant(f"bad{i}.pt", change)
+        with pytest.raises(ModelError, match=f"bad{i}.pt: malformed model file: {message}") as info:
+            load_model(path)
+        assert "\n" not in str(info.value)
+
+
 def test_no_contacts_trains_without_ppn(tmp_path):
     data = make_data(16)
     data = TrainingData(data.trees, None, data.vocabulary, None, kind="random", path="r")

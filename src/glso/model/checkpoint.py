@@ -103,23 +103,67 @@ def resolve_model_path(path: str | os.PathLike[str] | None) -> Path:
 
 
 def load_model(path: str | os.PathLike[str] | None = None) -> LoadedModel:
-    """Load a model file (``None``: the shipped default model) in float32, eval mode."""
+    """Load a model file (``None``: the shipped default model) in float32, eval mode.
+
+    A file that cannot give a working model (an entry missing, a config that disagrees with the
+    vocabulary or the weights, non-finite weights) is a one-line ``ModelError``.
+    """
     from glso.design.encoding import Vocabulary
 
     p = resolve_model_path(path)
     obj = read_model_file(p)
+
+    def malformed(message: str) -> ModelError:
+        return ModelError(f"{p}: malformed model file: {message}")
+
+    for key in ("config", "model", "vocabulary"):
+        if not isinstance(obj.get(key), dict):
+            raise malformed(f"no {key!r} entry" if obj.get(key) is None else f"{key!r} is not a dictionary")
     try:
         config = VAEConfig.from_dict(obj["config"])
+        vocab = Vocabulary.from_dict(obj["vocabulary"])
+    except (KeyError, TypeError, ValueError, GlsoError) as exc:
+        raise malformed(" ".join(str(exc).split())) from None
+    if config.vocab_size != vocab.size:
+        raise malformed(f"config.vocab_size is {config.vocab_size}, the vocabulary has {vocab.size} labels")
+    bad = [b for b in config.body_labels if not 0 <= b < config.vocab_size]
+    if bad:
+        raise malformed(f"config.body_labels has {bad[0]}, outside the vocabulary (size {config.vocab_size})")
+    try:
         model = GraphVAE(config)
-        state = {k: v.float() if v.is_floating_point() else v for k, v in obj["model"].items()}
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise malformed(" ".join(str(exc).split())) from None
+    state = obj["model"]
+    _check_state(model, state, malformed)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
+    try:
         model.load_state_dict(state)
-        vocab = Vocabulary.from_dict(obj["vocabulary"]) if obj.get("vocabulary") else None
-    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise ModelError(f"{p}: malformed model file: {str(exc).splitlines()[0]}") from None
+    except RuntimeError as exc:  # not expected after _check_state
+        raise malformed(" ".join(str(exc).split())) from None
     model.eval()
     grammar = obj.get("grammar") or {}
     meta = {k: v for k, v in obj.items() if k not in ("model", "optimizer")}
     return LoadedModel(model, vocab, grammar.get("hash"), p, meta)
+
+
+def _check_state(model: GraphVAE, state: dict[str, Any], malformed: Any) -> None:
+    """The weights ``state`` fit ``model`` exactly (names, shapes) and are finite; else ``malformed(...)``."""
+    expected = model.state_dict()
+    for name in expected:
+        if name not in state:
+            raise malformed(f"weight {name!r} is missing (the config does not match the weights)")
+    for name, value in state.items():
+        if name not in expected:
+            raise malformed(f"unexpected weight {name!r} (the config does not match the weights)")
+        if not isinstance(value, torch.Tensor):
+            raise malformed(f"weight {name!r} is not a tensor")
+        if value.shape != expected[name].shape:
+            raise malformed(
+                f"weight {name!r} has shape {tuple(value.shape)}, the config gives "
+                f"{tuple(expected[name].shape)}"
+            )
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise malformed(f"non-finite weights in {name}")
 
 
 def export_model(checkpoint: dict[str, Any], path: str | os.PathLike[str], half: bool = True) -> Path:
