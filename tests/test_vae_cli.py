@@ -245,3 +245,57 @@ def test_bad_sibling_order_is_a_one_line_error(trained):
     with pytest.raises(GlsoError, match="sibling_order: expected one of canonical, robot"):
         run("train", "--data", data, "-o", tmp / "bad.pt", "--steps", 1, "--sibling-order", "bfs")
     assert not (tmp / "bad.pt").exists()
+
+
+def test_train_refuses_non_finite_numbers(trained, capsys):
+    from glso.cli import main
+
+    tmp, data, _ = trained
+
+    def error(*args):
+        with pytest.raises(SystemExit) as info:
+            main(["train", "--data", str(data), "-o", str(tmp / "nf.pt"), "--quiet", *args])
+        assert info.value.code == 2
+        return capsys.readouterr().err.strip()
+
+    for option, value in [("--lr", "inf"), ("--lr", "nan"), ("--gamma", "inf"), ("--beta-max", "nan")]:
+        assert error("--steps", "1", option, value) == (
+            f"error: Invalid value for '{option}': must be a finite number >= 0, got {value} "
+            "(see 'glso train --help')"
+        )
+    assert "'--minutes': must be a finite number >= 0, got inf" in error("--minutes", "inf")
+    assert "'--holdout': must be a finite number from 0 to 0.5, got nan" in error("--holdout", "nan")
+    assert not (tmp / "nf.pt").exists()
+
+
+def test_resume_refuses_options_that_disagree_with_the_checkpoint(trained, tmp_path):
+    import shutil
+
+    from glso.errors import GlsoError
+    from glso.model.checkpoint import read_model_file
+
+    _, data, model = trained
+    ckpt = tmp_path / "c.pt"
+    shutil.copy(model, ckpt)
+    step = read_model_file(ckpt)["step"]
+    resume = ("train", "--data", data, "-o", ckpt, "--resume", "--quiet", "--steps", step + 1)
+    with pytest.raises(GlsoError, match=r"--hidden 64: \S*c\.pt was trained with 16; leave it out to resume"):
+        run(*resume, "--lr", 0.5, "--batch", 2, "--readout", "root", "--hidden", 64)
+    for option, message in [
+        (("--lr", 0.5), "--lr 0.5: .* was trained with 0.001"),
+        (("--readout", "root"), "--readout root: .* was trained with sum"),
+        (("--seed", 0), "--seed 0: .* was trained with 1"),
+        (("--no-ppn",), "--no-ppn: .* was trained with the property predictor"),
+        (("--bf16",), "--bf16: .* was trained without --bf16"),
+    ]:
+        with pytest.raises(GlsoError, match=message):
+            run(*resume, *option)
+    assert read_model_file(ckpt)["step"] == step
+    # the same options again, and the budget, workers and threads, may be given
+    same = ("--hidden", 16, "--latent", 4, "--batch", 8, "--seed", 1, "--holdout", 0.2, "--lr", "1e-3")
+    r = run(*resume, *same, "--workers", 1, "--threads", 1)
+    assert r.exit_code == 0 and f"step {step + 1}" in r.output, r.output
+    before = ckpt.read_bytes()
+    r = run("train", "--data", data, "-o", ckpt, "--resume", "--quiet", "--steps", step)
+    assert r.exit_code == 0 and f"already at step {step + 1} (--steps {step}); nothing to do" in r.output
+    assert ckpt.read_bytes() == before

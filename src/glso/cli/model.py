@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -31,8 +33,81 @@ def _load_model(path: Path | None):
     return load_model(path)
 
 
+def _finite(low: float, high: float | None = None) -> Callable[[str], float]:
+    """Parser of a float option: a finite number in [low, high] (typer's ranges let nan and inf through)."""
+    what = f"a finite number >= {low:g}" if high is None else f"a finite number from {low:g} to {high:g}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            raise typer.BadParameter(f"expected {what}, got {text!r}") from None
+        if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
+            raise typer.BadParameter(f"must be {what}, got {text}")
+        return value
+
+    return parse
+
+
+#: train options that fix the model or the training; a resumed run keeps its checkpoint's (see docs/model.md)
+_RESUME_FIXED = (
+    "no_ppn",
+    "hidden",
+    "latent",
+    "batch",
+    "seed",
+    "lr",
+    "lr_every",
+    "beta_warmup",
+    "beta_every",
+    "beta_step",
+    "beta_max",
+    "gamma",
+    "readout",
+    "holdout",
+    "bf16",
+    "sibling_order",
+)
+
+
+def _check_resume(ctx: typer.Context, output: Path, ckpt: dict[str, Any], given: dict[str, Any]) -> None:
+    """Refuse an option given on the command line that disagrees with the checkpoint being resumed."""
+    from glso.model.checkpoint import ModelError
+    from glso.model.train import TrainConfig
+    from glso.model.vae import VAEConfig
+
+    try:
+        mc = VAEConfig.from_dict(ckpt["config"])
+        # checkpoints written before sibling_order existed were trained in the robot's order (as train())
+        tc = TrainConfig.from_dict({"sibling_order": "robot", **ckpt["train"]})
+    except (KeyError, TypeError, ValueError, AttributeError, GlsoError) as exc:
+        raise ModelError(f"{output}: malformed model file: {' '.join(str(exc).split())}") from None
+    trained = {name: getattr(tc, name, None) for name in _RESUME_FIXED}
+    trained.update(hidden=mc.hidden, latent=mc.latent, readout=mc.readout, no_ppn=not mc.ppn)
+    for name in _RESUME_FIXED:
+        source = ctx.get_parameter_source(name)
+        if source is None or source.name in ("DEFAULT", "DEFAULT_MAP"):
+            continue
+        if name == "gamma" and given["no_ppn"]:
+            continue  # --no-ppn trains with gamma 0 whatever --gamma says
+        value, then = given[name], trained[name]
+        if value == then:
+            continue
+        option = "--" + name.replace("_", "-")
+        if name == "no_ppn":
+            raise GlsoError(
+                f"--no-ppn: {output} was trained with the property predictor; leave it out to resume"
+            )
+        if name == "bf16":
+            raise GlsoError(f"--bf16: {output} was trained without --bf16; leave it out to resume")
+        shown = f"{value:g}" if isinstance(value, float) else str(value)
+        was = f"{then:g}" if isinstance(then, float) else str(then)
+        raise GlsoError(f"{option} {shown}: {output} was trained with {was}; leave it out to resume")
+
+
 @app.command("train")
 def train_cmd(
+    ctx: typer.Context,
     data: DataOpt,
     output: Annotated[Path, typer.Option("--output", "-o", help="Model/checkpoint file to write.")],
     no_ppn: Annotated[bool, typer.Option("--no-ppn", help="No property predictor (nopred/nogram).")] = False,
@@ -41,22 +116,34 @@ def train_cmd(
     batch: Annotated[int, typer.Option("--batch", min=1, help="Designs per step (GLSO: 32).")] = 32,
     steps: Annotated[int | None, typer.Option("--steps", min=1, help="Total training steps.")] = None,
     minutes: Annotated[
-        float | None, typer.Option("--minutes", min=0.0, help="Wall-clock budget of this run.")
+        float | None,
+        typer.Option("--minutes", min=0.0, parser=_finite(0.0), help="Wall-clock budget of this run."),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed (init, split, data order, noise).")] = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the checkpoint at -o.")] = False,
-    lr: Annotated[float, typer.Option("--lr", min=0.0, help="Adam learning rate.")] = 1e-3,
+    lr: Annotated[
+        float, typer.Option("--lr", min=0.0, parser=_finite(0.0), help="Adam learning rate.")
+    ] = 1e-3,
     lr_every: Annotated[
         int, typer.Option("--lr-every", min=1, help="LR x0.9 every this many steps.")
     ] = 40_000,
     beta_warmup: Annotated[int, typer.Option("--beta-warmup", min=0, help="KL ramp start step.")] = 40_000,
     beta_every: Annotated[int, typer.Option("--beta-every", min=1, help="KL ramp period (steps).")] = 2_000,
-    beta_step: Annotated[float, typer.Option("--beta-step", min=0.0, help="KL weight increment.")] = 0.002,
-    beta_max: Annotated[float, typer.Option("--beta-max", min=0.0, help="KL weight cap.")] = 1.0,
-    gamma: Annotated[float, typer.Option("--gamma", min=0.0, help="PPN loss weight.")] = 20.0,
+    beta_step: Annotated[
+        float, typer.Option("--beta-step", min=0.0, parser=_finite(0.0), help="KL weight increment.")
+    ] = 0.002,
+    beta_max: Annotated[
+        float, typer.Option("--beta-max", min=0.0, parser=_finite(0.0), help="KL weight cap.")
+    ] = 1.0,
+    gamma: Annotated[
+        float, typer.Option("--gamma", min=0.0, parser=_finite(0.0), help="PPN loss weight.")
+    ] = 20.0,
     readout: Annotated[str, typer.Option("--readout", help="Graph readout: sum, average or root.")] = "sum",
     holdout: Annotated[
-        float, typer.Option("--holdout", min=0.0, max=0.5, help="Held-out fraction (at most 2000).")
+        float,
+        typer.Option(
+            "--holdout", min=0.0, max=0.5, parser=_finite(0.0, 0.5), help="Held-out fraction (at most 2000)."
+        ),
     ] = 0.05,
     bf16: Annotated[bool, typer.Option("--bf16", help="bfloat16 autocast on CPU.")] = False,
     sibling_order: Annotated[
@@ -93,6 +180,33 @@ def train_cmd(
         raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
     if output.exists() and not resume:
         raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
+    if resume and output.exists():
+        from glso.model.checkpoint import read_model_file
+
+        ckpt = read_model_file(output)
+        given = {
+            "no_ppn": no_ppn,
+            "hidden": hidden,
+            "latent": latent,
+            "batch": batch,
+            "seed": seed,
+            "lr": lr,
+            "lr_every": lr_every,
+            "beta_warmup": beta_warmup,
+            "beta_every": beta_every,
+            "beta_step": beta_step,
+            "beta_max": beta_max,
+            "gamma": gamma,
+            "readout": readout,
+            "holdout": holdout,
+            "bf16": bf16,
+            "sibling_order": sibling_order,
+        }
+        _check_resume(ctx, output, ckpt, given)
+        done = int(ckpt.get("step", 0))
+        if steps is not None and done >= steps:
+            print(f"{output} is already at step {done} (--steps {steps}); nothing to do, left it as it is")
+            return
     if threads is not None:
         import torch
 
