@@ -180,6 +180,13 @@ def test_plot_and_interpolate(trained):
         r = run("plot-latent", "--data", data, "--model", model, "-o", tmp / f"{color}.png", "--color", color)
         assert r.exit_code == 0, r.output
         assert (tmp / f"{color}.png").stat().st_size > 1000
+    from glso.errors import GlsoError
+
+    (tmp / "adir").mkdir()
+    for bad, message in [("adir", "is a directory"), ("pl.jpg", "expected a .png file name")]:
+        with pytest.raises(GlsoError, match=f"-o: .*{bad}: {message}"):
+            run("plot-latent", "--data", data, "--model", model, "-o", tmp / bad, "-n", 4)
+    assert not (tmp / "adir.png").exists() and not (tmp / "pl.jpg").exists()
     run("sample", "--n", 2, "--seed", 4, "-o", tmp / "pair")
     a, b = sorted((tmp / "pair").glob("*.json"))
     r = run("interpolate", a, b, "--model", model, "-o", tmp / "strip.png", "--steps", 3, "--schematic")

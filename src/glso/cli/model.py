@@ -412,6 +412,13 @@ def _contact_count(row: Any) -> int:
     return int(sum(1 for x, zz in pts if not (abs(x - 2.0) < 1e-6 and abs(zz) < 1e-6)))
 
 
+def _check_png(output: Path) -> None:
+    if output.is_dir():
+        raise GlsoError(f"-o: {output}: is a directory, expected a .png file name")
+    if output.suffix.lower() != ".png":
+        raise GlsoError(f"-o: {output}: expected a .png file name")
+
+
 @app.command("plot-latent")
 def plot_latent_cmd(
     data: DataOpt,
@@ -436,6 +443,7 @@ def plot_latent_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import encode_means
 
+    _check_png(output)
     run_points = None
     if color not in PROPERTY_COLORS:
         run_points = _run_latents(db, color, model)
@@ -543,8 +551,7 @@ def interpolate_cmd(
 
     from glso.model.metrics import encode_means
 
-    if output.suffix.lower() != ".png":
-        raise GlsoError(f"-o: {output}: expected a .png file name")
+    _check_png(output)
     loaded = _load_model(model)
     mu = encode_means(loaded, [_design_tree(loaded, a), _design_tree(loaded, b)])
     ts = np.linspace(0.0, 1.0, k, dtype=np.float32)
