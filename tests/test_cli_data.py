@@ -98,6 +98,19 @@ def test_bad_input_one_line_errors(grammar_file, tmp_path, capsys):
     assert "version 99" in run(cases[-1], capsys)[2]
 
 
+def test_collect_checks_the_output_before_collecting(tmp_path, capsys):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("")
+    bad_file = tmp_path / "afile" / "x.npz"
+    for output, message in [
+        (tmp_path / "adir", f"{tmp_path / 'adir'}: is a directory, expected a dataset file name (.npz)"),
+        (bad_file, f"{bad_file}: {tmp_path / 'afile'} is not a directory"),
+    ]:
+        code, _, err = run(["collect", "--n", "2", "-o", str(output), "--random-topology", "-q"], capsys)
+        assert code == 2 and err.strip() == f"error: -o: {message}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"]  # no parts folder left behind
+
+
 def test_merge_datasets(grammar_file, tmp_path, capsys):
     other = tmp_path / "g2.npz"
     main(["collect", "--n", "3", "--seed", "4", "-o", str(other), "--workers", "1"])

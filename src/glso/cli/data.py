@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Annotated
@@ -44,6 +45,19 @@ class _RateColumn(ProgressColumn):
         return Text(f"{rate:,.1f} designs/s", style="progress.data.speed")
 
 
+def _check_output(output: Path) -> None:
+    """Refuse an -o that cannot be written before any work is done (a directory, an unwritable folder)."""
+    if output.is_dir():
+        raise GlsoError(f"-o: {output}: is a directory, expected a dataset file name (.npz)")
+    folder = output.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent  # collect creates the missing folders
+    if not folder.is_dir():
+        raise GlsoError(f"-o: {output}: {folder} is not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise GlsoError(f"-o: {output}: cannot write in {folder} (permission denied)")
+
+
 @app.command()
 def collect(
     n: Annotated[int, typer.Option("--n", help="Number of designs to collect.")],
@@ -73,6 +87,7 @@ def collect(
 
     if chunk_size < 1:
         raise GlsoError(f"--chunk-size must be at least 1, got {chunk_size}")
+    _check_output(output)
 
     if grammar is not None and not grammar.exists():
         raise GlsoError(f"{grammar}: no such file")
