@@ -118,6 +118,9 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
         (["--db", str(tmp_path / "none.sqlite")], "no such results database"),
         (["--db", str(db), "--task", "frozen"], "no valid evaluated designs on frozen"),
         (["--db", str(db), "--methods", "mcts"], "of mcts"),
+        (["--db", str(db), "--task", "nope"], "unknown task 'nope'; valid tasks: flat,"),
+        (["--db", str(db), "--fidelity", "nope"], "unknown fidelity 'nope'; valid fidelities: paper,"),
+        (["--db", str(db), "--methods", "random,nope"], "unknown search method 'nope'; valid methods:"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             main(["latent-smoothness", *args])

@@ -708,18 +708,25 @@ def latent_smoothness_cmd(
     ga), so that no model is favoured by where its own search went."""
     import numpy as np
 
+    from glso.control.fidelity import get_fidelity
+    from glso.control.task import get_task
     from glso.design.design_file import loads_design
     from glso.design.encoding import encode_robot
     from glso.design.robot import build_robot
     from glso.model.batching import tree_info
     from glso.model.metrics import encode_means
     from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
+    from glso.search.base import get_method
 
     if not db.is_file():
         raise GlsoError(f"{db}: no such results database")
     wanted = None if methods.strip() == "all" else [m.strip() for m in methods.split(",") if m.strip()]
     if wanted is not None and not wanted:
         raise GlsoError("--methods: expected a comma-separated list of methods, or 'all'")
+    # unknown names are errors, as in the other commands (not an empty selection)
+    task = get_task(task).name
+    fidelity = get_fidelity(fidelity).name if fidelity is not None else None
+    wanted = [get_method(m).name for m in wanted] if wanted is not None else None
     designs, rewards = _evaluated_designs(db, task, wanted, fidelity, max_run)
     paths = list(models) if models else [None]
     loaded = [_load_model(p) for p in paths]
