@@ -96,7 +96,10 @@ def test_optimize_glso_with_toy_model(tmp_path, capsys):
 
 
 def test_errors_are_one_line(tmp_path, capsys):
+    from glso.results.store import Store
+
     db = str(tmp_path / "g.sqlite")
+    Store(db).close()  # an empty results database (bad settings below never create one)
     cases = [
         (["optimize", "--method", "nosuch", "--budget", "3", *BASE, "--db", db], "unknown search method"),
         (["optimize", "--method", "random", "--budget", "0", *BASE, "--db", db], "--budget"),
@@ -164,6 +167,22 @@ def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv
 
         with Store(db) as store:
             assert store.list_runs() == []
+
+
+def test_bad_databases_and_budgets_leave_no_file_behind(tmp_path, capsys):
+    empty = tmp_path / "zero.sqlite"
+    empty.write_bytes(b"")
+    (tmp_path / "adir").mkdir()
+    new = tmp_path / "new.sqlite"
+    cases = [
+        (["runs", "list", "--db", str(empty)], "an empty file, not a results database"),
+        (["runs", "merge", str(tmp_path / "adir"), "--db", str(new)], "is a directory, not a results"),
+        (["optimize", "--method", "random", "--budget", "0", *BASE, "--db", str(new)], "--budget"),
+    ]
+    for argv, needle in cases:
+        err = fails(capsys, *argv)
+        assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)
+    assert empty.stat().st_size == 0 and not new.exists()
 
 
 def test_report_and_verify_reject_bad_lists_and_outputs(tmp_path, capsys):

@@ -121,8 +121,10 @@ def run_search(
         options=options,
         threads=threads,
     )
+    # the settings are checked (and a model loaded) before the database is created or touched
+    runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
     with Store(db) as store:
-        runner = Runner(store, config) if max_stall is None else Runner(store, config, max_stall=max_stall)
+        runner.store = store
         existing = store.find_run(runner.run_spec)
         done = 0 if existing is None else existing.n_counted
         run, _ = runner.open()
@@ -331,6 +333,8 @@ def runs_merge_cmd(
     from glso.results.store import Store
 
     for path in sources:
+        if path.is_dir():
+            raise GlsoError(f"{path}: is a directory, not a results database")
         if not path.is_file():
             raise GlsoError(f"{path}: no such results database")
     with Store(db) as store:

@@ -280,6 +280,8 @@ class Store:
             raise StoreError(f"{self.path}: no such results database")
         if self.path.exists() and self.path.is_dir():
             raise StoreError(f"{self.path}: is a directory, not a results database")
+        if (readonly or not create) and self.path.stat().st_size == 0:  # sqlite would make it one
+            raise StoreError(f"{self.path}: an empty file, not a results database")
         try:
             if readonly:
                 uri = f"{self.path.resolve().as_uri()}?mode=ro"
