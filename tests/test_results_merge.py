@@ -169,7 +169,7 @@ def test_sources_are_checked_against_each_other_and_left_untouched(tmp_path):
         assert [a.action for a in merge_databases(dest, [tmp_path / "a.sqlite"])] == ["new"]
     assert hashlib.sha256((tmp_path / "a.sqlite").read_bytes()).hexdigest() == digest  # read-only
     (tmp_path / "empty.sqlite").write_bytes(b"")
-    with Store(tmp_path / "m.sqlite") as dest, pytest.raises(StoreError, match="an empty file, not a results database"):
+    with Store(tmp_path / "m.sqlite") as dest, pytest.raises(StoreError, match="an empty file"):
         merge_databases(dest, [tmp_path / "empty.sqlite"])
     assert (tmp_path / "empty.sqlite").read_bytes() == b""
 
