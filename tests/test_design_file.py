@@ -129,10 +129,6 @@ def test_unphysical_values_are_named(apr30, mutate, message):
         (lambda d: d.update(edges=[]), "edges: node 1 is not connected to the root (node 0)"),
         (lambda d: d["nodes"].append(dict(d["nodes"][1])), "edges: node 14 is not connected to the root"),
         (lambda d: d["nodes"][2].update(base=True), "edges: node 0 is not connected to the root (node 2)"),
-        (
-            lambda d: d["edges"].append({**d["edges"][-1], "tail": 1}),
-            "edges[15]: node 13 already has parent node 12; a node has one parent",
-        ),
     ],
 )
 def test_nodes_not_in_one_tree_are_rejected(apr30, mutate, message):
@@ -150,6 +146,8 @@ def test_one_node_design_and_parallel_edges_load(apr30):
     design = loads_design(json.dumps(data))
     pairs = [(e.tail, e.head) for e in design.graph.edges]
     assert len(set(pairs)) < len(pairs)  # apr30's mirrored legs: two edges from one parent to one child
+    shared = dict(data, edges=[*data["edges"], {**data["edges"][-1], "tail": 1}], hash=None)
+    assert len(loads_design(json.dumps(shared)).graph.edges) == 16  # a node under two parents builds twice
     data.update(nodes=data["nodes"][:1], edges=[], hash=None)
     assert len(loads_design(json.dumps(data)).graph.nodes) == 1
 

@@ -192,7 +192,7 @@ def test_report_and_verify_reject_bad_lists_and_outputs(tmp_path, capsys):
     cases = [
         (["report", "--db", db, "-o", str(tmp_path / "file.txt"), "--no-video"], "exists and is not a dir"),
         (["report", "--db", db, "-o", str(tmp_path / "rep"), "--at", "1,,2"], "--at"),
-        (["runs", "verify", "1", "--db", db, "--steps", "0,0"], "a step twice"),
+        (["runs", "verify", "1", "--db", db, "--steps", "0,0"], "step 0 is named twice"),
         (["runs", "verify", "1", "--db", db, "--steps", "0,,1"], "expected comma-separated step numbers"),
     ]
     for argv, needle in cases:

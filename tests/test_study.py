@@ -23,6 +23,9 @@ def test_seed_and_option_parsing(tmp_path):
     assert sets == {"ghs": {"num_iterations": 200}, "ga": {"pop_size": 10}}
     with pytest.raises(GlsoError):
         parse_method_sets(["mcts.max_tries=3"], ["ghs"])
+    path_token = ["glso", "glso:models/x.pt"]  # a model path with a dot: the set names the whole token
+    sets = parse_method_sets(["glso:models/x.pt.novel_tries=30", "glso.init=5"], path_token)
+    assert sets == {"glso:models/x.pt": {"novel_tries": 30}, "glso": {"init": 5}}
     jobs = build_jobs(
         ["flat", "frozen"],
         ["random", "glso:nopred.pt"],

@@ -404,8 +404,9 @@ def runs_verify_cmd(
             wanted = []
         if not wanted or any(w < 0 for w in wanted):
             raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers")
-        if len(set(wanted)) < len(wanted):
-            raise GlsoError(f"--steps {steps!r}: a step twice")
+        twice = next((w for k, w in enumerate(wanted) if w in wanted[:k]), None)
+        if twice is not None:
+            raise GlsoError(f"--steps {steps!r}: step {twice} is named twice")
     with Store(db, readonly=True) as store:
         info = store.get_run(run)
         records = pick_records(store.records(info.id), n, seed, wanted)

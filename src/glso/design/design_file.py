@@ -320,9 +320,10 @@ def _check_values(graph: Graph, r: _Reader) -> None:
 
 
 def _check_tree(graph: Graph, r: _Reader) -> None:
-    """Reject graphs that cannot form one robot: self-loops, directed cycles, a node with edges from two
-    parents (parallel edges from one parent are fine: they instantiate the subtree twice), and nodes
-    the root does not reach (``build_robot`` would leave them out)."""
+    """Reject graphs that cannot form one robot: self-loops, directed cycles and nodes the root does
+    not reach (``build_robot`` would leave them out). A node may have several incoming edges (from
+    one parent, as RoboGrammar's mirrored limbs, or from several): ``build_robot`` builds it once per
+    path from the root."""
     children: list[list[int]] = [[] for _ in graph.nodes]
     for m, edge in enumerate(graph.edges):
         if edge.tail == edge.head:
@@ -345,13 +346,6 @@ def _check_tree(graph: Graph, r: _Reader) -> None:
             elif state[nxt] == 0:
                 state[nxt] = 1
                 stack.append((nxt, iter(children[nxt])))
-    parent: dict[int, int] = {}
-    for m, edge in enumerate(graph.edges):
-        if parent.setdefault(edge.head, edge.tail) != edge.tail:
-            raise r.fail(
-                f"edges[{m}]",
-                f"node {edge.head} already has parent node {parent[edge.head]}; a node has one parent",
-            )
     root = find_root(graph)
     reached = {root}
     todo = [root]

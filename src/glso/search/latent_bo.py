@@ -391,7 +391,7 @@ def maximize_acquisition(
     x_best = np.clip(x_best, lo, hi)
     if ranked is not None:
         top = np.arange(len(values))
-        if rank_limit is not None and rank_limit + 1 < len(values):
+        if rank_limit is not None and rank_limit + 1 < len(values) and not np.isnan(values).any():
             # the K + 1 best tries (one of them may be the maximum) and every try tied with them,
             # in index order, so that the stable sort below orders them as it orders all the tries
             cut = len(values) - (rank_limit + 1)

@@ -333,7 +333,8 @@ class Runner:
     def _run(self, max_new: int | None) -> RunResult:
         run, records = self.open()
         resumed_from = len(records)
-        searcher, self._fresh = self._fresh or self.spec.build(self.context()), None
+        searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
+        self._fresh = None
         searcher.restore(records)
         cache: dict[str, Record] = {}
         for r in records:

@@ -111,13 +111,23 @@ def select_shard(jobs: list[Job], shard: int, count: int) -> list[Job]:
     return [job for job in jobs if job.index % count == shard]
 
 
+def split_set_key(key: str, methods: list[str] | set[str]) -> tuple[str, str]:
+    """``METHOD.KEY`` -> (METHOD, KEY): the longest of ``methods`` that ``key`` starts with (a
+    ``glso:MODEL`` token may hold dots, ``glso:models/x.pt.novel_tries``), else split at the first dot."""
+    for method in sorted(methods, key=len, reverse=True):
+        if key.startswith(method + ".") and len(key) > len(method) + 1:
+            return method, key[len(method) + 1 :]
+    method, _, name = key.partition(".")
+    return method, name
+
+
 def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
     """``--set METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
     out: dict[str, dict[str, Any]] = {}
     for item in values or []:
         key, sep, text = item.partition("=")
-        method, dot, name = key.strip().partition(".")
-        if not sep or not dot or not method or not name:
+        method, name = split_set_key(key.strip(), methods)
+        if not sep or not method or not name:
             raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
         if method not in methods:
             raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
@@ -263,7 +273,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
             task_list = [get_task(t).name for t in split_list(text(g["tasks"], "tasks"), "tasks")]
             method_list = split_list(text(g["methods"], "methods"), "methods")
             tokens = [m.partition(":")[0] for m in method_list] + method_list
-            sets = {k: v for k, v in default_sets.items() if k.partition(".")[0] in tokens}
+            sets = {k: v for k, v in default_sets.items() if split_set_key(k, tokens)[0] in tokens}
             sets.update(_flat_sets(raw.get("set", {}), "set"))
             method_sets = parse_method_sets([f"{k}={json.dumps(v)}" for k, v in sets.items()], tokens)
             raw_seeds = g.get("seeds", 3)
@@ -293,8 +303,8 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
         for token in (m, m.partition(":")[0])
     }
     for key in default_sets:
-        if key.partition(".")[0] not in used:
-            raise GlsoError(f"{path}: set {key}: no grid runs {key.partition('.')[0]!r}")
+        if split_set_key(key, used)[0] not in used:
+            raise GlsoError(f"{path}: set {key}: no grid runs {split_set_key(key, used)[0]!r}")
     ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
     for index, job in enumerate(ordered):
         job.index = index
