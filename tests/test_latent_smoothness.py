@@ -121,6 +121,7 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
         (["--db", str(db), "--task", "nope"], "unknown task 'nope'; valid tasks: flat,"),
         (["--db", str(db), "--fidelity", "nope"], "unknown fidelity 'nope'; valid fidelities: paper,"),
         (["--db", str(db), "--methods", "random,nope"], "unknown search method 'nope'; valid methods:"),
+        (["--db", str(db), "--methods", "random,,mcts"], "--methods 'random,,mcts': an empty item"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             main(["latent-smoothness", *args])

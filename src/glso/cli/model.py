@@ -720,9 +720,9 @@ def latent_smoothness_cmd(
 
     if not db.is_file():
         raise GlsoError(f"{db}: no such results database")
-    wanted = None if methods.strip() == "all" else [m.strip() for m in methods.split(",") if m.strip()]
-    if wanted is not None and not wanted:
-        raise GlsoError("--methods: expected a comma-separated list of methods, or 'all'")
+    from glso.study.plan import split_list
+
+    wanted = None if methods.strip() == "all" else split_list(methods, "methods")
     # unknown names are errors, as in the other commands (not an empty selection)
     task = get_task(task).name
     fidelity = get_fidelity(fidelity).name if fidelity is not None else None
