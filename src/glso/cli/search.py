@@ -121,8 +121,10 @@ def run_search(
         options=options,
         threads=threads,
     )
+    # the settings are checked (and a model loaded) before the database is created or touched
+    runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
     with Store(db) as store:
-        runner = Runner(store, config) if max_stall is None else Runner(store, config, max_stall=max_stall)
+        runner.store = store
         existing = store.find_run(runner.run_spec)
         done = 0 if existing is None else existing.n_counted
         run, _ = runner.open()
@@ -331,6 +333,8 @@ def runs_merge_cmd(
     from glso.results.store import Store
 
     for path in sources:
+        if path.is_dir():
+            raise GlsoError(f"{path}: is a directory, not a results database")
         if not path.is_file():
             raise GlsoError(f"{path}: no such results database")
     with Store(db) as store:
@@ -395,11 +399,14 @@ def runs_verify_cmd(
     wanted = None
     if steps is not None:
         try:
-            wanted = [int(x) for x in steps.split(",") if x.strip()]
+            wanted = [int(x) for x in steps.split(",")]
         except ValueError:
             wanted = []
-        if not wanted:
+        if not wanted or any(w < 0 for w in wanted):
             raise GlsoError(f"--steps {steps!r}: expected comma-separated step numbers")
+        twice = next((w for k, w in enumerate(wanted) if w in wanted[:k]), None)
+        if twice is not None:
+            raise GlsoError(f"--steps {steps!r}: step {twice} is named twice")
     with Store(db, readonly=True) as store:
         info = store.get_run(run)
         records = pick_records(store.records(info.id), n, seed, wanted)
@@ -455,6 +462,8 @@ def report_cmd(
     from glso.results.store import Store
 
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
+    if output.exists() and not output.is_dir():
+        raise GlsoError(f"--output {output}: exists and is not a directory")
 
     def progress(line: str) -> None:
         print(f"  rescore: {line}", file=sys.stderr, flush=True)
@@ -481,7 +490,7 @@ def report_cmd(
 def _evaluation_counts(text: str) -> tuple[int, ...]:
     """``--at``: positive integers, comma-separated, increasing."""
     try:
-        counts = tuple(int(part) for part in text.split(",") if part.strip())
+        counts = tuple(int(part) for part in text.split(","))
     except ValueError:
         raise GlsoError(f"--at: expected comma-separated integers, got {text!r}") from None
     if not counts or any(c < 1 for c in counts) or list(counts) != sorted(set(counts)):

@@ -32,7 +32,7 @@ import numpy as np
 
 from glso.errors import GlsoError
 
-from .base import Candidate, MethodSpec, Record, SearchContext, SearchError, get_method
+from .base import Candidate, MethodSpec, Record, SearchContext, Searcher, SearchError, get_method
 
 #: Reward given under the ``glso`` policy to a decoded graph that cannot be built into a robot.
 BUILD_ERROR_REWARD = 3.8
@@ -120,7 +120,7 @@ class _Unbuildable:
 
 def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, str | None]:
     """(compact design JSON, canonical hash, build error or None) of a candidate."""
-    from glso.design.design_file import design_from_graph, design_to_dict
+    from glso.design.design_file import design_record
 
     if candidate.graph is None:  # the searcher could not produce a graph (e.g. a failed decode)
         message = str(candidate.info.get("error") or "no design graph")
@@ -135,18 +135,15 @@ def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, st
             "edges": [],
         }
         return json.dumps(data, separators=(",", ":")), digest, message
-    try:
-        design = design_from_graph(candidate.graph, grammar, candidate.rules)
-        data = design_to_dict(design)
-        return json.dumps(data, separators=(",", ":")), data["hash"], None
-    except (GlsoError, ValueError, KeyError, IndexError, AssertionError) as exc:
-        digest = "x" + hashlib.sha256(repr(candidate.graph).encode()).hexdigest()[:15]
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, message
+    data, digest, error = design_record(candidate.graph, grammar, candidate.rules)
+    if data is not None:
+        return json.dumps(data, separators=(",", ":")), digest, None
+    return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, error
 
 
 class Runner:
-    """Runs (or resumes) one search run against a results store."""
+    """Runs (or resumes) one search run against a results store (``store`` None: a runner that only
+    checks its configuration, as ``glso study`` does before it starts any run)."""
 
     def __init__(
         self,
@@ -203,6 +200,8 @@ class Runner:
             budget=int(config.budget),
             options=self.spec.changed_options(self.options),
         )
+        # Built now so that bad option values fail before the run's row exists; the first run() uses it.
+        self._fresh: Searcher | None = self.spec.build(self.context())
 
     def context(self) -> SearchContext:
         return SearchContext(
@@ -334,7 +333,8 @@ class Runner:
     def _run(self, max_new: int | None) -> RunResult:
         run, records = self.open()
         resumed_from = len(records)
-        searcher = self.spec.build(self.context())
+        searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
+        self._fresh = None
         searcher.restore(records)
         cache: dict[str, Record] = {}
         for r in records:
