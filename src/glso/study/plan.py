@@ -252,6 +252,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
         raise GlsoError(f"{where}: expected a non-empty list or a comma-separated string")
 
     keyed: dict[tuple, tuple[tuple[int, int, int], Job]] = {}
+    used: set[str] = set()
     for i, raw in enumerate(grids):
         where = f"{path}: grid {i + 1}"
         unknown = sorted(set(raw) - set(PLAN_KEYS))
@@ -273,6 +274,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
             task_list = [get_task(t).name for t in split_list(text(g["tasks"], "tasks"), "tasks")]
             method_list = split_list(text(g["methods"], "methods"), "methods")
             tokens = [m.partition(":")[0] for m in method_list] + method_list
+            used.update(tokens)  # the methods the plan's top-level set may name
             sets = {k: v for k, v in default_sets.items() if split_set_key(k, tokens)[0] in tokens}
             sets.update(_flat_sets(raw.get("set", {}), "set"))
             method_sets = parse_method_sets([f"{k}={json.dumps(v)}" for k, v in sets.items()], tokens)
@@ -296,15 +298,10 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
             identity += (json.dumps(job.options, sort_keys=True),)
             rank = (job.seed, i, job.index) if order == "seed" else (i, job.index, 0)
             keyed.setdefault(identity, (rank, job))
-    used = {
-        token
-        for raw in grids
-        for m in split_list(text(raw.get("methods", plan.get("methods")), "methods"), "methods")
-        for token in (m, m.partition(":")[0])
-    }
     for key in default_sets:
-        if split_set_key(key, used)[0] not in used:
-            raise GlsoError(f"{path}: set {key}: no grid runs {split_set_key(key, used)[0]!r}")
+        method = split_set_key(key, used)[0]
+        if method not in used:
+            raise GlsoError(f"{path}: set {key}: no grid runs {method!r}")
     ordered = [job for _, job in sorted(keyed.values(), key=lambda kv: kv[0])]
     for index, job in enumerate(ordered):
         job.index = index
