@@ -1,4 +1,4 @@
-<mujoco model="run6_step945">
+<mujoco model="run8_step945">
   <compiler angle="radian" inertiafromgeom="false" alignfree="false" autolimits="true" />
   <option timestep="0.004166666666666667" gravity="0.0 0.0 -9.81">
     <flag filterparent="disable" />

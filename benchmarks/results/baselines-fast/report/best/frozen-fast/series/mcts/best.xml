@@ -1,4 +1,4 @@
-<mujoco model="run14_step132">
+<mujoco model="run16_step132">
   <compiler angle="radian" inertiafromgeom="false" alignfree="false" autolimits="true" />
   <option timestep="0.004166666666666667" gravity="0.0 0.0 -9.81">
     <flag filterparent="disable" />

@@ -1,0 +1,90 @@
+<mujoco model="run23_step2">
+  <compiler angle="radian" inertiafromgeom="false" alignfree="false" autolimits="true" />
+  <option timestep="0.004166666666666667" gravity="0.0 0.0 -9.81">
+    <flag filterparent="disable" />
+  </option>
+  <worldbody>
+    <body name="link0" pos="0.075 0.0 0.0" quat="0.0 0.0 0.7071067811865475 0.7071067811865476">
+      <freejoint name="root" />
+      <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="0.0002025 0.0008212499999999999 0.0008212499999999999" />
+      <geom name="link0_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.045" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+      <body name="link1" pos="0.15 0.0 0.0" quat="1.0 -0.0 -0.0 -0.0">
+        <joint name="hinge1" type="hinge" axis="0.0 1.0 0.0" />
+        <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="0.0002025 0.0008212499999999999 0.0008212499999999999" />
+        <geom name="link1_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.045" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+        <body name="link2" pos="0.15 0.0 0.0" quat="1.0 -0.0 -0.0 -0.0">
+          <joint name="hinge2" type="hinge" axis="0.0 1.0 0.0" />
+          <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="0.0002025 0.0008212499999999999 0.0008212499999999999" />
+          <geom name="link2_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.045" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+          <body name="link5" pos="0.075 0.0 0.0" quat="0.7071067811865476 -0.0 -0.7071067811865475 -0.0">
+            <inertial pos="0.05 0.0 0.0" mass="0.1" diaginertia="4.166666666666668e-05 0.0002083333333333334 0.0002083333333333334" />
+            <geom name="link5_geom" type="capsule" fromto="0.0 0.0 0.0 0.1 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+            <body name="link9" pos="0.1 0.0 0.0" quat="0.8660254037844387 -0.0 -0.0 -0.49999999999999994">
+              <joint name="hinge9" type="hinge" axis="0.0 0.0 1.0" />
+              <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+              <geom name="link9_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+              <body name="link11" pos="0.15 0.0 0.0" quat="0.7071067811865476 -0.0 -0.7071067811865475 -0.0">
+                <joint name="hinge11" type="hinge" axis="1.0 0.0 0.0" />
+                <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+                <geom name="link11_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+              </body>
+            </body>
+          </body>
+          <body name="link6" pos="0.075 0.0 0.0" quat="0.7071067811865476 -0.0 0.7071067811865475 -0.0">
+            <inertial pos="0.05 0.0 0.0" mass="0.1" diaginertia="4.166666666666668e-05 0.0002083333333333334 0.0002083333333333334" />
+            <geom name="link6_geom" type="capsule" fromto="0.0 0.0 0.0 0.1 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+            <body name="link10" pos="0.1 0.0 0.0" quat="0.8660254037844387 -0.0 -0.0 -0.49999999999999994">
+              <joint name="hinge10" type="hinge" axis="0.0 0.0 -1.0" />
+              <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+              <geom name="link10_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+              <body name="link12" pos="0.15 0.0 0.0" quat="0.7071067811865476 0.0 0.7071067811865475 0.0">
+                <joint name="hinge12" type="hinge" axis="1.0 0.0 0.0" />
+                <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+                <geom name="link12_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+              </body>
+            </body>
+          </body>
+        </body>
+        <body name="link3" pos="0.075 0.0 0.0" quat="0.7071067811865476 -0.0 -0.7071067811865475 -0.0">
+          <inertial pos="0.05 0.0 0.0" mass="0.1" diaginertia="4.166666666666668e-05 0.0002083333333333334 0.0002083333333333334" />
+          <geom name="link3_geom" type="capsule" fromto="0.0 0.0 0.0 0.1 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+          <body name="link7" pos="0.1 0.0 0.0" quat="0.7071067811865476 -0.0 -0.7071067811865475 -0.0">
+            <joint name="hinge7" type="hinge" axis="1.0 0.0 0.0" />
+            <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+            <geom name="link7_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+          </body>
+        </body>
+        <body name="link4" pos="0.075 0.0 0.0" quat="0.7071067811865476 -0.0 0.7071067811865475 -0.0">
+          <inertial pos="0.05 0.0 0.0" mass="0.1" diaginertia="4.166666666666668e-05 0.0002083333333333334 0.0002083333333333334" />
+          <geom name="link4_geom" type="capsule" fromto="0.0 0.0 0.0 0.1 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+          <body name="link8" pos="0.1 0.0 0.0" quat="0.7071067811865476 0.0 0.7071067811865475 0.0">
+            <joint name="hinge8" type="hinge" axis="1.0 0.0 0.0" />
+            <inertial pos="0.075 0.0 0.0" mass="0.15" diaginertia="6.250000000000001e-05 0.0005312500000000001 0.0005312500000000001" />
+            <geom name="link8_geom" type="capsule" fromto="0.0 0.0 0.0 0.15 0.0 0.0" size="0.025" friction="0.81 0.005 0.0001" condim="3" rgba="0.45 0.5 0.55 1.0" />
+          </body>
+        </body>
+      </body>
+      <site name="base_com" pos="0.075 0.0 0.0" />
+    </body>
+  </worldbody>
+  <contact>
+    <exclude body1="link0" body2="link1" />
+    <exclude body1="link1" body2="link2" />
+    <exclude body1="link3" body2="link7" />
+    <exclude body1="link4" body2="link8" />
+    <exclude body1="link5" body2="link9" />
+    <exclude body1="link6" body2="link10" />
+    <exclude body1="link9" body2="link11" />
+    <exclude body1="link10" body2="link12" />
+  </contact>
+  <actuator>
+    <position name="motor1" joint="hinge1" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor2" joint="hinge2" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor7" joint="hinge7" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor8" joint="hinge8" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor9" joint="hinge9" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor10" joint="hinge10" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor11" joint="hinge11" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+    <position name="motor12" joint="hinge12" ctrllimited="false" forcelimited="true" forcerange="-1.0 1.0" kp="1.2" kv="0.25" />
+  </actuator>
+</mujoco>
