@@ -105,6 +105,7 @@ def test_collect_checks_the_output_before_collecting(tmp_path, capsys):
     for output, message in [
         (tmp_path / "adir", f"{tmp_path / 'adir'}: is a directory, expected a dataset file name (.npz)"),
         (bad_file, f"{bad_file}: {tmp_path / 'afile'} is not a directory"),
+        (tmp_path / "data.bin", f"{tmp_path / 'data.bin'}: expected a dataset file name ending in .npz"),
     ]:
         code, _, err = run(["collect", "--n", "2", "-o", str(output), "--random-topology", "-q"], capsys)
         assert code == 2 and err.strip() == f"error: -o: {message}"

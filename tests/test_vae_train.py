@@ -124,6 +124,15 @@ def test_resume_refuses_other_data(tmp_path):
         train(make_data(16, seed=5), tmp_path / "m.pt", steps=4, resume=True, progress=False)
 
 
+def test_training_data_without_a_vocabulary_is_refused(tmp_path):
+    # load_model refuses a model file without the vocabulary, so train must not write one
+    data = make_data(8)
+    data = TrainingData(data.trees, data.contacts, None, data.grammar_hash, path="novocab")
+    with pytest.raises(ModelError, match="novocab: no vocabulary"):
+        train(data, tmp_path / "m.pt", model_config=TINY, cfg=FAST, steps=2, progress=False)
+    assert not (tmp_path / "m.pt").exists()
+
+
 def test_model_refuses_a_foreign_vocabulary_or_grammar(tmp_path):
     from glso.design.encoding import Vocabulary
 

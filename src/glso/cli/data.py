@@ -46,9 +46,12 @@ class _RateColumn(ProgressColumn):
 
 
 def _check_output(output: Path) -> None:
-    """Refuse an -o that cannot be written before any work is done (a directory, an unwritable folder)."""
+    """Refuse an -o that cannot be written before any work is done (a directory, a name that is not
+    .npz, an unwritable folder)."""
     if output.is_dir():
         raise GlsoError(f"-o: {output}: is a directory, expected a dataset file name (.npz)")
+    if output.suffix.lower() != ".npz":
+        raise GlsoError(f"-o: {output}: expected a dataset file name ending in .npz")
     folder = output.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent  # collect creates the missing folders

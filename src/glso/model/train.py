@@ -269,6 +269,9 @@ def train(
         raise ModelError("give --steps or --minutes")
     if workers < 1:
         raise ModelError(f"workers: expected at least 1, got {workers}")
+    if data.vocabulary is None:
+        # the model file must carry the vocabulary: load_model refuses one without it (no decoding)
+        raise ModelError(f"{data.path or 'training data'}: no vocabulary (the labels cannot be decoded)")
     out = Path(out)
     log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
     if resume and out.exists():
