@@ -163,7 +163,7 @@ def test_gp_likelihood_gradient_matches_autograd(monkeypatch):
         alpha = torch.cholesky_solve(ys.unsqueeze(-1), chol).squeeze(-1)
         loss = 0.5 * ys @ alpha + torch.log(torch.diagonal(chol)).sum() + len(x) * 0.5 * math.log(2 * math.pi)
         loss.backward()
-        return float(loss), float(t.grad)
+        return float(loss.detach()), float(t.grad)
 
     import scipy.optimize
 
