@@ -222,7 +222,7 @@ def new_checkpoint(data: TrainingData, model: GraphVAE, cfg: TrainConfig, held: 
         "format": FORMAT,
         "version": VERSION,
         "config": model.config.to_dict(),
-        "vocabulary": data.vocabulary.to_dict() if data.vocabulary is not None else None,
+        "vocabulary": data.vocabulary.to_dict(),  # train() refuses data without one
         "grammar": {"name": data.grammar_name, "hash": data.grammar_hash},
         "data": {"path": data.path, "fingerprint": data.fingerprint, "n": len(data), "kind": data.kind},
         "holdout": [int(i) for i in held],
@@ -289,10 +289,9 @@ def train(
     else:
         cfg = cfg or TrainConfig()
         mc = model_config or VAEConfig()
-        if data.vocabulary is not None:
-            mc = VAEConfig.from_dict({**mc.to_dict(), "vocab_size": data.vocabulary.size})
-            if not mc.body_labels:
-                mc = VAEConfig.from_dict({**mc.to_dict(), "body_labels": list(data.body_labels)})
+        mc = VAEConfig.from_dict({**mc.to_dict(), "vocab_size": data.vocabulary.size})
+        if not mc.body_labels:
+            mc = VAEConfig.from_dict({**mc.to_dict(), "body_labels": list(data.body_labels)})
         if data.contacts is None or cfg.gamma == 0.0:
             mc = VAEConfig.from_dict({**mc.to_dict(), "ppn": False})
         torch.manual_seed(cfg.seed)
