@@ -226,3 +226,45 @@ def test_damaged_files_stray_files_and_bad_outputs_are_one_line(tmp_path, capsys
         main(["runs", "archive", "--db", str(db), "-o", str(out)])
     err = capsys.readouterr().err.strip()
     assert run1.name in err and len(err.splitlines()) == 1
+
+
+def _input_steps(path):
+    with open_readonly(path) as single:
+        run = single.list_runs()[0]
+        return [r.step for r in single.records(run.id, with_inputs=True) if r.inputs is not None]
+
+
+def test_archives_keep_only_the_best_records_inputs_unless_asked(tmp_path, capsys):
+    import numpy as np
+
+    def evaluator(graph, task, fidelity, seed, threads, policy):
+        result = fake_evaluator(graph, task, fidelity, seed, threads, policy)
+        result.inputs = np.full((2, 4), result.reward)  # a gait per simulated record
+        return result
+
+    db = tmp_path / "study.sqlite"
+    with Store(db) as store:
+        Runner(
+            store, RunConfig("random", "flat", 6, seed=0, fidelity="smoke", threads=1), evaluator=evaluator
+        ).run()
+        run = store.list_runs()[0]
+        records = store.records(run.id, with_inputs=True)
+    simulated = [r for r in records if r.inputs is not None]
+    assert len(simulated) > 1
+    best = max((r for r in simulated if r.valid), key=lambda r: (r.reward, -r.step))
+    main(["runs", "archive", "--db", str(db), "-o", str(tmp_path / "compact")])
+    main(["runs", "archive", "--db", str(db), "-o", str(tmp_path / "full"), "--with-inputs"])
+    (compact,) = (tmp_path / "compact").iterdir()
+    (full,) = (tmp_path / "full").iterdir()
+    assert _input_steps(compact) == [best.step]
+    assert _input_steps(full) == [r.step for r in simulated]
+    with open_readonly(compact) as single:  # the kept gait is the best record's own
+        kept = single.records(single.list_runs()[0].id, with_inputs=True)[best.step].inputs
+    assert np.array_equal(kept, best.inputs)
+    assert compact.stat().st_size < full.stat().st_size
+    restored = tmp_path / "restored.sqlite"  # a compact archive restores to the same run, and a full
+    with Store(restored) as dest:  # one of the same run is then up to date
+        merge_databases(dest, [compact])
+    assert contents(restored) == contents(db)
+    with Store(restored, readonly=True) as store:
+        assert [a.action for a in archive_runs(store, tmp_path / "full")] == ["up to date"]

@@ -11,6 +11,14 @@ Archiving again rewrites only the runs that moved: a file that already holds a r
 status is left untouched, so a finished run's file never changes and a version-control history holds
 each finished run once. A file holding records the database lacks, or other records, is an error
 (merge it first, or it is another study); nothing is written then. Files are written atomically.
+
+Archives are compact by default: a record's MPPI inputs (the bulk of a database: a ``dof x 128`` array
+of floats per simulated record) are kept only for the run's best simulated record, whose gait the
+best-design files film; every other record's inputs are left out, since evaluating its design again
+with the record's MPPI seed and thread count regenerates them exactly (``glso runs verify``).
+``keep_inputs=True`` (``glso runs archive --with-inputs``) keeps them all. Which records hold inputs
+is not part of what makes two copies of a run the same run (``glso.results.runcopy``), so compact and
+full archives of a run restore and merge alike.
 """
 
 from __future__ import annotations
@@ -91,13 +99,27 @@ def _archived_state(path: Path, run: RunInfo, db: Store) -> tuple[int, str] | No
     return len(theirs), runs[0].status
 
 
-def _write(db: Store, run: RunInfo, path: Path) -> None:
+def drop_inputs_but_best(store: Store) -> None:
+    """Clear the stored MPPI inputs of every record of ``store`` but each run's best simulated one
+    (the valid record with inputs and the highest reward; the earliest of equals)."""
+    with store.transaction() as conn:
+        conn.execute(
+            "UPDATE evaluations SET inputs = NULL WHERE inputs IS NOT NULL AND rowid NOT IN ("
+            " SELECT (SELECT e.rowid FROM evaluations e WHERE e.run_id = r.id AND e.inputs IS NOT NULL"
+            "  AND e.valid = 1 AND e.reward IS NOT NULL ORDER BY e.reward DESC, e.step LIMIT 1)"
+            " FROM runs r)"
+        )
+
+
+def _write(db: Store, run: RunInfo, path: Path, keep_inputs: bool = False) -> None:
     """Write ``run`` (as ``db``'s current read transaction sees it) into ``path``, atomically and
     durably: a temporary file beside it, flushed to disk, renamed over it."""
     with tempfile.TemporaryDirectory(prefix="glso-archive-") as tmp:
         plain = Path(tmp) / "run.sqlite"
         with Store(plain) as single:
             copy_run(single, db, run, None, run.status)
+            if not keep_inputs:
+                drop_inputs_but_best(single)
             single.conn.execute("PRAGMA journal_mode=DELETE")
             single.conn.execute("VACUUM")
         partial = path.parent / f"{TEMP_PREFIX}{secrets.token_hex(6)}"
@@ -130,9 +152,12 @@ def orphans(directory: Path, runs: list[RunInfo]) -> list[Path]:
     return sorted(p for p in directory.glob(f"*{SUFFIX}") if p.name not in names)
 
 
-def archive_runs(db: Store, directory: Path, *, finished_only: bool = False) -> list[ArchiveAction]:
+def archive_runs(
+    db: Store, directory: Path, *, finished_only: bool = False, keep_inputs: bool = False
+) -> list[ArchiveAction]:
     """Archive every run of ``db`` (with ``finished_only``, the runs no longer running) into
-    ``directory`` (module docstring); the actions taken, in run order. The pass reads one snapshot of
+    ``directory`` (module docstring; ``keep_inputs``: every record's MPPI inputs, not only the best
+    record's); the actions taken, in run order. The pass reads one snapshot of
     the database (one read transaction), and every file is checked before any is written."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
@@ -151,7 +176,7 @@ def archive_runs(db: Store, directory: Path, *, finished_only: bool = False) -> 
             if state == (run.n_records, run.status):
                 actions.append(ArchiveAction(path, run.label, "up to date", run.n_records, run.status))
                 continue
-            _write(db, run, path)
+            _write(db, run, path, keep_inputs)
             actions.append(ArchiveAction(path, run.label, "written", run.n_records, run.status))
         return actions
     except sqlite3.Error as exc:
@@ -165,15 +190,16 @@ class PeriodicArchive:
     once more on ``stop`` (what ``glso study --archive`` runs beside a study). The thread reads with a
     connection of its own; a failed archive is reported on stderr and tried again next time."""
 
-    def __init__(self, db: Path, directory: Path, every_s: float) -> None:
+    def __init__(self, db: Path, directory: Path, every_s: float, *, keep_inputs: bool = False) -> None:
         self.db, self.directory, self.every_s = Path(db), Path(directory), float(every_s)
+        self.keep_inputs = keep_inputs
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.passes = 0
 
     def archive(self) -> list[ArchiveAction]:
         with Store(self.db, readonly=True) as store:
-            actions = archive_runs(store, self.directory)
+            actions = archive_runs(store, self.directory, keep_inputs=self.keep_inputs)
         self.passes += 1
         return actions
 
@@ -197,4 +223,12 @@ class PeriodicArchive:
         return self.archive()
 
 
-__all__ = ["SUFFIX", "ArchiveAction", "PeriodicArchive", "archive_name", "archive_runs", "orphans"]
+__all__ = [
+    "SUFFIX",
+    "ArchiveAction",
+    "PeriodicArchive",
+    "archive_name",
+    "archive_runs",
+    "drop_inputs_but_best",
+    "orphans",
+]
