@@ -1,0 +1,122 @@
+"""RoboGrammar's showcase designs on their own terrains at ``paper`` fidelity (issue 20, item 3).
+
+The four designs of RoboGrammar's README (rule sequences of its ``grammar_apr30``, which glso's default
+grammar reproduces rule for rule) are derived, each evaluated on the terrain it was found for with
+MPPI seeds ``--seeds`` (default 0-3) at ``--fidelity`` (default ``paper``), one episode a line
+appended to a JSON-lines log as soon as it is known (``--resume`` continues; ``--shard K/N`` takes
+every N-th episode, so N processes can share the work). ``--summary`` prints, per design, the mean
+with a t-based 95% interval and the seed-to-seed standard deviation, beside RoboGrammar's own
+figures (its Bullet simulator with the same MPPI schedule, MPPI seeds 0 and 1; Zhao et al., 2020, as
+quoted in docs/paper.md) where there are any.
+
+Usage: python benchmarks/showcase_paper.py [--log showcase.jsonl] [--resume] [--shard 0/1]
+       python benchmarks/showcase_paper.py --summary [--log ...] [--json summary.json]
+A ``paper`` episode of these 17-26-link designs takes 50-110 s on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: RoboGrammar's README designs (rule indices of grammar_apr30) and the terrain each was found for.
+SHOWCASE = {
+    "flat": [0, 12, 7, 1, 12, 3, 10, 1, 3, 1, 12, 12, 1, 3, 10, 2, 16, 8, 1, 3, 12, 4, 1, 3, 2, 12, 18, 9, 18,
+             8, 5, 5, 1, 12, 6, 3],
+    "ridged": [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8],
+    "frozen": [0, 1, 1, 1, 6, 7, 10, 11, 13, 2, 4, 3, 4, 16, 8, 14, 4, 8, 3, 15, 15, 5, 3, 9, 8],
+    "gap": [0, 1, 1, 7, 1, 6, 10, 3, 2, 4, 10, 10, 3, 16, 4, 16, 18, 2, 5, 16, 8, 4, 8, 8, 18, 4, 5, 15, 9, 8,
+            8],
+}  # fmt: skip
+#: RoboGrammar's scores of its showcase designs on their terrains (Bullet, paper schedule), seeds 0, 1.
+ROBOGRAMMAR = {"flat": (5.79, 5.83), "ridged": (5.07, 5.17)}
+#: t quantiles (two-sided 95%) by degrees of freedom.
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def episodes(seeds: list[int]) -> list[tuple[str, int]]:
+    return [(name, s) for s in seeds for name in SHOWCASE]
+
+
+def run(args) -> None:
+    from glso.control.evaluate import evaluate
+    from glso.grammar.derive import derive
+    from glso.grammar.loader import load_grammar
+
+    grammar = load_grammar(None)
+    log = Path(args.log)
+    done = set()
+    if args.resume and log.exists():
+        done = {(r["design"], r["seed"]) for r in map(json.loads, log.read_text().splitlines()) if r}
+    elif log.exists() and args.shard == "0/1":
+        log.unlink()
+    k, n = (int(x) for x in args.shard.split("/"))
+    seeds = [int(s) for s in args.seeds.split(",")]
+    for i, (name, seed) in enumerate(episodes(seeds)):
+        if i % n != k or (name, seed) in done:
+            continue
+        graph = derive(grammar, SHOWCASE[name])
+        res = evaluate(graph, name, args.fidelity, seed=seed, threads=args.threads)
+        row = {
+            "design": name,
+            "task": name,
+            "fidelity": args.fidelity,
+            "seed": seed,
+            "threads": args.threads,
+            "reward": res.reward,
+            "valid": res.valid,
+            "seconds": round(res.seconds, 2),
+        }
+        with log.open("a") as fh:
+            fh.write(json.dumps(row) + "\n")
+        print(f"{name} on {name}, seed {seed}: {res.reward} ({res.seconds:.0f} s)", flush=True)
+    print(f"finished {time.strftime('%Y-%m-%d %H:%M')}")
+
+
+def summary(args) -> dict:
+    rows = [json.loads(line) for line in Path(args.log).read_text().splitlines() if line.strip()]
+    out = {}
+    print(f"| design (terrain) | glso {rows[0]['fidelity'] if rows else ''}: mean (95% CI) | sd | seeds | "
+          "RoboGrammar (Bullet) mean | difference |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for name in SHOWCASE:
+        x = np.array([r["reward"] for r in rows if r["design"] == name and r["reward"] is not None], float)
+        if len(x) == 0:
+            continue
+        mean = float(x.mean())
+        sd = float(x.std(ddof=1)) if len(x) > 1 else math.nan
+        half = T95.get(len(x) - 1, 1.96) * sd / math.sqrt(len(x)) if len(x) > 1 else math.nan
+        ref = ROBOGRAMMAR.get(name)
+        ref_mean = float(np.mean(ref)) if ref else None
+        out[name] = {"mean": mean, "lo": mean - half, "hi": mean + half, "sd": sd, "n": len(x),
+                     "robogrammar": ref_mean}  # fmt: skip
+        diff = f"{mean - ref_mean:+.2f}" if ref_mean is not None else "-"
+        refs = f"{ref_mean:.2f} ({', '.join(map(str, ref))})" if ref else "-"
+        print(f"| {name} ({name}) | {mean:.2f} ({mean - half:.2f}-{mean + half:.2f}) | {sd:.3f} | {len(x)} | "
+              f"{refs} | {diff} |")  # fmt: skip
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--log", default="showcase.jsonl")
+    ap.add_argument("--seeds", default="0,1,2,3")
+    ap.add_argument("--fidelity", default="paper")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--shard", default="0/1")
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--summary", action="store_true")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    summary(args) if args.summary else run(args)
+
+
+if __name__ == "__main__":
+    main()
