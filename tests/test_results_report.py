@@ -354,3 +354,297 @@ def test_report_rescore_cli_runs_real_episodes(tmp_path, capsys):
     )
     (row,) = list(csv.DictReader((tmp_path / "r" / "rescore.csv").open()))
     assert row["again_seeds"] == "2" and "rescore:" in capsys.readouterr().err
+
+
+def _study(db, methods=("random", "mcts"), seeds=(0, 1, 2), budget=8):
+    with Store(db) as store:
+        for method in methods:
+            for seed in seeds:
+                config = RunConfig(method, "flat", budget, seed=seed, fidelity="smoke", threads=1)
+                Runner(store, config, evaluator=fake_evaluator).run()
+        return {r.id: r for r in store.list_runs()}
+
+
+class Calls(list):
+    """A seeded evaluator that records (design hash, fidelity, seed) of each episode."""
+
+    def __call__(self, graph, task, fidelity, seed, threads, policy):
+        self.append((design_hash(graph), fidelity, seed))
+        reward = luck(design_hash(graph), seed)
+        if reward is None:
+            return SimpleNamespace(reward=None, valid=False, reason="unstable", physics_steps=3, inputs=None)
+        reward += 0.5 if fidelity == "fast" else 0.0
+        return SimpleNamespace(reward=reward, valid=True, reason=None, physics_steps=3, inputs=None)
+
+
+def test_rescore_top_designs_per_method_write_one_row_per_episode(tmp_path):
+    from glso.results.report import RESCORE_COLUMNS
+    from glso.results.rescore import EPISODE_COLUMNS
+
+    db, out = tmp_path / "g.sqlite", tmp_path / "r"
+    runs = _study(db)
+    calls = Calls()
+    with Store(db) as store:
+        records = {rid: store.records(rid) for rid in runs}
+        build_report(store, out, video=False, image=False, series_designs=False, rescore=[0, 1],
+                     rescore_top="mcts=3,default=1", evaluator=calls)  # fmt: skip
+    with (out / "rescore.csv").open() as fh:
+        assert tuple(next(csv.reader(fh))) == RESCORE_COLUMNS  # today's per-run file, unchanged
+    rows = list(csv.DictReader((out / "rescore-episodes.csv").open()))
+    assert tuple(rows[0]) == EPISODE_COLUMNS
+    for rid, run in runs.items():
+        mine = [r for r in rows if r["run"] == str(rid)]
+        ranks = sorted({int(r["rank"]) for r in mine})
+        assert ranks == ([1, 2, 3] if run.method == "mcts" else [1])
+        ordered = sorted({(int(r["rank"]), r["design_hash"], float(r["recorded"])) for r in mine})
+        assert len({h for _, h, _ in ordered}) == len(ordered)  # distinct designs
+        assert [rec for _, _, rec in ordered] == sorted((rec for _, _, rec in ordered), reverse=True)
+        best = max((r for r in records[rid] if r.counted), key=lambda r: r.reward)
+        assert ordered[0][1] == best.design_hash and ordered[0][2] == pytest.approx(best.reward, abs=1e-6)
+        for r in mine:
+            assert (r["task"], r["series"], r["seed"]) == ("flat", run.series, str(run.seed))
+            assert r["run_fidelity"] == r["fidelity"] == "smoke"
+            expected = luck(r["design_hash"], int(r["mppi_seed"]))
+            if expected is None:  # an invalid episode: no reward, and why
+                assert (r["valid"], r["reward"], r["reason"]) == ("0", "", "unstable")
+            else:
+                assert r["valid"] == "1" and float(r["reward"]) == pytest.approx(expected, abs=1e-6)
+        assert len(mine) == 2 * len(ordered)
+    distinct = {(r["design_hash"], r["mppi_seed"]) for r in rows}
+    assert len(calls) == len(distinct)  # a design shared by two runs is evaluated once per seed
+    md = (out / "report.md").read_text()
+    assert "--rescore-top mcts=3,default=1" in md and "best of top [95% CI]" in md
+    summary = list(csv.DictReader((out / "rescore-summary.csv").open()))
+    assert {r["series"]: r["top"] for r in summary} == {"mcts": "3", "random": "1"}
+    assert (out / "flat-smoke-rescore.png").is_file()
+
+
+def test_rescore_fidelity_is_part_of_the_cache_key_and_old_cache_lines_still_count(tmp_path):
+    import json
+
+    from glso.results.rescore import KEY_FIELDS, load_cache, mujoco_version
+
+    db, out = tmp_path / "g.sqlite", tmp_path / "r"
+    runs = _study(db, methods=("random",), seeds=(0,))
+    (run,) = runs.values()
+    # a line as reports before --rescore-fidelity wrote them (no reason field)
+    with Store(db) as store:
+        best = max((r for r in store.records(run.id) if r.counted), key=lambda r: r.reward)
+    key = ("flat", "smoke", run.invalid_policy, best.design_hash, 0, 1, mujoco_version())
+    (out).mkdir()
+    (out / "rescore.jsonl").write_text(
+        json.dumps({**dict(zip(KEY_FIELDS, key, strict=True)), "reward": 4.25}) + "\n"
+    )
+    calls = Calls()
+    with Store(db) as store:
+        build_report(store, out, video=False, image=False, rescore=[0, 1], evaluator=calls)
+        assert [(c[1], c[2]) for c in calls] == [("smoke", 1)]  # seed 0 came from the old line
+        calls.clear()
+        build_report(
+            store, out, video=False, image=False, rescore=[0, 1], rescore_fidelity="fast", evaluator=calls
+        )
+        assert sorted((c[1], c[2]) for c in calls) == [("fast", 0), ("fast", 1)]  # another fidelity
+        calls.clear()
+        build_report(
+            store, out, video=False, image=False, rescore=[0, 1], rescore_fidelity="fast", evaluator=calls
+        )
+        assert calls == []
+    rows = list(csv.DictReader((out / "rescore-episodes.csv").open()))
+    assert {(r["run_fidelity"], r["fidelity"]) for r in rows} == {("smoke", "fast")}
+    assert float(rows[0]["reward"]) == pytest.approx(luck(best.design_hash, 0) + 0.5, abs=1e-6)
+    assert len(load_cache(out / "rescore.jsonl")) == 4
+    md = (out / "report.md").read_text()
+    assert "at fast fidelity" in md and "re-scored at fast" in (out / "report.md").read_text().lower()
+
+
+def test_a_killed_rescore_resumes_without_redoing_episodes(tmp_path):
+    db, out = tmp_path / "g.sqlite", tmp_path / "r"
+    _study(db, methods=("random",))
+    seen: list = []
+
+    def dies(graph, task, fidelity, seed, threads, policy):
+        if len(seen) == 4:
+            raise KeyboardInterrupt  # the report is stopped mid-way
+        seen.append((design_hash(graph), seed))
+        return Calls()(graph, task, fidelity, seed, threads, policy)
+
+    with Store(db) as store:
+        with pytest.raises(KeyboardInterrupt):
+            build_report(store, out, video=False, image=False, rescore=[0, 1, 2], evaluator=dies)
+        assert len((out / "rescore.jsonl").read_text().splitlines()) == 4  # written as they came
+        more = Calls()
+        build_report(store, out, video=False, image=False, rescore=[0, 1, 2], evaluator=more)
+    assert not {(h, s) for h, _, s in more} & set(seen) and more
+    rows = list(csv.DictReader((out / "rescore-episodes.csv").open()))
+    assert len(rows) == 3 * 3 and len(seen) + len(more) == len(
+        {(r["design_hash"], r["mppi_seed"]) for r in rows}
+    )
+
+
+def test_rescore_runs_restricts_the_rescoring(tmp_path, capsys):
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    runs = _study(db, methods=("random",), seeds=(0, 1, 2))
+    ids = sorted(runs)
+    calls = Calls()
+    with Store(db) as store:
+        build_report(store, tmp_path / "r", video=False, image=False, rescore=[0],
+                     rescore_runs=f"{ids[0]},{ids[2]}", evaluator=calls)  # fmt: skip
+    rows = list(csv.DictReader((tmp_path / "r" / "rescore.csv").open()))
+    assert sorted(int(r["run"]) for r in rows) == [ids[0], ids[2]]
+    base = ["report", "--db", str(db), "--no-video", "--no-series-designs"]
+    for args, words in (
+        (["--rescore", "1", "--rescore-runs", "99"], "no run 99"),
+        (["--rescore", "1", "--rescore-runs", "3-1"], "--rescore-runs"),
+        (["--rescore-top", "3"], "apply only with --rescore"),
+        (["--rescore", "1", "--rescore-top", "glso=0"], "positive"),
+        (["--rescore", "1", "--rescore-top", "nosuch=2"], "unknown method 'nosuch'"),
+        (["--rescore", "1", "--rescore-top", "glso=2,glso=3"], "named twice"),
+        (["--rescore", "1", "--rescore-fidelity", "ultra"], "--rescore-fidelity"),
+        (["--rescore", "1", "--workers", "0"], "--workers"),
+    ):
+        capsys.readouterr()
+        target = tmp_path / f"bad{len(words)}"
+        with pytest.raises(SystemExit) as exit_info:
+            main([*base, "-o", str(target), *args])
+        err = capsys.readouterr().err
+        assert exit_info.value.code == 2 and words in err, (args, err)
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert not target.exists()  # nothing left behind
+
+
+def test_rescore_workers_give_the_same_episodes_as_one_process(tmp_path, capsys):
+    """Real smoke episodes, in 2 worker processes and in this one: the same rewards."""
+    from glso.cli import main
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for seed in (0, 1):
+            Runner(store, RunConfig("random", "flat", 2, seed=seed, fidelity="smoke", threads=1)).run()
+    got = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"r{workers}"
+        main(["report", "--db", str(db), "-o", str(out), "--no-video", "--no-series-designs",
+              "--rescore", "2", "--rescore-top", "random=2", "--rescore-fidelity", "smoke",
+              "--workers", workers])  # fmt: skip
+        rows = list(csv.DictReader((out / "rescore-episodes.csv").open()))
+        got[workers] = sorted((r["run"], r["rank"], r["mppi_seed"], r["reward"], r["valid"]) for r in rows)
+        distinct = {(r["design_hash"], r["mppi_seed"]) for r in rows}  # a design two runs share: once
+    assert got["1"] == got["2"] and len(got["1"]) == 2 * 2 * 2
+    assert capsys.readouterr().err.count("rescore:") == 2 * len(distinct)
+
+
+def test_statistics_under_both_accountings(tmp_path):
+    from glso.results.report import Group, RunCurve, statistics_rows, uses_original_budget
+
+    rec = SimpleNamespace
+    assert uses_original_budget(rec(counted=True, repeat=False, valid=False), False)
+    assert uses_original_budget(rec(counted=False, repeat=True, valid=True), False)
+    assert uses_original_budget(rec(counted=False, repeat=True, valid=False), True)
+    assert not uses_original_budget(rec(counted=False, repeat=True, valid=False), False)  # resampled
+    assert not uses_original_budget(rec(counted=False, repeat=False, valid=False), False)
+
+    def rc(seed, curve, proposals, run_id=0):
+        run = SimpleNamespace(seed=seed, id=run_id)
+        return RunCurve(run, np.asarray(curve, float), None, proposals=np.asarray(proposals, float))
+
+    group = Group("flat", "fast")
+    group.series["glso"] = [
+        rc(s, [4.0, 4.5 + s / 10, 5.0 + s / 10], [4.0, 4.0, 4.5 + s / 10, 4.5]) for s in (0, 1, 2)
+    ]
+    group.series["random"] = [rc(0, [4.0, 4.1, 4.2], [4.0, 4.1, 4.2]), rc(1, [4.0, 4.3], [4.0, 4.3]),
+                              rc(2, [4.0, 4.0, 4.4], [4.0, 4.0, 4.4])]  # fmt: skip
+    means, pairs = statistics_rows(group, (2, 3), "glso", seed=0)
+    cell = {(r["accounting"], r["series"], r["at"]): r for r in means}
+    assert (
+        cell[("evaluations", "glso", 3)]["mean"] == pytest.approx(5.1)
+        and cell[("evaluations", "glso", 3)]["n"] == 3
+    )
+    assert cell[("proposals", "glso", 3)]["mean"] == pytest.approx(4.6)  # repeats used budget
+    assert cell[("evaluations", "random", 3)]["n"] == 2  # seed 1 stopped at 2: it drops out
+    lo, hi = cell[("evaluations", "glso", 3)]["ci_low"], cell[("evaluations", "glso", 3)]["ci_high"]
+    assert 5.0 <= lo <= 5.1 <= hi <= 5.2
+    duel = {(r["accounting"], r["at"]): r for r in pairs}
+    assert duel[("evaluations", 3)]["pairs"] == 2 and duel[("evaluations", 2)]["pairs"] == 3
+    assert duel[("evaluations", 3)]["wins"] == 2 and duel[("evaluations", 3)]["sign_p"] == pytest.approx(0.25)
+    assert duel[("evaluations", 3)]["permutation_p"] == pytest.approx(0.25)
+    assert {r["reference"] for r in pairs} == {"glso"}
+
+
+def test_report_statistics_files_figures_and_escaped_series(tmp_path):
+    import json
+
+    from test_search_bo import FAST, FakeEvaluator, ProjectionDecoder
+
+    from glso.grammar.loader import load_grammar
+
+    grammar = load_grammar(None)
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for seed, budget in ((0, 12), (1, 8)):  # seed 1 ends earlier
+            for options, label in (({"init": 4, **FAST}, "proj"), ({"init": 4, **FAST}, "other.pt")):
+                config = RunConfig(
+                    "glso", "flat", budget, seed=seed, fidelity="smoke", options=options, threads=1
+                )
+                Runner(store, config, decoder=ProjectionDecoder(grammar), model_label=label,
+                       evaluator=FakeEvaluator(), grammar=grammar).run()  # fmt: skip
+            Runner(store, RunConfig("random", "flat", budget, seed=seed, fidelity="smoke", threads=1),
+                   evaluator=fake_evaluator).run()  # fmt: skip
+        reference = "glso[proj](gp_restarts=1,init=4,n_starts=2,n_warmup=300)"
+        result = build_report(
+            store, tmp_path / "r", video=False, image=False, budgets=(4, 8, 12), reference=reference
+        )
+        runs = store.list_runs()
+    out = tmp_path / "r"
+    md = result.markdown.read_text()
+    assert "](init" not in md and "glso\\[proj\\](gp_restarts=1" in md  # no broken links
+    assert "glso\\[other.pt\\]" in md and "| random |" in md
+    data = json.loads((out / "statistics.json").read_text())
+    assert {r["accounting"] for r in data["means"]} == {"evaluations", "proposals"}
+    stats = list(csv.DictReader((out / "statistics.csv").open()))
+    at12 = [
+        r for r in stats if r["accounting"] == "evaluations" and r["at"] == "12" and r["series"] == "random"
+    ]
+    assert at12[0]["n"] == "1" and at12[0]["seeds"] == "2"
+    paired_rows = list(csv.DictReader((out / "paired.csv").open()))
+    assert {r["series"] for r in paired_rows} == {
+        "glso[other.pt](gp_restarts=1,init=4,n_starts=2,n_warmup=300)",
+        "random",
+    }
+    glso = [r for r in runs if r.series.startswith("glso[proj]")]
+    with Store(db, create=False) as store:
+        records = store.records(glso[0].id)
+    proposals = [r for r in records if r.counted or r.repeat]
+    assert len(result.groups[0].series[glso[0].series][0].proposals) == len(proposals)
+    assert "Statistics: the mean best reward" in md and "Paired by seed" in md
+    # an ablation (another model) in its own figure; the main figure keeps the plain series
+    assert (out / "flat-smoke-ablations.png").is_file() and (out / "flat-smoke-proposals.png").is_file()
+    assert "![ablations on flat](flat-smoke-ablations.png)" in md
+
+
+def test_curves_run_over_each_series_longest_seed_with_fixed_colours():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from glso.results.plots import METHOD_COLORS, draw_best_so_far, series_colors
+
+    colors = series_colors([("glso[v.pt]", "glso"), ("random", "random"), ("glso[nopred.pt]", None)])
+    assert colors["glso[v.pt]"] == METHOD_COLORS["glso"] and colors["random"] == METHOD_COLORS["random"]
+    assert colors["glso[nopred.pt]"] not in METHOD_COLORS.values()
+    assert series_colors([("glso[nopred.pt]", None)]) == {"glso[nopred.pt]": colors["glso[nopred.pt]"]}
+    fig, ax = plt.subplots()
+    series = {"random": [np.arange(11.0), np.arange(200.0)], "glso[v.pt]": [np.full(150, 5.0)]}
+    again = {"random": [np.r_[np.full(100, np.nan), np.full(100, 4.5)]]}
+    draw_best_so_far(ax, series, colors=colors, dashed=again)
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert len(lines["random (2 seeds; ends 11/200)"].get_xdata()) == 200  # not cut at 11
+    assert lines["random (2 seeds; ends 11/200)"].get_color() == METHOD_COLORS["random"]
+    assert len(lines["glso[v.pt] (1 seed)"].get_xdata()) == 150
+    still = lines["4.0: standing still"]
+    assert still.get_linestyle() == "--" and list(still.get_ydata()) == [4.0, 4.0]
+    dashed = lines["random, re-scored"]
+    assert dashed.get_linestyle() == "--" and np.isnan(dashed.get_ydata()[:100]).all()
+    plt.close(fig)

@@ -42,8 +42,9 @@ SCRIPT = textwrap.dedent(
 
     options = {}
     model = None
-    if method == "glso":
+    if method in ("glso", "latent-random"):
         model = "toy:3"
+    if method == "glso":
         options = {"init": 4, "n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
     with Store(db) as store:
         config = RunConfig(method, "flat", budget, seed=3, fidelity="smoke", model=model, options=options,
@@ -75,7 +76,9 @@ def run_script(tmp_path: Path, db: Path, method: str, budget: int, kill_at: int)
     return proc.returncode
 
 
-@pytest.mark.parametrize("method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,))])
+@pytest.mark.parametrize(
+    "method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,)), ("latent-random", 8, (3, 6))]
+)
 def test_kill9_mid_evaluation_then_resume(tmp_path, method, budget, kills):
     reference = tmp_path / "reference.sqlite"
     assert run_script(tmp_path, reference, method, budget, kill_at=0) == 0

@@ -57,3 +57,24 @@ def test_optimize_glso_with_a_model_file(tmp_path, tiny_model, capsys):
     main(args)
     out = capsys.readouterr().out
     assert "5/5 evaluations" in out or "stalled" in out
+
+
+def test_latent_random_with_a_model_file_matches_glso_initial_records(tmp_path, tiny_model, capsys):
+    """The prior-only control on a real VAE file: its series is named by the file, and its records
+    equal glso's initial ones for the same seed (same latent points, designs and rewards)."""
+    from glso.results.store import Store
+
+    db = tmp_path / "g.sqlite"
+    common = ["--model", str(tiny_model), "--task", "flat", "--seed", "1", "--fidelity", "smoke"]
+    common += ["--threads", "1", "--db", str(db), "--no-video", "--max-stall", "20"]
+    main(["optimize", "--method", "latent-random", "--budget", "3", *common])
+    main(["optimize", "--method", "glso", "--budget", "3", "--init", "3", *common])
+    capsys.readouterr()
+    with Store(db, create=False) as store:
+        mine, glso = store.list_runs()
+        assert mine.series.startswith("latent-random[tiny.pt") and mine.model == glso.model
+        a, b = store.records(mine.id), store.records(glso.id)
+    b = [r for r in b if r.info["phase"] == "init"]
+    assert len(b) == 3 and len(a) >= 3
+    for x, y in zip(a, b, strict=False):
+        assert np.array_equal(x.latent, y.latent) and (x.design_hash, x.reward) == (y.design_hash, y.reward)

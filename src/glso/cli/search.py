@@ -454,10 +454,33 @@ def report_cmd(
     ] = 0,
     threads: Annotated[
         int | None,
-        typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default 1)."),
+        typer.Option("--threads", "-j", min=1, help="MPPI threads per --rescore episode (default 1)."),
     ] = None,
+    rescore_fidelity: Annotated[
+        str | None,
+        typer.Option(
+            "--rescore-fidelity", help="Fidelity of the --rescore episodes (default: each run's own)."
+        ),
+    ] = None,
+    rescore_top: Annotated[
+        str | None,
+        typer.Option(
+            "--rescore-top",
+            help="Best distinct designs per run to score again: K, or METHOD=K,...,default=K "
+            "(e.g. glso=3,mcts=3,default=1). Default 1.",
+        ),
+    ] = None,
+    rescore_runs: Annotated[
+        str | None,
+        typer.Option("--rescore-runs", help="Score again only these runs: ids, e.g. 3,5,7-12."),
+    ] = None,
+    workers: Annotated[
+        int,
+        typer.Option("--workers", "-w", help="--rescore episodes at a time (processes, each --threads)."),
+    ] = 1,
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Seed of the bootstrap intervals.")] = 0,
 ) -> None:
-    """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
+    """Curves, tables, statistics, head-to-head comparisons and the best design per task, in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
 
@@ -479,6 +502,11 @@ def report_cmd(
             rescore=list(range(rescore)) if rescore else None,
             threads=threads,
             progress=progress,
+            rescore_fidelity=rescore_fidelity,
+            rescore_top=rescore_top,
+            rescore_runs=rescore_runs,
+            workers=workers,
+            seed=seed,
         )
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():

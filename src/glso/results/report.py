@@ -1,10 +1,14 @@
-"""Reports over a results database: curves, a best-reward table and the best design per task.
+"""Reports over a results database: curves, tables, statistics and the best design per task.
 
 ``build_report(store, out_dir)`` writes, for each (task, fidelity) found in the database:
 
 * ``<task>-<fidelity>.png`` -- best-so-far reward against evaluations, one line per series (method,
-  plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4/5),
-  drawn up to the shortest seed of the series;
+  plus model and changed options) = the mean over its seeds, with a min-max band (GLSO Fig. 4), each
+  series over its longest seed (a seed that ends earlier drops out there), one colour per series in
+  every figure and a dashed line at 4.0 (standing still); the methods as they ship (``series_kind``
+  ``main``). Beside it ``-ablations.png`` (the reference and the series with another model: GLSO
+  Fig. 5), ``-variants.png`` (changed options), ``-proposals.png`` (the main series with every
+  proposal counted, the originals' accounting) and, with re-scoring, ``-rescore.png``;
 * a table of the best reward per series at the evaluation counts ``budgets`` (None: a quarter, half
   and all of each task's largest budget, what ``glso report`` uses by default; mean [min, max] over
   the seeds that reached that many; "-" when none did), also as ``summary.csv``;
@@ -16,15 +20,24 @@
 * a head-to-head table: a reference series (by default glso with the shipped model) against every
   other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference), on
   the best reward and on the anytime score;
+* statistics (``statistics_rows``, ``glso.results.statistics``) at the same evaluation counts, under
+  both accountings (``ACCOUNTINGS``): each series' mean best with a bootstrap 95% interval over
+  seeds, and the reference against each series paired by seed (mean difference, its interval,
+  exact one-sided sign and permutation p), in ``statistics.csv``, ``paired.csv`` and
+  ``statistics.json``;
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
   (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
 * ``best/<task>-<fidelity>/series/<series>/`` -- the best design each series found (JSON, MJCF and a
   still), shown side by side in a table, to see what each method ends up building;
+* with re-scoring (``glso.results.rescore``): ``rescore.csv`` (each run's best design),
+  ``rescore-episodes.csv`` (every episode of every re-scored design), ``rescore-summary.csv`` and
+  their tables;
 
-and ``report.md`` tying them together (and listing every run).
+and ``report.md`` tying them together (and listing every run; series names escaped for Markdown).
 
-The x-axis counts evaluations as the budget does (repeats and resampled invalid designs excluded);
-the y-axis is the reward the method saw (GLSO's invalid scores included for ``glso``).
+The x-axis counts evaluations as the budget does (repeats and resampled invalid designs excluded)
+except in ``-proposals.png``; the y-axis is the reward the method saw (GLSO's invalid scores included
+for ``glso``).
 """
 
 from __future__ import annotations
@@ -38,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from .plots import best_so_far, plot_best_so_far
+from .plots import best_so_far, plot_best_so_far, series_colors
 
 DEFAULT_BUDGETS = (50, 100, 250, 500)
 #: Columns of ``rescore.csv`` (``--rescore``): each run's best design, recorded and scored again.
@@ -76,6 +89,9 @@ class RunCurve:
     curve: np.ndarray  # best-so-far after each counted evaluation
     best: Any  # Record or None
     counted: list[Any] = field(default_factory=list)  # the counted records, in order
+    #: best-so-far after each proposal under the originals' accounting (``uses_original_budget``)
+    proposals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    records: list[Any] = field(default_factory=list)  # every record, in step order
 
 
 @dataclass
@@ -117,9 +133,78 @@ def collect(store: Any) -> list[Group]:
         records = store.records(run.id)
         counted = [r for r in records if r.counted]
         curve = best_so_far([r.reward for r in counted])
+        every = best_so_far([r.reward for r in records if uses_original_budget(r, run.counts_invalid)])
         group = groups.setdefault((run.task, run.fidelity), Group(run.task, run.fidelity))
-        group.series.setdefault(run.series, []).append(RunCurve(run, curve, best_record(records), counted))
+        group.series.setdefault(run.series, []).append(
+            RunCurve(run, curve, best_record(records), counted, every, records)
+        )
     return [groups[k] for k in sorted(groups)]
+
+
+def uses_original_budget(record: Any, counts_invalid: bool) -> bool:
+    """Whether a record uses budget under the originals' accounting, where every proposal counts:
+    a counted record, or a repeat that would have counted had it been new (a valid design, or any
+    design for a method that counts invalid ones). Resampled invalid designs count in neither."""
+    return bool(record.counted) or (bool(record.repeat) and (bool(record.valid) or bool(counts_invalid)))
+
+
+#: The budget accountings of the statistics: (name, RunCurve attribute, what it counts).
+ACCOUNTINGS = (
+    ("evaluations", "curve", "evaluations, repeats free (the budget of these runs)"),
+    ("proposals", "proposals", "proposals, repeats included (the originals' accounting)"),
+)
+
+
+def per_seed(runs: list[RunCurve]) -> dict[int, RunCurve]:
+    """One run per seed: the one with the most evaluations (the latest on ties), so a seed run twice
+    (e.g. with two budgets) is counted once."""
+    out: dict[int, RunCurve] = {}
+    for rc in runs:
+        mine = out.get(rc.run.seed)
+        if mine is None or (len(rc.curve), rc.run.id) >= (len(mine.curve), mine.run.id):
+            out[rc.run.seed] = rc
+    return out
+
+
+def value_at(curve: np.ndarray, n: int) -> float | None:
+    """A best-so-far curve's value after ``n`` evaluations; None when it is shorter or undefined."""
+    if n < 1 or len(curve) < n or not np.isfinite(curve[n - 1]):
+        return None
+    return float(curve[n - 1])
+
+
+def statistics_rows(
+    group: Group, checkpoints: tuple[int, ...], reference: str | None, seed: int = 0
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The group's statistics (``glso.results.statistics``) under each accounting (``ACCOUNTINGS``):
+    per series and checkpoint the mean best over the seeds that reached it with its bootstrap 95%
+    interval, and, against ``reference``, the paired comparison by seed (one run per seed,
+    ``per_seed``; a pair needs both runs to have reached the checkpoint)."""
+    from .statistics import paired, rng_for, summarise
+
+    means, pairs = [], []
+    for accounting, attr, _ in ACCOUNTINGS:
+        values: dict[str, dict[int, dict[int, float]]] = {}
+        for name, runs in sorted(group.series.items()):
+            chosen = per_seed(runs)
+            for n in checkpoints:
+                at = {s: value_at(getattr(rc, attr), n) for s, rc in chosen.items()}
+                values.setdefault(name, {})[n] = {s: v for s, v in at.items() if v is not None}
+                cell = f"{group.name}/{accounting}/{name}/{n}"
+                summary = summarise(list(values[name][n].values()), rng_for(seed, cell))
+                where = {"task": group.task, "fidelity": group.fidelity, "accounting": accounting, "at": n}
+                means.append({**where, "series": name, "seeds": len(chosen), **summary.to_dict()})
+        if reference is None or reference not in values:
+            continue
+        for name in sorted(values):
+            if name == reference:
+                continue
+            for n in checkpoints:
+                cell = f"{group.name}/{accounting}/{reference}-{name}/{n}"
+                result = paired(values[reference][n], values[name][n], rng_for(seed, cell))
+                where = {"task": group.task, "fidelity": group.fidelity, "accounting": accounting, "at": n}
+                pairs.append({**where, "reference": reference, "series": name, **result.to_dict()})
+    return means, pairs
 
 
 def anytime_score(curve: np.ndarray, n: int) -> float:
@@ -311,6 +396,100 @@ def series_slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
 
 
+def series_kind(run: Any, default_model: str | None) -> str:
+    """Which figure a run's series is drawn in: ``ablation`` (a model other than ``default_model``,
+    e.g. glso with the nopred or nogram VAE: the paper's Fig. 5), ``variant`` (changed options) or
+    ``main`` (the method as it ships: the paper's Fig. 4)."""
+    model = run.model.split("@")[0] if getattr(run, "model", "") else ""
+    if model and model != default_model:
+        return "ablation"
+    return "variant" if getattr(run, "options", None) else "main"
+
+
+def _default_model(groups: list[Group], reference: str | None) -> str | None:
+    """The model of the plain model-using series: the reference's (by default glso with the shipped
+    model), else the shipped model's file name."""
+    for group in groups:
+        ref = reference if reference is not None else default_reference(group)
+        for rc in group.series.get(ref or "", []):
+            if rc.run.model:
+                return rc.run.model.split("@")[0]
+    from glso.search.latent_bo import shipped_model_path
+
+    path = shipped_model_path()
+    return None if path is None else path.name
+
+
+#: Figures of a group besides the main one: (kind, file suffix, title).
+EXTRA_FIGURES = (
+    ("ablation", "-ablations", "ablations (the paper's Fig. 5)"),
+    ("variant", "-variants", "changed options"),
+)
+
+
+def incumbent_hashes(records: list[Any]) -> list[str | None]:
+    """After each counted record, the design hash of the run's best valid design so far (highest
+    recorded reward, earliest on ties; None before the first valid one)."""
+    out: list[str | None] = []
+    best: Any = None
+    for r in records:
+        if not r.counted:
+            continue
+        if r.valid and r.reward is not None and (best is None or r.reward > best.reward):
+            best = r
+        out.append(None if best is None else best.design_hash)
+    return out
+
+
+def _check_rescore_options(
+    store: Any,
+    rescore: list[int] | None,
+    fidelity: str | None,
+    top: Any,
+    runs: Any,
+    workers: int,
+) -> tuple[str | None, Any, frozenset[int] | None]:
+    """The re-scoring options checked before anything is written: (fidelity, TopSpec, run ids)."""
+    from glso.errors import GlsoError
+
+    from .rescore import TopSpec, parse_run_ids, parse_top
+
+    if not rescore:
+        named = [
+            flag
+            for flag, value in (
+                ("--rescore-fidelity", fidelity),
+                ("--rescore-top", top),
+                ("--rescore-runs", runs),
+                ("--workers", None if workers == 1 else workers),
+            )
+            if value is not None
+        ]
+        if named:
+            raise GlsoError(f"{', '.join(named)}: apply only with --rescore N (N > 0)")
+        return None, TopSpec(), None
+    if workers < 1:
+        raise GlsoError(f"--workers {workers}: expected at least 1")
+    if fidelity is not None:
+        from glso.control.fidelity import get_fidelity
+
+        try:
+            fidelity = get_fidelity(fidelity).name
+        except GlsoError as exc:
+            raise GlsoError(f"--rescore-fidelity: {exc}") from None
+    spec = top if isinstance(top, TopSpec) else parse_top(top)
+    ids = parse_run_ids(runs) if isinstance(runs, str) else (None if runs is None else frozenset(runs))
+    if ids is not None:
+        known = {r.id for r in store.list_runs()}
+        missing = sorted(ids - known)
+        if missing:
+            raise GlsoError(
+                f"--rescore-runs: no run {', '.join(map(str, missing[:5]))}"
+                f"{' ...' if len(missing) > 5 else ''} in {store.path} (see `glso runs list`)"
+            )
+    return fidelity, spec, ids
+
+
 def build_report(
     store: Any,
     out_dir: str | Path,
@@ -324,17 +503,25 @@ def build_report(
     threads: int | None = None,
     evaluator: Any = None,
     progress: Any = None,
+    rescore_fidelity: str | None = None,
+    rescore_top: Any = None,
+    rescore_runs: Any = None,
+    workers: int = 1,
+    seed: int = 0,
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
-    head-to-head tables (default: ``default_reference``); ``budgets`` None chooses each task's table
-    columns from its runs' budgets (``auto_budgets``). ``rescore`` (MPPI seeds) scores every run's
-    best design again with those seeds (``glso.results.rescore``; ``threads`` MPPI threads,
-    ``evaluator`` for tests, ``progress`` called with a line per new episode) and adds the table and
-    ``rescore.csv``."""
+    head-to-head tables and paired statistics (default: ``default_reference``); ``budgets`` None
+    chooses each task's table columns and statistics checkpoints from its runs' budgets
+    (``auto_budgets``); ``seed`` seeds the bootstrap. ``rescore`` (MPPI seeds) scores finished runs'
+    best designs again with those seeds (``glso.results.rescore``): ``rescore_top`` (K, or a
+    ``TopSpec`` / ``METHOD=K,...,default=K`` text) best distinct designs per run, at
+    ``rescore_fidelity`` (None: each run's own), only the runs ``rescore_runs`` names (ids or a text
+    like ``3,5-9``; None: all), ``workers`` episodes at a time with ``threads`` MPPI threads each
+    (default 1), ``evaluator`` for tests, ``progress`` called with a line per new episode; adds its
+    tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure."""
     from glso.search.runner import best_design_files
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     groups = collect(store)
     if reference is not None:
         known = sorted({name for g in groups for name in g.series})
@@ -344,6 +531,11 @@ def build_report(
             raise GlsoError(
                 f"--reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})"
             )
+    rescore_fidelity, top_spec, run_ids = _check_rescore_options(
+        store, rescore, rescore_fidelity, rescore_top, rescore_runs, workers
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    nthreads = 1 if threads is None else int(threads)
     figures: dict[str, Path] = {}
     best_files: dict[str, dict[str, Any]] = {}
     warnings: list[str] = []
@@ -352,37 +544,95 @@ def build_report(
     series_best: dict[str, dict[str, dict[str, Any]]] = {}
     rescored: dict[str, list[Any]] = {}
     again_rows: dict[str, list[dict[str, Any]]] = {}
+    again_summary: dict[str, list[dict[str, Any]]] = {}
+    stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]] = {}
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
+    default_model = _default_model(groups, reference)
+    kinds = {name: series_kind(runs[0].run, default_model) for g in groups for name, runs in g.series.items()}
+    colors = series_colors(
+        [
+            (name, runs[0].run.method if kinds[name] == "main" else None)
+            for g in groups
+            for name, runs in g.series.items()
+        ]
+    )
+    if run_ids is not None:
+        running = sorted(
+            rc.run.id
+            for g in groups
+            for runs in g.series.values()
+            for rc in runs
+            if rc.run.id in run_ids and rc.run.status == "running"
+        )
+        if running:
+            warnings.append(f"rescore: run(s) {', '.join(map(str, running))} still running: not re-scored")
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
             duels[group.name] = head_to_head(group, ref)
+        stats[group.name] = statistics_rows(group, columns[group.name], ref, seed)
+        dashed: dict[str, list[np.ndarray]] = {}
         if rescore:
-            from .rescore import CACHE_NAME, rescore_runs
+            from .rescore import CACHE_NAME, rescore_designs, top_records
 
             # finished runs only: a running run's best design is still moving
-            pairs = [
-                (rc.run, rc.best)
+            items = [
+                (rc.run, rank, record)
                 for runs in group.series.values()
                 for rc in runs
-                if rc.run.status != "running"
+                if rc.run.status != "running" and (run_ids is None or rc.run.id in run_ids)
+                for rank, record in enumerate(top_records(rc.records, top_spec.of(rc.run.method)), 1)
             ]
-            done = rescore_runs(
-                pairs,
+            done = rescore_designs(
+                items,
                 rescore,
                 out / CACHE_NAME,
-                threads=1 if threads is None else threads,
+                fidelity=rescore_fidelity,
+                threads=nthreads,
+                workers=workers,
                 evaluator=evaluator,
                 progress=progress,
                 warnings=warnings,
             )
             rescored[group.name] = done
-            again_rows[group.name] = rescore_rows(group, done, ref)
-        series = {name: [rc.curve for rc in runs] for name, runs in group.series.items()}
-        figures[group.name] = plot_best_so_far(
-            series, out / f"{group.name}.png", title=f"{group.task} ({group.fidelity} fidelity)"
+            again_rows[group.name] = rescore_rows(group, [r for r in done if r.rank == 1], ref)
+            again_summary[group.name] = rescore_summary(group, done, ref, seed)
+            dashed = rescored_curves(group, out / CACHE_NAME, rescore, rescore_fidelity, nthreads, run_ids)
+        title = f"{group.task} ({group.fidelity} fidelity)"
+        main = {n: [rc.curve for rc in runs] for n, runs in group.series.items() if kinds[n] == "main"}
+        if not main:  # only variants or ablations: draw them all
+            main = {n: [rc.curve for rc in runs] for n, runs in group.series.items()}
+        figures[group.name] = plot_best_so_far(main, out / f"{group.name}.png", title=title, colors=colors)
+        for kind, suffix, what in EXTRA_FIGURES:
+            names = [n for n in sorted(group.series) if kinds[n] == kind]
+            if not names or len(names) == len(group.series):
+                continue
+            shown = ([ref] if ref in group.series and ref not in names else []) + names
+            figures[group.name + suffix] = plot_best_so_far(
+                {n: [rc.curve for rc in group.series[n]] for n in shown},
+                out / f"{group.name}{suffix}.png",
+                title=f"{title}: {what}",
+                colors=colors,
+            )
+        figures[group.name + "-proposals"] = plot_best_so_far(
+            {n: [rc.proposals for rc in group.series[n]] for n in main},
+            out / f"{group.name}-proposals.png",
+            title=f"{title}: every proposal counted",
+            xlabel="proposals (repeats included, the originals' accounting)",
+            colors=colors,
         )
+        if any(np.isfinite(c).any() for curves in dashed.values() for c in curves):
+            shown = [n for n in sorted(group.series) if n in dashed]
+            fid = rescore_fidelity or group.fidelity
+            figures[group.name + "-rescore"] = plot_best_so_far(
+                {n: [rc.curve for rc in group.series[n]] for n in shown},
+                out / f"{group.name}-rescore.png",
+                title=f"{title}: recorded and re-scored at {fid}",
+                colors=colors,
+                dashed={n: dashed[n] for n in shown},
+                dashed_label=f"re-scored ({fid}, {len(rescore or [])} seeds)",
+            )
         all_rows.extend(table_rows(group, every))
         candidates = [rc for runs in group.series.values() for rc in runs if rc.best is not None]
         if candidates:
@@ -451,12 +701,17 @@ def build_report(
                 + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
                 + _reach_csv(row)
             )
+    _write_statistics(out, stats, seed)
     if rescore:
+        from .rescore import EPISODE_COLUMNS, episode_rows
+
         with (out / "rescore.csv").open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(RESCORE_COLUMNS)
             for group in groups:
                 for r in rescored.get(group.name, []):
+                    if r.rank != 1:
+                        continue
                     cells = [_csv(r.recorded), _csv(r.mean), _csv(r.std), len(r.valid), len(r.rewards)]
                     writer.writerow(
                         [
@@ -469,12 +724,237 @@ def build_report(
                             *cells,
                         ]
                     )
+        every_item = [r for g in groups for r in rescored.get(g.name, [])]
+        every_item.sort(
+            key=lambda r: (r.run.task, r.run.fidelity, r.run.series, r.run.seed, r.run.id, r.rank)
+        )
+        _write_csv(out / "rescore-episodes.csv", EPISODE_COLUMNS, episode_rows(every_item, nthreads))
+        summary_rows = [row for g in groups for row in again_summary.get(g.name, [])]
+        _write_csv(
+            out / "rescore-summary.csv",
+            RESCORE_SUMMARY_COLUMNS,
+            [[_csv_cell(row.get(c)) for c in RESCORE_SUMMARY_COLUMNS] for row in summary_rows],
+        )
     markdown = out / "report.md"
     text = _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
+    text = _with_statistics(text, groups, stats, seed)
     if rescore:
-        text = _with_rescore(text, groups, again_rows, rescore)
+        text = _with_rescore(text, groups, again_rows, rescore, rescore_fidelity, again_summary, top_spec)
     markdown.write_text(text)
     return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
+
+
+#: Columns of ``rescore-summary.csv``: per task and series, the re-scored designs over its runs.
+RESCORE_SUMMARY_COLUMNS = (
+    "task",
+    "run_fidelity",
+    "series",
+    "fidelity",
+    "runs",
+    "top",
+    "recorded_mean",
+    "recorded_ci_low",
+    "recorded_ci_high",
+    "again_mean",
+    "again_ci_low",
+    "again_ci_high",
+    "best_of_top_mean",
+    "best_of_top_ci_low",
+    "best_of_top_ci_high",
+    "order_recorded",
+    "order_again",
+    "reference",
+    "pairs",
+    "mean_difference",
+    "difference_ci_low",
+    "difference_ci_high",
+    "wins",
+    "ties",
+    "losses",
+    "sign_p",
+    "permutation_p",
+)
+
+
+def rescore_summary(
+    group: Group, rescored: list[Any], reference: str | None, seed: int = 0
+) -> list[dict[str, Any]]:
+    """Per series of ``group``, over one run per seed (``per_seed``) whose best design has a valid
+    re-scored episode: the recorded best, the best design's re-scored mean (``again``) and the best
+    re-scored mean among each run's re-scored designs (``best_of_top``; the same as ``again`` when
+    one design per run was scored), each with its bootstrap 95% interval over the runs; the series'
+    order (1 = highest mean) on the recorded bests and on ``again``; and, against ``reference``,
+    ``again`` paired by seed (``glso.results.statistics.paired``)."""
+    from .statistics import paired, rng_for, summarise
+
+    by_run: dict[int, list[Any]] = {}
+    for r in rescored:
+        by_run.setdefault(r.run.id, []).append(r)
+    rows: list[dict[str, Any]] = []
+    values: dict[str, dict[int, float]] = {}
+    for name, runs in sorted(group.series.items()):
+        recorded, again, best_of = {}, {}, {}
+        top = 0
+        for s, rc in per_seed([rc for rc in runs if rc.run.id in by_run]).items():
+            mine = sorted(by_run[rc.run.id], key=lambda r: r.rank)
+            if mine[0].rank != 1 or mine[0].mean is None:
+                continue
+            top = max(top, len(mine))
+            recorded[s], again[s] = mine[0].recorded, mine[0].mean
+            best_of[s] = max(r.mean for r in mine if r.mean is not None)
+        if not again:
+            continue
+        values[name] = again
+        row: dict[str, Any] = {
+            "task": group.task,
+            "run_fidelity": group.fidelity,
+            "series": name,
+            "fidelity": mine[0].fidelity or group.fidelity,
+            "runs": len(again),
+            "top": top,
+        }
+        for key, data in (("recorded", recorded), ("again", again), ("best_of_top", best_of)):
+            summary = summarise(list(data.values()), rng_for(seed, f"{group.name}/rescore/{key}/{name}"))
+            row[f"{key}_mean"] = summary.mean
+            row[f"{key}_ci_low"], row[f"{key}_ci_high"] = summary.interval or (None, None)
+        rows.append(row)
+    for key, column in (("recorded_mean", "order_recorded"), ("again_mean", "order_again")):
+        for i, row in enumerate(sorted(rows, key=lambda r: -r[key]), 1):
+            row[column] = i
+    for row in rows:
+        row["reference"] = reference
+        if reference is None or reference not in values or row["series"] == reference:
+            continue
+        result = paired(
+            values[reference], values[row["series"]], rng_for(seed, f"{group.name}/rescore/{row['series']}")
+        ).to_dict()
+        row["pairs"] = result["pairs"]
+        row["mean_difference"] = result["mean_difference"]
+        row["difference_ci_low"], row["difference_ci_high"] = result["ci_low"], result["ci_high"]
+        for key in ("wins", "ties", "losses", "sign_p", "permutation_p"):
+            row[key] = result[key]
+    return rows
+
+
+def rescored_curves(
+    group: Group,
+    cache_path: Path,
+    seeds: list[int],
+    fidelity: str | None,
+    threads: int,
+    run_ids: frozenset[int] | None = None,
+) -> dict[str, list[np.ndarray]]:
+    """Per series, each finished run's re-scored curve: after each counted evaluation, the mean of
+    the cached episodes (``seeds``, at ``fidelity`` or the run's) of the run's best valid design so
+    far (``incumbent_hashes``); NaN where that design has not been scored with every seed (or none
+    of its episodes was valid). Series without any value are left out."""
+    from .rescore import cached_rewards, load_episodes, mujoco_version
+
+    cache = load_episodes(cache_path)
+    version = mujoco_version()
+    out: dict[str, list[np.ndarray]] = {}
+    for name, runs in group.series.items():
+        curves = []
+        for rc in runs:
+            if rc.run.status == "running" or (run_ids is not None and rc.run.id not in run_ids):
+                continue
+            means: dict[str, float] = {}
+            curve = np.full(len(rc.curve), np.nan)
+            for i, digest in enumerate(incumbent_hashes(rc.records)):
+                if digest is None:
+                    continue
+                if digest not in means:
+                    fid = fidelity or rc.run.fidelity
+                    got = cached_rewards(cache, rc.run, digest, seeds, fid, threads, version)
+                    valid = [v for v in (got or []) if v is not None]
+                    means[digest] = float(np.mean(valid)) if got is not None and valid else float("nan")
+                curve[i] = means[digest]
+            if np.isfinite(curve).any():
+                curves.append(curve)
+        if curves:
+            out[name] = curves
+    return out
+
+
+#: Columns of ``statistics.csv``: each series' mean best at each checkpoint, with its interval.
+STATISTICS_COLUMNS = (
+    "task",
+    "fidelity",
+    "accounting",
+    "at",
+    "series",
+    "seeds",
+    "n",
+    "mean",
+    "ci_low",
+    "ci_high",
+)
+#: Columns of ``paired.csv``: the reference against each series at each checkpoint, by seed.
+PAIRED_COLUMNS = (
+    "task",
+    "fidelity",
+    "accounting",
+    "at",
+    "reference",
+    "series",
+    "pairs",
+    "mean_difference",
+    "ci_low",
+    "ci_high",
+    "wins",
+    "ties",
+    "losses",
+    "sign_p",
+    "permutation_p",
+    "permutation_exact",
+)
+
+
+def _csv_cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, float):
+        return _csv(value)
+    if isinstance(value, list):
+        return " ".join(map(str, value))
+    return value
+
+
+def _write_csv(path: Path, columns: tuple[str, ...], rows: list[list[Any]]) -> None:
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(columns)
+        writer.writerows(rows)
+
+
+def _write_statistics(
+    out: Path, stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]], seed: int
+) -> None:
+    """``statistics.csv``, ``paired.csv`` and both in ``statistics.json``."""
+    from .statistics import EXACT_LIMIT, RESAMPLES
+
+    means = [row for rows, _ in stats.values() for row in rows]
+    pairs = [row for _, rows in stats.values() for row in rows]
+    _write_csv(
+        out / "statistics.csv",
+        STATISTICS_COLUMNS,
+        [[_csv_cell(r[c]) for c in STATISTICS_COLUMNS] for r in means],
+    )
+    _write_csv(out / "paired.csv", PAIRED_COLUMNS, [[_csv_cell(r[c]) for c in PAIRED_COLUMNS] for r in pairs])
+    meta = {
+        "bootstrap": {"kind": "percentile", "level": 0.95, "resamples": RESAMPLES, "seed": seed},
+        "tests": {
+            "sign": "exact one-sided binomial tail, zero differences left out",
+            "permutation": f"one-sided paired sign-flip, exact up to {EXACT_LIMIT} pairs",
+            "differences": "reference - series",
+        },
+        "accountings": {name: what for name, _, what in ACCOUNTINGS},
+    }
+    (out / "statistics.json").write_text(
+        json.dumps({**meta, "means": means, "paired": pairs}, indent=1) + "\n"
+    )
 
 
 def _reached(row: dict[str, Any]) -> list[int]:
@@ -506,28 +986,143 @@ def _rel(path: Path, base: Path) -> str:
         return str(path)
 
 
-def _with_rescore(
-    text: str, groups: list[Group], again_rows: dict[str, list[dict[str, Any]]], seeds: list[int]
-) -> str:
-    """``text`` with each task's re-scored table inserted before that task's head-to-head table
-    (or at the end of the task's section)."""
+def md(text: Any) -> str:
+    """``text`` safe in Markdown prose and table cells: brackets (``glso[default_vae.pt](init=20)``
+    would otherwise render as a link), pipes, asterisks, backticks and angle brackets escaped."""
+    out = str(text).replace("\\", "\\\\")
+    for c in "[]|*`<>":
+        out = out.replace(c, "\\" + c)
+    return out
+
+
+def _insert_before(text: str, group: Group, block: str, markers: tuple[str, ...]) -> str:
+    """``text`` with ``block`` inserted in ``group``'s section before the first of ``markers`` found
+    there (or at the section's end)."""
     sections = text.split("\n## ")
+    head = f"{group.task} ({group.fidelity} fidelity)"
+    for i, sec in enumerate(sections):
+        if sec.startswith(head + "\n"):
+            at = next((sec.find(m) for m in markers if sec.find(m) >= 0), -1)
+            sections[i] = sec + "\n" + block if at < 0 else sec[:at] + block + sec[at:]
+    return "\n## ".join(sections)
+
+
+def _ci(summary_mean: float | None, lo: float | None, hi: float | None, n: int | None = None) -> str:
+    if summary_mean is None:
+        return "-"
+    text = _fmt(summary_mean)
+    if lo is not None and hi is not None:
+        text += f" [{lo:.4f}, {hi:.4f}]"
+    return text + (f" ({n})" if n is not None else "")
+
+
+def _p(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def statistics_markdown(
+    group: Group, means: list[dict[str, Any]], pairs: list[dict[str, Any]], seed: int
+) -> list[str]:
+    """The lines of a group's statistics section (``statistics_rows``' rows)."""
+    from .statistics import RESAMPLES
+
+    if not means:
+        return []
+    checkpoints = sorted({r["at"] for r in means})
+    lines = [
+        "Statistics: the mean best reward after n evaluations over the seeds that reached n (one run "
+        f"per seed), with a percentile bootstrap 95% interval ({RESAMPLES} resamples, seed {seed}; "
+        "none for one seed; with 3 seeds it describes the seeds more than it bounds the method) and "
+        "the seeds counted in (parentheses), under both budget accountings: evaluations with repeats "
+        "free (the budget these runs were given) and every proposal counted, repeats included (the "
+        "originals' accounting; resampled invalid designs count in neither). Also in statistics.csv, "
+        "paired.csv and statistics.json.",
+        "",
+    ]
+    for accounting, _, what in ACCOUNTINGS:
+        rows = [r for r in means if r["accounting"] == accounting]
+        lines += [
+            f"Mean best, {what}:",
+            "",
+            "| series | seeds | " + " | ".join(f"{n}" for n in checkpoints) + " |",
+            "|---|---|" + "---|" * len(checkpoints),
+        ]
+        for name in sorted({r["series"] for r in rows}):
+            cells = {r["at"]: r for r in rows if r["series"] == name}
+            seeds = next(iter(cells.values()))["seeds"]
+            shown = " | ".join(
+                _ci(cells[n]["mean"], cells[n]["ci_low"], cells[n]["ci_high"], cells[n]["n"])
+                for n in checkpoints
+            )
+            lines.append(f"| {md(name)} | {seeds} | {shown} |")
+        lines.append("")
+        mine = [r for r in pairs if r["accounting"] == accounting]
+        if mine:
+            ref = mine[0]["reference"]
+            lines += [
+                f"Paired by seed, {what}: {md(ref)} - series after n, the mean difference with its "
+                "bootstrap 95% interval, wins / ties / losses of the reference, the exact one-sided "
+                "sign test p and the one-sided paired permutation p (exact; with n pairs neither can "
+                "be below 2^-n: 0.125 for 3).",
+                "",
+                "| series | n | pairs | mean difference [95% CI] | w/t/l | sign p | permutation p |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for r in mine:
+                perm = _p(r["permutation_p"]) + ("" if r["permutation_exact"] else " (sampled)")
+                lines.append(
+                    f"| {md(r['series'])} | {r['at']} | {r['pairs']} "
+                    f"| {_ci(r['mean_difference'], r['ci_low'], r['ci_high'])} "
+                    f"| {r['wins']}/{r['ties']}/{r['losses']} | {_p(r['sign_p'])} | {perm} |"
+                )
+            lines.append("")
+    return lines
+
+
+def _with_statistics(
+    text: str,
+    groups: list[Group],
+    stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]],
+    seed: int,
+) -> str:
+    for group in groups:
+        means, pairs = stats.get(group.name, ([], []))
+        lines = statistics_markdown(group, means, pairs, seed)
+        if lines:
+            text = _insert_before(
+                text, group, "\n".join(lines) + "\n", ("Best design: ", "Best design of each")
+            )
+    return text
+
+
+def _with_rescore(
+    text: str,
+    groups: list[Group],
+    again_rows: dict[str, list[dict[str, Any]]],
+    seeds: list[int],
+    fidelity: str | None = None,
+    summary: dict[str, list[dict[str, Any]]] | None = None,
+    top: Any = None,
+) -> str:
+    """``text`` with each task's re-scored tables inserted before that task's head-to-head table
+    (or before its statistics, or at the end of the task's section)."""
     for group in groups:
         rows = [r for r in again_rows.get(group.name, []) if r["runs"] or r["no_valid"]]
         if not rows:  # no finished run on this task yet
             continue
+        fid = fidelity or group.fidelity
         ref = rows[0]["reference"]
         if ref is not None and not any(r["series"] == ref for r in rows):
             ref = None  # the reference has no run on this task
         table = [
             "Best designs scored again: each finished run's best design evaluated with "
-            f"{len(seeds)} other MPPI seeds ({', '.join(map(str, seeds))}); recorded = the run's best "
-            "reward (one episode, the maximum of the search), again = the mean of the new valid "
-            "episodes; cells: mean [min, max] over the runs with a valid new episode (runs with none: "
-            "counted under invalid). "
+            f"{len(seeds)} other MPPI seeds ({', '.join(map(str, seeds))}) at {fid} fidelity; recorded = "
+            f"the run's best reward (one episode at {group.fidelity}, the maximum of the search), again = "
+            "the mean of the new valid episodes; cells: mean [min, max] over the runs with a valid new "
+            "episode (runs with none: counted under invalid). "
             + (
-                f"Against {ref}: the re-scored means of runs paired by seed at the same evaluation count "
-                f"(wins / ties / losses of {ref}; difference = {ref} - other)."
+                f"Against {md(ref)}: the re-scored means of runs paired by seed at the same evaluation "
+                f"count (wins / ties / losses of {md(ref)}; difference = {md(ref)} - other)."
                 if ref
                 else ""
             ),
@@ -543,7 +1138,7 @@ def _with_rescore(
             if row["no_valid"]:
                 invalid += f" ({row['no_valid']} run(s) with none valid)"
             line = (
-                f"| {row['series']} | {row['runs']} | {_cell(row['recorded'])} | {_cell(row['again'])} "
+                f"| {md(row['series'])} | {row['runs']} | {_cell(row['recorded'])} | {_cell(row['again'])} "
                 f"| {_cell(gap)} | {sd} | {invalid} |"
             )
             if ref:
@@ -555,16 +1150,46 @@ def _with_rescore(
                         f"| {_fmt(row['difference'])} |"
                     )
             table.append(line)
-        block = "\n".join(table) + "\n\n"
-        head = f"{group.task} ({group.fidelity} fidelity)"
-        for i, sec in enumerate(sections):
-            if sec.startswith(head + "\n"):
-                marker = "Head to head: "
-                at = sec.find(marker)
-                if at < 0:
-                    at = sec.find("Best design: ")
-                sections[i] = sec + "\n" + block if at < 0 else sec[:at] + block + sec[at:]
-    return "\n## ".join(sections)
+        table.append("")
+        mine = (summary or {}).get(group.name, [])
+        if mine:
+            order_holds = [r["series"] for r in sorted(mine, key=lambda r: r["order_recorded"])] == [
+                r["series"] for r in sorted(mine, key=lambda r: r["order_again"])
+            ]
+            table += [
+                f"Re-scored at {fid}, with intervals (one run per seed; designs per run: "
+                f"--rescore-top {top if top is not None else 1}): the recorded best, its design's mean "
+                f"over the {len(seeds)} new episodes (again) and the best such mean among each run's "
+                "re-scored designs (best of top), each as the mean over the runs with a percentile "
+                "bootstrap 95% interval; the series' order on each (1 = highest); against the "
+                "reference, again paired by seed (reference - series, exact one-sided sign and "
+                "permutation p). The order of the series on the recorded bests "
+                + ("holds" if order_holds else "does not hold")
+                + f" on the re-scored means at {fid}.",
+                "",
+                "| series | runs | recorded best [95% CI] | again [95% CI] | best of top [95% CI] "
+                "| order recorded / again | pairs | difference [95% CI] | w/t/l | sign p | permutation p |",
+                "|---|---|---|---|---|---|---|---|---|---|---|",
+            ]
+            for r in sorted(mine, key=lambda r: r["order_again"]):
+                paired_cells = "- | - | - | - | -"
+                if r.get("pairs"):
+                    diff = _ci(r["mean_difference"], r["difference_ci_low"], r["difference_ci_high"])
+                    wtl = f"{r['wins']}/{r['ties']}/{r['losses']}"
+                    paired_cells = (
+                        f"{r['pairs']} | {diff} | {wtl} | {_p(r['sign_p'])} | {_p(r['permutation_p'])}"
+                    )
+                table.append(
+                    f"| {md(r['series'])} | {r['runs']} "
+                    f"| {_ci(r['recorded_mean'], r['recorded_ci_low'], r['recorded_ci_high'])} "
+                    f"| {_ci(r['again_mean'], r['again_ci_low'], r['again_ci_high'])} "
+                    f"| {_ci(r['best_of_top_mean'], r['best_of_top_ci_low'], r['best_of_top_ci_high'])} "
+                    f"| {r['order_recorded']} / {r['order_again']} | {paired_cells} |"
+                )
+            table.append("")
+        block = "\n".join(table) + "\n"
+        text = _insert_before(text, group, block, ("Head to head: ", "Statistics: ", "Best design: "))
+    return text
 
 
 def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> list[str]:
@@ -580,7 +1205,7 @@ def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -
     for row in rows:
         evals = "/".join(str(e) for e in row["evaluations"])
         cells = " | ".join(_cell(row[f"at_{b}"]) for b in budgets)
-        line = f"| {row['series']} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
+        line = f"| {md(row['series'])} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
         line += f" {_cell(row['anytime'])} |" if horizon else ""
         line += f" {_reach_cell(row)} |" if target else ""
         lines.append(line)
@@ -599,7 +1224,7 @@ def head_to_head_markdown(duels: list[dict[str, Any]]) -> list[str]:
     if not duels:
         return []
     lines = [
-        f"Head to head: {duels[0]['reference']} against each series, seed by seed at the evaluation "
+        f"Head to head: {md(duels[0]['reference'])} against each series, seed by seed at the evaluation "
         "count both runs reached (wins / ties / losses of the reference; difference = reference best - "
         "other best), on the best reward and on the anytime score over that count.",
         "",
@@ -611,7 +1236,7 @@ def head_to_head_markdown(duels: list[dict[str, Any]]) -> list[str]:
         at = "-" if d["at"] is None else str(d["at"])
         wtl = f"{d['anytime_wins']}/{d['anytime_ties']}/{d['anytime_losses']}"
         lines.append(
-            f"| {d['series']} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
+            f"| {md(d['series'])} | {d['seeds']} | {at} | {d['wins']} | {d['ties']} | {d['losses']} "
             f"| {_fmt(d['mean_difference'])} | {wtl} | {_fmt(d['anytime_mean_difference'])} |"
         )
     return [*lines, ""]
@@ -636,10 +1261,16 @@ def _markdown(
         "",
         "Curves: best reward so far against evaluations (the budget's count: repeats of an already "
         "evaluated design and resampled invalid designs excluded), the mean over seeds as a line and the "
-        "min-max over seeds as a band. Table cells: mean [min, max] of the best reward after that many "
-        "evaluations over the seeds that reached it; '-' where no seed did. Anytime: the best reward so "
-        "far averaged over evaluations 1 to N (the area under the curve over N), over the seeds that "
-        "reached N; it rewards finding good designs early as well as finding them.",
+        "min-max over seeds as a band, each series over its longest seed: where a seed ends (an "
+        "unfinished or stalled run) it drops out, so the mean after that is over fewer seeds (the legend "
+        "gives the seeds' lengths where they differ). Each series has one colour in every figure; the "
+        "dashed grey line is 4.0, the reward of a design that stands still. The ablations (a method with "
+        "another model than the reference's: the paper's Fig. 5) and series with changed options have "
+        "figures of their own beside the reference; a second figure counts every proposal, repeats "
+        "included (the originals' accounting). Table cells: mean [min, max] of the best reward after "
+        "that many evaluations over the seeds that reached it; '-' where no seed did. Anytime: the best "
+        "reward so far averaged over evaluations 1 to N (the area under the curve over N), over the "
+        "seeds that reached N; it rewards finding good designs early as well as finding them.",
         "",
     ]
     if not groups:
@@ -647,6 +1278,14 @@ def _markdown(
     for group in groups:
         lines += [f"## {group.task} ({group.fidelity} fidelity)", ""]
         lines += [f"![best so far on {group.task}]({_rel(figures[group.name], out)})", ""]
+        for suffix, what in (
+            ("-ablations", "ablations"),
+            ("-variants", "changed options"),
+            ("-proposals", "every proposal counted"),
+            ("-rescore", "recorded and re-scored"),
+        ):
+            if group.name + suffix in figures:
+                lines += [f"![{what} on {group.task}]({_rel(figures[group.name + suffix], out)})", ""]
         mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
         lines += curve_table_markdown(mine, columns[group.name])
         lines += head_to_head_markdown(duels.get(group.name, []))
@@ -655,7 +1294,7 @@ def _markdown(
             rec, run = files["record"], files["run"]
             validity = "valid" if rec.valid else f"invalid: {rec.reason}"
             lines += [
-                f"Best design: reward {_fmt(rec.reward)} ({validity}), run {run.id} ({run.series}, seed "
+                f"Best design: reward {_fmt(rec.reward)} ({validity}), run {run.id} ({md(run.series)}, seed "
                 f"{run.seed}), evaluation {rec.eval_index}, canonical hash `{rec.design_hash}`.",
                 "",
             ]
@@ -694,7 +1333,7 @@ def _markdown(
                     shown = f'<img src="{_rel(files["image"], out)}" width="160"> ' + shown
                 validity = "" if rec.valid else f" ({rec.reason})"
                 lines.append(
-                    f"| {name} | {_fmt(rec.reward)}{validity} | {run.id} ({run.seed}), {rec.eval_index} "
+                    f"| {md(name)} | {_fmt(rec.reward)}{validity} | {run.id} ({run.seed}), {rec.eval_index} "
                     f"| {links} | {shown} |"
                 )
             lines.append("")
@@ -706,7 +1345,7 @@ def _markdown(
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for run in store.list_runs():
         lines.append(
-            f"| {run.id} | {run.series} | {run.task} | {run.fidelity} | {run.seed} "
+            f"| {run.id} | {md(run.series)} | {run.task} | {run.fidelity} | {run.seed} "
             f"| {run.n_counted}/{run.budget} "
             f"| {run.n_records} | {_fmt(run.best_reward)} | {run.status} |"
         )

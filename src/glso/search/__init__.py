@@ -3,7 +3,9 @@
 Built-in methods (``glso.search.base.get_method``):
 
 * ``glso`` -- GLSO's Bayesian optimisation in a VAE's latent space (``glso.search.latent_bo``);
-* ``random`` -- random grammar derivations (``glso.search.random_search``).
+* ``random`` -- random grammar derivations (``glso.search.random_search``);
+* ``latent-random`` -- glso's prior-only control: uniform latent points decoded, no BO
+  (``glso.search.latent_random``).
 
 Other methods register a ``MethodSpec`` with ``register_method``; nothing else needs to change.
 """
@@ -66,6 +68,20 @@ register_method(
         compatible=GLSO_COMPATIBLE,
     )
 )
+#: Options of the ``latent-random`` method (``glso.search.latent_random``): the box's half-width.
+LATENT_RANDOM_DEFAULTS = {"bound": 3.0}
+
+register_method(
+    MethodSpec(
+        name="latent-random",
+        factory="glso.search.latent_random:make_searcher",
+        description="uniform latent points decoded, no BO: glso's initial points continued to the budget",
+        invalid_policy="glso",
+        counts_invalid=True,
+        uses_model=True,
+        defaults=LATENT_RANDOM_DEFAULTS,
+    )
+)
 register_method(
     MethodSpec(
         name="random",
@@ -80,6 +96,7 @@ register_method(
 
 __all__ = [
     "GLSO_DEFAULTS",
+    "LATENT_RANDOM_DEFAULTS",
     "Candidate",
     "LatentDecoder",
     "MethodSpec",
