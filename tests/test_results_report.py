@@ -648,3 +648,30 @@ def test_curves_run_over_each_series_longest_seed_with_fixed_colours():
     dashed = lines["random, re-scored"]
     assert dashed.get_linestyle() == "--" and np.isnan(dashed.get_ydata()[:100]).all()
     plt.close(fig)
+
+
+def test_series_kinds_pick_each_figure():
+    from glso.results.report import Group, RunCurve, series_kinds
+
+    def series(method, model="", options=None):
+        run = SimpleNamespace(method=method, model=model, options=options or {}, seed=0, id=0)
+        return [RunCurve(run, np.zeros(1), None)]
+
+    group = Group("flat", "fast")
+    group.series["glso[default_vae.pt]"] = series("glso", "default_vae.pt@abc")
+    group.series["glso[nopred.pt]"] = series("glso", "nopred.pt@def")
+    group.series["glso[default_vae.pt](novel_tries=30)"] = series(
+        "glso", "default_vae.pt@abc", {"novel_tries": 30}
+    )
+    group.series["ghs(num_iterations=200)"] = series(
+        "ghs", options={"num_iterations": 200}
+    )  # as the study runs it
+    group.series["latent-random[default_vae.pt]"] = series("latent-random", "default_vae.pt@abc")
+    kinds = series_kinds([group], "default_vae.pt")
+    assert kinds == {
+        "glso[default_vae.pt]": "main",
+        "glso[nopred.pt]": "ablation",
+        "glso[default_vae.pt](novel_tries=30)": "variant",
+        "ghs(num_iterations=200)": "main",
+        "latent-random[default_vae.pt]": "main",
+    }

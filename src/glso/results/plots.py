@@ -77,9 +77,11 @@ def series_colors(series: Sequence[tuple[str, str | None]]) -> dict[str, str]:
     (and plain series of methods without a colour) get ``EXTRA_COLORS`` in the order of their sorted
     names, so the same report gives every series the same colour in every figure."""
     out: dict[str, str] = {}
-    for name, method in series:
-        if method is not None and method in METHOD_COLORS:
-            out.setdefault(name, METHOD_COLORS[method])
+    taken: set[str] = set()
+    for name, method in sorted(set(series), key=lambda item: (item[0], item[1] or "")):
+        if method is not None and method in METHOD_COLORS and method not in taken and name not in out:
+            out[name] = METHOD_COLORS[method]  # (a method's second plain series: an extra colour)
+            taken.add(method)
     rest = sorted({name for name, _ in series} - set(out))
     for i, name in enumerate(rest):
         out[name] = EXTRA_COLORS[i % len(EXTRA_COLORS)]

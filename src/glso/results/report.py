@@ -396,14 +396,25 @@ def series_slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
 
 
-def series_kind(run: Any, default_model: str | None) -> str:
+def series_kind(run: Any, default_model: str | None, plain: bool = True) -> str:
     """Which figure a run's series is drawn in: ``ablation`` (a model other than ``default_model``,
-    e.g. glso with the nopred or nogram VAE: the paper's Fig. 5), ``variant`` (changed options) or
-    ``main`` (the method as it ships: the paper's Fig. 4)."""
+    e.g. glso with the nopred or nogram VAE: the paper's Fig. 5), ``variant`` (changed options, when
+    ``plain``: its method also has a series without changed options) or ``main`` (the method as it
+    ships, or as the study runs it: the paper's Fig. 4)."""
     model = run.model.split("@")[0] if getattr(run, "model", "") else ""
     if model and model != default_model:
         return "ablation"
-    return "variant" if getattr(run, "options", None) else "main"
+    return "variant" if getattr(run, "options", None) and plain else "main"
+
+
+def series_kinds(groups: list[Group], default_model: str | None) -> dict[str, str]:
+    """``series_kind`` of every series of the report: a method whose every series has changed
+    options (GHS with the study's ``num_iterations``) keeps them in the main figure."""
+    runs = {name: rcs[0].run for g in groups for name, rcs in g.series.items()}
+    plain = {
+        run.method for run in runs.values() if not run.options and series_kind(run, default_model) == "main"
+    }
+    return {name: series_kind(run, default_model, run.method in plain) for name, run in runs.items()}
 
 
 def _default_model(groups: list[Group], reference: str | None) -> str | None:
@@ -549,7 +560,7 @@ def build_report(
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
     default_model = _default_model(groups, reference)
-    kinds = {name: series_kind(runs[0].run, default_model) for g in groups for name, runs in g.series.items()}
+    kinds = series_kinds(groups, default_model)
     colors = series_colors(
         [
             (name, runs[0].run.method if kinds[name] == "main" else None)
@@ -1373,6 +1384,10 @@ __all__ = [
     "head_to_head_markdown",
     "random_level",
     "rescore_rows",
+    "series_kind",
+    "series_kinds",
     "series_slug",
+    "statistics_rows",
     "table_rows",
+    "uses_original_budget",
 ]
