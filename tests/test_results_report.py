@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -675,3 +676,53 @@ def test_series_kinds_pick_each_figure():
         "ghs(num_iterations=200)": "main",
         "latent-random[default_vae.pt]": "main",
     }
+
+
+@pytest.mark.skipif(os.name != "posix", reason="needs POSIX signals")
+def test_report_killed_with_sigkill_resumes_its_rescoring(tmp_path):
+    """`glso report --rescore` killed -9 mid-way and run again: every episode is in the cache once
+    (none evaluated twice), and the episode file has them all."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    db = tmp_path / "g.sqlite"
+    with Store(db) as store:
+        for seed in (0, 1):
+            Runner(store, RunConfig("random", "flat", 3, seed=seed, fidelity="smoke", threads=1)).run()
+    out = tmp_path / "r"
+    args = [sys.executable, "-m", "glso", "report", "--db", str(db), "-o", str(out), "--no-video",
+            "--no-series-designs", "--rescore", "6", "--rescore-top", "3"]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cache = out / "rescore.jsonl"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if cache.exists() and len(cache.read_text().splitlines()) >= 3:
+            proc.send_signal(signal.SIGKILL)
+            break
+        time.sleep(0.01)
+    proc.wait(timeout=60)
+    if proc.returncode != -signal.SIGKILL:
+        pytest.skip("the report finished before it could be killed")
+
+    def keys() -> list[str]:
+        out = []
+        for line in cache.read_text().splitlines():
+            try:
+                entry = json.loads(line)
+            except ValueError:
+                continue  # a line the kill tore
+            out.append(json.dumps({k: v for k, v in entry.items() if k not in ("reward", "reason")}))
+        return out
+
+    before = keys()
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    after = keys()
+    assert len(after) == len(set(after)) and after[: len(before)] == before  # nothing evaluated twice
+    rows = list(csv.DictReader((out / "rescore-episodes.csv").open()))
+    distinct = {(r["design_hash"], r["mppi_seed"]) for r in rows}
+    assert len(after) == len(distinct) > len(before)
+    assert done.stderr.count("rescore:") == len(distinct) - len(before)  # only the missing episodes
