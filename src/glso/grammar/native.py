@@ -44,7 +44,15 @@ from glso.grammar.graph import (
 )
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
 
-__all__ = ["FORMAT_VERSION", "parse_native", "read_native", "write_native"]
+__all__ = [
+    "FORMAT_VERSION",
+    "TomlPositions",
+    "field_name",
+    "load_toml",
+    "parse_native",
+    "read_native",
+    "write_native",
+]
 
 FORMAT_VERSION = 1
 
@@ -58,23 +66,27 @@ def read_native(path: str | Path) -> Grammar:
 
 def parse_native(text: str, path: str = "<string>") -> Grammar:
     """Parse the text of a native grammar; ``path`` is used in messages and as the default name."""
+    return _Reader(text, path).grammar(load_toml(text, path))
+
+
+def load_toml(text: str, path: str, error: type[Exception] = GrammarError) -> dict[str, Any]:
+    """``tomllib.loads(text)``; invalid TOML raises ``error`` with one line ``path:line:column: ...``.
+
+    Shared with glso's other strict TOML readers (task files), as is ``TomlPositions``."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         # tomllib's message ends with "(at line L, column C)"; put the position in front.
         msg = str(exc)
         m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", msg)
         if m:
-            raise GrammarError(
-                located(path, int(m[1]), int(m[2]), f"invalid TOML: {msg[: m.start()]}")
-            ) from None
+            raise error(located(path, int(m[1]), int(m[2]), f"invalid TOML: {msg[: m.start()]}")) from None
         m = re.search(r"\s*\(at end of document\)$", msg)
         if m:
-            raise GrammarError(
+            raise error(
                 located(path, text.count("\n") + 1, None, f"invalid TOML: {msg[: m.start()]}")
             ) from None
-        raise GrammarError(located(path, None, None, f"invalid TOML: {msg}")) from None
-    return _Reader(text, path).grammar(data)
+        raise error(located(path, None, None, f"invalid TOML: {msg}")) from None
 
 
 # --------------------------------------------------------------------------------------------------
@@ -248,6 +260,10 @@ class _Positions:
                 self._keyval(table)
 
 
+#: The line scanner, for glso's other strict TOML readers (task files): ``TomlPositions(text).line(path)``.
+TomlPositions = _Positions
+
+
 # --------------------------------------------------------------------------------------------------
 # Reading
 
@@ -299,6 +315,11 @@ class _Fail(Exception):
         super().__init__(message)
         self.path = path
         self.message = message
+
+
+def field_name(path: Path_) -> str:
+    """A value's path as a field name: ``rule[2].nodes``."""
+    return _field(path)
 
 
 def _field(path: Path_) -> str:

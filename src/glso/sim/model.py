@@ -153,6 +153,15 @@ def add_base_sensors(doc: MjcfDocument, parts: RobotParts) -> None:
     ET.SubElement(sensor, "framelinvel", name="base_vel", objtype="site", objname=parts.com_site)
 
 
+def add_power_sensors(doc: MjcfDocument, parts: RobotParts) -> None:
+    """After the base sensors: ``actuatorfrc`` of every actuator, then ``actuatorvel`` of every
+    actuator (DOF order), so that ``sensordata[9:9+n] . sensordata[9+n:9+2n]`` is the motors' power."""
+    sensor = doc.section("sensor")
+    for kind in ("actuatorfrc", "actuatorvel"):
+        for name in parts.actuators:
+            ET.SubElement(sensor, kind, name=f"{kind}_{name}", actuator=name)
+
+
 def add_terrain(
     doc: MjcfDocument, terrain: Terrain, parts: RobotParts, floor_planes: bool = True
 ) -> list[str]:
@@ -163,7 +172,7 @@ def add_terrain(
     names = []
     for k, box in enumerate(terrain.boxes):
         names.append(f"terrain{k}")
-        if box.floor and floor_planes:
+        if box.floor and floor_planes and not box.rotated:
             # A plane at the slab's top face: the same contacts wherever the robot can be (within
             # the slab's extents), and cheaper capsule-plane collision tests than capsule-box.
             cx, _, cz = box.centre
@@ -187,6 +196,8 @@ def add_terrain(
                 size=fmt(*box.mj_half_extents),
                 material=TERRAIN_MATERIAL,
             )
+            if box.rotated:
+                geom.set("quat", fmt(*box.quat))
         _set_terrain_friction(geom, box.friction, parts)
     if terrain.heightfield is not None:
         field_ = terrain.heightfield
@@ -288,8 +299,10 @@ def model_xml(
     motor: MotorModel | None = None,
     options: SimOptions | None = None,
     name: str = "glso",
+    power_sensors: bool = False,
 ) -> tuple[str, RobotParts]:
-    """The MJCF of ``robot`` (root COM at ``init_pos``, facing +x) on ``terrain``."""
+    """The MJCF of ``robot`` (root COM at ``init_pos``, facing +x) on ``terrain``; with
+    ``power_sensors`` the sensors of ``add_power_sensors`` follow the base sensors."""
     options = options or SimOptions()
     motor = motor or MotorModel(timestep=options.timestep)
     doc = new_robot_document(name, motor)
@@ -297,6 +310,8 @@ def model_xml(
     _add_scenery(doc, options)
     parts = add_robot(doc, robot, com=init_pos, quat=PLACEMENT_QUAT, motor=motor)
     add_base_sensors(doc, parts)
+    if power_sensors:
+        add_power_sensors(doc, parts)
     if terrain is not None:
         add_terrain(doc, terrain, parts)
     return doc.to_string(), parts
@@ -311,6 +326,7 @@ def build_model(
     motor: MotorModel | None = None,
     options: SimOptions | None = None,
     name: str = "glso",
+    power_sensors: bool = False,
 ) -> SimModel:
     """Compile ``robot`` on ``terrain`` (a ``Terrain``, a terrain name drawn with ``seed``, or None).
 
@@ -323,7 +339,15 @@ def build_model(
         from glso.sim.presim import presimulate
 
         init_pos = presimulate(robot, motor=motor, options=options).init_pos
-    xml, parts = model_xml(robot, terrain, init_pos=init_pos, motor=motor, options=options, name=name)
+    xml, parts = model_xml(
+        robot,
+        terrain,
+        init_pos=init_pos,
+        motor=motor,
+        options=options,
+        name=name,
+        power_sensors=power_sensors,
+    )
     model = compile_xml(xml)
     return _index(model, robot, terrain, parts, init_pos, xml)
 
