@@ -39,6 +39,9 @@ _EXPORTS = {
     "EvalResult": "glso.control.evaluate",
     "get_task": "glso.control.task",
     "TASKS": "glso.control.task",
+    "Task": "glso.control.task",
+    "register_task": "glso.control.task",
+    "load_task_file": "glso.control.task",
     # search and results
     "RunConfig": "glso.search.runner",
     "Runner": "glso.search.runner",

@@ -166,13 +166,33 @@ class Prepared:
         return self.sim.make_data()
 
 
-def task_reward(task: Task) -> RewardFn:
-    """The task's dot-product objective as a vectorised function of sensor data."""
-    from glso.sim.model import reward_weights
+def task_reward(task: Task, n_dofs: int = 0) -> RewardFn:
+    """The task's dot-product objective as a vectorised function of sensor data.
 
-    return linear_sensor_reward(
+    With a ``power_weight`` or an ``energy_weight`` the model carries the power sensors
+    (``glso.sim.model.add_power_sensors`` of ``n_dofs`` motors) and the reward adds
+    ``power_weight * sum(force * velocity) - energy_weight * sum(|force * velocity|)``."""
+    from glso.sim.model import N_BASE_SENSORDATA, reward_weights
+
+    linear = linear_sensor_reward(
         reward_weights(task.base_dir_weight, task.base_up_weight, task.base_vel_weight)
     )
+    if not task.uses_power or n_dofs == 0:
+        return linear
+    signed, charge = float(task.power_weight), float(task.energy_weight)
+    frc = slice(N_BASE_SENSORDATA, N_BASE_SENSORDATA + n_dofs)
+    vel = slice(N_BASE_SENSORDATA + n_dofs, N_BASE_SENSORDATA + 2 * n_dofs)
+
+    def reward(sensordata: np.ndarray) -> np.ndarray:
+        power = sensordata[..., frc] * sensordata[..., vel]
+        out = linear(sensordata)
+        if signed:
+            out = out + signed * np.sum(power, axis=-1)
+        if charge:
+            out = out - charge * np.sum(np.abs(power), axis=-1)
+        return out
+
+    return reward
 
 
 def prepare(
@@ -200,16 +220,16 @@ def prepare(
         return prepared
     sim = build_model(
         robot,
-        task.terrain,
+        task.build_terrain(),
         init_pos=presim.init_pos,
-        seed=task.terrain_seed,
         motor=motor,
         options=options,
+        power_sensors=task.uses_power,
     )
     if model_hook is not None:
         model_hook(sim.model)
     prepared.sim = sim
-    prepared.reward_fn = task_reward(task)
+    prepared.reward_fn = task_reward(task, robot.n_dofs)
     return prepared
 
 
