@@ -13,13 +13,15 @@ from glso.errors import GlsoError, SimulationError
 from .app import app
 
 DesignArg = Annotated[Path, typer.Argument(help="Design file (JSON, see `glso derive`).")]
-TaskOpt = Annotated[
-    str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped or hill.")
-]
+TASK_HELP = "flat, frozen, ridged, wall, gap, stepped, hill, a registered task or a task file (.toml)."
+TaskOpt = Annotated[str, typer.Option("--task", "-t", help=TASK_HELP)]
 TerrainSeedOpt = Annotated[
-    int,
+    int | None,
     typer.Option(
-        "--terrain-seed", min=0, max=2**32 - 1, help="Seed of the task's random terrain (default 0)."
+        "--terrain-seed",
+        min=0,
+        max=2**32 - 1,
+        help="Seed of the task's random terrain (default: the task's, 0 for the built-in tasks).",
     ),
 ]
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -40,7 +42,7 @@ def _load(design: Path) -> Any:
     return robot
 
 
-def _check_task(task: str, terrain_seed: int):
+def _check_task(task: str, terrain_seed: int | None):
     from glso.control.task import get_task
 
     return get_task(task, terrain_seed)
@@ -114,7 +116,7 @@ def evaluate_cmd(
             help="reject (reward null for invalid designs) or glso (3.8 self-collision, 4.0 blow-up).",
         ),
     ] = "reject",
-    terrain_seed: TerrainSeedOpt = 0,
+    terrain_seed: TerrainSeedOpt = None,
     seeds: Annotated[
         str | None,
         typer.Option(
@@ -277,7 +279,7 @@ def replay_cmd(
         Path | None, typer.Option("--video", help="Write a video of the replay (.mp4 or .gif).")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-    terrain_seed: TerrainSeedOpt = 0,
+    terrain_seed: TerrainSeedOpt = None,
 ) -> None:
     """Re-run a saved input sequence open-loop and report its reward."""
     import time
@@ -329,9 +331,10 @@ def render_cmd(
     design: DesignArg,
     output: Annotated[Path, typer.Option("--output", "-o", help="Image file (.png).")],
     task: Annotated[
-        str | None, typer.Option("--task", "-t", help="Show the design on this task's terrain.")
+        str | None,
+        typer.Option("--task", "-t", help="Show the design on this task's terrain (a name or a task file)."),
     ] = None,
-    terrain_seed: TerrainSeedOpt = 0,
+    terrain_seed: TerrainSeedOpt = None,
 ) -> None:
     """Render a still image of a design at rest."""
     from glso.control.evaluate import prepare

@@ -724,7 +724,7 @@ def latent_smoothness_cmd(
 
     wanted = None if methods.strip() == "all" else split_list(methods, "methods")
     # unknown names are errors, as in the other commands (not an empty selection)
-    task = get_task(task).name
+    task = get_task(task).key
     fidelity = get_fidelity(fidelity).name if fidelity is not None else None
     wanted = [get_method(m).name for m in wanted] if wanted is not None else None
     designs, rewards = _evaluated_designs(db, task, wanted, fidelity, max_run)

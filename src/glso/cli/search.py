@@ -172,11 +172,34 @@ def _print_outcome(outcome: dict[str, Any]) -> None:
         print(f"warning: {warning}")
 
 
+TaskFilesOpt = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--task",
+        "-t",
+        help="Task file (.toml) of runs on a file task (name@hash), to render or re-check them; repeatable.",
+    ),
+]
+
+
+def _load_task_files(paths: list[Path] | None) -> None:
+    """Read task files so that the runs on their tasks (``name@digest``) resolve in this process."""
+    from glso.control.task import load_task_file
+
+    for path in paths or []:
+        load_task_file(path)
+
+
 @app.command("optimize")
 def optimize_cmd(
     method: Annotated[str, typer.Option("--method", "-m", help="Search method: glso, random, ...")],
     task: Annotated[
-        str, typer.Option("--task", "-t", help="flat, frozen, ridged, wall, gap, stepped, hill.")
+        str,
+        typer.Option(
+            "--task",
+            "-t",
+            help="flat, frozen, ridged, wall, gap, stepped, hill, a registered task or a .toml file.",
+        ),
     ],
     budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations (designs simulated) to spend.")],
     seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
@@ -391,10 +414,13 @@ def runs_verify_cmd(
         str | None, typer.Option("--steps", help="Comma-separated steps to check instead.")
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the random choice of records.")] = 0,
+    task_files: TaskFilesOpt = None,
 ) -> None:
     """Evaluate stored records of a run again and check that reward and MPPI inputs reproduce exactly."""
     from glso.results.store import Store
     from glso.search.verify import pick_records, verify_records
+
+    _load_task_files(task_files)
 
     wanted = None
     if steps is not None:
@@ -456,10 +482,13 @@ def report_cmd(
         int | None,
         typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default 1)."),
     ] = None,
+    task_files: TaskFilesOpt = None,
 ) -> None:
     """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
+
+    _load_task_files(task_files)
 
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
     if output.exists() and not output.is_dir():

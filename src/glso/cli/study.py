@@ -216,7 +216,9 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
 @app.command("study")
 def study_cmd(
     ctx: typer.Context,
-    tasks: Annotated[str, typer.Option("--tasks", help="Comma-separated tasks.")] = DEFAULT_TASKS,
+    tasks: Annotated[
+        str, typer.Option("--tasks", help="Comma-separated tasks: names or task files (.toml).")
+    ] = DEFAULT_TASKS,
     methods: Annotated[
         str, typer.Option("--methods", help="Comma-separated methods; glso:MODEL uses another VAE.")
     ] = DEFAULT_METHODS,
@@ -262,7 +264,7 @@ def study_cmd(
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.control.fidelity import get_fidelity
-    from glso.control.task import get_task
+    from glso.control.task import task_argument
 
     if plan is not None:
         grid_options = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "sets", "max_stall")
@@ -274,7 +276,7 @@ def study_cmd(
         if given:
             raise GlsoError(f"--plan {plan}: the plan file defines the grid; drop {', '.join(given)}")
     else:
-        task_list = [get_task(t).name for t in split_list(tasks, "tasks")]
+        task_list = [task_argument(t) for t in split_list(tasks, "tasks")]
         method_list = split_list(methods, "methods")
         seed_list = parse_seeds(seeds)
         for items, what in ((task_list, "tasks"), (method_list, "methods"), (seed_list, "seeds")):

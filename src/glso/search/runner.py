@@ -66,7 +66,7 @@ class RunConfig:
     """A run to start or resume. ``model`` is the ``--model`` argument (methods that use one)."""
 
     method: str
-    task: str
+    task: Any  # a task name, a task file's path or a glso.control.task.Task
     budget: int
     seed: int = 0
     fidelity: str = "paper"
@@ -193,7 +193,7 @@ class Runner:
 
         self.run_spec = RunSpec(
             method=self.spec.name,
-            task=self.task.name,
+            task=self.task.key,  # a built-in task's name; name@digest for any other task
             seed=int(config.seed),
             fidelity=self.fidelity,
             model=self.model_label if self.spec.uses_model else "",
@@ -439,8 +439,8 @@ def best_design_files(
     from glso.control.evaluate import prepare
     from glso.control.task import get_task
 
-    task = get_task(run.task)
     try:
+        task = get_task(run.task)
         prepared = prepare(robot, task, build_self_colliding=True)
         if image:
             result["image"] = render.render_still(prepared.sim, None, out / "best.png")

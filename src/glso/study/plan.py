@@ -225,7 +225,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
     with ``order = "grid"``, grid by grid, each seed-major); a run that two grids (or one grid twice)
     name is run once, where it is named first."""
     from glso.control.fidelity import get_fidelity
-    from glso.control.task import get_task
+    from glso.control.task import task_argument
 
     try:
         plan = tomllib.loads(path.read_text())
@@ -271,7 +271,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
             raise GlsoError(f"{where}: model must be a file name")
         try:
             fidelity = get_fidelity(str(g.get("fidelity", "paper"))).name
-            task_list = [get_task(t).name for t in split_list(text(g["tasks"], "tasks"), "tasks")]
+            task_list = [task_argument(t) for t in split_list(text(g["tasks"], "tasks"), "tasks")]
             method_list = split_list(text(g["methods"], "methods"), "methods")
             tokens = [m.partition(":")[0] for m in method_list] + method_list
             used.update(tokens)  # the methods the plan's top-level set may name
