@@ -49,7 +49,10 @@ def design_path(tmp_path_factory):
     return path
 
 
-def test_tasks_list_and_show(capsys):
+def test_tasks_list_and_show(capsys, monkeypatch):
+    import glso.control.task as task_module
+
+    monkeypatch.setattr(task_module, "_REGISTERED", {})  # other tests (docs/api.md) register tasks
     code, out, _ = run(capsys, "tasks", "list")
     assert code == 0
     assert [line.split()[0] for line in out.splitlines()] == [
@@ -106,7 +109,7 @@ def test_evaluate_replay_and_render_take_a_task_file(capsys, tmp_path, design_pa
         assert code == 0 and png.exists()
 
 
-def test_optimize_study_verify_and_report_on_task_files(capsys, tmp_path):
+def test_optimize_study_verify_and_report_on_task_files(capsys, tmp_path, monkeypatch):
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir()
     b.mkdir()
@@ -134,7 +137,7 @@ def test_optimize_study_verify_and_report_on_task_files(capsys, tmp_path):
     # a new process knows the run's task only from its file
     import glso.control.task as task_module
 
-    task_module._BY_KEY.clear()
+    monkeypatch.setattr(task_module, "_BY_KEY", {})
     code, _, err = run(capsys, "runs", "verify", "2", "--db", str(db), "--n", "1")
     assert code == 2 and "pass its file with --task" in err
     code, out, err = run(
@@ -157,3 +160,17 @@ def test_a_task_files_seed_is_kept_unless_terrain_seed_overrides_it(capsys, tmp_
     assert code == 0 and json.loads(out)["terrain_seed"] == 3, err
     code, out, err = run(capsys, *base, "--terrain-seed", "4")
     assert code == 0 and json.loads(out)["terrain_seed"] == 4, err
+
+
+def test_registered_tasks_are_listed(capsys, monkeypatch):
+    import glso.control.task as task_module
+    from glso.sim.terrain import Box, TerrainSpec
+
+    monkeypatch.setattr(task_module, "_REGISTERED", {})
+    monkeypatch.setattr(task_module, "_BY_KEY", {})
+    floor = Box((0.0, -1.0, 0.0), (20.0, 1.0, 10.0), 0.2, floor=True)
+    task = task_module.register_task(
+        task_module.Task("grippy", TerrainSpec("grippy", (floor,)), description="d")
+    )
+    code, out, _ = run(capsys, "tasks", "list")
+    assert code == 0 and out.splitlines()[-1].split() == ["grippy", "d", "[registered,", f"{task.key}]"]

@@ -221,7 +221,17 @@ def test_a_heightfield_from_a_file(tmp_path):
 # -- Python tasks -----------------------------------------------------------------------------------
 
 
-def test_a_task_built_in_code_is_evaluated_and_registered(robot):
+@pytest.fixture
+def registry(monkeypatch):
+    """A registry of its own for a test that registers tasks."""
+    import glso.control.task as task_module
+
+    monkeypatch.setattr(task_module, "_REGISTERED", {})
+    monkeypatch.setattr(task_module, "_BY_KEY", {})
+    return task_module
+
+
+def test_a_task_built_in_code_is_evaluated_and_registered(robot, registry):
     terrain = TerrainSpec("ice-ramp", boxes=(Box((0.0, -1.0, 0.0), (20.0, 1.0, 10.0), 0.05, floor=True),))
     task = Task("ice-ramp", terrain, description="ice, in code")
     assert task.digest == TASKS["frozen"].digest  # the same content as the built-in frozen task
@@ -239,9 +249,8 @@ def test_a_task_built_in_code_is_evaluated_and_registered(robot):
         Task("x", "flat")  # type: ignore[arg-type]
 
 
-def test_entry_point_tasks_are_registered(monkeypatch):
-    import glso.control.task as task_module
-
+def test_entry_point_tasks_are_registered(monkeypatch, registry):
+    task_module = registry
     terrain = TerrainSpec("plugged", boxes=(Box((0.0, -1.0, 0.0), (20.0, 1.0, 10.0), 0.3, floor=True),))
 
     class Entry:

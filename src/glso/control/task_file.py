@@ -303,7 +303,7 @@ class _Reader:
                 )
             p = (*path, key)
             if key in _INTEGER:
-                params[key] = _int(value, p, 1, 10_000)
+                params[key] = _int(value, p, 2 if key in ("rows", "cols") else 1, 10_000)
             elif key in _POSITIVE:
                 params[key] = _positive(value, p)
             elif key in _NON_NEGATIVE:
