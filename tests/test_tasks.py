@@ -316,3 +316,16 @@ def test_the_example_tasks_evaluate_at_smoke_fidelity(robot, name):
 
         lo, _ = box_extent(ramp)
         assert abs(lo[0] - 0.5) < 1e-9 or lo[0] > 0.0
+
+
+def test_a_bad_terrain_built_in_code_is_a_glso_error(registry):
+    from glso.errors import SimulationError
+    from glso.sim.terrain import GeneratorCall, HeightfieldSpec
+
+    for spec in (
+        TerrainSpec("v", generators=(GeneratorCall("volcano"),)),
+        TerrainSpec("w", generators=(GeneratorCall("ridges", (("height", 1.0),)),)),
+        TerrainSpec("h", heightfield=HeightfieldSpec()),
+    ):
+        with pytest.raises(SimulationError, match=f"terrain {spec.name!r}|heightfield"):
+            register_task(Task(spec.name, spec))

@@ -19,7 +19,7 @@ from __future__ import annotations
 import inspect
 import itertools
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -413,8 +413,9 @@ class HeightfieldSpec:
     def build(self, seed: int) -> Heightfield:
         if self.heights is not None:
             heights = np.asarray(self.heights, dtype=float)
+        elif self.generator is None or self.generator.kind not in HEIGHTFIELD_GENERATORS:
+            raise SimulationError("heightfield: give a grid or one of " + ", ".join(HEIGHTFIELD_GENERATORS))
         else:
-            assert self.generator is not None
             heights = HEIGHTFIELD_GENERATORS[self.generator.kind](seed, **self.generator.kwargs())
         return Heightfield(heights, self.centre, self.cell, self.vertical_scale, self.friction)
 
@@ -456,14 +457,18 @@ class TerrainSpec:
     generators: tuple[GeneratorCall, ...] = ()
     heightfield: HeightfieldSpec | None = None
     friction: float = GROUND_FRICTION  # the ground friction (the generators' default)
-    notes: tuple[str, ...] = field(default=(), compare=False)
 
     def build(self, seed: int = 0) -> Terrain:
         """The terrain drawn with ``seed`` (generators each draw from ``RandomState(seed)``)."""
         seed = check_seed(seed)
         boxes = list(self.boxes)
         for call in self.generators:
-            boxes += GENERATORS[call.kind](seed, **call.kwargs())
+            if call.kind not in GENERATORS:
+                raise SimulationError(f"terrain {self.name!r}: unknown generator {call.kind!r}")
+            try:
+                boxes += GENERATORS[call.kind](seed, **call.kwargs())
+            except TypeError as exc:  # a parameter the generator does not take
+                raise SimulationError(f"terrain {self.name!r}: generator {call.kind!r}: {exc}") from None
         field_ = None if self.heightfield is None else self.heightfield.build(seed)
         return Terrain(self.name, seed, tuple(boxes), field_)
 
