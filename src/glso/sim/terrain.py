@@ -177,8 +177,9 @@ def slalom(
     half_width: float = 0.25,
     friction: float = GROUND_FRICTION,
 ) -> tuple[Box, ...]:
-    """WallTerrainTask's walls: wall i at x = N(start + i spacing, jitter), centred N(-+offset, jitter)
-    to the right (even i) and left (odd i) of the track, standing on the ground (centre height 0)."""
+    """WallTerrainTask's walls: wall i at x = N(start + i spacing, jitter), centred N(offset, jitter)
+    to the left (even i) or right (odd i) of the track (RoboGrammar z = -offset or +offset),
+    standing on the ground (centre height 0)."""
     rng = np.random.RandomState(seed)
     walls = []
     for i in range(count):
