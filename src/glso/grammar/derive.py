@@ -14,6 +14,7 @@ from glso.errors import DerivationError
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, first_applicable_match, rule_set
+from glso.grammar.walk import compact_walker
 
 #: RoboGrammar's and GLSO's maximum rule-sequence length (``-d 40``).
 MAX_DEPTH = 40
@@ -73,7 +74,22 @@ def available_rule_indices(grammar: Grammar, graph: Graph) -> list[int]:
 def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
     """One random derivation attempt: pick uniformly among applicable rules, apply at the first
     match; stop when the graph is terminal, no rule applies, or ``max_depth`` rules were applied.
-    The result may be non-terminal."""
+    The result may be non-terminal.
+
+    Runs on the compact state of ``glso.grammar.walk`` when the grammar's rule patterns allow it
+    (RoboGrammar's do), else ``random_walk_reference``; both give the same derivation and draw the
+    same random numbers."""
+    walker = compact_walker(grammar)
+    if walker is None:
+        return random_walk_reference(grammar, rng, max_depth)
+    rules, graph = walker.walk(rng, max_depth)
+    return Derivation(rules, graph)
+
+
+def random_walk_reference(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
+    """``random_walk`` on ``Graph`` objects through the general matcher (``glso.grammar.rewrite``):
+    the reference that the compact walk (``glso.grammar.walk``) is tested against, and the walk of
+    grammars it does not cover."""
     graph = grammar.start_graph()
     rules: list[int] = []
     compiled = rule_set(grammar.rules)
