@@ -1,13 +1,23 @@
-"""Dataset collection speed (issue 4): accepted grammar designs per second with 1 and 2 workers.
+"""Dataset collection speed: where an accepted grammar design's CPU time goes, and whole collections.
 
 Usage:
-    python benchmarks/collect_speed.py [--n 300] [--workers 1 2] [--seed 0]
-    python benchmarks/collect_speed.py --profile [--n 100]     # where one worker's time goes
-    python benchmarks/collect_speed.py --load [--designs 500000]  # load time of a synthetic dataset
+    python benchmarks/collect_speed.py [--n 200] [--seed 0]          # CPU split of one worker
+    python benchmarks/collect_speed.py --collect [--n 300] [--workers 1 2] [--seed 0]
+    python benchmarks/collect_speed.py --load [--designs 500000]      # load time of a synthetic dataset
 
-Goal: 500,000 designs in <= 30 min on 2 cores, i.e. >= ~280 accepted designs/s.
-Each run is a complete ``glso.data.collect.collect`` (workers as processes when > 1, their start-up
-included) into a temporary file. Run it on an otherwise idle machine: the load average is printed.
+The split runs ``glso.data.collect.grammar_record``'s work in this process until ``--n`` designs are
+accepted, once with the reference walk (``random_walk_reference``: a new ``Graph`` per rule) and once
+with the compact walk that ``glso collect`` uses (the same seed gives the same designs, checked), and
+reports process CPU time per accepted design in two halves:
+
+* derivation: random walks with the terminal and size filters, then building, encoding and hashing
+  the designs that reach the physics (the part the walk implementation changes);
+* physics: ``RestSim.evaluate``, split into MuJoCo itself (XML compile, ``MjData``, steps; the
+  floor no Python change removes) and its Python (closed-form pre-check, MJCF text, contact read-out).
+
+Rates are accepted designs per CPU-second of one core; two workers on two free cores give twice that
+(collections scale linearly with ``--workers``), which ``--collect`` measures as wall time. Process
+CPU time is robust to other jobs sharing the machine, wall time is not: the load average is printed.
 """
 
 from __future__ import annotations
@@ -16,9 +26,12 @@ import argparse
 import os
 import platform
 import random
+import resource
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def machine() -> str:
@@ -30,9 +43,141 @@ def machine() -> str:
                 break
     except OSError:
         pass
+    import mujoco
+    import numpy
+
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return f"{cpu}, {cores} cores, python {platform.python_version()}, load average {load:.1f}"
+    return (
+        f"{cpu}, {cores} cores, python {platform.python_version()}, numpy {numpy.__version__}, "
+        f"mujoco {mujoco.__version__}, load average {load():.1f}"
+    )
+
+
+def load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+class _Clock:
+    """Accumulates process CPU time per category; ``wrap`` times a callable into a category."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def add(self, key: str, seconds: float) -> None:
+        self.seconds[key] = self.seconds.get(key, 0.0) + seconds
+
+    def wrap(self, key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.add(key, time.process_time() - start)
+
+        return timed
+
+
+class _TimedMujoco:
+    """The ``mujoco`` module as ``glso.data.contacts`` sees it, with its calls timed as MuJoCo."""
+
+    def __init__(self, module: Any, clock: _Clock) -> None:
+        self._module = module
+        for name in ("MjData", "mj_step", "mj_forward", "mj_resetData", "mj_name2id"):
+            setattr(self, name, clock.wrap("mujoco", getattr(module, name)))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._module, name)
+
+
+def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, list[tuple[int, ...]]]:
+    """CPU seconds per category for ``n`` accepted designs, the walk count, and the rule sequences."""
+    import mujoco
+
+    from glso.data import contacts
+    from glso.data.collect import MIN_LINKS
+    from glso.data.contacts import RestSim
+    from glso.design.canonical import robot_hash
+    from glso.design.encoding import encode_robot, vocabulary_for_grammar
+    from glso.design.robot import build_robot, link_count
+    from glso.grammar.derive import MAX_DEPTH, random_walk, random_walk_reference
+    from glso.grammar.loader import load_grammar
+
+    walk = random_walk_reference if reference else random_walk
+    grammar = load_grammar(None)
+    vocab = vocabulary_for_grammar(grammar)
+    sim = RestSim()
+    clock = _Clock()
+    saved = contacts.mujoco, contacts.compile_xml, contacts.clearly_self_colliding
+    contacts.mujoco = _TimedMujoco(mujoco, clock)  # type: ignore[assignment]
+    contacts.compile_xml = clock.wrap("mujoco", contacts.compile_xml)
+    contacts.clearly_self_colliding = clock.wrap("precheck", contacts.clearly_self_colliding)
+    sim.model_xml = clock.wrap("xml", sim.model_xml)  # type: ignore[method-assign]
+    rng = random.Random(seed)
+    for _ in range(20):  # warm-up: compiled patterns, caches
+        walk(grammar, random.Random(-1))
+    accepted: list[tuple[int, ...]] = []
+    walks = 0
+    pt = time.process_time
+    try:
+        while len(accepted) < n:
+            a = pt()
+            derivation = walk(grammar, rng, MAX_DEPTH)
+            walks += 1
+            ok = derivation.graph.is_terminal() and link_count(derivation.graph, MIN_LINKS) >= MIN_LINKS
+            b = pt()
+            clock.add("walk", b - a)
+            if not ok:
+                continue
+            robot = build_robot(derivation.graph)
+            a = pt()
+            clock.add("build", a - b)
+            result = sim.evaluate(robot)
+            b = pt()
+            clock.add("evaluate", b - a)
+            if result.reason is None:
+                encode_robot(robot, vocab)
+                robot_hash(robot)
+                accepted.append(derivation.rules)
+                clock.add("build", pt() - b)
+    finally:
+        contacts.mujoco, contacts.compile_xml, contacts.clearly_self_colliding = saved
+    s = clock.seconds
+    s["physics python"] = s["evaluate"] - s.get("mujoco", 0.0)
+    return s, walks, accepted
+
+
+def bench_split(n: int, seed: int) -> None:
+    print(f"CPU split, {n} accepted designs (default grammar, seed {seed}), one process:")
+    rows: dict[str, dict[str, float]] = {}
+    sequences = {}
+    for name, reference in (("reference walk", True), ("compact walk", False)):
+        load_before = load()
+        s, walks, sequences[name] = split(n, seed, reference)
+        ms = {k: v / n * 1e3 for k, v in s.items()}
+        ms["derivation"] = ms["walk"] + ms["build"]
+        ms["python rest"] = ms["physics python"] - ms.get("precheck", 0.0) - ms.get("xml", 0.0)
+        rows[name] = ms
+        total = ms["derivation"] + ms["evaluate"]
+        per_walk = ms["walk"] / (walks / n) * 1e3
+        print(
+            f"  {name}: {walks} walks ({walks / n:.1f} per accepted design), "
+            f"load {load_before:.1f}-{load():.1f}\n"
+            f"    derivation {ms['derivation']:6.2f} CPU-ms/design = walks {ms['walk']:.2f} "
+            f"({per_walk:.0f} us each) + build/encode/hash {ms['build']:.2f}\n"
+            f"    physics    {ms['evaluate']:6.2f} CPU-ms/design = MuJoCo {ms['mujoco']:.2f} + Python "
+            f"{ms['physics python']:.2f} (pre-check {ms.get('precheck', 0.0):.2f}, "
+            f"MJCF text {ms.get('xml', 0.0):.2f}, rest {ms['python rest']:.2f})\n"
+            f"    total      {total:6.2f} CPU-ms/design = {1e3 / total:5.1f} accepted/s per core, "
+            f"{2e3 / total:5.1f}/s on two cores"
+        )
+    if sequences["reference walk"] != sequences["compact walk"]:
+        raise SystemExit("the two walks accepted different designs: the compact walk is not exact")
+    new, old = rows["compact walk"], rows["reference walk"]
+    print(
+        f"  floors (two cores): MuJoCo alone {2e3 / new['mujoco']:.0f}/s, the physics half with its "
+        f"Python {2e3 / new['evaluate']:.0f}/s; derivation {old['derivation'] / new['derivation']:.2f}x "
+        f"faster ({old['derivation']:.1f} -> {new['derivation']:.1f} CPU-ms/design)"
+    )
 
 
 def bench_collect(n: int, workers: list[int], seed: int) -> None:
@@ -40,58 +185,23 @@ def bench_collect(n: int, workers: list[int], seed: int) -> None:
 
     for w in workers:
         with tempfile.TemporaryDirectory() as tmp:
+            load_before = load()
+            cpu0 = time.process_time()
+            children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
             ds = collect(Path(tmp) / "bench.npz", CollectSpec(n=n, seed=seed, workers=w), chunk_size=50)
             elapsed = time.perf_counter() - start
+            children = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = time.process_time() - cpu0
+            cpu += (children.ru_utime - children0.ru_utime) + (children.ru_stime - children0.ru_stime)
         info = ds.metadata["collection"]
         rate = n / elapsed
         print(
-            f"workers {w}: {n} designs in {elapsed:.1f} s = {rate:.1f} designs/s "
-            f"({info['attempts']} attempts, acceptance {n / info['attempts']:.3f}); "
-            f"500k would take {500_000 / rate / 60:.0f} min"
+            f"workers {w}: {n} designs in {elapsed:.1f} s wall = {rate:.1f} designs/s "
+            f"({info['attempts']} attempts, acceptance {n / info['attempts']:.3f}), load "
+            f"{load_before:.1f}-{load():.1f}; CPU {cpu:.1f} s = {cpu / n * 1e3:.1f} CPU-ms/design "
+            f"(on {w} free cores: {w * n / cpu:.1f} designs/s)"
         )
-        print(f"  rejections: {info['rejections']}")
-
-
-def bench_profile(n: int, seed: int) -> None:
-    """One worker's time split: derivation (+ build), closed-form check, MuJoCo (XML, compile, steps)."""
-    from glso.data.contacts import RestSim, clearly_self_colliding
-    from glso.design.robot import build_robot
-    from glso.grammar.derive import random_walk
-    from glso.grammar.loader import load_grammar
-
-    grammar = load_grammar(None)
-    sim = RestSim()
-    rng = random.Random(seed)
-    t = {"derive+build": 0.0, "precheck": 0.0, "mujoco": 0.0}
-    walks = sims = accepted = 0
-    start = time.perf_counter()
-    while accepted < n:
-        a = time.perf_counter()
-        d = random_walk(grammar, rng)
-        walks += 1
-        if not d.graph.is_terminal():
-            t["derive+build"] += time.perf_counter() - a
-            continue
-        robot = build_robot(d.graph)
-        b = time.perf_counter()
-        t["derive+build"] += b - a
-        if len(robot.links) < 11:
-            continue
-        collides = clearly_self_colliding(robot)
-        c = time.perf_counter()
-        t["precheck"] += c - b
-        if collides:
-            continue
-        sims += 1
-        result = sim.evaluate(robot)  # repeats the pre-check (cheap) then runs MuJoCo
-        t["mujoco"] += time.perf_counter() - c
-        accepted += result.reason is None
-    total = time.perf_counter() - start
-    rate = accepted / total
-    print(f"{accepted} accepted from {walks} walks ({sims} settled) in {total:.1f} s: {rate:.1f}/s")
-    for k, v in t.items():
-        print(f"  {k:13s} {v:7.2f} s  {v / total:6.1%}  {v / accepted * 1e3:7.2f} ms per accepted design")
 
 
 def bench_load(designs: int) -> None:
@@ -129,20 +239,20 @@ def bench_load(designs: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=300, help="designs per measurement")
+    parser.add_argument("--n", type=int, default=None, help="accepted designs (split 200, collect 300)")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--profile", action="store_true", help="time split of one worker")
+    parser.add_argument("--collect", action="store_true", help="whole collections, wall and CPU time")
     parser.add_argument("--load", action="store_true", help="load time of a synthetic dataset")
     parser.add_argument("--designs", type=int, default=500_000, help="size of the synthetic dataset")
     args = parser.parse_args()
     print(f"machine: {machine()}")
     if args.load:
         bench_load(args.designs)
-    elif args.profile:
-        bench_profile(args.n, args.seed)
+    elif args.collect:
+        bench_collect(args.n or 300, args.workers, args.seed)
     else:
-        bench_collect(args.n, args.workers, args.seed)
+        bench_split(args.n or 200, args.seed)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,10 @@
 """Random derivations + robot builds per second on one core (issue: design space; goal >= 1,000/s).
 
-Usage: python benchmarks/derive_speed.py [--grammar FILE] [--seconds S] [--seed N]
+Usage: python benchmarks/derive_speed.py [--grammar FILE] [--seconds S] [--seed N] [--reference]
 
 Each unit of work is one random terminal design (uniform rule choice among applicable rules, first
-match, depth <= 40, restarts included) followed by a mass-normalised robot build.
+match, depth <= 40, restarts included) followed by a mass-normalised robot build. ``--reference``
+runs the walks through ``random_walk_reference`` (a new ``Graph`` per rule) instead of the compact walk.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import random
 import time
 
 from glso.design.robot import build_robot
+from glso.grammar import derive
 from glso.grammar.derive import random_derivation
 from glso.grammar.loader import load_grammar
 
@@ -24,7 +26,10 @@ def main() -> None:
     parser.add_argument("--grammar", default=None, help="grammar file (default: shipped grammar)")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--reference", action="store_true", help="the reference walk")
     args = parser.parse_args()
+    if args.reference:
+        derive.random_walk = derive.random_walk_reference  # what random_derivation calls
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     grammar = load_grammar(args.grammar)
@@ -39,7 +44,8 @@ def main() -> None:
         count += 1
         links += len(robot.links)
         rules += len(d.rules)
-    print(f"grammar: {grammar.name} ({len(grammar.rules)} rules)")
+    walk = "reference" if args.reference or derive.compact_walker(grammar) is None else "compact"
+    print(f"grammar: {grammar.name} ({len(grammar.rules)} rules), {walk} walk")
     print(f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()}")
     print(f"designs: {count} in {elapsed:.2f} s on one core")
     print(f"mean links per design: {links / count:.1f}, mean rules per design: {rules / count:.1f}")

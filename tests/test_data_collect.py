@@ -214,3 +214,23 @@ def test_a_hopeless_collection_stops_with_the_reason(tmp_path, monkeypatch):
     monkeypatch.setattr(collect_module, "MAX_CONSECUTIVE_REJECTIONS", 300)
     with pytest.raises(GlsoError, match=r"300 attempts in a row .*too_few_links.*--min-links \(now 500\)"):
         collect(tmp_path / "none.npz", CollectSpec(n=2, seed=0, workers=1, min_links=500), in_process=True)
+
+
+def test_collection_xml_is_elementtrees_text(grammar):
+    import xml.etree.ElementTree as ET
+
+    from glso.data import contacts
+
+    sim = RestSim()
+    for robot in _candidates(grammar, 20, 5):
+        doc_xml, _, _ = sim.model_xml(robot)
+        root = ET.fromstring(doc_xml)
+        assert ET.tostring(root, encoding="unicode") == doc_xml
+    element = ET.Element("a", b='1 & "2" <3>\n\t\r')
+    ET.SubElement(element, "c", d="")
+    out: list[str] = []
+    contacts._write_plain(element, out)
+    assert "".join(out) == ET.tostring(element, encoding="unicode")
+    element.text = "text"  # not plain: left to ElementTree
+    with pytest.raises(contacts._NotPlain):
+        contacts._write_plain(element, [])

@@ -27,6 +27,7 @@ its qpos). Scenery (lights, textures) is left out: it does not change the physic
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 
@@ -111,6 +112,10 @@ class RestResult:
 # Closed-form zero-pose self-collision pre-check
 
 
+#: quat_to_mat(quat_conj(joint_rot)) by the joint rotation's repr (read-only arrays).
+_JOINT_MATS: dict[str, np.ndarray] = {}
+
+
 def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points (n, 3) of every link's axis in the root frame, all joints at 0."""
     n = len(robot.links)
@@ -121,7 +126,14 @@ def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     for i in range(1, n):
         link = robot.links[i]
         parent = robot.links[link.parent]
-        rot[i] = rot[link.parent] @ quat_to_mat(quat_conj(link.joint_rot))
+        key = repr(link.joint_rot)  # repr keeps the sign of zeros apart
+        joint = _JOINT_MATS.get(key)
+        if joint is None:
+            joint = quat_to_mat(quat_conj(link.joint_rot))
+            joint.flags.writeable = False
+            if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
+                _JOINT_MATS[key] = joint
+        rot[i] = rot[link.parent] @ joint
         pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
     lengths = np.array([link.length for link in robot.links])
     return pos, pos + rot[:, :, 0] * lengths[:, None]
@@ -177,7 +189,54 @@ def _compact_xml(doc: MjcfDocument) -> str:
         element = doc.section(name)
         if len(element) or element.attrib:
             root.append(element)
-    return ET.tostring(root, encoding="unicode")
+    parts: list[str] = []
+    try:
+        _write_plain(root, parts)
+    except _NotPlain:
+        return ET.tostring(root, encoding="unicode")
+    return "".join(parts)
+
+
+class _NotPlain(Exception):
+    """An element that ``_write_plain`` leaves to ElementTree."""
+
+
+#: ElementTree's attribute escapes, in its order.
+_ESCAPES = (
+    ("&", "&amp;"),
+    ("<", "&lt;"),
+    (">", "&gt;"),
+    ('"', "&quot;"),
+    ("\r", "&#13;"),
+    ("\n", "&#10;"),
+    ("\t", "&#09;"),
+)
+_SPECIAL = re.compile('[&<>"\r\n\t]')
+
+
+def _write_plain(element: ET.Element, out: list[str]) -> None:
+    """``ET.tostring(element, encoding="unicode")`` for plain trees, ~4x faster: string tags and
+    attributes without namespaces, no text, tails, comments or processing instructions (raises
+    ``_NotPlain`` otherwise). Attributes keep their insertion order and ElementTree's escaping; an
+    element without children is written ``<tag ... />``; tested against ElementTree."""
+    tag = element.tag
+    if type(tag) is not str or "{" in tag or element.text or element.tail:
+        raise _NotPlain
+    out.append("<" + tag)
+    for key, value in element.items():
+        if type(key) is not str or type(value) is not str or "{" in key:
+            raise _NotPlain
+        if _SPECIAL.search(value):
+            for char, entity in _ESCAPES:
+                value = value.replace(char, entity)
+        out.append(f' {key}="{value}"')
+    if len(element):
+        out.append(">")
+        for child in element:
+            _write_plain(child, out)
+        out.append(f"</{tag}>")
+    else:
+        out.append(" />")
 
 
 class RestSim:

@@ -223,7 +223,7 @@ class FrictionPlan:
 
 def fmt(*values: float) -> str:
     """MJCF number list with shortest round-trip float text (MuJoCo's own writer keeps 6 digits)."""
-    return " ".join(repr(float(v)) for v in values)
+    return " ".join(map(repr, map(float, values)))
 
 
 #: Top-level MJCF sections, in the order they are written.
