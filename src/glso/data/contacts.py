@@ -282,13 +282,8 @@ class RestSim:
         mujoco.mj_forward(model, data)
         if data.ncon and bool(np.any(data.contact.dist[: data.ncon] < 0.0)):
             return RestResult("self_collision", empty, None)
-        lower = np.full(3, np.inf)
-        upper = np.full(3, -np.inf)
-        for g in link_geoms:
-            lo, hi = geom_aabb(model, data, int(g))
-            np.minimum(lower, lo, out=lower)
-            np.maximum(upper, hi, out=upper)
-        shift = np.array([-upper[0], 0.0, -lower[2]])
+        front, bottom = _front_and_bottom(model, data, link_geoms)
+        shift = np.array([-front, 0.0, -bottom])
         # 2. settle from the zero pose at the placement; terrain contacts are reported (without any
         # force: margin = gap) up to ground_tol above the ground, like Bullet's manifold points
         model.geom_pos[terrain_geoms] = saved_pos
@@ -322,10 +317,16 @@ class RestSim:
         geom = data.contact.geom[:ncon]
         dist = data.contact.dist[:ncon]
         pos = data.contact.pos[:ncon]
-        is_terrain = np.isin(geom, terrain_geoms)
+        # Membership through lookup tables (np.isin's sorting costs more than the whole read-out).
+        ngeom = int(data.model.ngeom)
+        terrain_mask = np.zeros(ngeom, dtype=bool)
+        terrain_mask[terrain_geoms] = True
+        link_mask = np.zeros(ngeom, dtype=bool)
+        link_mask[link_geoms] = True
+        is_terrain = terrain_mask[geom]
         robot_side = np.where(is_terrain[:, 0], geom[:, 1], geom[:, 0])
         keep = is_terrain[:, 0] ^ is_terrain[:, 1]
-        keep &= np.isin(robot_side, link_geoms)
+        keep &= link_mask[robot_side]
         keep &= np.abs(pos[:, 2]) <= self.config.ground_tol
         best: dict[int, int] = {}
         for k in np.flatnonzero(keep):
@@ -347,6 +348,26 @@ class RestSim:
         k = min(len(points), cfg.max_contacts)
         out[:k] = points[:k] * cfg.scale
         return out.reshape(-1).astype(np.float32)
+
+
+def _front_and_bottom(
+    model: mujoco.MjModel, data: mujoco.MjData, link_geoms: np.ndarray
+) -> tuple[float, float]:
+    """The robot's bounding box's largest x and smallest z: ``glso.sim.presim.geom_aabb`` over the
+    link geoms, in one vectorised pass when they are all capsules (the same arithmetic per geom)."""
+    if np.all(model.geom_type[link_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE):
+        centre = data.geom_xpos[link_geoms]
+        axis = data.geom_xmat[link_geoms][:, 2::3]  # column 2 of each row-major 3x3 matrix
+        size = model.geom_size[link_geoms]
+        half = np.abs(axis) * size[:, 1:2] + size[:, 0:1]
+        return float(np.max(centre[:, 0] + half[:, 0])), float(np.min(centre[:, 2] - half[:, 2]))
+    lower = np.full(3, np.inf)
+    upper = np.full(3, -np.inf)
+    for g in link_geoms:
+        lo, hi = geom_aabb(model, data, int(g))
+        np.minimum(lower, lo, out=lower)
+        np.maximum(upper, hi, out=upper)
+    return float(upper[0]), float(lower[2])
 
 
 def features_are_sorted(features: np.ndarray, config: ContactConfig | None = None) -> bool:
