@@ -27,6 +27,7 @@ its qpos). Scenery (lights, textures) is left out: it does not change the physic
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 
@@ -111,6 +112,10 @@ class RestResult:
 # Closed-form zero-pose self-collision pre-check
 
 
+#: quat_to_mat(quat_conj(joint_rot)) by the joint rotation's repr (read-only arrays).
+_JOINT_MATS: dict[str, np.ndarray] = {}
+
+
 def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points (n, 3) of every link's axis in the root frame, all joints at 0."""
     n = len(robot.links)
@@ -121,7 +126,14 @@ def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     for i in range(1, n):
         link = robot.links[i]
         parent = robot.links[link.parent]
-        rot[i] = rot[link.parent] @ quat_to_mat(quat_conj(link.joint_rot))
+        key = repr(link.joint_rot)  # repr keeps the sign of zeros apart
+        joint = _JOINT_MATS.get(key)
+        if joint is None:
+            joint = quat_to_mat(quat_conj(link.joint_rot))
+            joint.flags.writeable = False
+            if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
+                _JOINT_MATS[key] = joint
+        rot[i] = rot[link.parent] @ joint
         pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
     lengths = np.array([link.length for link in robot.links])
     return pos, pos + rot[:, :, 0] * lengths[:, None]
@@ -177,7 +189,54 @@ def _compact_xml(doc: MjcfDocument) -> str:
         element = doc.section(name)
         if len(element) or element.attrib:
             root.append(element)
-    return ET.tostring(root, encoding="unicode")
+    parts: list[str] = []
+    try:
+        _write_plain(root, parts)
+    except _NotPlain:
+        return ET.tostring(root, encoding="unicode")
+    return "".join(parts)
+
+
+class _NotPlain(Exception):
+    """An element that ``_write_plain`` leaves to ElementTree."""
+
+
+#: ElementTree's attribute escapes, in its order.
+_ESCAPES = (
+    ("&", "&amp;"),
+    ("<", "&lt;"),
+    (">", "&gt;"),
+    ('"', "&quot;"),
+    ("\r", "&#13;"),
+    ("\n", "&#10;"),
+    ("\t", "&#09;"),
+)
+_SPECIAL = re.compile('[&<>"\r\n\t]')
+
+
+def _write_plain(element: ET.Element, out: list[str]) -> None:
+    """``ET.tostring(element, encoding="unicode")`` for plain trees, ~4x faster: string tags and
+    attributes without namespaces, no text, tails, comments or processing instructions (raises
+    ``_NotPlain`` otherwise). Attributes keep their insertion order and ElementTree's escaping; an
+    element without children is written ``<tag ... />``; tested against ElementTree."""
+    tag = element.tag
+    if type(tag) is not str or "{" in tag or element.text or element.tail:
+        raise _NotPlain
+    out.append("<" + tag)
+    for key, value in element.items():
+        if type(key) is not str or type(value) is not str or "{" in key:
+            raise _NotPlain
+        if _SPECIAL.search(value):
+            for char, entity in _ESCAPES:
+                value = value.replace(char, entity)
+        out.append(f' {key}="{value}"')
+    if len(element):
+        out.append(">")
+        for child in element:
+            _write_plain(child, out)
+        out.append(f"</{tag}>")
+    else:
+        out.append(" />")
 
 
 class RestSim:
@@ -223,13 +282,8 @@ class RestSim:
         mujoco.mj_forward(model, data)
         if data.ncon and bool(np.any(data.contact.dist[: data.ncon] < 0.0)):
             return RestResult("self_collision", empty, None)
-        lower = np.full(3, np.inf)
-        upper = np.full(3, -np.inf)
-        for g in link_geoms:
-            lo, hi = geom_aabb(model, data, int(g))
-            np.minimum(lower, lo, out=lower)
-            np.maximum(upper, hi, out=upper)
-        shift = np.array([-upper[0], 0.0, -lower[2]])
+        front, bottom = _front_and_bottom(model, data, link_geoms)
+        shift = np.array([-front, 0.0, -bottom])
         # 2. settle from the zero pose at the placement; terrain contacts are reported (without any
         # force: margin = gap) up to ground_tol above the ground, like Bullet's manifold points
         model.geom_pos[terrain_geoms] = saved_pos
@@ -263,10 +317,16 @@ class RestSim:
         geom = data.contact.geom[:ncon]
         dist = data.contact.dist[:ncon]
         pos = data.contact.pos[:ncon]
-        is_terrain = np.isin(geom, terrain_geoms)
+        # Membership through lookup tables (np.isin's sorting costs more than the whole read-out).
+        ngeom = int(data.model.ngeom)
+        terrain_mask = np.zeros(ngeom, dtype=bool)
+        terrain_mask[terrain_geoms] = True
+        link_mask = np.zeros(ngeom, dtype=bool)
+        link_mask[link_geoms] = True
+        is_terrain = terrain_mask[geom]
         robot_side = np.where(is_terrain[:, 0], geom[:, 1], geom[:, 0])
         keep = is_terrain[:, 0] ^ is_terrain[:, 1]
-        keep &= np.isin(robot_side, link_geoms)
+        keep &= link_mask[robot_side]
         keep &= np.abs(pos[:, 2]) <= self.config.ground_tol
         best: dict[int, int] = {}
         for k in np.flatnonzero(keep):
@@ -288,6 +348,26 @@ class RestSim:
         k = min(len(points), cfg.max_contacts)
         out[:k] = points[:k] * cfg.scale
         return out.reshape(-1).astype(np.float32)
+
+
+def _front_and_bottom(
+    model: mujoco.MjModel, data: mujoco.MjData, link_geoms: np.ndarray
+) -> tuple[float, float]:
+    """The robot's bounding box's largest x and smallest z: ``glso.sim.presim.geom_aabb`` over the
+    link geoms, in one vectorised pass when they are all capsules (the same arithmetic per geom)."""
+    if np.all(model.geom_type[link_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE):
+        centre = data.geom_xpos[link_geoms]
+        axis = data.geom_xmat[link_geoms][:, 2::3]  # column 2 of each row-major 3x3 matrix
+        size = model.geom_size[link_geoms]
+        half = np.abs(axis) * size[:, 1:2] + size[:, 0:1]
+        return float(np.max(centre[:, 0] + half[:, 0])), float(np.min(centre[:, 2] - half[:, 2]))
+    lower = np.full(3, np.inf)
+    upper = np.full(3, -np.inf)
+    for g in link_geoms:
+        lo, hi = geom_aabb(model, data, int(g))
+        np.minimum(lower, lo, out=lower)
+        np.maximum(upper, hi, out=upper)
+    return float(upper[0]), float(lower[2])
 
 
 def features_are_sorted(features: np.ndarray, config: ContactConfig | None = None) -> bool:
