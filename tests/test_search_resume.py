@@ -45,6 +45,10 @@ SCRIPT = textwrap.dedent(
     if method == "glso":
         model = "toy:3"
         options = {"init": 4, "n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
+    elif method == "glso-turbo":  # replicates every third evaluation, a full GP fit every third
+        model = "toy:3"
+        options = {"init": 4, "raw_samples": 48, "n_starts": 2, "mc_samples": 32, "replicate_share": 0.34,
+                   "gp_warm": 3}
     with Store(db) as store:
         config = RunConfig(method, "flat", budget, seed=3, fidelity="smoke", model=model, options=options,
                            threads=1)
@@ -75,7 +79,9 @@ def run_script(tmp_path: Path, db: Path, method: str, budget: int, kill_at: int)
     return proc.returncode
 
 
-@pytest.mark.parametrize("method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,))])
+@pytest.mark.parametrize(
+    "method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,)), ("glso-turbo", 12, (6, 4))]
+)
 def test_kill9_mid_evaluation_then_resume(tmp_path, method, budget, kills):
     reference = tmp_path / "reference.sqlite"
     assert run_script(tmp_path, reference, method, budget, kill_at=0) == 0

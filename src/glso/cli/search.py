@@ -196,7 +196,7 @@ def optimize_cmd(
         typer.Option("--domain-reduction/--no-domain-reduction", help="glso: sequential domain reduction."),
     ] = True,
     init: Annotated[
-        int | None, typer.Option("--init", help="glso: random initial points (default 50).")
+        int | None, typer.Option("--init", help="glso, glso-turbo: random initial points (default 50).")
     ] = None,
     sets: Annotated[
         list[str] | None, typer.Option("--set", help="Method option KEY=VALUE (see docs/search.md).")
@@ -212,13 +212,14 @@ def optimize_cmd(
 
     spec = get_method(method)
     options = _parse_sets(sets)
-    if spec.name == "glso":
-        if not domain_reduction:
-            options["domain_reduction"] = False
-        if init is not None:
-            options["init"] = init
-    elif not domain_reduction or init is not None:
-        raise GlsoError(f"--no-domain-reduction and --init apply to the glso method, not {spec.name}")
+    for flag, given, key, value in (
+        ("--no-domain-reduction", not domain_reduction, "domain_reduction", False),
+        ("--init", init is not None, "init", init),
+    ):
+        if given and key not in spec.defaults:
+            raise GlsoError(f"{flag} does not apply to the {spec.name} method (see docs/search.md)")
+        if given:
+            options[key] = value
     outcome = run_search(
         method=spec.name,
         task=task,

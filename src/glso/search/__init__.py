@@ -3,6 +3,7 @@
 Built-in methods (``glso.search.base.get_method``):
 
 * ``glso`` -- GLSO's Bayesian optimisation in a VAE's latent space (``glso.search.latent_bo``);
+* ``glso-turbo`` -- glso's noise-aware trust-region BO in the same space (``glso.search.turbo``);
 * ``random`` -- random grammar derivations (``glso.search.random_search``).
 
 Other methods register a ``MethodSpec`` with ``register_method``; nothing else needs to change.
@@ -22,6 +23,7 @@ from .base import (
     method_names,
     register_method,
 )
+from .turbo import TURBO_DEFAULTS
 
 #: Options of the ``glso`` method and their defaults (reference §5; docs/search.md).
 GLSO_DEFAULTS = {
@@ -64,6 +66,17 @@ register_method(
         uses_model=True,
         defaults=GLSO_DEFAULTS,
         compatible=GLSO_COMPATIBLE,
+    )
+)
+register_method(
+    MethodSpec(
+        name="glso-turbo",
+        factory="glso.search.turbo:make_searcher",
+        description="noise-aware trust-region BO (learned noise, log NEI, new designs) in a VAE latent space",
+        invalid_policy="glso",
+        counts_invalid=True,
+        uses_model=True,
+        defaults=TURBO_DEFAULTS,
     )
 )
 register_method(

@@ -58,12 +58,15 @@ class Candidate:
     """A design proposed by a searcher. ``latent`` is the point it was decoded from (latent methods);
     ``rules`` its rule sequence when known; ``info`` is stored with the evaluation (JSON-ready).
     ``graph`` is None when the searcher failed to produce one (a failed decode; ``info["error"]``
-    says why): the runner records it as an invalid design (``build_error``)."""
+    says why): the runner records it as an invalid design (``build_error``). ``replicate``: evaluate
+    the design again even if the run has evaluated it (with the step's own MPPI seed), as a counted
+    *replicate* rather than a repeat answered from the cache (``Record.replicate_of``)."""
 
     graph: Graph | None
     latent: np.ndarray | None = None
     rules: tuple[int, ...] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    replicate: bool = False
 
 
 @dataclass
@@ -73,7 +76,10 @@ class Record:
     ``step`` numbers every record of a run from 0. ``counted`` records use up the budget;
     ``eval_index`` numbers them from 1 (None for records that do not count: repeats, and invalid
     designs that the method resamples). ``reward`` follows the method's invalid policy: the GLSO
-    scores (3.8 self-collision, 4.0 blow-up) for ``glso``, None for rejected designs.
+    scores (3.8 self-collision, 4.0 blow-up) for ``glso``, None for rejected designs. A *replicate*
+    (a design the run had evaluated, simulated again on the searcher's request with this step's MPPI
+    seed) is an ordinary evaluation (``repeat`` false, counted like any other) whose ``info`` holds
+    ``replicate_of``, the step of the design's first evaluation.
     """
 
     step: int
@@ -93,6 +99,12 @@ class Record:
     threads: int
     info: dict[str, Any] = field(default_factory=dict)
     inputs: np.ndarray | None = None  # executed MPPI inputs, dof x control steps
+
+    @property
+    def replicate_of(self) -> int | None:
+        """The step of the design's first evaluation when this record is a replicate, else None."""
+        value = self.info.get("replicate_of")
+        return None if value is None else int(value)
 
     def design(self):
         """The stored design as a ``glso.design.design_file.Design``."""

@@ -6,6 +6,10 @@ Accounting (issue 6):
   method resamples invalid designs (``counts_invalid=False``, random search) and it was invalid;
 * a design whose canonical hash was already evaluated in this run is not evaluated again: the record
   copies the stored result, is flagged ``repeat`` (with ``repeat_of``) and is not counted;
+* unless the searcher asks for a *replicate* (``Candidate.replicate``, a design that builds): it is
+  evaluated again with the step's MPPI seed and counted like any evaluation; the record is not a
+  repeat and its ``info["replicate_of"]`` is the step of the design's first evaluation (the repeat
+  cache keeps answering with that first evaluation);
 * the run stops when ``budget`` records are counted (status ``done``), or when ``max_stall``
   consecutive records were not counted (status ``stalled``: a searcher that only proposes repeats or
   invalid designs).
@@ -251,7 +255,9 @@ class Runner:
         nthreads = default_threads() if threads is None else int(threads)
         latent = None if candidate.latent is None else np.asarray(candidate.latent, dtype=float)
         info = dict(candidate.info)
-        if digest in cache:
+        if digest in cache and candidate.replicate and build_error is None:
+            info["replicate_of"] = cache[digest].step  # evaluated again, below: a replicate
+        elif digest in cache:
             first = cache[digest]
             return Record(
                 step=step,
