@@ -3,11 +3,18 @@
 Synthetic latent data like ``benchmarks/bo_step.py``: 50 uniform points of the 28-d box [-3, 3]^28,
 the rest clustered around a few incumbents, scores 4.0 plus a bump near one of them plus noise
 (sd 0.05). A ``TurboBO`` searcher is given the points (as told records would) and the script times,
-per size, what its ``ask`` does besides decoding: the GP fit (``warm``: 50 L-BFGS-B iterations from the
-previous fit's hyperparameters, what 9 steps in 10 do with ``gp_warm`` 10; ``full``: both starts,
-200 iterations each, every 10th step), the incumbent, and the acquisition (log NEI set-up, 512
-perturbed candidates, L-BFGS-B from the 8 best). Decoding (VAE greedy decodes of the ranked
-candidates until one is new) comes on top and depends on the model.
+per size, what its ``ask`` does besides decoding:
+
+* the GP fit: ``warm`` (at most 50 L-BFGS-B iterations from the hyperparameters of a full fit to the
+  first n - 1 points, what 9 steps in 10 do with ``gp_warm`` 10) and ``full`` (both starts, at most
+  200 iterations each, every 10th step); above 300 points the hyperparameters are fitted on the 300
+  nearest the incumbent (``gp_fit_max``), the posterior conditions on all;
+* the incumbent and the acquisition (log NEI set-up, 512 perturbed candidates, L-BFGS-B from the 8
+  best).
+
+Each figure is the CPU time of the process (one torch thread: the one-core cost, whatever else the
+machine runs), wall time in brackets. Decoding (greedy VAE decodes of the ranked candidates until one
+is new) comes on top and depends on the model.
 
 Usage::
 
@@ -68,28 +75,42 @@ def main() -> None:
     print(
         "| GP points | warm fit s | full fit s | incumbent + acquisition s | step s (warm) | step s (full) |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")  # CPU seconds of the one thread (wall seconds)
     for n in [int(s) for s in args.sizes.split(",")]:
         x, y = run_like_data(n)
+        # the previous step: a full fit to the first n - 1 points (also a warm-up), whose state and
+        # incumbent the timed step continues from, as in a run
+        previous = searcher_with(x[:-1], y[:-1])
+        previous.last_incumbent_step = previous.incumbent(previous.fit(full=True)).step
+        gp = previous.fit(full=True)
         searcher = searcher_with(x, y)
-        previous = searcher.fit(full=True)  # the state a warm fit continues from, and a warm-up
-        searcher.gp_state = previous.state
-        searcher.last_incumbent_step = searcher.incumbent(previous).step
-        warm_t, full_t, acq_t = [], [], []
+        searcher.gp_state = gp.state
+        searcher.last_incumbent_step = previous.incumbent(gp).step
+        times: dict[str, list[tuple[float, float]]] = {"warm": [], "full": [], "acq": []}
+
+        def clock() -> tuple[float, float]:
+            return time.process_time(), time.perf_counter()
+
         for k in range(args.repeats):
-            t0 = time.perf_counter()
+            t0 = clock()
             gp = searcher.fit(full=False)
-            t1 = time.perf_counter()
+            t1 = clock()
             searcher.fit(full=True)
-            t2 = time.perf_counter()
+            t2 = clock()
             inc = searcher.incumbent(gp)
             searcher.rank_candidates(n + k, gp, inc)
-            t3 = time.perf_counter()
-            warm_t.append(t1 - t0)
-            full_t.append(t2 - t1)
-            acq_t.append(t3 - t2)
-        warm, full, acq = (float(np.median(v)) for v in (warm_t, full_t, acq_t))
-        print(f"| {n} | {warm:.3f} | {full:.3f} | {acq:.3f} | {warm + acq:.3f} | {full + acq:.3f} |")
+            t3 = clock()
+            for key, (a, b) in (("warm", (t0, t1)), ("full", (t1, t2)), ("acq", (t2, t3))):
+                times[key].append((b[0] - a[0], b[1] - a[1]))
+        cpu = {key: float(np.median([c for c, _ in v])) for key, v in times.items()}
+        wall = {key: float(np.median([w for _, w in v])) for key, v in times.items()}
+
+        def cell(key: str, cpu: dict = cpu, wall: dict = wall) -> str:
+            return f"{cpu[key]:.3f} ({wall[key]:.2f})"
+
+        warm_step = f"{cpu['warm'] + cpu['acq']:.3f} ({wall['warm'] + wall['acq']:.2f})"
+        full_step = f"{cpu['full'] + cpu['acq']:.3f} ({wall['full'] + wall['acq']:.2f})"
+        print(f"| {n} | {cell('warm')} | {cell('full')} | {cell('acq')} | {warm_step} | {full_step} |")
 
 
 if __name__ == "__main__":

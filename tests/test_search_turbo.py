@@ -263,6 +263,34 @@ def test_the_gp_is_botorchs_single_task_gp_with_the_same_hyperparameters():
     assert torch.allclose(var, post.variance.squeeze(-1), atol=1e-9)
 
 
+@pytest.mark.parametrize("learn_noise", [True, False])
+def test_the_map_gradient_is_exact(learn_noise):
+    from glso.search.turbo import _lognormal_logpdf, _matern, _sq_dist, map_loss
+
+    x, _, y = noisy_data(n=25, d=3)
+    tx, ty = torch.as_tensor(x), torch.as_tensor((y - y.mean()) / y.std())
+    theta0 = np.array([-1.0, -0.3, 0.4] + ([-2.5] if learn_noise else []) + [0.2])
+    loss, grad = map_loss(theta0, tx, ty, learn_noise)
+
+    def nll(values):
+        theta = torch.as_tensor(values)
+        ls = torch.exp(theta[:3])
+        noise = torch.exp(theta[3]) if learn_noise else torch.tensor(1e-3, dtype=torch.float64)
+        k = _matern(_sq_dist(tx, tx, ls)) + noise * torch.eye(25, dtype=torch.float64)
+        r = ty - theta[-1]
+        value = 0.5 * r @ torch.linalg.solve(k, r) + 0.5 * torch.logdet(k)
+        value = value - _lognormal_logpdf(ls, math.sqrt(2) + 0.5 * math.log(3), math.sqrt(3)).sum()
+        return value - (_lognormal_logpdf(noise, -4.0, 1.0) if learn_noise else 0.0)
+
+    theta = torch.as_tensor(theta0).requires_grad_(True)
+    (auto,) = torch.autograd.grad(nll(theta), theta)
+    assert np.allclose(grad, auto.numpy(), rtol=1e-7, atol=1e-8)
+    other = theta0 + np.linspace(-0.2, 0.3, len(theta0))  # the loss itself, up to a constant
+    with torch.no_grad():
+        expected = float(nll(other) - nll(theta0))
+    assert math.isclose(map_loss(other, tx, ty, learn_noise)[0] - loss, expected, rel_tol=1e-9, abs_tol=1e-9)
+
+
 def test_the_learned_noise_level_follows_the_data():
     x, _, y = noisy_data(n=80, sd=0.3)
     noisy = fit_noisy_gp(x, y)

@@ -260,6 +260,11 @@ class NoisyGP:
         v = torch.linalg.solve_triangular(self.chol, kx.transpose(-1, -2), upper=False)
         return self.mean + kx @ self.alpha, (1.0 - (v * v).sum(0)).clamp_min(1e-12), v
 
+    def train_mean(self) -> Any:
+        """Standardised posterior mean of f at the training points: y - noise alpha (as
+        (K + noise I) alpha = y - mean), without the n x n solves of ``posterior``."""
+        return self.y - self.noise * self.alpha
+
     def raw_mean(self, xq: Any) -> tuple[Any, Any]:
         """Posterior mean and standard deviation of f in reward units."""
         mean, var, _ = self.posterior(xq)
@@ -290,6 +295,45 @@ def standardise(y: np.ndarray) -> tuple[np.ndarray, float, float]:
     return (y - mean) / std, mean, std
 
 
+def map_loss(values: np.ndarray, x: Any, y: Any, learn_noise: bool = True) -> tuple[float, np.ndarray]:
+    """The negative log posterior of the raw hyperparameters ``values`` (``default_state``'s layout)
+    given unit-cube points ``x`` (m x d) and standardised targets ``y`` (torch), up to a constant,
+    and its exact gradient: with W = (K^-1 - alpha alpha') / 2 and M = W o dk/d(sq), the length
+    scale terms are -2 / l_j^2 (2 (x_j^2)' M 1 - 2 x_j' M x_j), the noise term noise tr(W) and the
+    mean's -sum(alpha), plus the log-normal priors' (tested against autograd)."""
+    import torch
+
+    d = x.shape[1]
+    theta = torch.as_tensor(values, dtype=torch.float64)
+    ls = torch.exp(theta[:d])
+    noise = torch.exp(theta[d]) if learn_noise else torch.tensor(FIXED_NOISE, dtype=torch.float64)
+    mean = theta[-1]
+    s = torch.sqrt(5.0 * _sq_dist(x, x, ls).clamp_min(1e-30))
+    decay = torch.exp(-s)
+    k = (1.0 + s + s * s / 3.0) * decay
+    k.diagonal().add_(noise)
+    chol, info = torch.linalg.cholesky_ex(k)
+    if int(info) != 0:
+        return math.inf, np.zeros(len(values))
+    r = (y - mean).unsqueeze(-1)
+    alpha = torch.cholesky_solve(r, chol)
+    loss = 0.5 * float((r * alpha).sum()) + float(torch.log(torch.diagonal(chol)).sum())
+    w = 0.5 * (torch.cholesky_inverse(chol) - alpha @ alpha.transpose(-1, -2))
+    mk = w * (-5.0 / 6.0) * (1.0 + s) * decay  # W o dk/d(sq)
+    quad = 2.0 * (x * x).transpose(-1, -2) @ mk.sum(-1) - 2.0 * (x * (mk @ x)).sum(0)
+    grad = [(-2.0 / (ls * ls)) * quad]
+    loc, scale = math.sqrt(2) + 0.5 * math.log(d), math.sqrt(3)
+    log_ls = theta[:d]
+    loss += float((log_ls + (log_ls - loc) ** 2 / (2 * scale**2)).sum())  # -log LogNormal, up to a constant
+    grad[0] = grad[0] + 1.0 + (log_ls - loc) / scale**2
+    if learn_noise:
+        mu, sd = NOISE_PRIOR
+        loss += float(theta[d] + (theta[d] - mu) ** 2 / (2 * sd**2))
+        grad.append((noise * torch.diagonal(w).sum() + 1.0 + (theta[d] - mu) / sd**2).reshape(1))
+    grad.append(-alpha.sum().reshape(1))
+    return loss, torch.cat(grad).numpy().astype(float)
+
+
 def fit_noisy_gp(
     x: np.ndarray,
     y: np.ndarray,
@@ -312,9 +356,6 @@ def fit_noisy_gp(
     n, d = tx.shape
     rows = np.arange(n) if fit_rows is None else np.asarray(fit_rows)
     fx, fy = tx[rows], ty[rows]
-    m = len(rows)
-    eye = torch.eye(m, dtype=torch.float64)
-    loc, scale = math.sqrt(2) + 0.5 * math.log(d), math.sqrt(3)
     bounds = [(math.log(MIN_LENGTHSCALE), math.log(MAX_LENGTHSCALE))] * d
     if learn_noise:
         bounds.append((math.log(MIN_NOISE), math.log(MAX_NOISE)))
@@ -326,20 +367,7 @@ def fit_noisy_gp(
         return ls, noise, theta[-1]
 
     def objective(values: np.ndarray) -> tuple[float, np.ndarray]:
-        theta = torch.as_tensor(values, dtype=torch.float64).requires_grad_(True)
-        ls, noise, mean = unpack(theta)
-        k = _matern(_sq_dist(fx, fx, ls)) + noise * eye
-        chol, info = torch.linalg.cholesky_ex(k)
-        if int(info) != 0:
-            return math.inf, np.zeros_like(values)
-        r = (fy - mean).unsqueeze(-1)
-        alpha = torch.cholesky_solve(r, chol)
-        loss = 0.5 * (r * alpha).sum() + torch.log(torch.diagonal(chol)).sum()
-        loss = loss - _lognormal_logpdf(ls, loc, scale).sum()
-        if learn_noise:
-            loss = loss - _lognormal_logpdf(noise, *NOISE_PRIOR)
-        (grad,) = torch.autograd.grad(loss, theta)
-        return float(loss.detach()), grad.numpy().astype(float)
+        return map_loss(values, fx, fy, learn_noise)
 
     best: tuple[float, np.ndarray] | None = None
     for start in list(starts) or [default_state(d, learn_noise)]:
@@ -575,17 +603,16 @@ class TurboBO(Searcher):
         ``noise_model`` false the one with the best score."""
         import torch
 
-        pool = [p for p in self.points if p.valid] or self.points
+        pool = [i for i, p in enumerate(self.points) if p.valid] or list(range(len(self.points)))
         if not self.opts.noise_model and self.best_observed is not None:
-            chosen = [p for p in pool if p.design_hash == self.best_observed[1]] or pool
-            pool = chosen[:1]
-        x = torch.as_tensor(np.stack([p.u for p in pool]), dtype=torch.float64)
+            best = [i for i in pool if self.points[i].design_hash == self.best_observed[1]] or pool
+            pool = best[:1]
         with torch.no_grad():
-            mean, sd = gp.raw_mean(x)
-        k = int(torch.argmax(mean))
-        p = pool[k]
+            means = gp.train_mean()[pool]  # the GP's points are self.points, in order
+            p = self.points[pool[int(torch.argmax(means))]]
+            mean, sd = gp.raw_mean(torch.as_tensor(p.u, dtype=torch.float64).unsqueeze(0))
         return Incumbent(
-            p.design_hash, self.first_step.get(p.design_hash, p.step), float(mean[k]), float(sd[k]), p.u
+            p.design_hash, self.first_step.get(p.design_hash, p.step), float(mean), float(sd), p.u
         )
 
     # -- asking -------------------------------------------------------------------------------
@@ -680,9 +707,9 @@ class TurboBO(Searcher):
 
         if not self.opts.noise_model:
             return LogNEI(gp, None, noisy=False, best_f=float(gp.y.max()))
-        x = torch.as_tensor(np.stack([p.u for p in self.points]), dtype=torch.float64)
+        x = gp.x
         with torch.no_grad():
-            mean, _, _ = gp.posterior(x)
+            mean = gp.train_mean()
         unique = {}
         for i in torch.argsort(-mean, stable=True).tolist():
             unique.setdefault(tuple(self.points[i].u), i)
