@@ -164,7 +164,7 @@ def test_cli_runs_glso_turbo_and_refuses_bad_values(tmp_path, capsys):
     assert exc.value.code == 2 and err.count("\n") == 1 and "replicate_share must be in [0, 1)" in err
     with pytest.raises(SystemExit):
         main([*argv, "--no-domain-reduction"])
-    assert "--no-domain-reduction does not apply to the glso-turbo method" in capsys.readouterr().err
+    assert "--no-domain-reduction applies to glso, not glso-turbo" in capsys.readouterr().err
 
 
 def test_study_plans_accept_glso_turbo(tmp_path):

@@ -208,7 +208,7 @@ def optimize_cmd(
     ] = 1000,  # glso.search.runner.DEFAULT_MAX_STALL (not imported: it loads numpy at startup)
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
-    from glso.search import get_method
+    from glso.search import get_method, method_names
 
     spec = get_method(method)
     options = _parse_sets(sets)
@@ -217,7 +217,8 @@ def optimize_cmd(
         ("--init", init is not None, "init", init),
     ):
         if given and key not in spec.defaults:
-            raise GlsoError(f"{flag} does not apply to the {spec.name} method (see docs/search.md)")
+            users = ", ".join(n for n in method_names() if key in get_method(n).defaults)
+            raise GlsoError(f"{flag} applies to {users}, not {spec.name}")
         if given:
             options[key] = value
     outcome = run_search(
