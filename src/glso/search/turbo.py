@@ -651,21 +651,23 @@ class TurboBO(Searcher):
                 info["phase"] = "replicate"
                 return Candidate(graph, latent=self.to_latent(inc.point), info=info, replicate=True)
         acq, ranked = self.rank_candidates(step, gp, inc)
-        info["acq"] = ranked[0][1]
+        info["acq"] = _finite(ranked[0][1])
         if not self.opts.novel_tries:
             return self._candidate(self.to_latent(ranked[0][0]), info)
         for rank, (u, value) in enumerate(ranked[: self.opts.novel_tries]):
-            if self._novel(self.to_latent(u)):
-                info["novel"], info["acq"] = rank, value
-                return self._candidate(self.to_latent(u), info)
+            z = self.to_latent(u)
+            if self._novel(z):
+                info["novel"], info["acq"] = rank, _finite(value)
+                return self._candidate(z, info)
         info["novel"] = -1  # the region holds no new design: look in the whole box, and restart it
         tries = self.context.rng(step, 2).uniform(0.0, 1.0, size=(self.opts.novel_tries, self.dim))
         with torch.no_grad():
             values = acq(torch.as_tensor(tries, dtype=torch.float64)).numpy()
         for k in np.argsort(-values, kind="stable"):
-            if self._novel(self.to_latent(tries[k])):
-                info["global"], info["acq"] = int(k), float(values[k])
-                return self._candidate(self.to_latent(tries[k]), info)
+            z = self.to_latent(tries[k])
+            if self._novel(z):
+                info["global"], info["acq"] = int(k), _finite(float(values[k]))
+                return self._candidate(z, info)
         return self._candidate(self.to_latent(ranked[0][0]), info)
 
     def model_step(self) -> tuple[NoisyGP, Incumbent, dict[str, Any]]:
@@ -787,6 +789,11 @@ class TurboBO(Searcher):
                 success = reward > float(info["incumbent_mean"]) + margin
                 self.tr = self.tr.after(success, self.opts)
         super().tell(record)
+
+
+def _finite(value: float) -> float | None:
+    """A value for a record's JSON ``info``: None for NaN or infinities."""
+    return float(value) if math.isfinite(value) else None
 
 
 def make_searcher(context: SearchContext) -> TurboBO:
