@@ -46,6 +46,10 @@ SCRIPT = textwrap.dedent(
         model = "toy:3"
     if method == "glso":
         options = {"init": 4, "n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
+    elif method == "glso-turbo":  # replicates every third evaluation, a full GP fit every third
+        model = "toy:3"
+        options = {"init": 4, "raw_samples": 48, "n_starts": 2, "mc_samples": 32, "replicate_share": 0.34,
+                   "gp_warm": 3}
     with Store(db) as store:
         config = RunConfig(method, "flat", budget, seed=3, fidelity="smoke", model=model, options=options,
                            threads=1)
@@ -77,7 +81,8 @@ def run_script(tmp_path: Path, db: Path, method: str, budget: int, kill_at: int)
 
 
 @pytest.mark.parametrize(
-    "method, budget, kills", [("random", 8, (3, 6)), ("glso", 8, (6,)), ("latent-random", 8, (3, 6))]
+    "method, budget, kills",
+    [("random", 8, (3, 6)), ("glso", 8, (6,)), ("latent-random", 8, (3, 6)), ("glso-turbo", 12, (6, 4))],
 )
 def test_kill9_mid_evaluation_then_resume(tmp_path, method, budget, kills):
     reference = tmp_path / "reference.sqlite"

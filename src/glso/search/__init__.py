@@ -3,6 +3,7 @@
 Built-in methods (``glso.search.base.get_method``):
 
 * ``glso`` -- GLSO's Bayesian optimisation in a VAE's latent space (``glso.search.latent_bo``);
+* ``glso-turbo`` -- glso's noise-aware trust-region BO in the same space (``glso.search.turbo``);
 * ``random`` -- random grammar derivations (``glso.search.random_search``);
 * ``latent-random`` -- glso's prior-only control: uniform latent points decoded, no BO
   (``glso.search.latent_random``).
@@ -24,6 +25,7 @@ from .base import (
     method_names,
     register_method,
 )
+from .turbo import TURBO_DEFAULTS
 
 #: Options of the ``glso`` method and their defaults (reference §5; docs/search.md).
 GLSO_DEFAULTS = {
@@ -80,6 +82,17 @@ register_method(
         counts_invalid=True,
         uses_model=True,
         defaults=LATENT_RANDOM_DEFAULTS,
+    )
+)
+register_method(
+    MethodSpec(
+        name="glso-turbo",
+        factory="glso.search.turbo:make_searcher",
+        description="noise-aware trust-region BO (learned noise, log NEI, new designs) in a VAE latent space",
+        invalid_policy="glso",
+        counts_invalid=True,
+        uses_model=True,
+        defaults=TURBO_DEFAULTS,
     )
 )
 register_method(
