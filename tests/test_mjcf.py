@@ -6,6 +6,7 @@ The hand-built graphs here (``legged_graph`` etc.) are reused by the other simul
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -19,6 +20,7 @@ from glso.design.mjcf import (
     MotorModel,
     allowed_collision_pairs,
     compile_xml,
+    effective_inertia,
     link_inertia,
     parent_exclusions,
     quat_to_mat,
@@ -244,8 +246,9 @@ def test_geometry_spans_the_link():
 
 
 def test_position_motor_gains_and_force_range():
-    # default: calibrated against pybullet (benchmarks/bullet_parity.py): half the literal gains
+    # default (simulator version 1): fitted to pybullet (benchmarks/bullet_parity.py), half the literal gains
     model, _ = compiled(legged_robot())
+    assert MotorModel() == MotorModel.v1()
     assert np.allclose(model.actuator_gainprm[:, 0], 1.2)
     assert np.allclose(model.actuator_biasprm[:, :3], [0.0, -1.2, -0.25])
     literal, _ = compiled(legged_robot(), motor=MotorModel.literal())
@@ -257,10 +260,70 @@ def test_position_motor_gains_and_force_range():
 
 
 def test_motor_model_is_overridable():
-    model, _ = compiled(legged_robot(), motor=MotorModel(kp_scale=2.0, kv_scale=0.5, torque_scale=3.0))
+    motor = MotorModel(kp_scale=2.0, kv_scale=0.5, torque_scale=3.0, inertia_scaled=False)
+    model, _ = compiled(legged_robot(), motor=motor)
     assert np.allclose(model.actuator_gainprm[:, 0], 4.8)
     assert np.allclose(model.actuator_biasprm[:, 2], -0.25)
     assert np.allclose(model.actuator_forcerange, [-3.0, 3.0])
+
+
+def _zero_gravity(robot: Robot, motor: MotorModel | None = None) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    model, data = compiled(robot, motor=motor)
+    model.opt.gravity[:] = 0.0
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # as SimOptions sets it
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_effective_inertia_is_what_a_lone_joint_torque_accelerates_against():
+    robot = legged_robot()
+    inertia = effective_inertia(robot)
+    assert len(inertia) == robot.n_dofs and all(m > 0.0 for m in inertia)
+    model, data = _zero_gravity(robot)
+    for k, name in enumerate(f"hinge{i}" for i in robot.dof_links):
+        dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)]
+        data.qfrc_applied[:] = 0.0
+        data.qfrc_applied[dof] = 1e-3  # everything else (base included) floats free
+        mujoco.mj_forward(model, data)  # motors exert nothing at rest on their zero targets
+        assert 1e-3 / data.qacc[dof] == pytest.approx(inertia[k], rel=1e-9)
+
+
+def test_inertia_scaled_motor_steps_like_bullets_velocity_motor():
+    # Bullet's motor sets the velocity after a step to kp/dt (q* - q) + (1 - kd) qd = 2.4 e + 0.5 qd for
+    # the grammar's gains; the inertia-matched servo does exactly that for a lone joint (until the torque
+    # limit), the uniform gains only for a joint of effective inertia 2.08e-3 kg m^2.
+    robot = chain_robot(hinge())
+    (m,) = effective_inertia(robot)
+    model, data = _zero_gravity(robot, MotorModel.inertia_matched())
+    dt = model.opt.timestep
+    assert model.actuator_gainprm[0, 0] == pytest.approx(0.01 * m / (dt * dt * 0.5))
+    assert model.actuator_biasprm[0, 2] == pytest.approx(-0.5 * m / (dt * 0.5))
+    dof, adr = model.jnt_dofadr[1], model.jnt_qposadr[1]  # joint 0 is the free joint
+    target = 0.05
+    data.ctrl[0] = target
+    qd = 0.0
+    for _ in range(3):
+        e = target - data.qpos[adr]
+        mujoco.mj_step(model, data)
+        expect = 0.01 / dt * e + 0.5 * qd
+        assert data.qvel[dof] == pytest.approx(expect, rel=1e-6, abs=1e-9)
+        qd = data.qvel[dof]
+    v1, _ = compiled(robot, motor=MotorModel.v1())
+    assert v1.actuator_gainprm[0, 0] == pytest.approx(1.2)
+
+
+def test_inertia_scaled_gains_follow_each_joints_inertia_and_refuse_kd_of_one():
+    robot = legged_robot()
+    inertia = np.array(effective_inertia(robot))
+    model, _ = compiled(robot, motor=MotorModel.inertia_matched())
+    dt = model.opt.timestep
+    assert np.allclose(model.actuator_gainprm[:, 0], 0.01 * inertia / (dt * dt * 0.5))
+    assert np.allclose(model.actuator_biasprm[:, 2], -0.5 * inertia / (dt * 0.5))
+    link = robot.links[robot.dof_links[0]]
+    with pytest.raises(SimulationError, match="kd must be in"):
+        MotorModel.inertia_matched().position_gains(replace(link, joint_kd=1.0), 1e-3)
+    with pytest.raises(ValueError, match="effective inertia"):
+        MotorModel.inertia_matched().position_gains(link)
 
 
 def test_velocity_mode_wheel_servo_targets_five_times_the_input():

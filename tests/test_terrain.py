@@ -118,3 +118,39 @@ def test_mj_conversion_of_boxes():
     x, y, z = ridge.centre
     assert ridge.mj_centre == (x, -z, y)
     assert ridge.mj_half_extents == (0.1, 10.0, 0.2)
+
+
+def test_ridged_model_is_the_originals_geometry_with_bullets_friction_product():
+    """The compiled ridged task: RoboGrammar's ridges after the frame mapping, and every contact of a
+    link with a ridge (top face or edge) at Bullet's 0.9 x 0.5 = 0.45."""
+    import mujoco
+
+    from glso.sim.model import build_model
+    from glso.sim.presim import presimulate
+    from tests.test_mjcf import chain_robot, hinge
+
+    robot = chain_robot(hinge())  # two capsules in a row, lying along x
+    terrain = make_terrain("ridged")
+    # the robot centred across the first ridge, its lowest line 1 mm into the ridge's top
+    presim = presimulate(robot)
+    (lo_x, _, _), (hi_x, _, _) = presim.aabb
+    _, y, z = presim.init_pos
+    start = (RIDGE_X[0] - (lo_x + hi_x) / 2.0, y, z + 0.02 - 0.001)
+    sim = build_model(robot, terrain, init_pos=start)
+    model = sim.model
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "terrain0")
+    assert model.geom_type[floor] == mujoco.mjtGeom.mjGEOM_PLANE and model.geom_pos[floor][2] == 0.0
+    for i in range(len(terrain.boxes) - 1):
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"terrain{i + 1}")
+        assert model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        assert model.geom_pos[g] == pytest.approx([RIDGE_X[i], 0.0, -0.2 + 0.02 * (i + 1)], abs=1e-3)
+        assert model.geom_size[g] == pytest.approx([0.1, 10.0, 0.2])
+        assert model.geom_pos[g][2] + model.geom_size[g][2] == pytest.approx(0.02 * (i + 1))
+        assert model.geom_friction[g][0] == pytest.approx(0.45) and model.geom_priority[g] == 1
+    assert (model.geom_margin == 0.0).all() and (model.geom_gap == 0.0).all()
+    data = sim.make_data()
+    ridge = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "terrain1")
+    touching = [c for c in data.contact[: data.ncon] if ridge in (c.geom1, c.geom2)]
+    assert touching, "the robot should touch the first ridge"
+    for c in touching:
+        assert c.friction[0] == pytest.approx(0.45) and c.pos[2] == pytest.approx(0.02, abs=2e-3)

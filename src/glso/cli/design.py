@@ -200,8 +200,9 @@ def export(
     name = design.stem
     if fmt == "mjcf":
         from glso.design.mjcf import robot_to_mjcf
+        from glso.sim.version import motor_for
 
-        text = robot_to_mjcf(robot, name=name)
+        text = robot_to_mjcf(robot, name=name, motor=motor_for())
     else:
         from glso.design.urdf import robot_to_urdf
 

@@ -187,7 +187,9 @@ class RestSim:
         self.config = config or ContactConfig()
         self.terrain: Terrain = make_terrain(self.config.terrain)
         self.options = SimOptions(timestep=self.config.timestep)
-        self.motor = MotorModel(timestep=self.config.timestep)
+        # Rest contacts are defined with simulator version 1's motor (uniform gains), so that datasets
+        # collected before version 2 stay reproducible; the robot starts at rest with zero targets.
+        self.motor = MotorModel.v1(timestep=self.config.timestep)
         self.presim_timestep = SimOptions().timestep  # presimulate's own step
 
     def model_xml(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:

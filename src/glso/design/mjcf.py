@@ -105,21 +105,29 @@ def quat_to_mat(q: Quat) -> np.ndarray:
 class MotorModel:
     """How RoboGrammar's velocity-level Bullet motor maps onto MuJoCo actuators.
 
-    Bullet drives a hinge's velocity change toward ``kp (q* - q) / dt + kd (qd* - qd)`` with the impulse
-    clamped to ``torque * dt`` (``docs/simulation.md``). The first approximation reads those velocity
-    coefficients as torque gains:
+    Bullet sets a hinge's velocity after the step to ``v' = kp (q* - q) / dt + kd (qd* - qd) + qd``
+    with the impulse clamped to ``torque * dt`` (``docs/simulation.md``); for the grammar's gains
+    (kp 0.01, kd 0.5, qd* = 0) that is ``v' = 2.4 (q* - q) + 0.5 qd`` per step. The impulse that takes
+    is the velocity change times the inertia behind the joint, so no fixed torque law is exact.
 
-    * POSITION mode: a ``position`` actuator (ctrl = q*), ``kp_mj = kp_scale * joint_kp / timestep``
-      (2.4 for the defaults) and ``kv_mj = kv_scale * joint_kd`` (0.5), force range +-torque_scale*torque.
+    * Uniform gains (``inertia_scaled=False``, the default): a ``position`` actuator per hinge with
+      ``kp_mj = kp_scale * joint_kp / dt`` and ``kv_mj = kv_scale * joint_kd``, force range
+      +-torque_scale*torque. The defaults ``kp_scale = kv_scale = 0.5`` (kp 1.2, kv 0.25) were fitted to
+      pybullet over RoboGrammar's four README designs; ``MotorModel.literal()`` gives the unscaled
+      reading (2.4 / 0.5).
+    * ``inertia_scaled=True`` (an alternative ``benchmarks/bullet_parity.py`` compares; not used by
+      evaluations): ``kp_mj = kp_scale * joint_kp * m / (dt**2 (1 - joint_kd))`` and ``kv_mj = kv_scale *
+      joint_kd * m / (dt (1 - joint_kd))`` with ``m`` the joint's effective inertia ``1 / (M^-1)_jj`` in
+      the design pose (``effective_inertia``). With the scales at 1 (``MotorModel.inertia_matched()``)
+      and MuJoCo's implicit damping, one step of a joint *alone* is Bullet's step exactly; Bullet,
+      though, solves all motors (and contacts) together, which the per-joint servo does not.
     * VELOCITY mode (wheels): Bullet sets qd* = velocity_input_scale * input and q* = q + qd* dt, so its
       target becomes ``kp qd* + kd (qd* - qd)``. The same reading gives a velocity-servo actuator with
       force ``(kp_mj dt + kv_mj) * velocity_input_scale * ctrl - kv_mj * qd``, clamped the same way.
 
     Calibration: ``benchmarks/bullet_parity.py`` drives the same designs with the same open-loop inputs
-    in pybullet (RoboGrammar's motor) and in MuJoCo; every metric it reports (joint-angle RMS, base
-    trajectory distance) is best at ``kp_scale = kv_scale = 0.5`` (kp 1.2, kv 0.25): Bullet's velocity
-    motor is softer than the literal torque reading on the light limbs. Those are the defaults;
-    ``MotorModel.literal()`` gives the uncalibrated first approximation (2.4 / 0.5).
+    in pybullet (RoboGrammar's motor) and in MuJoCo and reports joint-angle and base-trajectory
+    differences (``benchmarks/RESULTS.md``).
     """
 
     timestep: float = DEFAULT_TIMESTEP
@@ -127,19 +135,42 @@ class MotorModel:
     kv_scale: float = 0.5
     torque_scale: float = 1.0
     velocity_input_scale: float = 5.0
+    inertia_scaled: bool = False
 
     @classmethod
-    def literal(cls) -> MotorModel:
-        """The uncalibrated first approximation: kp = joint_kp / dt, kv = joint_kd."""
-        return cls(kp_scale=1.0, kv_scale=1.0)
+    def v1(cls, timestep: float = DEFAULT_TIMESTEP) -> MotorModel:
+        """Simulator version 1's motor: uniform gains kp 1.2, kv 0.25 (half the literal reading)."""
+        return cls(timestep=timestep, kp_scale=0.5, kv_scale=0.5, inertia_scaled=False)
 
-    def position_gains(self, link: Link) -> tuple[float, float]:
-        """(kp, kv) of the MuJoCo position servo for a hinge link."""
+    @classmethod
+    def literal(cls, timestep: float = DEFAULT_TIMESTEP) -> MotorModel:
+        """The uncalibrated first approximation: kp = joint_kp / dt, kv = joint_kd for every joint."""
+        return cls(timestep=timestep, kp_scale=1.0, kv_scale=1.0, inertia_scaled=False)
+
+    @classmethod
+    def inertia_matched(cls, timestep: float = DEFAULT_TIMESTEP) -> MotorModel:
+        """Per-joint gains that give a lone joint Bullet's motor step exactly (see the class doc)."""
+        return cls(timestep=timestep, kp_scale=1.0, kv_scale=1.0, inertia_scaled=True)
+
+    def position_gains(self, link: Link, inertia: float | None = None) -> tuple[float, float]:
+        """(kp, kv) of the MuJoCo position servo for a hinge link of effective inertia ``inertia``."""
+        if self.inertia_scaled:
+            if inertia is None:
+                raise ValueError("inertia-scaled motor gains need the joint's effective inertia")
+            if not 0.0 <= link.joint_kd < 1.0:
+                raise SimulationError(
+                    f"inertia-scaled motor: joint kd must be in [0, 1), got {link.joint_kd}"
+                )
+            dt, keep = self.timestep, 1.0 - link.joint_kd
+            return (
+                self.kp_scale * link.joint_kp * inertia / (dt * dt * keep),
+                self.kv_scale * link.joint_kd * inertia / (dt * keep),
+            )
         return self.kp_scale * link.joint_kp / self.timestep, self.kv_scale * link.joint_kd
 
-    def velocity_gains(self, link: Link) -> tuple[float, float]:
+    def velocity_gains(self, link: Link, inertia: float | None = None) -> tuple[float, float]:
         """(gain on ctrl, damping on qd) of the MuJoCo velocity servo for a velocity-mode hinge."""
-        kp, kv = self.position_gains(link)
+        kp, kv = self.position_gains(link, inertia)
         return (kp * self.timestep + kv) * self.velocity_input_scale, kv
 
     def force_limit(self, link: Link) -> float:
@@ -294,6 +325,29 @@ def root_origin_for_com(robot: Robot, com: Vec3, quat: Quat) -> Vec3:
     return (float(origin[0]), float(origin[1]), float(origin[2]))
 
 
+def effective_inertia(robot: Robot) -> tuple[float, ...]:
+    """Effective inertia ``1 / (M^-1)_jj`` of each hinge (DOF order) in the design pose, kg m^2.
+
+    The robot floats free with zero joint angles and no contacts; the value is what a unit torque
+    at the joint alone accelerates against, the diagonal Bullet's joint motor row is scaled by, and
+    does not depend on where the robot is placed.
+    """
+    doc = new_robot_document("inertia", MotorModel.literal())
+    parts = add_robot(doc, robot, motor=MotorModel.literal())
+    model = compile_xml(doc.to_string())
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    unit, out = np.zeros((1, model.nv)), np.zeros((1, model.nv))
+    values = []
+    for name in parts.hinges:
+        dof = int(model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)])
+        unit[:] = 0.0
+        unit[0, dof] = 1.0
+        mujoco.mj_solveM(model, data, out, unit)
+        values.append(1.0 / float(out[0, dof]))
+    return tuple(values)
+
+
 def add_robot(
     doc: MjcfDocument,
     robot: Robot,
@@ -311,6 +365,7 @@ def add_robot(
     """
     check_simulable(robot)
     motor = motor or MotorModel()
+    inertia = effective_inertia(robot) if motor.inertia_scaled else (None,) * robot.n_dofs
     plan = FrictionPlan(tuple(link.friction for link in robot.links))
     explicit = plan.uniform is None
     bodies = [f"{prefix}link{i}" for i in range(len(robot.links))]
@@ -346,7 +401,8 @@ def add_robot(
     for parent, child in parent_exclusions(robot):
         ET.SubElement(contact, "exclude", body1=bodies[parent], body2=bodies[child])
     actuators = [
-        _add_motor(doc, robot.links[i], hinges[i], f"{prefix}motor{i}", motor) for i in robot.dof_links
+        _add_motor(doc, robot.links[i], hinges[i], f"{prefix}motor{i}", motor, m)
+        for i, m in zip(robot.dof_links, inertia, strict=True)
     ]
     return RobotParts(
         prefix=prefix,
@@ -423,7 +479,9 @@ def _add_collider(body: ET.Element, link: Link, name: str, friction: float, expl
     ET.SubElement(body, "geom", attrs)
 
 
-def _add_motor(doc: MjcfDocument, link: Link, joint: str, name: str, motor: MotorModel) -> str:
+def _add_motor(
+    doc: MjcfDocument, link: Link, joint: str, name: str, motor: MotorModel, inertia: float | None
+) -> str:
     limit = motor.force_limit(link)
     common = {
         "name": name,
@@ -434,7 +492,7 @@ def _add_motor(doc: MjcfDocument, link: Link, joint: str, name: str, motor: Moto
     }
     actuator = doc.section("actuator")
     if link.joint_control_mode is ControlMode.VELOCITY:
-        gain, damping = motor.velocity_gains(link)
+        gain, damping = motor.velocity_gains(link, inertia)
         ET.SubElement(
             actuator,
             "general",
@@ -445,7 +503,7 @@ def _add_motor(doc: MjcfDocument, link: Link, joint: str, name: str, motor: Moto
             biasprm=fmt(0.0, 0.0, -damping),
         )
     else:
-        kp, kv = motor.position_gains(link)
+        kp, kv = motor.position_gains(link, inertia)
         ET.SubElement(actuator, "position", common, kp=fmt(kp), kv=fmt(kv))
     return name
 

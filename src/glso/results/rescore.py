@@ -52,14 +52,15 @@ class Rescored:
 
 
 #: What an episode depends on besides the design: the cache's key (the MuJoCo version included, so
-#: episodes of another build are not reused, as they would not reproduce).
+#: episodes of another build are not reused, as they would not reproduce; from simulator version 2
+#: on it carries the version too, ``3.x.y+sim2``, while version 1's entries keep their plain key).
 KEY_FIELDS = ("task", "fidelity", "policy", "design_hash", "seed", "threads", "mujoco")
 
 
-def _mujoco_version() -> str:
+def _mujoco_version(sim: int = 1) -> str:
     import mujoco
 
-    return str(mujoco.__version__)
+    return str(mujoco.__version__) if sim == 1 else f"{mujoco.__version__}+sim{sim}"
 
 
 def load_cache(path: Path) -> dict[tuple, float | None]:
@@ -105,14 +106,18 @@ def rescore_runs(
     from glso.search.runner import default_evaluator
 
     evaluate = evaluator or default_evaluator
+    from glso.sim.version import sim_version_of, use_sim_version
+
     cache = load_cache(cache_path)
-    version = _mujoco_version()
     out = []
     for run, best in runs:
         if best is None or not best.valid or best.reward is None:
             continue
         rewards: list[float | None] = []
         graph = None
+        # A run's design is scored again with the simulator version the run used.
+        sim = sim_version_of(getattr(run, "glso_version", ""))
+        version = _mujoco_version(sim)
         try:
             for seed in seeds:
                 values = (run.task, run.fidelity, run.invalid_policy, best.design_hash, int(seed))
@@ -120,7 +125,8 @@ def rescore_runs(
                 if key not in cache:
                     if graph is None:
                         graph = loads_design(best.design_json, f"<run {run.id} step {best.step}>").graph
-                    result = evaluate(graph, run.task, run.fidelity, seed, threads, run.invalid_policy)
+                    with use_sim_version(sim):
+                        result = evaluate(graph, run.task, run.fidelity, seed, threads, run.invalid_policy)
                     reward = None
                     if result.valid and result.reward is not None and math.isfinite(float(result.reward)):
                         reward = float(result.reward)

@@ -450,7 +450,7 @@ class Store:
         model_path: str | None = None,
     ) -> tuple[RunInfo, bool]:
         """The run with this identity, created if new; returns (run, created)."""
-        from glso import __version__
+        from glso.sim.version import version_label
 
         existing = self.find_run(spec)
         if existing is not None:
@@ -476,7 +476,7 @@ class Store:
                     int(counts_invalid),
                     now,
                     now,
-                    __version__,
+                    version_label(),
                 ),
             )
         run = self.find_run(spec)

@@ -331,7 +331,14 @@ class Runner:
         print(f"note: {self.store.path}: waiting for another process running {self.label}", file=sys.stderr)
 
     def _run(self, max_new: int | None) -> RunResult:
+        from glso.sim.version import sim_version_of, use_sim_version
+
         run, records = self.open()
+        # A run keeps the simulator version it started with (recorded in glso_version).
+        with use_sim_version(sim_version_of(run.glso_version)):
+            return self._run_records(run, records, max_new)
+
+    def _run_records(self, run: Any, records: list[Record], max_new: int | None) -> RunResult:
         resumed_from = len(records)
         searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
         self._fresh = None
@@ -427,7 +434,10 @@ def best_design_files(
         result["warnings"].append(f"best design cannot be built ({exc}); no MJCF or video")
         return result
     mjcf = out / "best.xml"
-    mjcf.write_text(robot_to_mjcf(robot, name=f"run{run.id}_step{best.step}"))
+    from glso.sim.version import motor_for, sim_version_of
+
+    motor = motor_for(sim_version_of(run.glso_version))  # the physics the run was scored with
+    mjcf.write_text(robot_to_mjcf(robot, name=f"run{run.id}_step{best.step}", motor=motor))
     result["mjcf"] = mjcf
     if not (video or image):
         return result
@@ -441,7 +451,7 @@ def best_design_files(
 
     task = get_task(run.task)
     try:
-        prepared = prepare(robot, task, build_self_colliding=True)
+        prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
         if image:
             result["image"] = render.render_still(prepared.sim, None, out / "best.png")
         source = best if not best.repeat else records[best.repeat_of]
@@ -452,7 +462,7 @@ def best_design_files(
             elif inputs.size == 0:
                 result["warnings"].append("the best design has no actuated joints; video skipped")
             else:
-                prepared = prepare(robot, task, build_self_colliding=True)
+                prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
                 video_result = render.record_controls(
                     prepared.sim, inputs.T, out / "best.mp4", steps_per_control=task.interval
                 )

@@ -45,6 +45,7 @@ from glso.design.mjcf import (
 from glso.design.robot import Robot
 from glso.grammar.graph import Vec3
 from glso.sim.terrain import Terrain, make_terrain
+from glso.sim.version import motor_for
 
 #: Names of the leading sensors, in sensordata order (3 values each).
 BASE_SENSORS: tuple[str, ...] = ("base_xaxis", "base_yaxis", "base_vel")
@@ -289,9 +290,11 @@ def model_xml(
     options: SimOptions | None = None,
     name: str = "glso",
 ) -> tuple[str, RobotParts]:
-    """The MJCF of ``robot`` (root COM at ``init_pos``, facing +x) on ``terrain``."""
+    """The MJCF of ``robot`` (root COM at ``init_pos``, facing +x) on ``terrain``.
+
+    ``motor`` defaults to the motor of the simulator version in force (``glso.sim.version``)."""
     options = options or SimOptions()
-    motor = motor or MotorModel(timestep=options.timestep)
+    motor = motor or motor_for(timestep=options.timestep)
     doc = new_robot_document(name, motor)
     options.apply(doc.section("option"))
     _add_scenery(doc, options)

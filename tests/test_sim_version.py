@@ -1,0 +1,102 @@
+"""Simulator versions: selection, labels, and runs that keep the physics they started with."""
+
+from __future__ import annotations
+
+import sqlite3
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from glso.design.mjcf import MotorModel
+from glso.errors import SimulationError
+from glso.sim.version import (
+    ENV_VAR,
+    SIM_VERSION,
+    check_sim_version,
+    motor_for,
+    sim_version,
+    sim_version_of,
+    use_sim_version,
+    version_label,
+)
+
+
+def test_default_env_and_context_select_the_version(monkeypatch):
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    assert sim_version() == SIM_VERSION == 2
+    monkeypatch.setenv(ENV_VAR, "1")
+    assert sim_version() == 1
+    with use_sim_version(2):
+        assert sim_version() == 2
+    assert sim_version() == 1
+    monkeypatch.setenv(ENV_VAR, "7")
+    with pytest.raises(SimulationError, match=f"{ENV_VAR}: must be one of 1, 2, got '7'"):
+        sim_version()
+    with pytest.raises(SimulationError, match="must be one of"):
+        check_sim_version("two")
+
+
+def test_motors_and_labels_of_each_version(monkeypatch):
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    assert motor_for(1) == MotorModel.v1() == MotorModel()
+    assert motor_for(2) == MotorModel.literal() == motor_for()
+    from glso import __version__
+
+    assert version_label() == __version__ and version_label(1) == f"{__version__}+sim1"
+    assert sim_version_of("0.1.0") == 1  # every run written before version 2 existed
+    assert sim_version_of("0.2.0") == 2 and sim_version_of("0.2.0+sim1") == 1
+    assert sim_version_of(version_label(1)) == 1 and sim_version_of(version_label(2)) == 2
+
+
+def test_the_model_takes_the_motor_of_the_version_in_force():
+    from glso.sim.model import build_model
+    from tests.test_mjcf import legged_robot
+
+    robot = legged_robot()
+    with use_sim_version(1):
+        v1 = build_model(robot, "flat").model
+    with use_sim_version(2):
+        v2 = build_model(robot, "flat").model
+    assert np.allclose(v1.actuator_gainprm[:, 0], 1.2) and np.allclose(v1.actuator_biasprm[:, 2], -0.25)
+    assert np.allclose(v2.actuator_gainprm[:, 0], 2.4) and np.allclose(v2.actuator_biasprm[:, 2], -0.5)
+
+
+def test_a_run_keeps_the_version_it_started_with(tmp_path, monkeypatch):
+    """A run records its version in glso_version; resumed under another default, it keeps it."""
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner
+
+    seen: list[int] = []
+
+    def evaluator(graph, task, fidelity, seed, threads, policy):
+        seen.append(sim_version())
+        return SimpleNamespace(reward=4.0, valid=True, reason=None, physics_steps=1, inputs=None)
+
+    db = tmp_path / "s.sqlite"
+    config = RunConfig("random", "flat", 4, seed=0, fidelity="smoke", threads=1)
+    monkeypatch.setenv(ENV_VAR, "1")
+    with Store(db) as store:
+        Runner(store, config, evaluator=evaluator).run(max_new=2)
+    monkeypatch.delenv(ENV_VAR)
+    with Store(db) as store:
+        result = Runner(store, config, evaluator=evaluator).run()
+    assert result.status == "done" and seen and set(seen) == {1}
+    with sqlite3.connect(db) as conn:
+        (label,) = conn.execute("SELECT glso_version FROM runs").fetchone()
+    assert label.endswith("+sim1")
+    # a new run under the default records the plain release and runs as version 2 ...
+    seen.clear()
+    other = RunConfig("random", "flat", 3, seed=1, fidelity="smoke", threads=1)
+    with Store(db) as store:
+        Runner(store, other, evaluator=evaluator).run(max_new=1)
+    assert seen == [2]
+    with sqlite3.connect(db) as conn:
+        labels = [row[0] for row in conn.execute("SELECT glso_version FROM runs ORDER BY id")]
+        assert labels[1] == version_label(2)
+        # ... and a run stored by glso 0.1.x (simulator version 1) resumes as version 1
+        conn.execute("UPDATE runs SET glso_version = '0.1.0' WHERE id = 2")
+    seen.clear()
+    with Store(db) as store:
+        Runner(store, other, evaluator=evaluator).run()
+    assert seen and set(seen) == {1}
