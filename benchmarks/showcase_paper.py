@@ -4,7 +4,9 @@ The four designs of RoboGrammar's README (rule sequences of its ``grammar_apr30`
 grammar reproduces rule for rule) are derived, each evaluated on the terrain it was found for with
 MPPI seeds ``--seeds`` (default 0-3) at ``--fidelity`` (default ``paper``), one episode a line
 appended to a JSON-lines log as soon as it is known (``--resume`` continues; ``--shard K/N`` takes
-every N-th episode, so N processes can share the work). ``--summary`` prints, per design, the mean
+every N-th episode, so N processes can share the work). Each line records the simulator version it
+ran with (``glso.sim.version``; lines without one are version 1), and ``--resume`` skips only the
+episodes of the version in force. ``--summary`` prints, per simulator version and design, the mean
 with a t-based 95% interval and the seed-to-seed standard deviation, beside RoboGrammar's own
 figures (its Bullet simulator with the same MPPI schedule, MPPI seeds 0 and 1; Zhao et al., 2020, as
 quoted in docs/paper.md) where there are any.
@@ -17,6 +19,7 @@ A ``paper`` episode of these 17-26-link designs takes 50-110 s on one core.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import time
@@ -47,12 +50,15 @@ def run(args) -> None:
     from glso.control.evaluate import evaluate
     from glso.grammar.derive import derive
     from glso.grammar.loader import load_grammar
+    from glso.sim.version import sim_version
 
     grammar = load_grammar(None)
     log = Path(args.log)
+    version = sim_version()
     done = set()
     if args.resume and log.exists():
-        done = {(r["design"], r["seed"]) for r in map(json.loads, log.read_text().splitlines()) if r}
+        rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+        done = {(r["design"], r["seed"]) for r in rows if r.get("sim_version", 1) == version}
     elif log.exists() and args.shard == "0/1":
         log.unlink()
     k, n = (int(x) for x in args.shard.split("/"))
@@ -71,6 +77,7 @@ def run(args) -> None:
             "reward": res.reward,
             "valid": res.valid,
             "seconds": round(res.seconds, 2),
+            "sim_version": version,
         }
         with log.open("a") as fh:
             fh.write(json.dumps(row) + "\n")
@@ -81,11 +88,13 @@ def run(args) -> None:
 def summary(args) -> dict:
     rows = [json.loads(line) for line in Path(args.log).read_text().splitlines() if line.strip()]
     out = {}
-    print(f"| design (terrain) | glso {rows[0]['fidelity'] if rows else ''}: mean (95% CI) | sd | seeds | "
+    fidelity = rows[0]["fidelity"] if rows else ""
+    print(f"| simulator | design (terrain) | glso {fidelity}: mean (95% CI) | sd | seeds | "
           "RoboGrammar (Bullet) mean | difference |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
-    for name in SHOWCASE:
-        x = np.array([r["reward"] for r in rows if r["design"] == name and r["reward"] is not None], float)
+    print("|---|---|---|---|---|---|---|")
+    for version, name in itertools.product(sorted({r.get("sim_version", 1) for r in rows}), SHOWCASE):
+        x = np.array([r["reward"] for r in rows if r["design"] == name and r["reward"] is not None
+                      and r.get("sim_version", 1) == version], float)  # fmt: skip
         if len(x) == 0:
             continue
         mean = float(x.mean())
@@ -93,12 +102,13 @@ def summary(args) -> dict:
         half = T95.get(len(x) - 1, 1.96) * sd / math.sqrt(len(x)) if len(x) > 1 else math.nan
         ref = ROBOGRAMMAR.get(name)
         ref_mean = float(np.mean(ref)) if ref else None
-        out[name] = {"mean": mean, "lo": mean - half, "hi": mean + half, "sd": sd, "n": len(x),
+        out[f"v{version}/{name}"] = {"sim_version": version, "mean": mean, "lo": mean - half,
+                                     "hi": mean + half, "sd": sd, "n": len(x),
                      "robogrammar": ref_mean}  # fmt: skip
         diff = f"{mean - ref_mean:+.2f}" if ref_mean is not None else "-"
         refs = f"{ref_mean:.2f} ({', '.join(map(str, ref))})" if ref else "-"
-        print(f"| {name} ({name}) | {mean:.2f} ({mean - half:.2f}-{mean + half:.2f}) | {sd:.3f} | {len(x)} | "
-              f"{refs} | {diff} |")  # fmt: skip
+        print(f"| v{version} | {name} ({name}) | {mean:.2f} ({mean - half:.2f}-{mean + half:.2f}) | "
+              f"{sd:.3f} | {len(x)} | {refs} | {diff} |")  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
     return out
