@@ -100,3 +100,31 @@ def test_a_run_keeps_the_version_it_started_with(tmp_path, monkeypatch):
     with Store(db) as store:
         Runner(store, other, evaluator=evaluator).run()
     assert seen and set(seen) == {1}
+
+
+def test_rescoring_uses_each_runs_version_and_keys_the_cache_by_it(tmp_path, monkeypatch):
+    import json
+
+    import mujoco
+
+    from glso.results.rescore import rescore_runs
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner, best_record
+
+    def evaluator(graph, task, fidelity, seed, threads, policy):
+        return SimpleNamespace(
+            reward=4.0 + sim_version() / 10, valid=True, reason=None, physics_steps=1, inputs=None
+        )
+
+    db, cache = tmp_path / "s.sqlite", tmp_path / "rescore.jsonl"
+    monkeypatch.setenv(ENV_VAR, "1")
+    with Store(db) as store:
+        Runner(store, RunConfig("random", "flat", 2, seed=0, fidelity="smoke"), evaluator=evaluator).run()
+    monkeypatch.delenv(ENV_VAR)
+    with Store(db) as store:
+        Runner(store, RunConfig("random", "flat", 2, seed=1, fidelity="smoke"), evaluator=evaluator).run()
+        runs = [(run, best_record(store.records(run.id))) for run in store.list_runs()]
+    rescored = rescore_runs(runs, [0], cache, evaluator=evaluator)
+    assert [r.rewards for r in rescored] == [[4.1], [4.2]]
+    keys = [json.loads(line)["mujoco"] for line in cache.read_text().splitlines()]
+    assert keys == [mujoco.__version__, f"{mujoco.__version__}+sim2"]  # version 1 keeps the old key
