@@ -68,14 +68,17 @@ def pick_records(records: list[Record], n: int, seed: int, steps: list[int] | No
 def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any = None) -> list[Check]:
     """Evaluate ``records`` of ``run`` again and compare them with what ``store`` holds."""
     from glso.design.design_file import loads_design
+    from glso.sim.version import sim_version_of, use_sim_version
 
     from .runner import default_evaluator
 
     evaluate = evaluator or default_evaluator
+    version = sim_version_of(getattr(run, "glso_version", ""))  # the physics the run was scored with
     checks = []
     for rec in records:
         graph = loads_design(rec.design_json, f"<run {run.id} step {rec.step}>").graph
-        result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, rec.threads, run.invalid_policy)
+        with use_sim_version(version):
+            result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, rec.threads, run.invalid_policy)
         stored = store.inputs(run.id, rec.step)
         diff = None
         if stored is not None:
