@@ -859,10 +859,9 @@ def rescored_curves(
     the cached episodes (``seeds``, at ``fidelity`` or the run's) of the run's best valid design so
     far (``incumbent_hashes``); NaN where that design has not been scored with every seed (or none
     of its episodes was valid). Series without any value are left out."""
-    from .rescore import cached_rewards, load_episodes, mujoco_version
+    from .rescore import cached_rewards, load_episodes, mujoco_version, run_sim_version
 
     cache = load_episodes(cache_path)
-    version = mujoco_version()
     out: dict[str, list[np.ndarray]] = {}
     for name, runs in group.series.items():
         curves = []
@@ -876,6 +875,7 @@ def rescored_curves(
                     continue
                 if digest not in means:
                     fid = fidelity or rc.run.fidelity
+                    version = mujoco_version(run_sim_version(rc.run))
                     got = cached_rewards(cache, rc.run, digest, seeds, fid, threads, version)
                     valid = [v for v in (got or []) if v is not None]
                     means[digest] = float(np.mean(valid)) if got is not None and valid else float("nan")

@@ -71,15 +71,24 @@ class Rescored:
 
 
 #: What an episode depends on besides the design: the cache's key (the MuJoCo version included, so
-#: episodes of another build are not reused, as they would not reproduce). ``fidelity`` is the
-#: episode's fidelity.
+#: episodes of another build are not reused, as they would not reproduce; from simulator version 2
+#: on it carries the version too, ``3.x.y+sim2``, while version 1's entries keep their plain key).
+#: ``fidelity`` is the episode's fidelity.
 KEY_FIELDS = ("task", "fidelity", "policy", "design_hash", "seed", "threads", "mujoco")
 
 
-def mujoco_version() -> str:
+def mujoco_version(sim: int = 1) -> str:
+    """The cache's version field for simulator version ``sim``."""
     import mujoco
 
-    return str(mujoco.__version__)
+    return str(mujoco.__version__) if sim == 1 else f"{mujoco.__version__}+sim{sim}"
+
+
+def run_sim_version(run: Any) -> int:
+    """The simulator version a stored run used (``glso.sim.version``)."""
+    from glso.sim.version import sim_version_of
+
+    return sim_version_of(getattr(run, "glso_version", ""))
 
 
 _mujoco_version = mujoco_version  # (the name earlier callers used)
@@ -229,14 +238,18 @@ def episode_key(run: Any, design_hash: str, seed: int, fidelity: str, threads: i
     return (run.task, fidelity, run.invalid_policy, design_hash, int(seed), int(threads), version)
 
 
-def _episode(design_json: str, label: str, task: str, fidelity: str, seed: int, threads: int, policy: str):
-    """One episode of a stored design: (reward or None when invalid, reason or None); runs in a
-    worker process with ``workers`` > 1."""
+def _episode(
+    design_json: str, label: str, task: str, fidelity: str, seed: int, threads: int, policy: str, sim: int = 1
+):
+    """One episode of a stored design with simulator version ``sim``: (reward or None when invalid,
+    reason or None); runs in a worker process with ``workers`` > 1."""
     from glso.design.design_file import loads_design
     from glso.search.runner import default_evaluator
+    from glso.sim.version import use_sim_version
 
     graph = loads_design(design_json, label).graph
-    return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy))
+    with use_sim_version(sim):
+        return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy))
 
 
 def _outcome(result: Any) -> tuple[float | None, str | None]:
@@ -266,8 +279,9 @@ def rescore_designs(
 
     if workers < 1:
         raise GlsoError(f"--workers {workers}: expected at least 1")
+    from glso.sim.version import use_sim_version
+
     cache = load_episodes(cache_path)
-    version = mujoco_version()
     todo: dict[tuple, tuple[Any, Any, int, str]] = {}  # key -> (run, record, seed, fidelity)
     keep: list[tuple[Any, int, Any, str]] = []
     for run, rank, record in items:
@@ -275,6 +289,7 @@ def rescore_designs(
             continue
         fid = fidelity or run.fidelity
         keep.append((run, rank, record, fid))
+        version = mujoco_version(run_sim_version(run))  # a run is scored again with its own physics
         for seed in seeds:
             key = episode_key(run, record.design_hash, seed, fid, threads, version)
             if key not in cache and key not in todo:
@@ -299,17 +314,20 @@ def rescore_designs(
             if record.design_hash in failed:
                 continue
             try:
+                sim = run_sim_version(run)
                 if evaluator is None:
                     outcome = _episode(
                         record.design_json, f"<run {run.id} step {record.step}>", run.task, fid, seed,
-                        threads, run.invalid_policy,
+                        threads, run.invalid_policy, sim,
                     )  # fmt: skip
                 else:
                     if record.design_hash not in graphs:
                         label = f"<run {run.id} step {record.step}>"
                         graphs[record.design_hash] = loads_design(record.design_json, label).graph
                     graph = graphs[record.design_hash]
-                    outcome = _outcome(evaluator(graph, run.task, fid, seed, threads, run.invalid_policy))
+                    with use_sim_version(sim):
+                        result = evaluator(graph, run.task, fid, seed, threads, run.invalid_policy)
+                    outcome = _outcome(result)
             except Exception as exc:  # one bad design must not cost the whole report
                 fail(key, exc)
                 continue
@@ -323,7 +341,7 @@ def rescore_designs(
             futures = {
                 pool.submit(
                     _episode, record.design_json, f"<run {run.id} step {record.step}>", run.task, fid, seed,
-                    threads, run.invalid_policy,
+                    threads, run.invalid_policy, run_sim_version(run),
                 ): key
                 for key, (run, record, seed, fid) in todo.items()
             }  # fmt: skip
@@ -344,6 +362,7 @@ def rescore_designs(
                 what = "best design" if rank == 1 else f"design of rank {rank}"
                 warnings.append(f"rescore: {run.label}: {what} left out ({failed[record.design_hash]})")
             continue
+        version = mujoco_version(run_sim_version(run))
         outcomes = [cache[episode_key(run, record.design_hash, s, fid, threads, version)] for s in seeds]
         out.append(
             Rescored(
