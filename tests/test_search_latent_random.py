@@ -145,4 +145,7 @@ def test_optimize_and_study_command_lines(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["optimize", "--method", "latent-random", "--model", "toy:3", "--task", "flat", "--budget", "3",
               "--init", "2", "--fidelity", "smoke", "--db", str(db)])  # fmt: skip
-    assert exit_info.value.code == 2 and "--init applies to glso, glso-turbo, not latent-random" in capsys.readouterr().err
+    assert (
+        exit_info.value.code == 2
+        and "--init applies to glso, glso-turbo, not latent-random" in capsys.readouterr().err
+    )
