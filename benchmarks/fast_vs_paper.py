@@ -108,6 +108,7 @@ def pick_designs(db: Path, tasks: list[str], n: int, min_reward: float) -> list[
 def evaluate_all(args) -> None:
     from glso.control.evaluate import evaluate
     from glso.design.design_file import loads_design
+    from glso.sim.version import sim_version
 
     designs = pick_designs(Path(args.db), args.tasks.split(","), args.designs, args.min_reward)
     k, n = (int(x) for x in args.shard.split("/"))
@@ -125,6 +126,7 @@ def evaluate_all(args) -> None:
             continue
         design = loads_design(d["design"], f"design {d['hash'][:10]}")
         row = {key: d[key] for key in ("index", "hash", "task", "recorded", "method", "run", "design")}
+        row["sim"] = sim_version()  # the simulator version (glso.sim.version) of every episode below
         for fid in fids:
             for s in seeds:
                 res = evaluate(design, d["task"], get_fid(fid), seed=s, threads=args.threads)
@@ -151,6 +153,9 @@ def summarize(args) -> dict:
     for path in args.summary:
         rows += [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
     rows = list({r["hash"]: r for r in rows}.values())
+    sims = {r.get("sim", 1) for r in rows}  # logs from before versions were recorded are version 1
+    if len(sims) > 1:
+        raise SystemExit(f"the logs mix simulator versions {sorted(sims)}; summarise each on its own")
     seeds = sorted(
         {int(k.split("_s")[1]) for r in rows for k in r if k.startswith("paper_s") and not k.endswith("_sec")}
     )
@@ -169,7 +174,7 @@ def summarize(args) -> dict:
     rows = [r for r in rows if all(r.get(k) is not None for k in keys)]  # valid at every fidelity/seed
     a, b = seeds[0], seeds[1]
     rng = np.random.default_rng(args.seed)
-    out: dict = {"designs": len(rows), "seeds": seeds, "fidelities": fids, "subsets": {}}
+    out: dict = {"designs": len(rows), "sim": sims.pop(), "seeds": seeds, "fidelities": fids, "subsets": {}}
     cost = {f: float(np.mean([r[f"{f}_s{s}_sec"] for r in rows for s in seeds])) for f in fids}
     out["seconds_per_episode"] = cost
 

@@ -85,19 +85,26 @@ def test_a_run_keeps_the_version_it_started_with(tmp_path, monkeypatch):
     with sqlite3.connect(db) as conn:
         (label,) = conn.execute("SELECT glso_version FROM runs").fetchone()
     assert label.endswith("+sim1")
-    # a new run under the default records the plain release and runs as version 2 ...
-    seen.clear()
+    # a new run under the default (version 2) is refused in this database of version-1 runs ...
+    from glso.results.store import StoreError
+
     other = RunConfig("random", "flat", 3, seed=1, fidelity="smoke", threads=1)
-    with Store(db) as store:
+    with Store(db) as store, pytest.raises(StoreError, match=r"simulator version 1.*new database"):
+        Runner(store, other, evaluator=evaluator).run(max_new=1)
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 1  # nothing left behind
+    # ... and in a database of its own it records the plain release and runs as version 2
+    seen.clear()
+    fresh = tmp_path / "v2.sqlite"
+    with Store(fresh) as store:
         Runner(store, other, evaluator=evaluator).run(max_new=1)
     assert seen == [2]
-    with sqlite3.connect(db) as conn:
-        labels = [row[0] for row in conn.execute("SELECT glso_version FROM runs ORDER BY id")]
-        assert labels[1] == version_label(2)
-        # ... and a run stored by glso 0.1.x (simulator version 1) resumes as version 1
-        conn.execute("UPDATE runs SET glso_version = '0.1.0' WHERE id = 2")
+    with sqlite3.connect(fresh) as conn:
+        assert [row[0] for row in conn.execute("SELECT glso_version FROM runs")] == [version_label(2)]
+        # a run stored by glso 0.1.x (simulator version 1) resumes as version 1
+        conn.execute("UPDATE runs SET glso_version = '0.1.0'")
     seen.clear()
-    with Store(db) as store:
+    with Store(fresh) as store:
         Runner(store, other, evaluator=evaluator).run()
     assert seen and set(seen) == {1}
 
@@ -116,14 +123,17 @@ def test_rescoring_uses_each_runs_version_and_keys_the_cache_by_it(tmp_path, mon
             reward=4.0 + sim_version() / 10, valid=True, reason=None, physics_steps=1, inputs=None
         )
 
-    db, cache = tmp_path / "s.sqlite", tmp_path / "rescore.jsonl"
-    monkeypatch.setenv(ENV_VAR, "1")
-    with Store(db) as store:
-        Runner(store, RunConfig("random", "flat", 2, seed=0, fidelity="smoke"), evaluator=evaluator).run()
-    monkeypatch.delenv(ENV_VAR)
-    with Store(db) as store:
-        Runner(store, RunConfig("random", "flat", 2, seed=1, fidelity="smoke"), evaluator=evaluator).run()
-        runs = [(run, best_record(store.records(run.id))) for run in store.list_runs()]
+    cache = tmp_path / "rescore.jsonl"
+    runs = []
+    for seed, version in ((0, "1"), (1, None)):  # one database per simulator version
+        if version is None:
+            monkeypatch.delenv(ENV_VAR)
+        else:
+            monkeypatch.setenv(ENV_VAR, version)
+        with Store(tmp_path / f"s{seed}.sqlite") as store:
+            config = RunConfig("random", "flat", 2, seed=seed, fidelity="smoke")
+            Runner(store, config, evaluator=evaluator).run()
+            runs += [(run, best_record(store.records(run.id))) for run in store.list_runs()]
     rescored = rescore_runs(runs, [0], cache, evaluator=evaluator)
     assert [r.rewards for r in rescored] == [[4.1], [4.2]]
     keys = [json.loads(line)["mujoco"] for line in cache.read_text().splitlines()]

@@ -450,11 +450,19 @@ class Store:
         model_path: str | None = None,
     ) -> tuple[RunInfo, bool]:
         """The run with this identity, created if new; returns (run, created)."""
-        from glso.sim.version import version_label
+        from glso.sim.version import sim_version, sim_version_of, version_label
 
         existing = self.find_run(spec)
         if existing is not None:
             return existing, False
+        current = sim_version()
+        for (label,) in self.conn.execute("SELECT DISTINCT glso_version FROM runs"):
+            if sim_version_of(label) != current:  # one study, one physics: never mix their rewards
+                raise StoreError(
+                    f"{self.path}: holds runs of simulator version {sim_version_of(label)}, and a new run "
+                    f"would use version {current}; start a new database for it, or set "
+                    f"GLSO_SIM_VERSION={sim_version_of(label)} to add to this study"
+                )
         now = _now()
         with self.transaction() as conn:
             conn.execute(
