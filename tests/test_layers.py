@@ -20,6 +20,8 @@ PACKAGE = Path(glso.__file__).parent
 #: Lowest first; a module may import its own layer and those below it.
 LAYERS = [
     "glso.errors",
+    "glso.limits",
+    "glso.output",
     "glso.grammar",
     "glso.design",
     "glso.sim",

@@ -14,6 +14,7 @@ from glso.errors import GrammarError
 from glso.grammar.dot import read_dot
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import (
+    ATTR_MAX,
     ControlMode,
     EdgeAttrs,
     JointType,
@@ -259,9 +260,17 @@ def test_write_parse_round_trip_default():
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 small = st.floats(-1e6, 1e6, allow_nan=False)
 text = st.text(st.characters(exclude_categories=("Cs",)), max_size=8)
+
+
 # Values within the ranges the readers check (glso.grammar.graph.attr_value_error).
-positive = st.floats(min_value=0.0, exclude_min=True, allow_infinity=False)
-nonnegative = st.floats(min_value=0.0, allow_infinity=False)
+def positive(key: str) -> st.SearchStrategy[float]:
+    return st.floats(min_value=0.0, max_value=ATTR_MAX[key][0], exclude_min=True)
+
+
+def nonnegative(key: str) -> st.SearchStrategy[float]:
+    return st.floats(min_value=0.0, max_value=ATTR_MAX[key][0])
+
+
 unit = st.floats(0.0, 1.0)
 color = st.tuples(unit, unit, unit)
 vec3 = st.tuples(finite, finite, finite).filter(lambda v: attr_value_error("joint_axis", v) is None)
@@ -277,10 +286,10 @@ node_attrs = st.builds(
     NodeAttrs,
     label=text,
     shape=st.sampled_from(Shape),
-    length=positive,
-    radius=positive,
-    density=positive,
-    friction=nonnegative,
+    length=positive("length"),
+    radius=positive("radius"),
+    density=positive("density"),
+    friction=nonnegative("friction"),
     base=st.booleans(),
     color=color,
     require_label=text,
@@ -293,9 +302,9 @@ edge_attrs = st.builds(
     offset=unit,
     joint_rot=quat,
     joint_axis=vec3,
-    kp=nonnegative,
-    kd=nonnegative,
-    torque=nonnegative,
+    kp=nonnegative("kp"),
+    kd=nonnegative("kd"),
+    torque=nonnegative("torque"),
     limits=limits,
     control_mode=st.sampled_from(ControlMode),
     scale=finite,

@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from glso.errors import GlsoError
+from glso.limits import check_seed
 
 from .app import app
 
@@ -124,11 +125,11 @@ def sample(
     from glso.design.design_file import design_from_graph, save_design
     from glso.grammar.derive import random_derivation
 
+    rng = random.Random(check_seed(seed))  # random.Random would take -1 as 1
     g = _load_grammar(grammar)
     if output.exists() and not output.is_dir():
         raise GlsoError(f"{output}: exists and is not a folder")
     output.mkdir(parents=True, exist_ok=True)
-    rng = random.Random(seed)
     width = max(4, len(str(n - 1)))
     console = Console(stderr=True)
     with Progress(transient=True, console=console, disable=not console.is_terminal) as progress:

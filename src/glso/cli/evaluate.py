@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError, SimulationError
+from glso.limits import check_threads
 
 from .app import app
 
@@ -97,7 +98,7 @@ def evaluate_cmd(
     ] = "paper",
     seed: Annotated[int, typer.Option("--seed", "-s", help="MPPI seed.")] = 0,
     threads: Annotated[
-        int | None, typer.Option("--threads", "-j", help="Rollout threads (default: all CPUs).")
+        int | None, typer.Option("--threads", "-j", help="Rollout threads, 1..CPUs (default: all CPUs).")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     video: Annotated[
@@ -132,8 +133,8 @@ def evaluate_cmd(
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
     _check_save_inputs(save_inputs)
-    if threads is not None and threads < 1:
-        raise GlsoError("--threads must be at least 1")
+    if threads is not None:
+        check_threads(threads)
     if seeds is not None:
         from .study import parse_seeds
 

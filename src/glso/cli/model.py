@@ -11,6 +11,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
+from glso.limits import check_seed, check_threads
 
 from .app import app
 
@@ -157,7 +158,7 @@ def train_cmd(
         Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
     ] = None,
     threads: Annotated[
-        int | None, typer.Option("--threads", min=1, help="Torch CPU threads (default: torch's).")
+        int | None, typer.Option("--threads", help="Torch CPU threads, 1..CPUs (default: torch's).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     workers: Annotated[
@@ -210,7 +211,7 @@ def train_cmd(
     if threads is not None:
         import torch
 
-        torch.set_num_threads(threads)
+        torch.set_num_threads(check_threads(threads))
     cfg = TrainConfig(
         batch=batch,
         lr=lr,
@@ -234,7 +235,7 @@ def train_cmd(
         cfg=cfg,
         steps=steps,
         minutes=minutes,
-        resume=resume and output.exists(),
+        resume=resume,
         log_path=log,
         progress=not quiet,
         workers=workers,
@@ -268,6 +269,7 @@ def vae_eval_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import evaluate
 
+    check_seed(seed)
     if split not in (None, "held-out", "train", "all"):
         raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     loaded = _load_model(model)
@@ -443,6 +445,7 @@ def plot_latent_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import encode_means
 
+    check_seed(seed)
     _check_png(output)
     run_points = None
     if color not in PROPERTY_COLORS:
@@ -718,6 +721,7 @@ def latent_smoothness_cmd(
     from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
     from glso.search.base import get_method
 
+    check_seed(seed)
     if not db.is_file():
         raise GlsoError(f"{db}: no such results database")
     from glso.study.plan import split_list

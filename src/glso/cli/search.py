@@ -11,6 +11,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
+from glso.limits import check_threads
 
 from .app import app
 
@@ -454,13 +455,15 @@ def report_cmd(
     ] = 0,
     threads: Annotated[
         int | None,
-        typer.Option("--threads", "-j", min=1, help="MPPI threads for --rescore (default 1)."),
+        typer.Option("--threads", "-j", help="MPPI threads for --rescore, 1..CPUs (default 1)."),
     ] = None,
 ) -> None:
     """Curves, a best-reward table, head-to-head tables and the best design per task, in report.md."""
     from glso.results.report import build_report
     from glso.results.store import Store
 
+    if threads is not None:
+        check_threads(threads)
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: exists and is not a directory")

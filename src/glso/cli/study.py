@@ -44,6 +44,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
+from glso.limits import check_threads
 from glso.study import (
     RECENT_EVALUATIONS,
     STOPPED_EXIT,
@@ -284,8 +285,8 @@ def study_cmd(
         raise GlsoError("--budget must be at least 1")
     if workers < 1:
         raise GlsoError("--workers must be at least 1")
-    if threads is not None and threads < 1:
-        raise GlsoError("--threads must be at least 1")
+    if threads is not None:
+        check_threads(threads)
     if threads is None:
         threads = max(1, (os.cpu_count() or 1) // workers)
     if max_stall < 1:

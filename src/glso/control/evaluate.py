@@ -38,6 +38,7 @@ import numpy as np
 from glso.design.mjcf import MotorModel, install_mujoco_warning_handler
 from glso.design.robot import Robot, build_robot
 from glso.errors import SimulationError
+from glso.limits import check_seed, check_threads
 
 from .fidelity import Fidelity, get_fidelity
 from .mppi import (
@@ -244,6 +245,8 @@ def evaluate(
         raise SimulationError(
             f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
         )
+    seed = check_seed(seed, "seed")
+    threads = None if threads is None else check_threads(threads, "threads")
     task = get_task(task, terrain_seed)
     fid = get_fidelity(fidelity)
     with quiet_mujoco_warnings() as warnings:

@@ -61,6 +61,7 @@ from glso.errors import GlsoError
 from glso.grammar.derive import MAX_DEPTH, random_walk
 from glso.grammar.grammar import Grammar
 from glso.grammar.loader import load_grammar
+from glso.limits import check_seed
 
 #: GLSO's ``--prune_length``: designs need at least this many links.
 MIN_LINKS = 11
@@ -99,8 +100,7 @@ class CollectSpec:
             raise GlsoError(f"--workers must be at least 1, got {self.workers}")
         if self.min_links < 1:
             raise GlsoError(f"--min-links must be at least 1, got {self.min_links}")
-        if self.seed < 0:
-            raise GlsoError(f"--seed must be non-negative, got {self.seed}")
+        check_seed(self.seed)
 
     @property
     def kind(self) -> str:

@@ -26,7 +26,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ import numpy as np
 
 from glso.design.encoding import Vocabulary
 from glso.errors import GlsoError
+from glso.output import atomic_write
 
 FORMAT = "glso-dataset"
 VERSION = 1
@@ -310,27 +310,23 @@ def _arrays(ds: Dataset) -> dict[str, np.ndarray]:
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write a byte-reproducible, uncompressed ``.npz`` atomically (temporary file, fsync, rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
-                for name, array in arrays.items():
-                    info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-                    info.external_attr = 0o644 << 16
-                    with zf.open(info, "w", force_zip64=True) as member:
-                        np.lib.format.write_array(member, array, allow_pickle=False)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with (
+        atomic_write(path) as tmp,
+        open(tmp, "wb") as fh,
+        zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf,
+    ):
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, array, allow_pickle=False)
 
 
 def save_dataset(ds: Dataset, path: str | os.PathLike[str]) -> Path:
-    """Write ``ds`` atomically; identical content gives identical bytes."""
+    """Write ``ds`` atomically; identical content gives identical bytes. Non-finite contact features,
+    which ``load_dataset`` refuses, are refused before anything is written."""
     path = Path(path)
+    _check_contacts(path, ds.contacts)
     write_npz(path, _arrays(ds))
     return path
 
@@ -401,6 +397,17 @@ def load_dataset(path: str | os.PathLike[str], validate: bool = True) -> Dataset
     return ds
 
 
+def _check_contacts(path: Path, contacts: np.ndarray | None) -> None:
+    """Contact features are finite numbers (a NaN would train a model to NaN weights)."""
+    if contacts is None or np.isfinite(contacts).all():
+        return
+    row, col = (int(x[0]) for x in np.nonzero(~np.isfinite(contacts)))
+    raise DatasetError(
+        f"{path}: 'contacts' of design {row} has a non-finite value ({contacts[row, col]} at column "
+        f"{col}); training on it would give NaN weights"
+    )
+
+
 def _validate(path: Path, ds: Dataset) -> None:
     def fail(message: str) -> DatasetError:
         return DatasetError(f"{path}: {message}")
@@ -422,6 +429,7 @@ def _validate(path: Path, ds: Dataset) -> None:
         raise fail("'has_contacts' in the metadata does not match the 'contacts' array")
     if ds.contacts is not None and ds.contacts.shape != (n, CONTACT_SIZE):
         raise fail(f"'contacts' has shape {ds.contacts.shape}, expected ({n}, {CONTACT_SIZE})")
+    _check_contacts(path, ds.contacts)
     try:
         vocab_size = ds.vocabulary.size
     except (KeyError, GlsoError) as exc:

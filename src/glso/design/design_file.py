@@ -25,7 +25,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import warnings
 from dataclasses import dataclass, field, fields
 from enum import Enum
@@ -47,6 +46,7 @@ from glso.grammar.graph import (
     Shape,
     attr_value_error,
 )
+from glso.output import atomic_write
 
 FORMAT = "glso-design"
 VERSION = 1
@@ -135,22 +135,13 @@ def dumps_design(design: Design) -> str:
 
 
 def save_design(design: Design, path: str | os.PathLike[str]) -> Path:
-    """Write atomically (temporary file + rename)."""
+    """Write atomically (temporary file + rename, ``glso.output.atomic_write``)."""
     path = Path(path)
     if path.is_dir():
         raise DesignError(f"{path}: is a directory, expected a design file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(dumps_design(design))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file normal permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = dumps_design(design)
+    with atomic_write(path, fsync=False) as tmp:
+        tmp.write_text(text)
     return path
 
 
@@ -226,7 +217,7 @@ def design_from_dict(data: Any, source: str = "<design>") -> Design:
     if data.get("format") != FORMAT:
         raise r.fail("format", f"expected {FORMAT!r}, got {json.dumps(data.get('format'))}")
     version = data.get("version")
-    if version != VERSION:
+    if isinstance(version, bool) or version != VERSION:  # true == 1 in Python, not in the format
         raise r.fail("version", f"unsupported version {json.dumps(version)} (this glso reads {VERSION})")
     known = {"format", "version", "grammar", "rules", "hash", "terminal", "nodes", "edges"}
     for key in data:
@@ -277,9 +268,13 @@ def design_from_dict(data: Any, source: str = "<design>") -> Design:
     grammar = data.get("grammar") or {}
     if not isinstance(grammar, dict):
         raise r.fail("grammar", "expected an object with name and hash")
+    for key in ("name", "hash"):
+        if grammar.get(key) is not None:
+            r.string(grammar[key], f"grammar.{key}")
     graph = Graph(nodes, edges)
     _check_tree(graph, r)
     _check_values(graph, r)
+    _check_labels(graph, r, grammar.get("name"), grammar.get("hash"))
     design = Design(
         graph,
         rules,
@@ -317,6 +312,39 @@ def _check_values(graph: Graph, r: _Reader) -> None:
                 raise r.fail(f"edges[{m}].{key}", problem)
         if edge.attrs.type is JointType.HINGE and math.fsum(a * a for a in edge.attrs.joint_axis) < 1e-12:
             raise r.fail(f"edges[{m}].joint_axis", "a hinge needs a non-zero axis")
+
+
+def grammar_labels(grammar: Any) -> frozenset[str]:
+    """Every label a design of ``grammar`` can carry: the start label, the labels its rules give and
+    the labels they require (``""``, no label, included)."""
+    labels = {"", grammar.start_label}
+    for rule in grammar.rules:
+        for side in (rule.lhs, rule.rhs):
+            for item in (*side.nodes, *side.edges):
+                labels.update((item.attrs.label, item.attrs.require_label))
+    return frozenset(labels)
+
+
+def _check_labels(graph: Graph, r: _Reader, grammar_name: Any, grammar_hash: Any) -> None:
+    """Labels name a grammar's nonterminals; one the grammar does not know is a typo or a design of
+    another grammar. Checked against the shipped default grammar for a design that names it (or names
+    no grammar); a design that names another grammar is checked by the grammar it is used with."""
+    from glso.grammar.loader import default_grammar
+
+    default = default_grammar()
+    if grammar_name not in (None, default.name) and grammar_hash != default.content_hash:
+        return
+    known = grammar_labels(default)
+    for kind, items in (("nodes", graph.nodes), ("edges", graph.edges)):
+        for i, item in enumerate(items):
+            for key in ("label", "require_label"):
+                value = getattr(item.attrs, key)
+                if value not in known:
+                    raise r.fail(
+                        f"{kind}[{i}].{key}",
+                        f"unknown label {value!r} (the default grammar's labels: "
+                        f"{', '.join(sorted(x for x in known if x))})",
+                    )
 
 
 def _check_tree(graph: Graph, r: _Reader) -> None:

@@ -36,7 +36,7 @@ import re
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
@@ -79,8 +79,7 @@ def parse_dot(text: str, path: str = "<string>") -> Grammar:
 _NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
 
 
-@dataclass(frozen=True, slots=True)
-class _Tok:
+class _Tok(NamedTuple):
     kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "eof"
     text: str  # for "str": the content between the quotes, escapes kept as written
     line: int
@@ -109,78 +108,69 @@ def _is_id_char(ch: str) -> bool:
     return _is_id_start(ch) or "0" <= ch <= "9"
 
 
+# One scanner for the whole file: each match skips layout and comments, then takes one token
+# (identifier, punctuation or edge operator, numeral, quoted string) or what is malformed (an
+# unterminated comment or string, any other character), or the end of the text. Repetitions are
+# possessive, so nothing is scanned twice (an unterminated string never backtracks onto an escaped
+# quote) and the scan is one linear pass over the text.
+_SCAN = re.compile(
+    r"""
+    (?:[ \t\r\f\v\n]+ | (?:\#|//)[^\n]* | /\*(?s:.*?)\*/)*+
+    (?:
+      (?P<id>[A-Za-z_\u0080-\U0010ffff][A-Za-z0-9_\u0080-\U0010ffff]*)
+      | (?P<op>[{}\[\]=;,:] | -> | --)
+      | (?P<num>-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?))
+      | (?P<str>"(?:\\"|[^"])*+")
+      | (?P<open_block>/\*)
+      | (?P<open_str>")
+      | (?P<end>\Z)
+      | (?P<other>(?s:.))
+    )
+    """,
+    re.VERBOSE,
+)
+
+
 def _tokenize(text: str, path: str) -> list[_Tok]:
+    """The tokens of ``text``, in time linear in its length, then two end-of-file tokens."""
     toks: list[_Tok] = []
-    i, n = 0, len(text)
-    line, line_start = 1, 0
+    append = toks.append
+    n = len(text)
+    line, line_start, counted = 1, 0, 0  # newlines are counted up to ``counted``
 
-    def err(pos: int, ln: int, ls: int, msg: str) -> GrammarError:
-        return GrammarError(located(path, ln, pos - ls + 1, msg))
-
-    while i < n:
-        ch = text[i]
+    for m in _SCAN.finditer(text):
+        kind = m.lastgroup
+        i = m.start(kind)
+        newlines = text.count("\n", counted, i)
+        if newlines:
+            line += newlines
+            line_start = text.rfind("\n", counted, i) + 1
+        counted = i
         col = i - line_start + 1
-        if ch == "\n":
-            line += 1
-            line_start = i + 1
-            i += 1
-        elif ch in " \t\r\f\v":
-            i += 1
-        elif ch == "#" or text.startswith("//", i):
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-        elif text.startswith("/*", i):
-            j = text.find("*/", i + 2)
-            if j < 0:
-                raise err(i, line, line_start, "unterminated /* comment")
-            for k in range(i, j):
-                if text[k] == "\n":
-                    line += 1
-                    line_start = k + 1
-            i = j + 2
-        elif ch == '"':
-            start_line, start_ls, j = line, line_start, i + 1
-            while True:
-                if j >= n:
-                    raise err(i, start_line, start_ls, "unterminated quoted string")
-                if text.startswith('\\"', j):
-                    j += 2
-                    continue
-                c = text[j]
-                if c == '"':
-                    break
-                if c == "\n":
-                    line += 1
-                    line_start = j + 1
-                j += 1
-            toks.append(_Tok("str", text[i + 1 : j], start_line, i - start_ls + 1))
-            i = j + 1
-        elif text.startswith("->", i) or text.startswith("--", i):
-            toks.append(_Tok("op", text[i : i + 2], line, col))
-            i += 2
-        elif ch == "-" or ch == "." or "0" <= ch <= "9":
-            m = _NUMERAL.match(text, i)
-            if m is None:
-                raise err(i, line, line_start, f"unexpected character {ch!r}")
+        if kind == "id":
+            append(_Tok("id", m.group(kind), line, col))
+        elif kind == "op":
+            append(_Tok("op", m.group(kind), line, col))
+        elif kind == "num":
             j = m.end()
             if j < n and (_is_id_char(text[j]) or text[j] == "."):
-                raise err(i, line, line_start, f"bad numeral {text[i : j + 1]!r}")
-            toks.append(_Tok("num", m.group(), line, col))
-            i = j
-        elif _is_id_start(ch):
-            j = i + 1
-            while j < n and _is_id_char(text[j]):
-                j += 1
-            toks.append(_Tok("id", text[i:j], line, col))
-            i = j
-        elif ch in "{}[]=;,:":
-            toks.append(_Tok("op", ch, line, col))
-            i += 1
-        elif ch == "<":
-            raise err(i, line, line_start, "HTML strings (<...>) are not supported")
+                raise GrammarError(located(path, line, col, f"bad numeral {text[i : j + 1]!r}"))
+            append(_Tok("num", m.group(kind), line, col))
+        elif kind == "str":
+            append(_Tok("str", text[i + 1 : m.end() - 1], line, col))
+        elif kind == "end":
+            break
+        elif kind == "open_block":
+            raise GrammarError(located(path, line, col, "unterminated /* comment"))
+        elif kind == "open_str":
+            raise GrammarError(located(path, line, col, "unterminated quoted string"))
         else:
-            raise err(i, line, line_start, f"unexpected character {ch!r}")
-    toks.append(_Tok("eof", "", line, i - line_start + 1))
+            ch = m.group(kind)
+            if ch == "<":
+                raise GrammarError(located(path, line, col, "HTML strings (<...>) are not supported"))
+            raise GrammarError(located(path, line, col, f"unexpected character {ch!r}"))
+    eof = _Tok("eof", "", line, n - line_start + 1)
+    toks += [eof, eof]  # ``peek(1)`` at the end needs no bounds check
     return toks
 
 
@@ -343,7 +333,7 @@ class _Parser:
     # -- token helpers ---------------------------------------------------------------------------
 
     def peek(self, ahead: int = 0) -> _Tok:
-        return self.toks[min(self.pos + ahead, len(self.toks) - 1)]
+        return self.toks[self.pos + ahead]  # ahead is 0 or 1; the list ends in two eof tokens
 
     def next(self) -> _Tok:
         tok = self.toks[self.pos]
@@ -536,23 +526,25 @@ class _Parser:
         return items
 
     def apply_node(self, attrs: NodeAttrs, items: list[_Item]) -> NodeAttrs:
+        changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in NODE_KEYS:
                 self.unknown.setdefault(item.key, item.key_tok.line)
                 continue
             try:
-                attrs = replace(attrs, **_node_change(item.key, item.value))
+                changes.update(_node_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"node attribute {item.key!r}: {exc}") from None
-        return attrs
+        return replace(attrs, **changes) if changes else attrs
 
     def apply_edge(self, attrs: EdgeAttrs, items: list[_Item]) -> EdgeAttrs:
+        changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in EDGE_KEYS:
                 self.unknown.setdefault(item.key, item.key_tok.line)
                 continue
             try:
-                attrs = replace(attrs, **_edge_change(item.key, item.value))
+                changes.update(_edge_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"edge attribute {item.key!r}: {exc}") from None
-        return attrs
+        return replace(attrs, **changes) if changes else attrs

@@ -100,21 +100,37 @@ class EdgeAttrs:
 POSITIVE_ATTRS: tuple[str, ...] = ("length", "radius", "density")
 NONNEGATIVE_ATTRS: tuple[str, ...] = ("friction", "kp", "kd", "torque")
 
+#: Largest physically sensible value of each sized attribute, with its unit (docs/designs.md): a link
+#: at most 10 m long and 1 m in radius, at most 1000 kg per metre (a solid steel bar 0.2 m in radius
+#: is about 990 kg/m), friction at most 10; motor gains and torque at most 1000. RoboGrammar's
+#: grammars use 0.1-0.15 m, 0.025-0.045 m, 3 kg/m, 0.9, 0.01, 0.5 and 1.
+ATTR_MAX: dict[str, tuple[float, str]] = {
+    "length": (10.0, " m"),
+    "radius": (1.0, " m"),
+    "density": (1000.0, " kg/m"),
+    "friction": (10.0, ""),
+    "kp": (1000.0, ""),
+    "kd": (1000.0, ""),
+    "torque": (1000.0, " N m"),
+}
+
 
 def attr_value_error(key: str, value: Any) -> str | None:
     """What is wrong with the value of node or edge attribute ``key``, or None if it is in range.
 
     The one set of ranges that grammar files and design files are checked against: sizes and
-    densities positive; friction, gains and torque not negative; ``offset`` and colour components in
-    0..1; rotations (quaternions) and axes not zero; joint limits (lower, upper) not reversed. Keys
-    without a range (labels, ``scale``, enums) are never wrong here.
+    densities positive; friction, gains and torque not negative; each of those at most ``ATTR_MAX``;
+    ``offset`` and colour components in 0..1; rotations (quaternions) and axes not zero; joint limits
+    (lower, upper) not reversed. Keys without a range (labels, ``scale``, enums) are never wrong here.
     """
-    if key in POSITIVE_ATTRS:
-        if not value > 0.0:
+    if key in ATTR_MAX:
+        top, unit = ATTR_MAX[key]
+        if key in POSITIVE_ATTRS and not value > 0.0:
             return f"must be positive, got {value}"
-    elif key in NONNEGATIVE_ATTRS:
-        if value < 0.0:
+        if key in NONNEGATIVE_ATTRS and value < 0.0:
             return f"must not be negative, got {value}"
+        if value > top:
+            return f"out of range: at most {top:g}{unit}, got {value:g}{unit}"
     elif key == "offset":
         if not 0.0 <= value <= 1.0:
             return f"must be in 0..1 (0 = start, 1 = end of the parent link), got {value}"

@@ -19,7 +19,6 @@ and can store the weights as float16 (a shipped model is under 20 MB).
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -29,6 +28,7 @@ import torch
 
 from glso.errors import GlsoError
 from glso.model.vae import GraphVAE, VAEConfig
+from glso.output import atomic_write
 
 FORMAT = "glso-vae"
 VERSION = 1
@@ -55,15 +55,8 @@ class LoadedModel:
 
 def save_atomic(obj: dict[str, Any], path: str | os.PathLike[str]) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_write(path, fsync=False) as tmp:
         torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -28,10 +28,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from glso.limits import check_seed
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
 from glso.model.parallel import GradientGroup, step_generator
 from glso.model.vae import GraphVAE, VAEConfig, autocast
+from glso.output import atomic_write
 
 
 @dataclass
@@ -146,6 +148,7 @@ class TrainConfig:
     sibling_order: str = "canonical"
 
     def __post_init__(self) -> None:
+        check_seed(self.seed)
         if self.sibling_order not in SIBLING_ORDERS:
             raise ModelError(
                 f"sibling_order: expected one of {', '.join(SIBLING_ORDERS)}, got {self.sibling_order!r}"
@@ -274,7 +277,9 @@ def train(
         raise ModelError(f"{data.path or 'training data'}: no vocabulary (the labels cannot be decoded)")
     out = Path(out)
     log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
-    if resume and out.exists():
+    if resume and not out.exists():
+        raise ModelError(f"{out}: cannot resume: no checkpoint there (leave out --resume to start one)")
+    if resume:
         ckpt = read_model_file(out)
         if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
             raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
@@ -286,6 +291,7 @@ def train(
         keep = np.ones(len(data), dtype=bool)
         keep[held] = False
         train_idx = np.flatnonzero(keep)
+        _truncate_log(log_path, int(ckpt["step"]))
     else:
         cfg = cfg or TrainConfig()
         mc = model_config or VAEConfig()
@@ -315,6 +321,8 @@ def train(
     use_ppn = model.predictor is not None and contacts is not None
 
     def save() -> None:
+        if not all(bool(torch.isfinite(p).all()) for p in model.parameters()):
+            raise _diverged(out, step, "non-finite weights")
         ckpt["model"] = model.state_dict()
         ckpt["optimizer"] = optimizer.state_dict()
         ckpt["step"] = step
@@ -367,6 +375,10 @@ def train(
                     torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
                     optimizer.step()
                     stats = {k: float(res[k].detach()) for k in STAT_KEYS}
+                if not math.isfinite(stats["loss"]):
+                    # The update is done and the weights may now be NaN: stop without writing them.
+                    # The checkpoint at ``out`` (if any) stays the last one written, finite.
+                    raise _diverged(out, step + 1, f"the loss is {stats['loss']}")
                 step += 1
                 designs += len(idx)
                 meter.add(stats)
@@ -404,6 +416,34 @@ def train(
             group.close(graceful=finished)
     save()
     return ckpt
+
+
+def _diverged(out: Path, step: int, what: str) -> ModelError:
+    """The error of a run whose numbers stopped being finite; what ``out`` holds is left as it was."""
+    kept = f"{out} keeps its last checkpoint" if out.exists() else f"{out} was not written"
+    return ModelError(
+        f"{out}: training diverged at step {step} ({what}); {kept} (try a lower --lr, or check the data)"
+    )
+
+
+def _truncate_log(log_path: Path, step: int) -> None:
+    """Drop the metrics lines after ``step`` (those of updates a resumed run makes again), atomically."""
+    if not log_path.is_file():
+        return
+    lines = log_path.read_text().splitlines(keepends=True)
+    kept = []
+    for line in lines:
+        try:
+            row_step = int(json.loads(line)["step"])
+        except (ValueError, KeyError, TypeError):
+            break  # a line cut by a kill, and anything after it
+        if row_step > step:
+            break
+        kept.append(line if line.endswith("\n") else line + "\n")
+    if len(kept) == len(lines) and all(a == b for a, b in zip(kept, lines, strict=True)):
+        return
+    with atomic_write(log_path) as tmp:
+        tmp.write_text("".join(kept))
 
 
 def _describe(m: dict[str, float], beta: float) -> str:

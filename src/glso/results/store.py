@@ -133,6 +133,87 @@ class StoreError(GlsoError):
     """The results database cannot be opened or used."""
 
 
+def _is_damage(exc: sqlite3.DatabaseError) -> bool:
+    """Whether SQLite's error says the file itself is damaged (not a constraint, not a lock)."""
+    return type(exc) is sqlite3.DatabaseError or "malformed" in str(exc)
+
+
+def _damaged(path: Path, exc: sqlite3.DatabaseError) -> StoreError:
+    return StoreError(f"{path}: a damaged results database ({exc}); restore it from a copy or an archive")
+
+
+class _Cursor(sqlite3.Cursor):
+    """A cursor whose damaged-file errors are ``StoreError`` naming the database: a file whose header
+    is intact but whose pages are not fails only when a query reaches those pages, anywhere."""
+
+    def _fail(self, exc: sqlite3.DatabaseError) -> Exception:
+        return _damaged(self.connection.glso_path, exc) if _is_damage(exc) else exc
+
+    def execute(self, *args: Any) -> _Cursor:
+        try:
+            return super().execute(*args)
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+    def executemany(self, *args: Any) -> _Cursor:
+        try:
+            return super().executemany(*args)
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+    def fetchone(self) -> Any:
+        try:
+            return super().fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+    def fetchmany(self, *args: Any) -> list[Any]:
+        try:
+            return super().fetchmany(*args)
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+    def fetchall(self) -> list[Any]:
+        try:
+            return super().fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+    def __next__(self) -> Any:
+        try:
+            return super().__next__()
+        except sqlite3.DatabaseError as exc:
+            raise self._fail(exc) from None
+
+
+class _Connection(sqlite3.Connection):
+    """The one way the store reaches SQLite: every query goes through a ``_Cursor``."""
+
+    glso_path: Path = Path("<results database>")
+
+    def cursor(self, factory: Any = _Cursor) -> Any:
+        return super().cursor(factory)
+
+    def execute(self, sql: str, parameters: Any = ()) -> Any:
+        return self.cursor().execute(sql, parameters)
+
+    def executemany(self, sql: str, parameters: Any) -> Any:
+        return self.cursor().executemany(sql, parameters)
+
+    def executescript(self, script: str) -> Any:
+        try:
+            return super().executescript(script)
+        except sqlite3.DatabaseError as exc:
+            raise (_damaged(self.glso_path, exc) if _is_damage(exc) else exc) from None
+
+
+def _connect(path: Path, target: str, **kwargs: Any) -> _Connection:
+    conn = sqlite3.connect(target, timeout=30.0, isolation_level=None, factory=_Connection, **kwargs)
+    conn.glso_path = path
+    conn.row_factory = sqlite3.Row
+    return conn
+
+
 class LockWaitStopped(Exception):
     """Raised by ``Store.run_lock`` when its ``should_stop`` ended the wait for a run's lock."""
 
@@ -285,8 +366,7 @@ class Store:
         try:
             if readonly:
                 uri = f"{self.path.resolve().as_uri()}?mode=ro"
-                self.conn = sqlite3.connect(uri, uri=True, timeout=30.0, isolation_level=None)
-                self.conn.row_factory = sqlite3.Row
+                self.conn = _connect(self.path, uri, uri=True)
                 version = self.conn.execute("PRAGMA user_version").fetchone()[0]
                 tables = {
                     r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type='table'")
@@ -299,14 +379,17 @@ class Store:
                     )
                 return
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
-            self.conn.row_factory = sqlite3.Row
+            self.conn = _connect(self.path, str(self.path))
             self.conn.execute("PRAGMA journal_mode=WAL")
             self.conn.execute("PRAGMA synchronous=NORMAL")
             self.conn.execute("PRAGMA foreign_keys=ON")
             self._init_schema()
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"{self.path}: not a usable results database ({exc})") from None
+        except StoreError:
+            if hasattr(self, "conn"):
+                self.conn.close()
+            raise
 
     # -- schema ------------------------------------------------------------------------------
 
@@ -710,6 +793,7 @@ def open_readonly(path: str | Path) -> Iterator[Store]:
         except StoreError as exc:
             raise StoreError(str(exc).replace(str(plain), str(path))) from None
         store.path = path
+        store.conn.glso_path = path
         with store:
             _check_intact(store)
             yield store

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from glso.errors import GlsoError
+from glso.limits import check_seed, check_threads
 
 from .base import Candidate, MethodSpec, Record, SearchContext, Searcher, SearchError, get_method
 
@@ -163,8 +164,9 @@ class Runner:
 
         if config.budget < 1:
             raise SearchError("--budget must be at least 1")
-        if config.threads is not None and config.threads < 1:
-            raise SearchError("--threads must be at least 1")
+        check_seed(config.seed)  # before anything (the run's row) is made
+        if config.threads is not None:
+            check_threads(config.threads)
         if max_stall < 1:
             raise SearchError("--max-stall must be at least 1")
         self.store = store

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from glso.limits import check_seed
+
 from .base import Record, SearchError
 
 
@@ -46,6 +48,7 @@ def checkable(records: list[Record]) -> list[Record]:
 
 def pick_records(records: list[Record], n: int, seed: int, steps: list[int] | None = None) -> list[Record]:
     """The records to check: the given ``steps``, else the best one and ``n - 1`` others at random."""
+    check_seed(seed)
     candidates = checkable(records)
     if steps is not None:
         by_step = {r.step: r for r in candidates}

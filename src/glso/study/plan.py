@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from glso.errors import GlsoError
+from glso.limits import check_seed
 
 
 @dataclass
@@ -75,6 +76,10 @@ def no_repeats(items: list[Any], what: str) -> None:
         seen.add(item)
 
 
+#: Most seeds one ``--seeds`` may name (a count or range is refused before it is made into a list).
+MAX_SEEDS = 10_000
+
+
 def parse_seeds(text: str) -> list[int]:
     """``3`` -> seeds 0, 1, 2; ``0,4,7`` -> those seeds; ``2-4`` -> 2, 3, 4."""
     text = text.strip()
@@ -83,13 +88,21 @@ def parse_seeds(text: str) -> list[int]:
             seeds = [int(x) for x in split_list(text, "seeds")]
         elif "-" in text[1:]:
             lo, _, hi = text.partition("-")
-            seeds = list(range(int(lo), int(hi) + 1))
+            first, last = int(lo), int(hi)
+            if last - first + 1 > MAX_SEEDS:
+                raise GlsoError(f"--seeds {text!r}: more than {MAX_SEEDS} seeds")
+            seeds = list(range(first, last + 1))
         else:
-            seeds = list(range(int(text)))
+            count = int(text)
+            if count > MAX_SEEDS:
+                raise GlsoError(f"--seeds {text!r}: more than {MAX_SEEDS} seeds")
+            seeds = list(range(count))
     except ValueError:
         raise GlsoError(f"--seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise GlsoError(f"--seeds {text!r}: expected at least one non-negative seed")
+    if not seeds:
+        raise GlsoError(f"--seeds {text!r}: expected at least one seed")
+    for s in seeds:
+        check_seed(s, f"--seeds {text!r}: seed")
     return seeds
 
 
