@@ -367,14 +367,18 @@ def _parse_z(text: str, latent: int):
 
     parts = text.replace(",", " ").split()
     try:
-        z = np.array([float(p) for p in parts], dtype=np.float32)
+        values = [float(p) for p in parts]
     except ValueError:
         raise GlsoError("--z: expected space-separated numbers") from None
-    if len(z) != latent:
-        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(z)} numbers")
-    if not np.all(np.isfinite(z)):
-        raise GlsoError("--z: numbers must be finite")
-    return z
+    if len(values) != latent:
+        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(values)} numbers")
+    top = float(np.finfo(np.float32).max)
+    for text, value in zip(parts, values, strict=True):
+        if not math.isfinite(value):
+            raise GlsoError(f"--z: {text} is not a finite number")
+        if abs(value) > top:  # finite, but the model computes in float32
+            raise GlsoError(f"--z: {text} is out of range (a latent coordinate must be within +-{top:.3g})")
+    return np.array(values, dtype=np.float32)
 
 
 def _save_decoded(loaded: Any, parents: Any, labels: Any, output: Path) -> Any:

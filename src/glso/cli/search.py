@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -471,18 +472,24 @@ def report_cmd(
     def progress(line: str) -> None:
         print(f"  rescore: {line}", file=sys.stderr, flush=True)
 
-    with Store(db, create=False) as store:
-        result = build_report(
-            store,
-            output,
-            video=video,
-            budgets=budgets,
-            reference=reference,
-            series_designs=series_designs,
-            rescore=list(range(rescore)) if rescore else None,
-            threads=threads,
-            progress=progress,
-        )
+    made = not output.exists()
+    try:
+        with Store(db, create=False) as store:
+            result = build_report(
+                store,
+                output,
+                video=video,
+                budgets=budgets,
+                reference=reference,
+                series_designs=series_designs,
+                rescore=list(range(rescore)) if rescore else None,
+                threads=threads,
+                progress=progress,
+            )
+    except GlsoError:
+        if made and output.is_dir():  # a refusal leaves no half-written report behind
+            shutil.rmtree(output, ignore_errors=True)
+        raise
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
         print(f"  {name}: {path}")

@@ -511,17 +511,33 @@ class _Parser:
     def parse_attr_lists(self) -> list[_Item]:
         items: list[_Item] = []
         while self.at_op("["):
-            self.next()
+            opened = self.next()
+            last: _Tok | None = None  # the last token of the previous item
             while not self.at_op("]"):
-                key_tok = self.peek()
+                key_tok, after = self.peek(), self.peek(1)
+                starts_item = key_tok.is_id and after.kind == "op" and after.text == "="
+                if last is not None and not starts_item:
+                    # After an item only ']' or another item may follow: what does not is reported
+                    # where the list should have been closed, not where the next statement begins.
+                    end = last.col + len(last.text) + (2 if last.kind == "str" else 0)
+                    raise GrammarError(
+                        located(
+                            self.path,
+                            last.line,
+                            end,
+                            f"missing ']' to close the attribute list opened at line {opened.line} "
+                            f"(found {key_tok.describe()} next)",
+                        )
+                    )
                 if key_tok.kind == "eof":
                     raise self.error(key_tok, "unexpected end of file, expected ']'")
                 key_tok = self.expect_id("an attribute name or ']'")
                 self.expect_op("=", f"after attribute name {key_tok.text!r}")
                 value_tok = self.expect_id(f"a value for attribute {key_tok.text!r}")
                 items.append(_Item(key_tok.text, value_tok.text, key_tok, value_tok))
+                last = value_tok
                 if self.at_op(";") or self.at_op(","):
-                    self.next()
+                    last = self.next()
             self.next()
         return items
 

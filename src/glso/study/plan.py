@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from glso.errors import GlsoError
-from glso.limits import check_seed
+from glso.limits import check_seed, check_threads
 
 
 @dataclass
@@ -171,6 +171,10 @@ def build_jobs(
     from glso.search import get_method
 
     sets = sets or {}
+    for seed in seeds:
+        check_seed(seed, "--seeds: seed")
+    if threads is not None:
+        check_threads(threads)
     for token in methods:  # unknown methods, misplaced models and options fail before anything runs
         name, colon, token_model = token.partition(":")
         spec = get_method(name)
