@@ -82,15 +82,20 @@ _NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
 class _Tok(NamedTuple):
     kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "eof"
     text: str  # for "str": the content between the quotes, escapes kept as written
-    line: int
-    col: int
+    pos: int  # offset of the token's first character in ``src``
+    src: str  # the whole text (shared): line and column are computed from it only when asked
+    is_id: bool  # an id (identifier, numeral or quoted string) and not a keyword
+
+    @property
+    def line(self) -> int:
+        return self.src.count("\n", 0, self.pos) + 1
+
+    @property
+    def col(self) -> int:
+        return self.pos - self.src.rfind("\n", 0, self.pos)
 
     def is_kw(self, word: str) -> bool:
         return self.kind == "id" and self.text.lower() == word
-
-    @property
-    def is_id(self) -> bool:
-        return self.kind in ("id", "num", "str") and not (self.kind == "id" and self.text.lower() in KEYWORDS)
 
     def describe(self) -> str:
         if self.kind == "eof":
@@ -136,41 +141,39 @@ def _tokenize(text: str, path: str) -> list[_Tok]:
     toks: list[_Tok] = []
     append = toks.append
     n = len(text)
-    line, line_start, counted = 1, 0, 0  # newlines are counted up to ``counted``
+
+    def fail(i: int, message: str) -> GrammarError:
+        line = text.count("\n", 0, i) + 1
+        return GrammarError(located(path, line, i - text.rfind("\n", 0, i), message))
 
     for m in _SCAN.finditer(text):
         kind = m.lastgroup
-        i = m.start(kind)
-        newlines = text.count("\n", counted, i)
-        if newlines:
-            line += newlines
-            line_start = text.rfind("\n", counted, i) + 1
-        counted = i
-        col = i - line_start + 1
         if kind == "id":
-            append(_Tok("id", m.group(kind), line, col))
+            word = m.group(kind)
+            append(_Tok("id", word, m.start(kind), text, word.lower() not in KEYWORDS))
         elif kind == "op":
-            append(_Tok("op", m.group(kind), line, col))
-        elif kind == "num":
-            j = m.end()
-            if j < n and (_is_id_char(text[j]) or text[j] == "."):
-                raise GrammarError(located(path, line, col, f"bad numeral {text[i : j + 1]!r}"))
-            append(_Tok("num", m.group(kind), line, col))
+            append(_Tok("op", m.group(kind), m.start(kind), text, False))
         elif kind == "str":
-            append(_Tok("str", text[i + 1 : m.end() - 1], line, col))
+            i = m.start(kind)
+            append(_Tok("str", text[i + 1 : m.end() - 1], i, text, True))
+        elif kind == "num":
+            i, j = m.start(kind), m.end()
+            if j < n and (_is_id_char(text[j]) or text[j] == "."):
+                raise fail(i, f"bad numeral {text[i : j + 1]!r}")
+            append(_Tok("num", m.group(kind), i, text, True))
         elif kind == "end":
             break
         elif kind == "open_block":
-            raise GrammarError(located(path, line, col, "unterminated /* comment"))
+            raise fail(m.start(kind), "unterminated /* comment")
         elif kind == "open_str":
-            raise GrammarError(located(path, line, col, "unterminated quoted string"))
+            raise fail(m.start(kind), "unterminated quoted string")
         else:
             ch = m.group(kind)
             if ch == "<":
-                raise GrammarError(located(path, line, col, "HTML strings (<...>) are not supported"))
-            raise GrammarError(located(path, line, col, f"unexpected character {ch!r}"))
-    eof = _Tok("eof", "", line, n - line_start + 1)
-    toks += [eof, eof]  # ``peek(1)`` at the end needs no bounds check
+                raise fail(m.start(kind), "HTML strings (<...>) are not supported")
+            raise fail(m.start(kind), f"unexpected character {ch!r}")
+    eof = _Tok("eof", "", n, text, False)
+    toks += [eof, eof, eof]  # looking two tokens ahead at the end needs no bounds check
     return toks
 
 
@@ -178,8 +181,7 @@ def _tokenize(text: str, path: str) -> list[_Tok]:
 # Attribute conversion
 
 
-@dataclass(frozen=True, slots=True)
-class _Item:
+class _Item(NamedTuple):
     """One ``key = value`` of an attribute list, with the positions of both."""
 
     key: str
@@ -333,7 +335,7 @@ class _Parser:
     # -- token helpers ---------------------------------------------------------------------------
 
     def peek(self, ahead: int = 0) -> _Tok:
-        return self.toks[self.pos + ahead]  # ahead is 0 or 1; the list ends in two eof tokens
+        return self.toks[self.pos + ahead]  # ahead is 0 or 1; the list ends in three eof tokens
 
     def next(self) -> _Tok:
         tok = self.toks[self.pos]
@@ -513,9 +515,18 @@ class _Parser:
         while self.at_op("["):
             opened = self.next()
             last: _Tok | None = None  # the last token of the previous item
+            toks = self.toks
             while not self.at_op("]"):
-                key_tok, after = self.peek(), self.peek(1)
+                pos = self.pos
+                key_tok, after, value_tok = toks[pos], toks[pos + 1], toks[pos + 2]
                 starts_item = key_tok.is_id and after.kind == "op" and after.text == "="
+                if starts_item and value_tok.is_id:  # the common case, without the checks below
+                    items.append(_Item(key_tok.text, value_tok.text, key_tok, value_tok))
+                    self.pos = pos + 3
+                    last = value_tok
+                    if self.at_op(";") or self.at_op(","):
+                        last = self.next()
+                    continue
                 if last is not None and not starts_item:
                     # After an item only ']' or another item may follow: what does not is reported
                     # where the list should have been closed, not where the next statement begins.
@@ -545,7 +556,8 @@ class _Parser:
         changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in NODE_KEYS:
-                self.unknown.setdefault(item.key, item.key_tok.line)
+                if item.key not in self.unknown:  # (a token's line is counted when asked for)
+                    self.unknown[item.key] = item.key_tok.line
                 continue
             try:
                 changes.update(_node_change(item.key, item.value))
@@ -557,7 +569,8 @@ class _Parser:
         changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in EDGE_KEYS:
-                self.unknown.setdefault(item.key, item.key_tok.line)
+                if item.key not in self.unknown:  # (a token's line is counted when asked for)
+                    self.unknown[item.key] = item.key_tok.line
                 continue
             try:
                 changes.update(_edge_change(item.key, item.value))

@@ -133,9 +133,16 @@ class StoreError(GlsoError):
     """The results database cannot be opened or used."""
 
 
+#: Words of SQLite's messages that say a file's content is damaged (rather than a constraint failed or
+#: the file is locked): a malformed page, text that is not UTF-8, a schema that lost a table or column.
+_DAMAGE_WORDS = ("malformed", "not a database", "corrupt", "decode", "no such table", "no such column")
+
+
 def _is_damage(exc: sqlite3.DatabaseError) -> bool:
     """Whether SQLite's error says the file itself is damaged (not a constraint, not a lock)."""
-    return type(exc) is sqlite3.DatabaseError or "malformed" in str(exc)
+    if type(exc) is sqlite3.DatabaseError:
+        return True
+    return isinstance(exc, sqlite3.OperationalError) and any(w in str(exc) for w in _DAMAGE_WORDS)
 
 
 def _damaged(path: Path, exc: sqlite3.DatabaseError) -> StoreError:
