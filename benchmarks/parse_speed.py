@@ -21,8 +21,8 @@ import time
 import tomllib
 from pathlib import Path
 
-#: One rule; ``{k}`` makes the names unique. Its left side is a body link with a limb, so that the
-#: TOML writer's grammar has no start rule (a warning, silenced below; it does not change the timing).
+#: One rule; ``{k}`` makes the names unique. No rule rewrites the start node, so the grammar derives
+#: nothing (a warning when read, silenced below); parsing is all that is timed.
 RULE = """// rule {k}: a limb joint becomes two links
 digraph limb_{k} {{
   subgraph L {{
