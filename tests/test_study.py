@@ -193,7 +193,7 @@ def _wait_for_running_runs(db, n: int, timeout: float = 240.0) -> None:
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if db.exists():
+        if db.exists() and db.stat().st_size > 0:  # the study creates the file, then its schema
             with Store(db, create=False) as store:
                 if sum(1 for r in store.list_runs() if r.n_records > 0) >= n:
                     return
