@@ -346,3 +346,30 @@ def test_huge_latent_coordinate_is_out_of_range_not_infinite(tmp_path, capsys):
     code, _, err = run(["decode", "--z", " ".join(["inf"] + ["0"] * 27), "-o", tmp_path / "d.json"], capsys)
     assert code == 2 and "inf is not a finite number" in err
     assert not (tmp_path / "d.json").exists()
+
+
+def test_damaged_dataset_header_and_model_config_are_one_line_errors(tmp_path, capsys):
+    """Found by the long property profile: a damaged .npy header inside a dataset (numpy parses it as
+    a Python literal) and a model file whose config holds a null size."""
+    import torch
+
+    source = tmp_path / "d.npz"
+    main(["collect", "--n", "3", "--seed", "0", "-o", str(source), "--workers", "1"])
+    data = bytearray(source.read_bytes())
+    start = data.index(b"{'descr'")
+    data[start : start + 8] = b"{'descr\x00"
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(bytes(data))
+    capsys.readouterr()
+    code, _, err = run(["dataset", "info", bad], capsys)
+    assert code == 2 and err.startswith(f"error: {bad}: not a glso dataset file")
+    model = tmp_path / "m.pt"
+    run(
+        ["train", "--data", source, "-o", model, "--steps", "1", "--hidden", "8", "--latent", "2", "-q"],
+        capsys,
+    )
+    obj = torch.load(model, weights_only=False)
+    obj["config"]["max_nodes"] = None
+    torch.save(obj, model)
+    code, _, err = run(["decode", "--model", model, "--z", "0 0", "-o", tmp_path / "o.json"], capsys)
+    assert code == 2 and "config.max_nodes: expected a positive integer, got None" in err, err

@@ -26,6 +26,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import tokenize
 import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -347,7 +348,8 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
         raise DatasetError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise DatasetError(f"{path}: is a directory, expected a dataset file") from None
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError, SyntaxError, tokenize.TokenError) as exc:
+        # numpy parses a member's header as a Python literal: a damaged header is a SyntaxError
         raise DatasetError(f"{path}: not a glso dataset file ({' '.join(str(exc).split())})") from None
 
 

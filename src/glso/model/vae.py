@@ -37,6 +37,19 @@ class VAEConfig:
     ppn_layers: int = 2
     max_nodes: int = MAX_NODES
 
+    def __post_init__(self) -> None:
+        # A config read from a file is checked here once: every size a positive integer (not a bool),
+        # readout a string, ppn a bool (a damaged model file fails here, not in the middle of a decode).
+        sizes = ("vocab_size", "hidden", "latent", "contact_size", "ppn_width", "ppn_layers", "max_nodes")
+        for name in sizes:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not hasattr(value, "__index__") or value < 1:
+                raise ValueError(f"config.{name}: expected a positive integer, got {value!r}")
+        if not isinstance(self.readout, str):
+            raise ValueError(f"config.readout: expected a string, got {self.readout!r}")
+        if not isinstance(self.ppn, bool):
+            raise ValueError(f"config.ppn: expected true or false, got {self.ppn!r}")
+
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["body_labels"] = list(self.body_labels)
