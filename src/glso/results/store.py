@@ -145,7 +145,7 @@ def _is_damage(exc: sqlite3.DatabaseError) -> bool:
     return isinstance(exc, sqlite3.OperationalError) and any(w in str(exc) for w in _DAMAGE_WORDS)
 
 
-def _damaged(path: Path, exc: sqlite3.DatabaseError) -> StoreError:
+def _damaged(path: Path, exc: Exception) -> StoreError:
     return StoreError(f"{path}: a damaged results database ({exc}); restore it from a copy or an archive")
 
 
@@ -153,43 +153,45 @@ class _Cursor(sqlite3.Cursor):
     """A cursor whose damaged-file errors are ``StoreError`` naming the database: a file whose header
     is intact but whose pages are not fails only when a query reaches those pages, anywhere."""
 
-    def _fail(self, exc: sqlite3.DatabaseError) -> Exception:
-        return _damaged(self.connection.glso_path, exc) if _is_damage(exc) else exc
+    def _fail(self, exc: Exception) -> Exception:
+        # text that is not UTF-8 (a damaged page read as a string) is damage too
+        damaged = isinstance(exc, UnicodeDecodeError) or _is_damage(exc)  # type: ignore[arg-type]
+        return _damaged(self.connection.glso_path, exc) if damaged else exc
 
     def execute(self, *args: Any) -> _Cursor:
         try:
             return super().execute(*args)
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
     def executemany(self, *args: Any) -> _Cursor:
         try:
             return super().executemany(*args)
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
     def fetchone(self) -> Any:
         try:
             return super().fetchone()
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
     def fetchmany(self, *args: Any) -> list[Any]:
         try:
             return super().fetchmany(*args)
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
     def fetchall(self) -> list[Any]:
         try:
             return super().fetchall()
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
     def __next__(self) -> Any:
         try:
             return super().__next__()
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
 
 
