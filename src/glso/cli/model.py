@@ -11,6 +11,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
+from glso.limits import check_seed, check_threads
 
 from .app import app
 
@@ -157,7 +158,7 @@ def train_cmd(
         Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
     ] = None,
     threads: Annotated[
-        int | None, typer.Option("--threads", min=1, help="Torch CPU threads (default: torch's).")
+        int | None, typer.Option("--threads", help="Torch CPU threads, 1..CPUs (default: torch's).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     workers: Annotated[
@@ -210,7 +211,7 @@ def train_cmd(
     if threads is not None:
         import torch
 
-        torch.set_num_threads(threads)
+        torch.set_num_threads(check_threads(threads))
     cfg = TrainConfig(
         batch=batch,
         lr=lr,
@@ -234,7 +235,7 @@ def train_cmd(
         cfg=cfg,
         steps=steps,
         minutes=minutes,
-        resume=resume and output.exists(),
+        resume=resume,
         log_path=log,
         progress=not quiet,
         workers=workers,
@@ -268,6 +269,7 @@ def vae_eval_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import evaluate
 
+    check_seed(seed)
     if split not in (None, "held-out", "train", "all"):
         raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     loaded = _load_model(model)
@@ -365,14 +367,18 @@ def _parse_z(text: str, latent: int):
 
     parts = text.replace(",", " ").split()
     try:
-        z = np.array([float(p) for p in parts], dtype=np.float32)
+        values = [float(p) for p in parts]
     except ValueError:
         raise GlsoError("--z: expected space-separated numbers") from None
-    if len(z) != latent:
-        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(z)} numbers")
-    if not np.all(np.isfinite(z)):
-        raise GlsoError("--z: numbers must be finite")
-    return z
+    if len(values) != latent:
+        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(values)} numbers")
+    top = float(np.finfo(np.float32).max)
+    for text, value in zip(parts, values, strict=True):
+        if not math.isfinite(value):
+            raise GlsoError(f"--z: {text} is not a finite number")
+        if abs(value) > top:  # finite, but the model computes in float32
+            raise GlsoError(f"--z: {text} is out of range (a latent coordinate must be within +-{top:.3g})")
+    return np.array(values, dtype=np.float32)
 
 
 def _save_decoded(loaded: Any, parents: Any, labels: Any, output: Path) -> Any:
@@ -443,6 +449,7 @@ def plot_latent_cmd(
     from glso.model.checkpoint import check_vocabulary
     from glso.model.metrics import encode_means
 
+    check_seed(seed)
     _check_png(output)
     run_points = None
     if color not in PROPERTY_COLORS:
@@ -718,6 +725,7 @@ def latent_smoothness_cmd(
     from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
     from glso.search.base import get_method
 
+    check_seed(seed)
     if not db.is_file():
         raise GlsoError(f"{db}: no such results database")
     from glso.study.plan import split_list

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -11,6 +12,7 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
+from glso.limits import check_threads
 
 from .app import app
 
@@ -490,7 +492,7 @@ def report_cmd(
     ] = 0,
     threads: Annotated[
         int | None,
-        typer.Option("--threads", "-j", min=1, help="MPPI threads per --rescore episode (default 1)."),
+        typer.Option("--threads", "-j", help="MPPI threads per --rescore episode, 1..CPUs (default 1)."),
     ] = None,
     rescore_fidelity: Annotated[
         str | None,
@@ -522,7 +524,8 @@ def report_cmd(
     from glso.results.store import Store
 
     _load_task_files(task_files)
-
+    if threads is not None:
+        check_threads(threads)
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: exists and is not a directory")
@@ -530,23 +533,30 @@ def report_cmd(
     def progress(line: str) -> None:
         print(f"  rescore: {line}", file=sys.stderr, flush=True)
 
-    with Store(db, create=False) as store:
-        result = build_report(
-            store,
-            output,
-            video=video,
-            budgets=budgets,
-            reference=reference,
-            series_designs=series_designs,
-            rescore=list(range(rescore)) if rescore else None,
-            threads=threads,
-            progress=progress,
-            rescore_fidelity=rescore_fidelity,
-            rescore_top=rescore_top,
-            rescore_runs=rescore_runs,
-            workers=workers,
-            seed=seed,
-        )
+    made = not output.exists()
+    try:
+        with Store(db, create=False) as store:
+            result = build_report(
+                store,
+                output,
+                video=video,
+                budgets=budgets,
+                reference=reference,
+                series_designs=series_designs,
+                rescore=list(range(rescore)) if rescore else None,
+                threads=threads,
+                progress=progress,
+                rescore_fidelity=rescore_fidelity,
+                rescore_top=rescore_top,
+                rescore_runs=rescore_runs,
+                workers=workers,
+                seed=seed,
+            )
+    except GlsoError:
+        # a refusal leaves no half-written report behind, but never episodes it already paid for
+        if made and output.is_dir() and not (output / "rescore.jsonl").exists():
+            shutil.rmtree(output, ignore_errors=True)
+        raise
     print(f"wrote {result.markdown}")
     for name, path in result.figures.items():
         print(f"  {name}: {path}")

@@ -36,7 +36,7 @@ import re
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
@@ -79,19 +79,23 @@ def parse_dot(text: str, path: str = "<string>") -> Grammar:
 _NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
 
 
-@dataclass(frozen=True, slots=True)
-class _Tok:
+class _Tok(NamedTuple):
     kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "eof"
     text: str  # for "str": the content between the quotes, escapes kept as written
-    line: int
-    col: int
+    pos: int  # offset of the token's first character in ``src``
+    src: str  # the whole text (shared): line and column are computed from it only when asked
+    is_id: bool  # an id (identifier, numeral or quoted string) and not a keyword
+
+    @property
+    def line(self) -> int:
+        return self.src.count("\n", 0, self.pos) + 1
+
+    @property
+    def col(self) -> int:
+        return self.pos - self.src.rfind("\n", 0, self.pos)
 
     def is_kw(self, word: str) -> bool:
         return self.kind == "id" and self.text.lower() == word
-
-    @property
-    def is_id(self) -> bool:
-        return self.kind in ("id", "num", "str") and not (self.kind == "id" and self.text.lower() in KEYWORDS)
 
     def describe(self) -> str:
         if self.kind == "eof":
@@ -109,78 +113,67 @@ def _is_id_char(ch: str) -> bool:
     return _is_id_start(ch) or "0" <= ch <= "9"
 
 
+# One scanner for the whole file: each match skips layout and comments, then takes one token
+# (identifier, punctuation or edge operator, numeral, quoted string) or what is malformed (an
+# unterminated comment or string, any other character), or the end of the text. Repetitions are
+# possessive, so nothing is scanned twice (an unterminated string never backtracks onto an escaped
+# quote) and the scan is one linear pass over the text.
+_SCAN = re.compile(
+    r"""
+    (?:[ \t\r\f\v\n]+ | (?:\#|//)[^\n]* | /\*(?s:.*?)\*/)*+
+    (?:
+      (?P<id>[A-Za-z_\u0080-\U0010ffff][A-Za-z0-9_\u0080-\U0010ffff]*)
+      | (?P<op>[{}\[\]=;,:] | -> | --)
+      | (?P<num>-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?))
+      | (?P<str>"(?:\\"|[^"])*+")
+      | (?P<open_block>/\*)
+      | (?P<open_str>")
+      | (?P<end>\Z)
+      | (?P<other>(?s:.))
+    )
+    """,
+    re.VERBOSE,
+)
+
+
 def _tokenize(text: str, path: str) -> list[_Tok]:
+    """The tokens of ``text``, in time linear in its length, then two end-of-file tokens."""
     toks: list[_Tok] = []
-    i, n = 0, len(text)
-    line, line_start = 1, 0
+    append = toks.append
+    n = len(text)
 
-    def err(pos: int, ln: int, ls: int, msg: str) -> GrammarError:
-        return GrammarError(located(path, ln, pos - ls + 1, msg))
+    def fail(i: int, message: str) -> GrammarError:
+        line = text.count("\n", 0, i) + 1
+        return GrammarError(located(path, line, i - text.rfind("\n", 0, i), message))
 
-    while i < n:
-        ch = text[i]
-        col = i - line_start + 1
-        if ch == "\n":
-            line += 1
-            line_start = i + 1
-            i += 1
-        elif ch in " \t\r\f\v":
-            i += 1
-        elif ch == "#" or text.startswith("//", i):
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-        elif text.startswith("/*", i):
-            j = text.find("*/", i + 2)
-            if j < 0:
-                raise err(i, line, line_start, "unterminated /* comment")
-            for k in range(i, j):
-                if text[k] == "\n":
-                    line += 1
-                    line_start = k + 1
-            i = j + 2
-        elif ch == '"':
-            start_line, start_ls, j = line, line_start, i + 1
-            while True:
-                if j >= n:
-                    raise err(i, start_line, start_ls, "unterminated quoted string")
-                if text.startswith('\\"', j):
-                    j += 2
-                    continue
-                c = text[j]
-                if c == '"':
-                    break
-                if c == "\n":
-                    line += 1
-                    line_start = j + 1
-                j += 1
-            toks.append(_Tok("str", text[i + 1 : j], start_line, i - start_ls + 1))
-            i = j + 1
-        elif text.startswith("->", i) or text.startswith("--", i):
-            toks.append(_Tok("op", text[i : i + 2], line, col))
-            i += 2
-        elif ch == "-" or ch == "." or "0" <= ch <= "9":
-            m = _NUMERAL.match(text, i)
-            if m is None:
-                raise err(i, line, line_start, f"unexpected character {ch!r}")
-            j = m.end()
+    for m in _SCAN.finditer(text):
+        kind = m.lastgroup
+        if kind == "id":
+            word = m.group(kind)
+            append(_Tok("id", word, m.start(kind), text, word.lower() not in KEYWORDS))
+        elif kind == "op":
+            append(_Tok("op", m.group(kind), m.start(kind), text, False))
+        elif kind == "str":
+            i = m.start(kind)
+            append(_Tok("str", text[i + 1 : m.end() - 1], i, text, True))
+        elif kind == "num":
+            i, j = m.start(kind), m.end()
             if j < n and (_is_id_char(text[j]) or text[j] == "."):
-                raise err(i, line, line_start, f"bad numeral {text[i : j + 1]!r}")
-            toks.append(_Tok("num", m.group(), line, col))
-            i = j
-        elif _is_id_start(ch):
-            j = i + 1
-            while j < n and _is_id_char(text[j]):
-                j += 1
-            toks.append(_Tok("id", text[i:j], line, col))
-            i = j
-        elif ch in "{}[]=;,:":
-            toks.append(_Tok("op", ch, line, col))
-            i += 1
-        elif ch == "<":
-            raise err(i, line, line_start, "HTML strings (<...>) are not supported")
+                raise fail(i, f"bad numeral {text[i : j + 1]!r}")
+            append(_Tok("num", m.group(kind), i, text, True))
+        elif kind == "end":
+            break
+        elif kind == "open_block":
+            raise fail(m.start(kind), "unterminated /* comment")
+        elif kind == "open_str":
+            raise fail(m.start(kind), "unterminated quoted string")
         else:
-            raise err(i, line, line_start, f"unexpected character {ch!r}")
-    toks.append(_Tok("eof", "", line, i - line_start + 1))
+            ch = m.group(kind)
+            if ch == "<":
+                raise fail(m.start(kind), "HTML strings (<...>) are not supported")
+            raise fail(m.start(kind), f"unexpected character {ch!r}")
+    eof = _Tok("eof", "", n, text, False)
+    toks += [eof, eof, eof]  # looking two tokens ahead at the end needs no bounds check
     return toks
 
 
@@ -188,8 +181,7 @@ def _tokenize(text: str, path: str) -> list[_Tok]:
 # Attribute conversion
 
 
-@dataclass(frozen=True, slots=True)
-class _Item:
+class _Item(NamedTuple):
     """One ``key = value`` of an attribute list, with the positions of both."""
 
     key: str
@@ -343,7 +335,7 @@ class _Parser:
     # -- token helpers ---------------------------------------------------------------------------
 
     def peek(self, ahead: int = 0) -> _Tok:
-        return self.toks[min(self.pos + ahead, len(self.toks) - 1)]
+        return self.toks[self.pos + ahead]  # ahead is 0 or 1; the list ends in three eof tokens
 
     def next(self) -> _Tok:
         tok = self.toks[self.pos]
@@ -521,38 +513,67 @@ class _Parser:
     def parse_attr_lists(self) -> list[_Item]:
         items: list[_Item] = []
         while self.at_op("["):
-            self.next()
+            opened = self.next()
+            last: _Tok | None = None  # the last token of the previous item
+            toks = self.toks
             while not self.at_op("]"):
-                key_tok = self.peek()
+                pos = self.pos
+                key_tok, after, value_tok = toks[pos], toks[pos + 1], toks[pos + 2]
+                starts_item = key_tok.is_id and after.kind == "op" and after.text == "="
+                if starts_item and value_tok.is_id:  # the common case, without the checks below
+                    items.append(_Item(key_tok.text, value_tok.text, key_tok, value_tok))
+                    self.pos = pos + 3
+                    last = value_tok
+                    if self.at_op(";") or self.at_op(","):
+                        last = self.next()
+                    continue
+                if last is not None and not starts_item:
+                    # After an item only ']' or another item may follow: what does not is reported
+                    # where the list should have been closed, not where the next statement begins.
+                    end = last.col + len(last.text) + (2 if last.kind == "str" else 0)
+                    raise GrammarError(
+                        located(
+                            self.path,
+                            last.line,
+                            end,
+                            f"missing ']' to close the attribute list opened at line {opened.line} "
+                            f"(found {key_tok.describe()} next)",
+                        )
+                    )
                 if key_tok.kind == "eof":
                     raise self.error(key_tok, "unexpected end of file, expected ']'")
                 key_tok = self.expect_id("an attribute name or ']'")
                 self.expect_op("=", f"after attribute name {key_tok.text!r}")
                 value_tok = self.expect_id(f"a value for attribute {key_tok.text!r}")
                 items.append(_Item(key_tok.text, value_tok.text, key_tok, value_tok))
+                last = value_tok
                 if self.at_op(";") or self.at_op(","):
-                    self.next()
+                    last = self.next()
             self.next()
         return items
 
     def apply_node(self, attrs: NodeAttrs, items: list[_Item]) -> NodeAttrs:
+        changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in NODE_KEYS:
-                self.unknown.setdefault(item.key, item.key_tok.line)
+                if item.key not in self.unknown:  # (a token's line is counted when asked for)
+                    self.unknown[item.key] = item.key_tok.line
                 continue
             try:
-                attrs = replace(attrs, **_node_change(item.key, item.value))
+                changes.update(_node_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"node attribute {item.key!r}: {exc}") from None
-        return attrs
+        return replace(attrs, **changes) if changes else attrs
 
     def apply_edge(self, attrs: EdgeAttrs, items: list[_Item]) -> EdgeAttrs:
+        changes: dict[str, object] = {}  # later items win, as if applied one by one
         for item in items:
             if item.key not in EDGE_KEYS:
-                self.unknown.setdefault(item.key, item.key_tok.line)
+                if item.key not in self.unknown:  # (a token's line is counted when asked for)
+                    self.unknown[item.key] = item.key_tok.line
                 continue
             try:
-                attrs = replace(attrs, **_edge_change(item.key, item.value))
+                changes.update(_edge_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"edge attribute {item.key!r}: {exc}") from None
-        return attrs
+        return replace(attrs, **changes) if changes else attrs
