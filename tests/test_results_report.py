@@ -423,7 +423,7 @@ def test_rescore_top_designs_per_method_write_one_row_per_episode(tmp_path):
 def test_rescore_fidelity_is_part_of_the_cache_key_and_old_cache_lines_still_count(tmp_path):
     import json
 
-    from glso.results.rescore import KEY_FIELDS, load_cache, mujoco_version
+    from glso.results.rescore import KEY_FIELDS, load_cache, mujoco_version, run_sim_version
 
     db, out = tmp_path / "g.sqlite", tmp_path / "r"
     runs = _study(db, methods=("random",), seeds=(0,))
@@ -431,7 +431,8 @@ def test_rescore_fidelity_is_part_of_the_cache_key_and_old_cache_lines_still_cou
     # a line as reports before --rescore-fidelity wrote them (no reason field)
     with Store(db) as store:
         best = max((r for r in store.records(run.id) if r.counted), key=lambda r: r.reward)
-    key = ("flat", "smoke", run.invalid_policy, best.design_hash, 0, 1, mujoco_version())
+    version = mujoco_version(run_sim_version(run))  # the run's simulator version's key
+    key = ("flat", "smoke", run.invalid_policy, best.design_hash, 0, 1, version)
     (out).mkdir()
     (out / "rescore.jsonl").write_text(
         json.dumps({**dict(zip(KEY_FIELDS, key, strict=True)), "reward": 4.25}) + "\n"
