@@ -126,6 +126,7 @@ def run_search(
     # the settings are checked (and a model loaded) before the database is created or touched
     runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
     with Store(db) as store:
+        store.check_intact()  # damage found now, not after the run's row is written
         runner.store = store
         existing = store.find_run(runner.run_spec)
         done = 0 if existing is None else existing.n_counted

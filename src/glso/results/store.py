@@ -487,6 +487,11 @@ class Store:
             raise
         self.conn.execute("COMMIT")
 
+    def check_intact(self) -> None:
+        """``StoreError`` naming the file if SQLite finds it damaged (``PRAGMA quick_check``, which
+        reads every page): run before writing, so that damage is found before a run's row is made."""
+        _check_intact(self)
+
     def close(self) -> None:
         self.conn.close()
 
