@@ -78,8 +78,14 @@ def test_builtin_task_fields_and_terrains_equal_the_old_ones(name):
 
 @pytest.mark.parametrize("name", BUILTIN_TASKS)
 def test_builtin_task_models_and_smoke_evaluations_are_bit_identical(robot, name):
-    assert hashlib.sha256(prepare(robot, name).sim.xml.encode()).hexdigest() == REFERENCE["xml_sha256"][name]
-    result = evaluate(robot, name, "smoke", seed=0, threads=1)
+    # the reference was recorded from the code before task files, under simulator version 1's motor
+    # (glso.sim.version); the motor is not the task's, so the comparison runs under that version
+    from glso.sim.version import use_sim_version
+
+    with use_sim_version(1):
+        xml = prepare(robot, name).sim.xml
+        result = evaluate(robot, name, "smoke", seed=0, threads=1)
+    assert hashlib.sha256(xml.encode()).hexdigest() == REFERENCE["xml_sha256"][name]
     ref = REFERENCE["smoke"][name]
     assert float(result.score).hex() == ref["score"]
     assert hashlib.sha256(result.rewards.tobytes()).hexdigest() == ref["rewards_sha256"]
@@ -236,7 +242,10 @@ def test_a_task_built_in_code_is_evaluated_and_registered(robot, registry):
     task = Task("ice-ramp", terrain, description="ice, in code")
     assert task.digest == TASKS["frozen"].digest  # the same content as the built-in frozen task
     assert task.key == f"ice-ramp@{task.digest[:12]}"
-    result = evaluate(robot, task, "smoke", seed=0, threads=1)
+    from glso.sim.version import use_sim_version
+
+    with use_sim_version(1):  # the reference's motor (see the bit-identity test above)
+        result = evaluate(robot, task, "smoke", seed=0, threads=1)
     assert float(result.score).hex() == REFERENCE["smoke"]["frozen"]["score"]
     register_task(task)
     assert get_task("ice-ramp") is task and get_task(task.key) is task
