@@ -27,9 +27,11 @@ from hypothesis import strategies as st
 from glso.cli import main
 from glso.limits import MAX_SEED, machine_cpus
 
-_COMMON = dict(deadline=None, suppress_health_check=list(HealthCheck), derandomize=False, database=None)
-settings.register_profile("glso-ci", max_examples=12, **_COMMON)
-settings.register_profile("glso-long", max_examples=300, **_COMMON)
+_COMMON = dict(deadline=None, suppress_health_check=list(HealthCheck), database=None)
+# CI tries the same examples every run (derandomize), so its verdict is reproducible; the long profile
+# draws new ones each time, to find what CI's do not
+settings.register_profile("glso-ci", max_examples=12, derandomize=True, **_COMMON)
+settings.register_profile("glso-long", max_examples=300, derandomize=False, **_COMMON)
 PROFILE = settings.get_profile(
     "glso-long" if os.environ.get("GLSO_HYPOTHESIS_PROFILE") == "long" else "glso-ci"
 )
@@ -455,5 +457,5 @@ def _run_rows(db: Path) -> int | None:
     try:
         with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True)) as conn:
             return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
-    except sqlite3.DatabaseError:
+    except (sqlite3.DatabaseError, UnicodeDecodeError):  # too damaged to count
         return None

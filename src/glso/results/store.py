@@ -149,6 +149,14 @@ def _damaged(path: Path, exc: Exception) -> StoreError:
     return StoreError(f"{path}: a damaged results database ({exc}); restore it from a copy or an archive")
 
 
+def _loads(path: Path, text: Any) -> Any:
+    """A JSON column's value; text that does not parse (a damaged page) is a damaged database."""
+    try:
+        return json.loads(text)
+    except (ValueError, TypeError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise _damaged(path, exc) from None
+
+
 class _Cursor(sqlite3.Cursor):
     """A cursor whose damaged-file errors are ``StoreError`` naming the database: a file whose header
     is intact but whose pages are not fails only when a query reaches those pages, anywhere."""
@@ -518,8 +526,8 @@ class Store:
             fidelity=row["fidelity"],
             model=row["model"],
             budget=row["budget"],
-            options=json.loads(row["options"]),
-            resolved_options=json.loads(row["resolved_options"]),
+            options=_loads(self.path, row["options"]),
+            resolved_options=_loads(self.path, row["resolved_options"]),
             model_path=row["model_path"],
             invalid_policy=row["invalid_policy"],
             counts_invalid=bool(row["counts_invalid"]),
@@ -690,7 +698,9 @@ class Store:
                 Record(
                     step=row["step"],
                     eval_index=row["eval_index"],
-                    latent=None if row["latent"] is None else np.asarray(json.loads(row["latent"]), float),
+                    latent=None
+                    if row["latent"] is None
+                    else np.asarray(_loads(self.path, row["latent"]), float),
                     design_json=row["design"],
                     design_hash=row["design_hash"],
                     reward=row["reward"],
@@ -703,7 +713,7 @@ class Store:
                     counted=bool(row["counted"]),
                     mppi_seed=row["mppi_seed"],
                     threads=row["threads"],
-                    info=json.loads(row["info"]),
+                    info=_loads(self.path, row["info"]),
                     inputs=_inputs_array(row["inputs"]) if with_inputs else None,
                 )
             )
@@ -724,7 +734,8 @@ class Store:
         ).fetchall()
         if not rows:
             return np.zeros((0, 0)), np.zeros(0)
-        return np.asarray([json.loads(r[0]) for r in rows], float), np.asarray([r[1] for r in rows], float)
+        latents = [_loads(self.path, r[0]) for r in rows]
+        return np.asarray(latents, float), np.asarray([r[1] for r in rows], float)
 
     # -- export ------------------------------------------------------------------------------
 
@@ -755,7 +766,7 @@ class Store:
                     "threads": rec.threads,
                     "latent": None if rec.latent is None else [float(x) for x in rec.latent],
                     "info": rec.info,
-                    "design": json.loads(rec.design_json),
+                    "design": _loads(self.path, rec.design_json),
                 }
             )
         return rows
