@@ -271,6 +271,18 @@ def get_method(name: str) -> MethodSpec:
     return _METHODS[key]
 
 
+def decode_candidate(decoder: Any, z: np.ndarray, info: dict[str, Any]) -> Candidate:
+    """The candidate of latent point ``z``: its decoded design, or, where decoding fails, no design and
+    the error in ``info`` (the runner records it as a build error, GLSO's score 3.8)."""
+    try:
+        graph = decoder.decode(z)
+    except GlsoError as exc:
+        info["error"] = " ".join(str(exc).split())
+        info["decoded"] = getattr(exc, "key", None)
+        graph = None
+    return Candidate(graph, latent=z, info=info)
+
+
 __all__ = [
     "Candidate",
     "LatentDecoder",
@@ -279,6 +291,7 @@ __all__ = [
     "SearchContext",
     "SearchError",
     "Searcher",
+    "decode_candidate",
     "get_method",
     "method_names",
     "register_method",

@@ -68,7 +68,7 @@ import numpy as np
 
 from glso.errors import GlsoError
 
-from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError
+from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
 from .domain_reduction import SequentialDomainReduction
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
@@ -553,13 +553,7 @@ class LatentBO(Searcher):
             z, info = self.suggest(self.n_told)
             if self._decoded is not None and self._decoded[0] is z:  # novel_tries decoded it
                 return Candidate(self._decoded[1], latent=z, info=info)
-            try:
-                graph = self.decoder.decode(z)
-            except GlsoError as exc:  # the runner records it as a build error (GLSO score 3.8)
-                info["error"] = " ".join(str(exc).split())
-                info["decoded"] = getattr(exc, "key", None)
-                graph = None
-        return Candidate(graph, latent=z, info=info)
+            return decode_candidate(self.decoder, z, info)
 
     def tell(self, record: Record) -> None:
         if record.latent is None:

@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from glso.errors import GlsoError
-
 from . import LATENT_RANDOM_DEFAULTS
-from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError
+from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
 from .latent_bo import torch_threads
 
 
@@ -47,13 +45,7 @@ class LatentRandom(Searcher):
         z = self.point(self.n_told)
         info: dict[str, object] = {"phase": "random"}
         with torch_threads(1):
-            try:
-                graph = self.decoder.decode(z)
-            except GlsoError as exc:  # the runner records it as a build error (GLSO score 3.8)
-                info["error"] = " ".join(str(exc).split())
-                info["decoded"] = getattr(exc, "key", None)
-                graph = None
-        return Candidate(graph, latent=z, info=info)
+            return decode_candidate(self.decoder, z, info)
 
 
 def make_searcher(context: SearchContext) -> LatentRandom:

@@ -69,7 +69,7 @@ import numpy as np
 
 from glso.errors import GlsoError
 
-from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError
+from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
 
 #: Score assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
@@ -743,13 +743,7 @@ class TurboBO(Searcher):
         decoded, self._decoded = self._decoded, None
         if decoded is not None and decoded[0] is z:
             return Candidate(decoded[1], latent=z, info=info)
-        try:
-            graph = self.decoder.decode(z)
-        except GlsoError as exc:  # the runner records it as a build error (GLSO score 3.8)
-            info["error"] = " ".join(str(exc).split())
-            info["decoded"] = getattr(exc, "key", None)
-            graph = None
-        return Candidate(graph, latent=z, info=info)
+        return decode_candidate(self.decoder, z, info)
 
     # -- telling ------------------------------------------------------------------------------
 
