@@ -51,3 +51,22 @@ def apr24():
     from glso.grammar.dot import read_dot
 
     return read_dot(APR24)
+
+
+@pytest.fixture(scope="session")
+def grammar():
+    """The default grammar (RoboGrammar's rule set as shipped with glso), loaded once."""
+    from glso.grammar.loader import load_grammar
+
+    return load_grammar(None)
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny models: one torch thread is faster (and immune to a busy second core); restored afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -242,7 +242,7 @@ def test_nan_contacts_refused_by_dataset_info_and_train(tmp_path, capsys):
 
 
 def tiny_training(tmp_path: Path):
-    from test_vae_train import FAST, TINY, make_data
+    from tests.model.test_train import FAST, TINY, make_data
 
     return make_data(24), TINY, FAST
 

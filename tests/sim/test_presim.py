@@ -5,7 +5,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from test_mjcf import BODY, LIMB, chain_robot, folded_robot, hinge, legged_robot
 
 from glso.design.robot import build_robot
 from glso.grammar.derive import derive
@@ -13,6 +12,7 @@ from glso.grammar.graph import EdgeAttrs, JointType, axis_angle_to_quat
 from glso.grammar.loader import load_grammar
 from glso.sim.model import build_model
 from glso.sim.presim import geom_aabb, presimulate
+from tests.design.test_mjcf import BODY, LIMB, chain_robot, folded_robot, hinge, legged_robot
 
 
 def placed_extent(robot, init_pos):
@@ -82,7 +82,7 @@ def test_parent_overlap_is_not_a_self_collision():
 
 def test_readme_designs_are_valid():
     grammar = load_grammar()
-    from conftest import README_SEQUENCES
+    from tests.conftest import README_SEQUENCES
 
     for task, sequence in README_SEQUENCES.items():
         result = presimulate(build_robot(derive(grammar, sequence)))

@@ -4,20 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_search_bo import FAST, FakeEvaluator, ProjectionDecoder
 
 from glso.control.task import get_task
-from glso.grammar.loader import load_grammar
 from glso.results.store import Store
 from glso.search import get_method
 from glso.search.base import SearchContext
 from glso.search.latent_random import LatentRandom
 from glso.search.runner import RunConfig, Runner
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
+from tests.search.test_latent_bo import FAST, FakeEvaluator, ProjectionDecoder
 
 
 def run(db, grammar, method, budget, options=None, seed=4, **kw):

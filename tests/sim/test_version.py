@@ -51,7 +51,7 @@ def test_motors_and_labels_of_each_version(monkeypatch):
 
 def test_the_model_takes_the_motor_of_the_version_in_force():
     from glso.sim.model import build_model
-    from tests.test_mjcf import legged_robot
+    from tests.design.test_mjcf import legged_robot
 
     robot = legged_robot()
     with use_sim_version(1):

@@ -20,8 +20,10 @@ from glso.grammar.derive import derive
 from glso.grammar.loader import load_grammar
 from glso.sim.terrain import Box, TerrainSpec, make_terrain
 
-REFERENCE = json.loads((Path(__file__).parent / "data" / "builtin_tasks_reference.json").read_text())
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "tasks"
+REFERENCE = json.loads(
+    (Path(__file__).resolve().parents[1] / "data" / "builtin_tasks_reference.json").read_text()
+)
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "tasks"
 #: RoboGrammar's README "ridged" design (the default grammar): 17 links, 12 DOFs.
 RIDGED = [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8]
 

@@ -12,7 +12,6 @@ import pytest
 from glso.control.task import get_task
 from glso.design.canonical import design_hash
 from glso.grammar.derive import random_derivation
-from glso.grammar.loader import load_grammar
 from glso.results.store import Store
 from glso.search.base import LatentDecoder, SearchContext
 from glso.search.latent_bo import LatentBO, ToyDecoder, resolve_decoder
@@ -57,11 +56,6 @@ class FakeEvaluator:
         return SimpleNamespace(
             reward=4.0 + (v % 101) / 101, valid=True, reason=None, physics_steps=5, inputs=None
         )
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
 
 
 def run_bo(db, grammar, budget, options, evaluator=None, decoder=None, **kw):

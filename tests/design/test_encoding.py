@@ -23,7 +23,6 @@ from glso.errors import DesignError
 from glso.grammar.derive import derive, random_derivation
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import EdgeAttrs, JointType, NodeAttrs, Shape, axis_angle_to_quat
-from glso.grammar.loader import load_grammar
 from glso.grammar.rules import RuleEdge, RuleNode, make_rule
 
 # GLSO's example from graph_io.py (labels), with its tree in DFS preorder (root's children: leg mount,
@@ -31,11 +30,6 @@ from glso.grammar.rules import RuleEdge, RuleNode, make_rule
 GLSO_EXAMPLE_LABELS = [14, 28, 12, 29, 6, 17, 17, 17, 28, 40, 29, 34]
 GLSO_EXAMPLE_PARENTS = [-1, 0, 1, 0, 3, 0, 5, 6, 7, 8, 7, 10]
 GLSO_EXAMPLE_RULES = [0, 7, 1, 1, 1, 6, 12, 12, 12, 2, 18, 9, 5, 2, 18, 8, 5, 3, 3]
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
 
 
 @pytest.fixture(scope="module")

@@ -17,15 +17,7 @@ VOCAB = 42
 BODY = tuple(range(14, 28))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Tiny models: one thread is faster (and immune to a busy second core); restored afterwards."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def random_tree(rng: random.Random, n_max: int = 20) -> tuple[list[int], list[int]]:

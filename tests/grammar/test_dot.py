@@ -13,7 +13,7 @@ from glso.errors import GrammarError
 from glso.grammar.dot import GrammarWarning, parse_dot, read_dot
 from glso.grammar.graph import ControlMode, EdgeAttrs, JointType, NodeAttrs, Shape
 
-GRAMMARS = Path(__file__).resolve().parents[2] / "shared" / "grammars"
+GRAMMARS = Path(__file__).resolve().parents[3] / "shared" / "grammars"
 APR30 = GRAMMARS / "grammar_apr30.dot"
 APR24 = GRAMMARS / "grammar_apr24.dot"
 needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")

@@ -27,7 +27,7 @@ from glso.grammar.loader import default_grammar, load_grammar
 from glso.grammar.native import parse_native, read_native, write_native
 from glso.grammar.rules import RuleEdge, RuleNode, make_rule
 
-GRAMMARS = Path(__file__).resolve().parents[2] / "shared" / "grammars"
+GRAMMARS = Path(__file__).resolve().parents[3] / "shared" / "grammars"
 APR30 = GRAMMARS / "grammar_apr30.dot"
 APR24 = GRAMMARS / "grammar_apr24.dot"
 needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")

@@ -8,9 +8,9 @@ import sys
 
 import mujoco
 import pytest
-from conftest import APR24, README_SEQUENCES
 
 from glso.cli import main
+from tests.conftest import APR24, README_SEQUENCES
 
 
 def run(args, capsys):

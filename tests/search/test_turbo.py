@@ -16,7 +16,6 @@ from glso.cli import main
 from glso.control.task import get_task
 from glso.design.canonical import design_hash
 from glso.grammar.derive import random_derivation
-from glso.grammar.loader import load_grammar
 from glso.results.store import Store
 from glso.search import get_method
 from glso.search.base import SearchContext, SearchError
@@ -76,18 +75,7 @@ class NoisyEvaluator:
         )
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """The GP runs on one thread in the searcher (``torch_threads``); the direct calls here too."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def run(db, grammar, method, budget, options, decoder, evaluator=None, seed=2, **kw):

@@ -28,13 +28,7 @@ from glso.design.encoding import decode_tree, encode_robot, vocabulary_for_gramm
 from glso.design.robot import build_robot
 from glso.errors import GlsoError
 from glso.grammar.derive import derive, random_derivation
-from glso.grammar.loader import load_grammar
 from glso.sim.presim import presimulate
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +179,7 @@ def test_killed_collection_resumes_cleanly(tmp_path):
     out = tmp_path / "run.npz"
     cmd = [sys.executable, "-m", "glso", "collect", "--n", "16", "--seed", "4", "--workers", "2"]
     cmd += ["-o", str(out), "--quiet", "--chunk-size", "2"]
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1] / "src"))
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2] / "src"))
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     folder = parts_dir(out)
     deadline = time.monotonic() + 120

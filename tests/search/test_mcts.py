@@ -11,16 +11,10 @@ import pytest
 
 from glso.control.task import get_task
 from glso.design.robot import build_robot
-from glso.grammar.loader import load_grammar
 from glso.results.store import Store
 from glso.search.base import SearchContext, SearchError, get_method
 from glso.search.mcts import MCTS_DEFAULTS, MCTSSearcher, Node, Step, TreeSearch
 from glso.search.runner import RunConfig, Runner
-
-
-@pytest.fixture(scope="module")
-def grammar():
-    return load_grammar(None)
 
 
 def fake_evaluator(graph, task, fidelity, seed, threads, policy):

@@ -127,7 +127,7 @@ def test_ridged_model_is_the_originals_geometry_with_bullets_friction_product():
 
     from glso.sim.model import build_model
     from glso.sim.presim import presimulate
-    from tests.test_mjcf import chain_robot, hinge
+    from tests.design.test_mjcf import chain_robot, hinge
 
     robot = chain_robot(hinge())  # two capsules in a row, lying along x
     terrain = make_terrain("ridged")

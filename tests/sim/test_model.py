@@ -9,8 +9,6 @@ import random
 import mujoco
 import numpy as np
 import pytest
-from conftest import README_SEQUENCES
-from test_mjcf import LIMB, chain_robot, folded_robot, hinge, legged_robot
 
 from glso.design.robot import build_robot
 from glso.grammar.derive import derive, random_derivation
@@ -24,6 +22,8 @@ from glso.sim.model import (
     reward_weights,
 )
 from glso.sim.terrain import TERRAINS, make_terrain
+from tests.conftest import README_SEQUENCES
+from tests.design.test_mjcf import LIMB, chain_robot, folded_robot, hinge, legged_robot
 
 INIT = (-0.12, 0.0, 0.2)
 

@@ -577,9 +577,8 @@ def test_statistics_under_both_accountings(tmp_path):
 def test_report_statistics_files_figures_and_escaped_series(tmp_path):
     import json
 
-    from test_search_bo import FAST, FakeEvaluator, ProjectionDecoder
-
     from glso.grammar.loader import load_grammar
+    from tests.search.test_latent_bo import FAST, FakeEvaluator, ProjectionDecoder
 
     grammar = load_grammar(None)
     db = tmp_path / "g.sqlite"

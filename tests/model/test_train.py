@@ -15,16 +15,7 @@ from glso.model.checkpoint import ModelError, check_vocabulary, export_model, lo
 from glso.model.train import TrainConfig, TrainingData, batch_indices, split_holdout, train
 from glso.model.vae import VAEConfig
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Tiny models: one thread is faster (and immune to a busy second core); restored afterwards."""
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def make_data(n: int = 48, seed: int = 0, min_links: int = 3) -> TrainingData:

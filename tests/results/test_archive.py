@@ -6,13 +6,13 @@ import gzip
 import hashlib
 
 import pytest
-from test_results_merge import contents, fake_evaluator, run_into
 
 from glso.cli import main
 from glso.results.archive import archive_name, archive_runs
 from glso.results.merge import merge_databases
 from glso.results.store import Store, StoreError, open_readonly
 from glso.search.runner import RunConfig, Runner
+from tests.results.test_merge import contents, fake_evaluator, run_into
 
 
 def digests(directory):

@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 import random
 
-from conftest import README_SEQUENCES
-
 from glso.design.robot import BODY_RADIUS, build_robot, find_root
 from glso.grammar.derive import derive, random_derivation
 from glso.grammar.graph import Edge, EdgeAttrs, Graph, JointType, Node, NodeAttrs, Shape, axis_angle_to_quat
+from tests.conftest import README_SEQUENCES
 
 
 def test_bfs_order_parents_first_and_root_is_front_body(apr30):

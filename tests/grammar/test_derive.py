@@ -5,11 +5,11 @@ from __future__ import annotations
 import random
 
 import pytest
-from conftest import README_SEQUENCES
 
 from glso.design.robot import build_robot
 from glso.errors import DerivationError
 from glso.grammar.derive import MAX_DEPTH, derive, random_derivation, random_walk
+from tests.conftest import README_SEQUENCES
 
 
 @pytest.mark.parametrize("task", sorted(README_SEQUENCES))

@@ -5,11 +5,11 @@ from __future__ import annotations
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-from test_mjcf import legged_robot
 
 from glso.errors import SimulationError
 from glso.sim import render
 from glso.sim.model import build_model
+from tests.design.test_mjcf import legged_robot
 
 needs_gl = pytest.mark.skipif(not render.rendering_available(), reason="no headless OpenGL backend")
 
@@ -104,12 +104,12 @@ def test_works_when_mujoco_was_imported_without_mujoco_gl(tmp_path):
         "import mujoco\n"  # first import without MUJOCO_GL: MuJoCo's default (GLFW) renderer
         "from glso.sim import render\n"
         "from glso.sim.model import build_model\n"
-        "from test_mjcf import chain_robot\n"
+        "from tests.design.test_mjcf import chain_robot\n"
         f"render.render_still(build_model(chain_robot(), 'flat'), None, {str(tmp_path / 'a.png')!r},"
         " width=32, height=24)\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parent), env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]), env.get("PYTHONPATH", "")])
     subprocess.run([sys.executable, "-c", script], env=env, check=True, cwd=tmp_path, timeout=60)
     assert (tmp_path / "a.png").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png"]  # and no MUJOCO_LOG.TXT
