@@ -1,10 +1,10 @@
 #!/bin/sh
-# What a session commits of the baselines-fast study (run from the repository root, beside or after
+# What is committed of the baselines-fast study when it pauses (run from the repository root, beside or after
 # run.sh): the records (one file per run), the report with every run's best design scored again with
 # 4 other MPPI seeds (episodes cached in report/rescore.jsonl, kept across reports), runs.json and the
 # per-run table of the README (summarize.py, printed), combined/ (combine.py: the first and second
 # databases as one grid) and the README's second-db and combined sections (readme_section.py).
-#   WHEN="at the end of session N" sh benchmarks/results/baselines-fast/publish.sh
+#   WHEN="on YYYY-MM-DD" sh benchmarks/results/baselines-fast/publish.sh
 set -e
 D=benchmarks/results/baselines-fast
 mkdir -p "$D/logs"
