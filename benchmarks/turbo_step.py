@@ -44,7 +44,7 @@ def run_like_data(n: int, dim: int = 28, seed: int = 0) -> tuple[np.ndarray, np.
 
 def searcher_with(x: np.ndarray, y: np.ndarray):
     from glso.search.base import SearchContext
-    from glso.search.turbo import TURBO_DEFAULTS, TurboBO, _Point
+    from glso.search.turbo import TurboBO, _Point
 
     class Box:
         latent_dim = x.shape[1]
@@ -52,7 +52,7 @@ def searcher_with(x: np.ndarray, y: np.ndarray):
         def decode(self, z):  # never called: the step is timed without decoding
             raise AssertionError
 
-    searcher = TurboBO(SearchContext("glso-turbo", None, 0, 1000, None, dict(TURBO_DEFAULTS), Box()))
+    searcher = TurboBO(SearchContext("glso-turbo", None, 0, 1000, None, {}, Box()))
     for i, (z, v) in enumerate(zip(x, y, strict=True)):
         searcher.points.append(_Point(searcher.to_unit(z), float(v), f"d{i}", True, i))
         searcher.n_told += 1

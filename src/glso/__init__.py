@@ -45,8 +45,8 @@ _EXPORTS = {
     # search and results
     "RunConfig": "glso.search.runner",
     "Runner": "glso.search.runner",
-    "get_method": "glso.search.base",
-    "method_names": "glso.search.base",
+    "get_method": "glso.search.registry",
+    "method_names": "glso.search.registry",
     "Store": "glso.results.store",
     "build_report": "glso.results.report",
     # the VAE

@@ -31,6 +31,10 @@ class SimulationError(GlsoError):
     """A design cannot be simulated with the requested settings."""
 
 
+class SearchError(GlsoError):
+    """A search cannot be set up or continued (bad method, options, model or store)."""
+
+
 def located(path: object, line: int | None, column: int | None, message: str) -> str:
     """Format ``path:line:column: message`` (parts that are None are left out)."""
     where = str(path)

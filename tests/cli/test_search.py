@@ -140,21 +140,33 @@ def test_max_stall_defaults_agree():
 
     from glso.cli.search import optimize_cmd
     from glso.cli.study import study_cmd
-    from glso.search.mcts import MCTS_DEFAULTS
+    from glso.search.methods import MCTSOptions
     from glso.search.runner import DEFAULT_MAX_STALL
 
     for command in (optimize_cmd, study_cmd):
         assert inspect.signature(command).parameters["max_stall"].default == DEFAULT_MAX_STALL
-    assert MCTS_DEFAULTS["max_tries"] <= DEFAULT_MAX_STALL
+    assert MCTSOptions.max_tries <= DEFAULT_MAX_STALL
 
 
 @pytest.mark.parametrize(
     "argv, needle",
     [
-        (["--method", "glso", "--model", "toy", "--init", "-1"], "init must be non-negative, got -1"),
-        (["--method", "glso", "--model", "toy", "--set", "bound=-1"], "bound must be positive"),
-        (["--method", "random", "--set", "max_depth=0"], "max_depth must be at least 1"),
-        (["--method", "mcts", "--set", "max_tries=0"], "max_tries must be at least 1"),
+        (
+            ["--method", "glso", "--model", "toy", "--init", "-1"],
+            "option 'glso.init': must be an integer >= 0, got -1",
+        ),
+        (
+            ["--method", "glso", "--model", "toy", "--set", "bound=-1"],
+            "option 'glso.bound': must be a finite number > 0, got -1.0",
+        ),
+        (
+            ["--method", "random", "--set", "max_depth=0"],
+            "option 'random.max_depth': must be an integer >= 1, got 0",
+        ),
+        (
+            ["--method", "mcts", "--set", "max_tries=0"],
+            "option 'mcts.max_tries': must be an integer >= 1, got 0",
+        ),
     ],
 )
 def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv, needle):

@@ -16,7 +16,6 @@ from glso.design.robot import build_robot
 from glso.grammar.derive import random_derivation
 from glso.grammar.loader import load_grammar
 from glso.results.store import Store
-from glso.search.base import get_method
 from glso.search.ga import (
     MUTATIONS,
     RidgeEnsemble,
@@ -28,6 +27,7 @@ from glso.search.ga import (
     tree_graph,
     tree_of_robot,
 )
+from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
 
 GRAMMAR = load_grammar(None)

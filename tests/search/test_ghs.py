@@ -15,7 +15,6 @@ from glso.design.robot import build_robot
 from glso.grammar.derive import derive, random_walk
 from glso.grammar.loader import load_grammar
 from glso.results.store import Store
-from glso.search.base import get_method
 from glso.search.ghs import TargetTable, epsilon
 from glso.search.ghs_net import (
     BASE_FEATURES,
@@ -26,6 +25,7 @@ from glso.search.ghs_net import (
     dense_diff_pool,
     grammar_labels,
 )
+from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
 
 GRAMMAR = load_grammar(None)

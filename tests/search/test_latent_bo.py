@@ -354,5 +354,5 @@ def test_novel_tries_takes_the_best_new_design_and_resumes_exactly(tmp_path, gra
     fresh = LatentBO(context)
     fresh.restore(novel.records[:-1])
     assert np.array_equal(fresh.ask().latent, novel.records[-1].latent)
-    with pytest.raises(Exception, match="novel_tries must be non-negative"):
+    with pytest.raises(Exception, match=r"option 'glso.novel_tries': must be an integer >= 0, got -1"):
         LatentBO(SearchContext("glso", get_task("flat"), 2, 12, grammar, {"novel_tries": -1}, decoder))

@@ -111,7 +111,7 @@ def test_bad_bound_and_missing_decoder(grammar):
     from glso.search.base import SearchError
 
     spec = get_method("latent-random")
-    with pytest.raises(SearchError, match="bound must be positive"):
+    with pytest.raises(SearchError, match=r"option 'latent-random.bound': must be a finite number > 0"):
         spec.build(
             SearchContext(
                 "latent-random", get_task("flat"), 0, 5, grammar, {"bound": 0.0}, ProjectionDecoder(grammar)

@@ -12,8 +12,9 @@ import pytest
 from glso.control.task import get_task
 from glso.design.robot import build_robot
 from glso.results.store import Store
-from glso.search.base import SearchContext, SearchError, get_method
-from glso.search.mcts import MCTS_DEFAULTS, MCTSSearcher, Node, Step, TreeSearch
+from glso.search.base import SearchContext, SearchError
+from glso.search.mcts import MCTSSearcher, Node, Step, TreeSearch
+from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
 
 
@@ -91,7 +92,7 @@ def test_actions_skip_blocked_next_states_and_respect_depth(grammar):
 
 
 def test_selection_expands_one_node_per_iteration(grammar):
-    ctx = SearchContext("mcts", get_task("flat"), 0, 10, grammar, dict(MCTS_DEFAULTS))
+    ctx = SearchContext("mcts", get_task("flat"), 0, 10, grammar, {})
     searcher = MCTSSearcher(ctx)
     sizes = []
     for step in range(6):
@@ -106,7 +107,7 @@ def test_selection_expands_one_node_per_iteration(grammar):
 
 
 def test_blocked_leaf_after_max_tries(grammar):
-    ctx = SearchContext("mcts", get_task("flat"), 0, 10, grammar, {**MCTS_DEFAULTS, "max_tries": 3})
+    ctx = SearchContext("mcts", get_task("flat"), 0, 10, grammar, {"max_tries": 3})
     searcher = MCTSSearcher(ctx)
     searcher.ask()
     searcher.tell(SimpleNamespace(valid=True, reward=1.0, reason=None, design_hash="h", step=0))

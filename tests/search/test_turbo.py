@@ -21,7 +21,6 @@ from glso.search import get_method
 from glso.search.base import SearchContext, SearchError
 from glso.search.runner import RunConfig, Runner, mppi_seed
 from glso.search.turbo import (
-    TURBO_DEFAULTS,
     LogNEI,
     TrustRegion,
     TurboBO,
@@ -98,26 +97,38 @@ def run(db, grammar, method, budget, options, decoder, evaluator=None, seed=2, *
 
 def test_the_registered_defaults_are_the_options_dataclass():
     spec = get_method("glso-turbo")
-    assert spec.defaults == TURBO_DEFAULTS == TurboOptions().__dict__
+    assert spec.options is TurboOptions and spec.defaults == TurboOptions().to_dict()
     assert spec.invalid_policy == "glso" and spec.counts_invalid and spec.uses_model
-    assert spec.resolve_options({"tr_min": 1})["tr_min"] == 1.0
+    assert spec.resolve_options({"tr_max": 2})["tr_max"] == 2.0
 
 
 @pytest.mark.parametrize(
     "options, needle",
     [
-        ({"replicate_share": 1.0}, "replicate_share must be in [0, 1)"),
-        ({"tr_fail": 0}, "tr_fail must be at least 1"),
-        ({"tr_length": 2.0}, "tr_length must be between tr_min and tr_max"),
-        ({"bound": float("nan")}, "bound must be a positive number"),
-        ({"n_starts": 600}, "n_starts must be between 1 and raw_samples"),
-        ({"novel_tries": -1}, "novel_tries must be non-negative"),
-        ({"tr_margin": -0.5}, "tr_margin must be a non-negative number"),
+        (
+            {"replicate_share": 1.0},
+            "option 'glso-turbo.replicate_share': must be a finite number in [0, 1), got 1.0",
+        ),
+        ({"tr_fail": 0}, "option 'glso-turbo.tr_fail': must be an integer >= 1, got 0"),
+        (
+            {"tr_length": 2.0},
+            "option 'glso-turbo.tr_length': must be a finite number from tr_min to tr_max, got 2.0",
+        ),
+        ({"bound": float("nan")}, "option 'glso-turbo.bound': must be a finite number > 0, got nan"),
+        (
+            {"n_starts": 600},
+            "option 'glso-turbo.n_starts': must be an integer from 1 to raw_samples, got 600",
+        ),
+        ({"novel_tries": -1}, "option 'glso-turbo.novel_tries': must be an integer >= 0, got -1"),
+        ({"tr_margin": -0.5}, "option 'glso-turbo.tr_margin': must be a finite number >= 0, got -0.5"),
+        ({"init": 5.0}, "option 'glso-turbo.init': must be an integer >= 0, got 5.0"),
+        ({"noise_model": 1}, "option 'glso-turbo.noise_model': must be true or false, got 1"),
+        ({"tr_lenght": 1}, "option 'glso-turbo.tr_lenght': no such option (glso-turbo's options: bound,"),
     ],
 )
 def test_bad_options_are_one_line_errors(options, needle):
     with pytest.raises(SearchError) as exc:
-        TurboOptions.from_options(options)
+        TurboOptions.from_dict(options)
     assert needle in str(exc.value) and "\n" not in str(exc.value)
 
 
@@ -149,7 +160,11 @@ def test_cli_runs_glso_turbo_and_refuses_bad_values(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*argv[:-2], "--db", str(tmp_path / "u.sqlite"), "--set", "replicate_share=1.5"])
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and err.count("\n") == 1 and "replicate_share must be in [0, 1)" in err
+    assert (
+        exc.value.code == 2
+        and err.count("\n") == 1
+        and "option 'glso-turbo.replicate_share': must be a finite number in [0, 1)" in err
+    )
     with pytest.raises(SystemExit):
         main([*argv, "--no-domain-reduction"])
     assert "--no-domain-reduction applies to glso, not glso-turbo" in capsys.readouterr().err
@@ -448,9 +463,7 @@ def test_dedup_off_registers_repeats_as_gp_points(tmp_path, grammar):
         "novel_tries": 0,
         "replicate_share": 0.0,
     }
-    context = SearchContext(
-        "glso-turbo", get_task("flat"), 2, 6, grammar, dict(TURBO_DEFAULTS, **options), decoder
-    )
+    context = SearchContext("glso-turbo", get_task("flat"), 2, 6, grammar, dict(options), decoder)
     fresh = TurboBO(context)
     fresh.restore(result.records)
     assert len(fresh.points) == len(result.records)
@@ -479,8 +492,9 @@ def test_ablations_run_and_are_their_own_runs(tmp_path, grammar):
 
 
 def test_the_runner_replicates_only_on_request_and_only_designs_that_build(tmp_path, grammar):
-    from glso.search import base
-    from glso.search.base import Candidate, MethodSpec, Searcher
+    from glso.search import registry
+    from glso.search.base import Candidate, Searcher
+    from glso.search.registry import MethodSpec
 
     graph = ProjectionDecoder(grammar).decode(np.zeros(3))
     plan = [(graph, False), (graph, False), (None, False), (None, True), (graph, True)]
@@ -491,13 +505,15 @@ def test_the_runner_replicates_only_on_request_and_only_designs_that_build(tmp_p
             info = {} if g is not None else {"error": "no graph", "decoded": "k"}
             return Candidate(g, latent=np.zeros(3), info=info, replicate=replicate)
 
-    base.register_method(MethodSpec("test-replicate", Scripted, invalid_policy="glso", counts_invalid=True))
+    registry.register_method(
+        MethodSpec("test-replicate", Scripted, invalid_policy="glso", counts_invalid=True)
+    )
     try:
         with Store(tmp_path / "r.sqlite") as store:
             config = RunConfig("test-replicate", "flat", 3, fidelity="smoke", threads=1)
             records = Runner(store, config, evaluator=NoisyEvaluator(), grammar=grammar).run().records
     finally:
-        base._METHODS.pop("test-replicate")
+        registry._METHODS.pop("test-replicate")
     kinds = [(r.repeat, r.replicate_of, r.counted) for r in records]
     # a repeat; a build error (counted, GLSO's 3.8); its replicate request answered as a repeat (a
     # build error is deterministic); the replicate of the first design, simulated with a new seed

@@ -609,8 +609,14 @@ def test_the_study_runs_from_python_without_the_command_line(tmp_path):
         (["--methods", "random:foo"], "random uses no model"),
         (["--methods", "glso:"], "expected glso:MODEL"),
         (["--methods", "glso:nofile.pt"], "nofile.pt: no such model file"),
-        (["--methods", "random", "--set", "random.foo=1"], "random has no option 'foo'"),
-        (["--methods", "glso:toy", "--set", "glso.bound=-1"], "glso[toy](bound=-1)/flat/s0: glso options"),
+        (
+            ["--methods", "random", "--set", "random.foo=1"],
+            "option 'random.foo': no such option (random's options: max_depth)",
+        ),
+        (
+            ["--methods", "glso:toy", "--set", "glso.bound=-1"],
+            "option 'glso.bound': must be a finite number > 0, got -1.0",
+        ),
         (["--max-stall", "0"], "--max-stall must be at least 1"),
         (["--archive-every", "nan"], "--archive-every must be a positive number"),
         (["--stop-after", "-1"], "--stop-after must be a positive number"),
@@ -652,7 +658,7 @@ def test_a_bad_grid_fails_in_one_line_even_in_a_dry_run(tmp_path, capsys, argv, 
         ),
         (
             '[[grid]]\ntasks = ["flat"]\nmethods = ["random"]\nset = { "random.max_depth" = 0 }\n',
-            "max_depth must be",
+            "grid 1: option 'random.max_depth': must be an integer >= 1, got 0",
         ),
     ],
 )

@@ -723,7 +723,7 @@ def latent_smoothness_cmd(
     from glso.model.batching import tree_info
     from glso.model.metrics import encode_means
     from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
-    from glso.search.base import get_method
+    from glso.search.registry import get_method
 
     check_seed(seed)
     if not db.is_file():

@@ -13,6 +13,7 @@ import typer
 
 from glso.errors import GlsoError
 from glso.limits import check_threads
+from glso.search.options import DEFAULT_MAX_STALL, parse_value
 
 from .app import app
 
@@ -32,11 +33,7 @@ def _parse_sets(values: list[str] | None) -> dict[str, Any]:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
             raise GlsoError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        options[key.strip()] = value
+        options[key.strip()] = parse_value(text)
     return options
 
 
@@ -231,7 +228,7 @@ def optimize_cmd(
     max_stall: Annotated[
         int,
         typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
-    ] = 1000,  # glso.search.runner.DEFAULT_MAX_STALL (not imported: it loads numpy at startup)
+    ] = DEFAULT_MAX_STALL,
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method, method_names

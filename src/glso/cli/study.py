@@ -45,6 +45,7 @@ import typer
 
 from glso.errors import GlsoError
 from glso.limits import check_threads
+from glso.search.options import DEFAULT_MAX_STALL
 from glso.study import (
     RECENT_EVALUATIONS,
     STOPPED_EXIT,
@@ -235,7 +236,7 @@ def study_cmd(
     sets: Annotated[list[str] | None, typer.Option("--set", help="METHOD.KEY=VALUE option.")] = None,
     max_stall: Annotated[
         int, typer.Option("--max-stall", help="Stop a run after this many uncounted records in a row.")
-    ] = 1000,
+    ] = DEFAULT_MAX_STALL,
     plan: Annotated[
         Path | None,
         typer.Option("--plan", help="TOML study plan (\\[\\[grid]] tables) instead of the grid options."),

@@ -44,7 +44,8 @@ def compared_records(store: Store, run_id: int) -> list[tuple[Any, ...]]:
 
 def run_settings(store: Store, run: RunInfo) -> tuple[Any, ...]:
     """What the run was started under; options it predates count at their compatible values."""
-    from glso.search.base import SearchError, get_method
+    from glso.errors import SearchError
+    from glso.search.registry import get_method
 
     try:
         options = get_method(run.method).stored_options(run.resolved_options)

@@ -1,4 +1,4 @@
-"""The searcher interface, the records a run produces, and the method registry.
+"""The searcher interface and the records a run produces.
 
 A *searcher* proposes designs one at a time (``ask``) and learns from their outcomes (``tell``). The
 runner (``glso.search.runner``) owns everything else: evaluation, the repeat cache, budget accounting,
@@ -17,30 +17,27 @@ A searcher that follows both continues, after a resume, the same sequence of can
 uninterrupted run. Batch methods (a GA population) still hand out one candidate per ``ask`` and must
 rebuild any pending batch from the told records.
 
-New methods register with ``register_method``; the runner and the command line look them up by name.
+A method is registered, with its options dataclass, in ``glso.search.registry``; the runner and the
+command line look it up by name. ``SearchContext.options`` holds every option in force as a dict (what
+the run stores); a searcher reads them through its options class (``GlsoOptions.from_dict``).
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 import random
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from glso.errors import GlsoError
+from glso.errors import GlsoError, SearchError
 
 if TYPE_CHECKING:
     from glso.control.task import Task
     from glso.grammar.grammar import Grammar
     from glso.grammar.graph import Graph
-
-
-class SearchError(GlsoError):
-    """A search cannot be set up or continued (bad method, options, model or store)."""
 
 
 @runtime_checkable
@@ -160,117 +157,6 @@ class Searcher:
             self.tell(record)
 
 
-@dataclass(frozen=True)
-class MethodSpec:
-    """A registered search method.
-
-    ``factory`` is a callable ``(SearchContext) -> Searcher`` or a ``"module:attribute"`` string
-    imported on first use (so listing methods stays cheap). ``invalid_policy`` is the evaluator's
-    policy (``"glso"``: scored invalid designs, ``"reject"``: reward None). ``counts_invalid``: whether
-    an invalid design uses up budget (False: the method resamples, as RoboGrammar's searches do).
-    ``uses_model``: the method decodes latent points and needs ``--model``. ``defaults``: its options.
-    ``compatible``: options added to ``defaults`` after runs may have been stored, each with the value
-    that does what the method did before the option existed; a stored run without one of them is
-    taken to have run with that value (``stored_options``), so it resumes when the options now in
-    force have that value too, and refuses to resume (as for any changed setting) when they do not.
-    """
-
-    name: str
-    factory: Callable[[SearchContext], Searcher] | str
-    description: str = ""
-    invalid_policy: str = "reject"
-    counts_invalid: bool = False
-    uses_model: bool = False
-    defaults: dict[str, Any] = field(default_factory=dict)
-    compatible: dict[str, Any] = field(default_factory=dict)
-
-    def build(self, context: SearchContext) -> Searcher:
-        factory = self.factory
-        if isinstance(factory, str):
-            module, _, attr = factory.partition(":")
-            factory = getattr(importlib.import_module(module), attr)
-        return factory(context)
-
-    def resolve_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
-        """Defaults updated with ``options``; unknown names or wrongly typed values raise."""
-        resolved = dict(self.defaults)
-        for key, value in (options or {}).items():
-            if key not in self.defaults:
-                known = ", ".join(sorted(self.defaults)) or "none"
-                raise SearchError(f"method {self.name!r} has no option {key!r} (options: {known})")
-            default = self.defaults[key]
-            if isinstance(default, bool):
-                if not isinstance(value, bool):
-                    raise SearchError(f"option {key!r} of {self.name!r} must be true or false")
-            elif isinstance(default, int) and not isinstance(default, bool):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise SearchError(f"option {key!r} of {self.name!r} must be an integer")
-            elif isinstance(default, float):
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise SearchError(f"option {key!r} of {self.name!r} must be a number")
-                value = float(value)
-            resolved[key] = value
-        return resolved
-
-    def stored_options(self, resolved: dict[str, Any]) -> dict[str, Any]:
-        """A stored run's resolved options, completed with the ``compatible`` values it predates."""
-        return {**{k: v for k, v in self.compatible.items() if k not in resolved}, **resolved}
-
-    def changed_options(self, options: dict[str, Any]) -> dict[str, Any]:
-        """The options that differ from the defaults (what identifies a run besides its other keys)."""
-        return {k: v for k, v in sorted(options.items()) if self.defaults.get(k, object()) != v}
-
-
-_METHODS: dict[str, MethodSpec] = {}
-
-#: Modules of glso that register further methods when imported (loaded on the first registry lookup).
-PLUGIN_MODULES = ("glso.search.baselines",)
-#: Entry-point group through which other packages can register methods: each entry point names a
-#: ``MethodSpec``, or a callable that registers methods (or returns a ``MethodSpec``).
-ENTRY_POINT_GROUP = "glso.search_methods"
-_plugins_loaded = False
-
-
-def register_method(spec: MethodSpec) -> MethodSpec:
-    """Add (or replace) a search method in the registry."""
-    _METHODS[spec.name] = spec
-    return spec
-
-
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if _plugins_loaded:
-        return
-    _plugins_loaded = True
-    for module in PLUGIN_MODULES:
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as exc:
-            if exc.name != module:  # the plugin exists but one of its imports is missing
-                raise
-    from importlib.metadata import entry_points
-
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
-        target = entry.load()
-        if callable(target) and not isinstance(target, MethodSpec):
-            target = target()
-        if isinstance(target, MethodSpec):
-            register_method(target)
-
-
-def method_names() -> list[str]:
-    _load_plugins()
-    return list(_METHODS)
-
-
-def get_method(name: str) -> MethodSpec:
-    _load_plugins()
-    key = str(name).strip().lower()
-    if key not in _METHODS:
-        raise SearchError(f"unknown search method {name!r}; valid methods: {', '.join(_METHODS)}")
-    return _METHODS[key]
-
-
 def decode_candidate(decoder: Any, z: np.ndarray, info: dict[str, Any]) -> Candidate:
     """The candidate of latent point ``z``: its decoded design, or, where decoding fails, no design and
     the error in ``info`` (the runner records it as a build error, GLSO's score 3.8)."""
@@ -286,13 +172,9 @@ def decode_candidate(decoder: Any, z: np.ndarray, info: dict[str, Any]) -> Candi
 __all__ = [
     "Candidate",
     "LatentDecoder",
-    "MethodSpec",
     "Record",
     "SearchContext",
     "SearchError",
     "Searcher",
     "decode_candidate",
-    "get_method",
-    "method_names",
-    "register_method",
 ]

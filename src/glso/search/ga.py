@@ -64,26 +64,14 @@ from glso.design.encoding import (
     vocabulary_for_grammar,
 )
 from glso.design.robot import Robot, build_robot
-from glso.grammar.derive import MAX_DEPTH, random_derivation
+from glso.grammar.derive import random_derivation
 from glso.grammar.graph import Graph, JointType
 
 from .base import Candidate, Record, SearchContext, SearchError
 from .mcts import ReplaySearcher, record_result
+from .methods import GAOptions
 
 MUTATIONS = ("add_leaf", "remove_leaf", "change_link", "change_joint", "duplicate_limb")
-
-#: Options of the ``ga`` method and their defaults.
-GA_DEFAULTS: dict[str, Any] = {
-    "pop_size": 50,
-    "n_children": 10,
-    "n_candidates": 200,
-    "tournament": 3,
-    "max_links": 40,
-    "ensemble": 8,
-    "ridge": 1.0,
-    "ucb_beta": 1.0,
-    "max_depth": MAX_DEPTH,
-}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -270,22 +258,20 @@ class _Pending:
 
 
 class GASearcher(ReplaySearcher):
-    """The genetic algorithm behind the ask/tell interface (options: ``GA_DEFAULTS``)."""
+    """The genetic algorithm behind the ask/tell interface (options: ``GAOptions``)."""
 
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
-        opts = {**GA_DEFAULTS, **context.options}
-        self.pop_size = int(opts["pop_size"])
-        self.n_children = int(opts["n_children"])
-        self.n_candidates = int(opts["n_candidates"])
-        self.tournament = int(opts["tournament"])
-        self.max_links = int(opts["max_links"])
-        self.ensemble = int(opts["ensemble"])
-        self.ridge = float(opts["ridge"])
-        self.ucb_beta = float(opts["ucb_beta"])
-        self.max_depth = int(opts["max_depth"])
-        if self.pop_size < 1 or self.n_children < 1 or self.n_candidates < 1 or self.tournament < 1:
-            raise SearchError("ga: pop_size, n_children, n_candidates and tournament must be >= 1")
+        opts = GAOptions.from_dict(context.options)
+        self.pop_size = opts.pop_size
+        self.n_children = opts.n_children
+        self.n_candidates = opts.n_candidates
+        self.tournament = opts.tournament
+        self.max_links = opts.max_links
+        self.ensemble = opts.ensemble
+        self.ridge = opts.ridge
+        self.ucb_beta = opts.ucb_beta
+        self.max_depth = opts.max_depth
         self.vocab = vocabulary_for_grammar(context.grammar)
         self.archive: dict[str, tuple[Tree, float]] = {}  # design hash -> (tree, reward), valid only
         self.seen: set[str] = set()  # design hashes proposed so far
@@ -425,7 +411,6 @@ def make_searcher(context: SearchContext) -> GASearcher:
 
 
 __all__ = [
-    "GA_DEFAULTS",
     "MUTATIONS",
     "GASearcher",
     "RidgeEnsemble",

@@ -53,9 +53,9 @@ from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
 
 from .base import Candidate, Record, SearchContext, SearchError
-from .baselines import GHS_DEFAULTS
 from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
 from .mcts import ReplaySearcher, layout_key, record_result
+from .methods import GHSOptions
 
 #: Options of the ``ghs`` method and their defaults (the original's ``args_list``, reference §8.1).
 
@@ -117,21 +117,21 @@ class _Drawn:
 
 
 class GHSSearcher(ReplaySearcher):
-    """Graph Heuristic Search behind the ask/tell interface (options: ``GHS_DEFAULTS``)."""
+    """Graph Heuristic Search behind the ask/tell interface (options: ``GHSOptions``)."""
 
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
-        o = {**GHS_DEFAULTS, **context.options}
+        o = GHSOptions.from_dict(context.options)
         self.o = o
         self.grammar = context.grammar
-        self.dtype = torch.float64 if o["float64"] else torch.float32
+        self.dtype = torch.float64 if o.float64 else torch.float32
         self.featurizer = StateFeaturizer(context.grammar)
         self._rules = rule_set(context.grammar.rules)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(context.seed))
-            self.net = ValueNet(self.featurizer.n_features, int(o["max_nodes"])).to(self.dtype)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=float(o["lr"]))
-        self.targets = TargetTable(int(o["pool_capacity"]))
+            self.net = ValueNet(self.featurizer.n_features, o.max_nodes).to(self.dtype)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=o.lr)
+        self.targets = TargetTable(o.pool_capacity)
         self._features: dict[str, StateFeatures] = {}  # pool states
         self._cache: dict[str, StateFeatures] = {}  # recently scored states (bounded)
         self._collides: dict[str, bool] = {}
@@ -176,9 +176,9 @@ class GHSSearcher(ReplaySearcher):
         ``memo`` caches, for the duration of one ``ask`` (the network is fixed), each state's applicable
         rules and its greedy choice; the draws are the same as without it.
         """
-        depth = int(self.o["depth"])
+        depth = self.o.depth
         rules_of = self.grammar.rules
-        for _ in range(int(self.o["max_attempts"])):
+        for _ in range(self.o.max_attempts):
             graph = self.grammar.start_graph()
             key = state_hash(graph)
             drawn = _Drawn([graph], [key], [])
@@ -214,29 +214,27 @@ class GHSSearcher(ReplaySearcher):
                 self.invalid["self_collision"] += 1
                 continue
             return drawn
-        raise SearchError(f"ghs: no valid design in {self.o['max_attempts']} attempts")
+        raise SearchError(f"ghs: no valid design in {self.o.max_attempts} attempts")
 
     def ask(self) -> Candidate:
         epoch = self.n_told
         rng = self.context.pyrandom(epoch)
         o = self.o
-        eps = epsilon(
-            epoch, int(o["num_iterations"]), float(o["eps_start"]), float(o["eps_end"]), float(o["eps_decay"])
-        )
-        n = 1 if rng.random() < eps else int(o["num_samples"])
+        eps = epsilon(epoch, o.num_iterations, o.eps_start, o.eps_end, o.eps_decay)
+        n = 1 if rng.random() < eps else o.num_samples
         redraws = 0
         memo: dict[Any, Any] = {}
         with torch_threads(1):
             while True:
                 drawn = [self._draw(rng, eps, memo) for _ in range(n)]
                 predicted = self.values([d.graphs[-1] for d in drawn], [d.keys[-1] for d in drawn])
-                if not o["prefer_new"]:
+                if not o.prefer_new:
                     break
                 fresh = [design_hash(d.graphs[-1]) not in self._evaluated for d in drawn]
                 if any(fresh):
                     predicted = np.where(fresh, predicted, -np.inf)
                     break
-                if redraws >= int(o["redraws"]):
+                if redraws >= o.redraws:
                     break
                 redraws += 1
         best = int(np.argmax(predicted))
@@ -263,7 +261,7 @@ class GHSSearcher(ReplaySearcher):
         drawn, self._proposed = self._proposed, None
         self._evaluated.add(record.design_hash)
         result = record_result(record)
-        reward = float(self.o["invalid_reward"]) if result is None else result
+        reward = self.o.invalid_reward if result is None else result
         self.targets.update(drawn.keys, reward)
         for graph, key in zip(drawn.graphs, drawn.keys, strict=True):
             if key not in self._features:
@@ -277,10 +275,10 @@ class GHSSearcher(ReplaySearcher):
 
     def _train(self, rng: np.random.Generator) -> None:
         pool = self.targets.pool
-        size = min(len(pool), int(self.o["batch_size"]))
+        size = min(len(pool), self.o.batch_size)
         self.net.train()
         total = 0.0
-        for _ in range(int(self.o["opt_iter"])):
+        for _ in range(self.o.opt_iter):
             picks = rng.choice(len(pool), size=size, replace=False)
             keys = [pool[int(i)] for i in picks]
             x, adj, mask = collate([self._features[k] for k in keys], self.dtype)
@@ -292,11 +290,11 @@ class GHSSearcher(ReplaySearcher):
             self.optimizer.step()
             total += float(loss.detach())
         self.net.eval()
-        self.last_loss = total / max(1, int(self.o["opt_iter"]))
+        self.last_loss = total / max(1, self.o.opt_iter)
 
 
 def make_searcher(context: SearchContext) -> GHSSearcher:
     return GHSSearcher(context)
 
 
-__all__ = ["GHS_DEFAULTS", "GHSSearcher", "TargetTable", "epsilon", "make_searcher", "torch_threads"]
+__all__ = ["GHSSearcher", "TargetTable", "epsilon", "make_searcher", "torch_threads"]

@@ -70,15 +70,16 @@ from glso.errors import GlsoError
 
 from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
 from .domain_reduction import SequentialDomainReduction
+from .methods import GlsoOptions
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
 LENGTHSCALE_BOUNDS = (1e-5, 1e5)
 #: Consecutive repeats after which the domain-reduction window restarts from the whole box (glso's
 #: addition; ``repeat_restart=0`` never restarts, as GLSO, whose budget counts the repeats).
-DEFAULT_REPEAT_RESTART = 25
+DEFAULT_REPEAT_RESTART = GlsoOptions.repeat_restart
 #: Log-spaced length scales whose likelihood is scanned before the L-BFGS-B fit (glso's addition;
 #: ``gp_scan=0`` fits from scikit-learn's starts only, see ``fit_gp``).
-DEFAULT_GP_SCAN = 32
+DEFAULT_GP_SCAN = GlsoOptions.gp_scan
 #: A warm-started GP fit searches within this factor of its start (``fit_gp``).
 WARM_RANGE = 4.0
 #: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
@@ -416,46 +417,32 @@ class LatentBO(Searcher):
         if context.decoder is None:
             raise SearchError("the glso method needs a latent decoder (--model)")
         self.decoder: LatentDecoder = context.decoder
-        o = context.options
+        o = GlsoOptions.from_dict(context.options)
         self.dim = int(self.decoder.latent_dim)
-        self.n_init = int(o.get("init", 50))
-        self.explore_every = int(o.get("explore_every", 10))
-        self.xi = float(o.get("xi", 0.01))
-        self.noise = float(o.get("noise", 1e-3))
-        self.n_warmup = int(o.get("n_warmup", 10000))
-        self.n_starts = int(o.get("n_starts", 10))
-        self.gp_restarts = int(o.get("gp_restarts", 5))
-        self.gp_scan = int(o.get("gp_scan", DEFAULT_GP_SCAN))
-        if self.gp_scan < 0:
-            raise SearchError("glso options: gp_scan must be non-negative (0: scikit-learn's starts only)")
-        self.gp_warm = int(o.get("gp_warm", 0))
-        if self.gp_warm < 0:
-            raise SearchError("glso options: gp_warm must be non-negative (0: a full GP fit every step)")
+        self.n_init = o.init
+        self.explore_every = o.explore_every
+        self.xi = o.xi
+        self.noise = o.noise
+        self.n_warmup = o.n_warmup
+        self.n_starts = o.n_starts
+        self.gp_restarts = o.gp_restarts
+        self.gp_scan = o.gp_scan
+        self.gp_warm = o.gp_warm
         self.last_lengthscale: float | None = None  # of the latest EI step (gp_warm's start)
-        self.novel_tries = int(o.get("novel_tries", 0))
-        if self.novel_tries < 0:
-            raise SearchError("glso options: novel_tries must be non-negative (0: the EI maximum, as GLSO)")
+        self.novel_tries = o.novel_tries
         self.seen: set[str] = set()  # the design hashes of this run's records (novel_tries)
         self._decoded: tuple[np.ndarray, Any] | None = None  # (z, graph) that suggest decoded already
-        bound = float(o.get("bound", 3.0))
-        if not bound > 0:
-            raise SearchError(f"glso options: bound must be positive, got {bound}")
-        if self.n_init < 0 or self.explore_every < 0:
-            name, value = ("init", self.n_init) if self.n_init < 0 else ("explore_every", self.explore_every)
-            raise SearchError(f"glso options: {name} must be non-negative, got {value}")
-        self.global_bounds = np.tile([-bound, bound], (self.dim, 1)).astype(float)
+        self.global_bounds = np.tile([-o.bound, o.bound], (self.dim, 1)).astype(float)
         self.reduction: SequentialDomainReduction | None = None
-        if o.get("domain_reduction", True):
+        if o.domain_reduction:
             self.reduction = SequentialDomainReduction(
                 self.global_bounds,
-                minimum_window=float(o.get("min_window", 0.5)),
-                gamma_osc=float(o.get("gamma_osc", 0.7)),
-                gamma_pan=float(o.get("gamma_pan", 1.0)),
-                eta=float(o.get("eta", 0.9)),
+                minimum_window=o.min_window,
+                gamma_osc=o.gamma_osc,
+                gamma_pan=o.gamma_pan,
+                eta=o.eta,
             )
-        self.repeat_restart = int(o.get("repeat_restart", DEFAULT_REPEAT_RESTART))
-        if self.repeat_restart < 0:
-            raise SearchError("glso options: repeat_restart must be non-negative (0: never restart)")
+        self.repeat_restart = o.repeat_restart
         self.repeats_in_a_row = 0
         self.restarts = 0
         self.bounds = self.global_bounds.copy()

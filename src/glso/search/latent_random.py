@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import LATENT_RANDOM_DEFAULTS
 from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
 from .latent_bo import torch_threads
+from .methods import LatentRandomOptions
 
 
 class LatentRandom(Searcher):
@@ -30,9 +30,7 @@ class LatentRandom(Searcher):
         if context.decoder is None:
             raise SearchError("the latent-random method needs a latent decoder (--model)")
         self.decoder: LatentDecoder = context.decoder
-        bound = float(context.options.get("bound", LATENT_RANDOM_DEFAULTS["bound"]))
-        if not bound > 0:
-            raise SearchError(f"latent-random options: bound must be positive, got {bound}")
+        bound = LatentRandomOptions.from_dict(context.options).bound
         dim = int(self.decoder.latent_dim)
         # the same array as LatentBO.global_bounds, drawn from in the same way
         self.bounds = np.tile([-bound, bound], (dim, 1)).astype(float)

@@ -50,11 +50,12 @@ from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
 
 from .base import Candidate, Record, SearchContext, Searcher, SearchError
+from .methods import MCTSOptions
 
-#: RoboGrammar's rollout budget per iteration (``TreeSearch.max_tries``).
-MAX_TRIES = 1000
-#: RoboGrammar's AMAF threshold k.
-AMAF_THRESHOLD = 10.0
+#: RoboGrammar's rollout budget per iteration (``MCTSOptions.max_tries``).
+MAX_TRIES = MCTSOptions.max_tries
+#: RoboGrammar's AMAF threshold k (``MCTSOptions.amaf_threshold``).
+AMAF_THRESHOLD = MCTSOptions.amaf_threshold
 
 
 # ----------------------------------------------------------------------------------------------
@@ -295,21 +296,13 @@ class _Iteration:
 
 
 class MCTSSearcher(ReplaySearcher):
-    """RoboGrammar's MCTS behind the ask/tell interface (options: ``max_depth``, ``max_tries``,
-    ``amaf_threshold``)."""
+    """RoboGrammar's MCTS behind the ask/tell interface (options: ``MCTSOptions``)."""
 
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
-        opts = context.options
-        for name, default in (("max_depth", MAX_DEPTH), ("max_tries", MAX_TRIES)):
-            if int(opts.get(name, default)) < 1:
-                raise SearchError(f"mcts options: {name} must be at least 1, got {opts[name]}")
-        self.tree = TreeSearch(
-            context.grammar,
-            int(opts.get("max_depth", MAX_DEPTH)),
-            float(opts.get("amaf_threshold", AMAF_THRESHOLD)),
-        )
-        self.max_tries = int(opts.get("max_tries", MAX_TRIES))
+        opts = MCTSOptions.from_dict(context.options)
+        self.tree = TreeSearch(context.grammar, opts.max_depth, opts.amaf_threshold)
+        self.max_tries = opts.max_tries
         self._iteration: _Iteration | None = None
         self._proposed: tuple[list[str], list[int]] | None = None
         # State hashes of terminal graphs whose design came back invalid in this run: the runner answers
@@ -375,14 +368,6 @@ class MCTSSearcher(ReplaySearcher):
         self._iteration = None
 
 
-#: Options of the ``mcts`` method and their defaults.
-MCTS_DEFAULTS: dict[str, Any] = {
-    "max_depth": MAX_DEPTH,
-    "max_tries": MAX_TRIES,
-    "amaf_threshold": AMAF_THRESHOLD,
-}
-
-
 def make_searcher(context: SearchContext) -> MCTSSearcher:
     return MCTSSearcher(context)
 
@@ -390,7 +375,6 @@ def make_searcher(context: SearchContext) -> MCTSSearcher:
 __all__ = [
     "AMAF_THRESHOLD",
     "MAX_TRIES",
-    "MCTS_DEFAULTS",
     "MCTSSearcher",
     "Node",
     "ReplaySearcher",

@@ -2,7 +2,7 @@
 
 Each candidate is a fresh random derivation: from the start graph, pick a rule uniformly among the
 applicable ones, apply it at its first match, until the graph is terminal (restarting a walk that
-dead-ends or exceeds the maximum rule-sequence length). Invalid designs (self-colliding at rest, or a
+dead-ends or exceeds ``max_depth`` rules). Invalid designs (self-colliding at rest, or a
 simulation that blows up) are resampled without using budget, as in RoboGrammar; the runner does that
 because this method is registered with ``counts_invalid=False``.
 """
@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from glso.grammar.derive import random_derivation
 
-from .base import Candidate, SearchContext, Searcher, SearchError
+from .base import Candidate, SearchContext, Searcher
+from .methods import RandomOptions
 
 
 class RandomSearch(Searcher):
@@ -19,9 +20,7 @@ class RandomSearch(Searcher):
 
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
-        self.max_depth = int(context.options.get("max_depth", 40))
-        if self.max_depth < 1:
-            raise SearchError(f"random options: max_depth must be at least 1, got {self.max_depth}")
+        self.max_depth = RandomOptions.from_dict(context.options).max_depth
 
     def ask(self) -> Candidate:
         derivation = random_derivation(

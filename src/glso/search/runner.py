@@ -37,14 +37,12 @@ import numpy as np
 from glso.errors import GlsoError
 from glso.limits import check_seed, check_threads
 
-from .base import Candidate, MethodSpec, Record, SearchContext, Searcher, SearchError, get_method
+from .base import Candidate, Record, SearchContext, Searcher, SearchError
+from .options import DEFAULT_MAX_STALL
+from .registry import MethodSpec, get_method
 
 #: Reward given under the ``glso`` policy to a decoded graph that cannot be built into a robot.
 BUILD_ERROR_REWARD = 3.8
-
-#: A run stops ("stalled") after this many consecutive records that do not count.
-#: Longer than any searcher's own retry loop (MCTS tries up to 1000 rollouts per iteration).
-DEFAULT_MAX_STALL = 1000
 
 #: Evaluator signature: (graph, task, fidelity, seed, threads, invalid_policy) -> EvalResult.
 Evaluator = Callable[..., Any]
@@ -179,7 +177,7 @@ class Runner:
         self.task = get_task(config.task)
         self.fidelity = get_fidelity(config.fidelity).name
         self.grammar = grammar if grammar is not None else load_grammar(None)
-        self.options = self.spec.resolve_options(config.options)
+        self.options = self.spec.resolve_options(config.options)  # checked (glso.search.options)
         self.evaluator = evaluator or default_evaluator
         self.on_record = on_record
         #: Called once when the run's lock is held by another process (``run``); asked while waiting.
@@ -482,6 +480,7 @@ def best_design_files(
 
 __all__ = [
     "BUILD_ERROR_REWARD",
+    "DEFAULT_MAX_STALL",
     "RunConfig",
     "RunResult",
     "RunStopped",

@@ -62,7 +62,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -70,6 +70,7 @@ import numpy as np
 from glso.errors import GlsoError
 
 from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
+from .methods import TurboOptions
 
 #: Score assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
@@ -84,73 +85,6 @@ MIN_LENGTHSCALE, MAX_LENGTHSCALE = 2.5e-2, 1e3
 MIN_NOISE, MAX_NOISE = 1e-4, 10.0
 #: GLSO's fixed noise on the standardised scale (scikit-learn's alpha), for ``noise_model`` false.
 FIXED_NOISE = 1e-3
-
-
-# -- options -------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class TurboOptions:
-    """The options of ``glso-turbo`` and their defaults (docs/search.md). ``TURBO_DEFAULTS`` is this
-    as a dict, registered as the method's defaults; ``from_options`` checks the values."""
-
-    init: int = 50
-    bound: float = 3.0
-    noise_model: bool = True
-    trust_region: bool = True
-    novel_tries: int = 64
-    replicate_share: float = 0.1
-    replicate_max: int = 4
-    tr_length: float = 0.8
-    tr_min: float = 0.0078125  # 0.5 ** 7, TuRBO's
-    tr_max: float = 1.6
-    tr_succ: int = 3
-    tr_fail: int = 8
-    tr_margin: float = 1.0
-    gp_warm: int = 10
-    gp_fit_max: int = 300
-    nei_baseline: int = 32
-    mc_samples: int = 128
-    raw_samples: int = 512
-    n_starts: int = 8
-
-    @classmethod
-    def from_options(cls, options: dict[str, Any]) -> TurboOptions:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise SearchError(
-                f"glso-turbo has no option {unknown[0]!r} (options: {', '.join(sorted(known))})"
-            )
-        opts = cls(**options)
-        opts.check()
-        return opts
-
-    def check(self) -> None:
-        """Raise ``SearchError`` (one line, naming the option) for a value out of range."""
-
-        def need(ok: bool, name: str, what: str) -> None:
-            if not ok:
-                raise SearchError(f"glso-turbo option {name} must be {what}, got {getattr(self, name)!r}")
-
-        for name in ("init", "novel_tries"):
-            need(getattr(self, name) >= 0, name, "non-negative")
-        for name in ("replicate_max", "tr_succ", "tr_fail", "gp_warm", "nei_baseline", "mc_samples"):
-            need(getattr(self, name) >= 1, name, "at least 1")
-        need(self.gp_fit_max >= 2, "gp_fit_max", "at least 2")
-        need(self.raw_samples >= 1, "raw_samples", "at least 1")
-        need(1 <= self.n_starts <= self.raw_samples, "n_starts", "between 1 and raw_samples")
-        for name in ("bound", "tr_length", "tr_min", "tr_max"):
-            value = getattr(self, name)
-            need(math.isfinite(value) and value > 0, name, "a positive number")
-        need(self.tr_min <= self.tr_length <= self.tr_max, "tr_length", "between tr_min and tr_max")
-        need(math.isfinite(self.tr_margin) and self.tr_margin >= 0, "tr_margin", "a non-negative number")
-        share = self.replicate_share
-        need(math.isfinite(share) and 0 <= share < 1, "replicate_share", "in [0, 1)")
-
-
-#: The registered defaults of ``glso-turbo`` (``glso.search.__init__``).
-TURBO_DEFAULTS: dict[str, Any] = asdict(TurboOptions())
 
 
 # -- the trust region ----------------------------------------------------------------------------
@@ -547,7 +481,7 @@ class TurboBO(Searcher):
         if context.decoder is None:
             raise SearchError("the glso-turbo method needs a latent decoder (--model)")
         self.decoder: LatentDecoder = context.decoder
-        self.opts = TurboOptions.from_options(context.options)
+        self.opts = TurboOptions.from_dict(context.options)
         self.dim = int(self.decoder.latent_dim)
         self.bound = float(self.opts.bound)
         self.global_bounds = np.tile([-self.bound, self.bound], (self.dim, 1)).astype(float)
@@ -808,7 +742,6 @@ def final_incumbent(context: SearchContext, records: Sequence[Record]) -> Incumb
 
 
 __all__ = [
-    "TURBO_DEFAULTS",
     "Incumbent",
     "LogNEI",
     "NoisyGP",

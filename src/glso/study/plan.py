@@ -25,6 +25,7 @@ from typing import Any
 
 from glso.errors import GlsoError
 from glso.limits import check_seed, check_threads
+from glso.search.options import DEFAULT_MAX_STALL, parse_value
 
 
 @dataclass
@@ -41,7 +42,7 @@ class Job:
     model: str | None = None
     threads: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
-    max_stall: int = 1000
+    max_stall: int = DEFAULT_MAX_STALL
 
     @property
     def label(self) -> str:
@@ -144,11 +145,7 @@ def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str,
             raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
         if method not in methods:
             raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        out.setdefault(method, {})[name] = value
+        out.setdefault(method, {})[name] = parse_value(text)
     return out
 
 
@@ -162,7 +159,7 @@ def build_jobs(
     model: str | None = None,
     threads: int | None = None,
     sets: dict[str, dict[str, Any]] | None = None,
-    max_stall: int = 1000,
+    max_stall: int = DEFAULT_MAX_STALL,
 ) -> list[Job]:
     """The grid, ordered seed-major so that a partial study covers every method and task evenly:
     ``db`` the results database, ``model`` the VAE for ``glso`` (a token ``glso:MODEL`` names its
@@ -182,10 +179,7 @@ def build_jobs(
             raise GlsoError(f"--methods {token!r}: {spec.name} uses no model")
         if colon and not token_model.strip():
             raise GlsoError(f"--methods {token!r}: expected {name}:MODEL (a VAE checkpoint)")
-        for key in {**sets.get(name, {}), **sets.get(token, {})}:
-            if key not in spec.defaults:
-                known = ", ".join(sorted(spec.defaults)) or "none"
-                raise GlsoError(f"--set {name}.{key}: {spec.name} has no option {key!r} (options: {known})")
+        spec.parse({**sets.get(name, {}), **sets.get(token, {})})  # names, types and ranges
     jobs: list[Job] = []
     for seed in seeds:
         for task in tasks:
@@ -279,7 +273,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
         for key in ("tasks", "methods"):
             if key not in g:
                 raise GlsoError(f"{where}: {key} is required")
-        budget, max_stall = g.get("budget", 500), g.get("max_stall", 1000)
+        budget, max_stall = g.get("budget", 500), g.get("max_stall", DEFAULT_MAX_STALL)
         for key, value in (("budget", budget), ("max_stall", max_stall)):
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise GlsoError(f"{where}: {key} must be a positive integer, got {value!r}")
