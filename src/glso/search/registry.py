@@ -219,11 +219,32 @@ def get_method(name: str) -> MethodSpec:
     return _METHODS[key]
 
 
+def describe_method(name: str) -> dict[str, Any]:
+    """A method as JSON-ready data: its accounting and every option (name, type, default, constraint,
+    what it does); ``glso methods show``."""
+    spec = get_method(name)
+    compatible = spec.compatible
+    return {
+        "name": spec.name,
+        "description": spec.description,
+        "builtin": spec.name in _BUILTIN,
+        "invalid_policy": spec.invalid_policy,
+        "counts_invalid": spec.counts_invalid,
+        "uses_model": spec.uses_model,
+        "options": [
+            {"name": key, "type": type(default).__name__, "default": default, "constraint": check, "doc": doc}
+            | ({"compatible": compatible[key]} if key in compatible else {})
+            for key, default, check, doc in spec.options.describe()
+        ],
+    }
+
+
 __all__ = [
     "BUILTIN_METHODS",
     "ENTRY_POINT_GROUP",
     "INVALID_POLICIES",
     "MethodSpec",
+    "describe_method",
     "get_method",
     "method_names",
     "register_method",
