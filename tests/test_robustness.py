@@ -44,14 +44,14 @@ def test_seeds_in_range_pass(seed):
 
 @pytest.mark.parametrize("seed", [-1, MAX_SEED + 1, 2**64, 2**70, True, 1.5, "3"])
 def test_seeds_out_of_range_are_refused(seed):
-    with pytest.raises(OptionError, match="--seed"):
+    with pytest.raises(OptionError, match=r"^seed\b"):  # the CLI shows it as --seed
         check_seed(seed)
 
 
 def test_thread_counts_are_checked_against_this_machine():
     assert check_threads(1) == 1 and check_threads(machine_cpus()) == machine_cpus()
     for bad in (0, -3, machine_cpus() + 1, 1000):
-        with pytest.raises(OptionError, match="--threads"):
+        with pytest.raises(OptionError, match=r"^threads\b"):
             check_threads(bad)
 
 
@@ -95,7 +95,7 @@ def test_seed_lists_are_checked_and_bounded():
 
     assert parse_seeds("3") == [0, 1, 2]
     for bad in ("99999999999", "0-99999999999", f"1,{2**40}"):
-        with pytest.raises(Exception, match="--seeds"):
+        with pytest.raises(Exception, match=r"^seeds\b"):
             parse_seeds(bad)
 
 
@@ -233,7 +233,7 @@ def test_nan_contacts_refused_by_dataset_info_and_train(tmp_path, capsys):
     code, _, err = run(["dataset", "info", path], capsys)
     assert code == 2 and "'contacts' of design 1 has a non-finite value (nan at column 4)" in err
     model = tmp_path / "m.pt"
-    code, _, err = run(["train", "--data", path, "-o", model, "--steps", "2", "-q"], capsys)
+    code, _, err = run(["model", "train", "--data", path, "-o", model, "--steps", "2", "-q"], capsys)
     assert code == 2 and "non-finite" in err and not model.exists()
     ds = load_dataset(path, validate=False)
     with pytest.raises(DatasetError, match="non-finite"):
@@ -282,7 +282,7 @@ def test_train_cli_resume_without_checkpoint(tmp_path, capsys):
     main(["collect", "--n", "3", "--seed", "0", "-o", str(source), "--workers", "1"])
     capsys.readouterr()
     code, _, err = run(
-        ["train", "--data", source, "-o", tmp_path / "m.pt", "--steps", "2", "--resume"], capsys
+        ["model", "train", "--data", source, "-o", tmp_path / "m.pt", "--steps", "2", "--resume"], capsys
     )
     assert code == 2 and "cannot resume: no checkpoint" in err
 
@@ -341,9 +341,11 @@ def test_missing_bracket_is_reported_where_the_list_ends(tmp_path, capsys):
 
 def test_huge_latent_coordinate_is_out_of_range_not_infinite(tmp_path, capsys):
     z = " ".join(["1e300"] + ["0"] * 27)
-    code, _, err = run(["decode", "--z", z, "-o", tmp_path / "d.json"], capsys)
+    code, _, err = run(["model", "decode", "--z", z, "-o", tmp_path / "d.json"], capsys)
     assert code == 2 and "1e300 is out of range" in err and "finite" not in err
-    code, _, err = run(["decode", "--z", " ".join(["inf"] + ["0"] * 27), "-o", tmp_path / "d.json"], capsys)
+    code, _, err = run(
+        ["model", "decode", "--z", " ".join(["inf"] + ["0"] * 27), "-o", tmp_path / "d.json"], capsys
+    )
     assert code == 2 and "inf is not a finite number" in err
     assert not (tmp_path / "d.json").exists()
 
@@ -365,11 +367,25 @@ def test_damaged_dataset_header_and_model_config_are_one_line_errors(tmp_path, c
     assert code == 2 and err.startswith(f"error: {bad}: not a glso dataset file")
     model = tmp_path / "m.pt"
     run(
-        ["train", "--data", source, "-o", model, "--steps", "1", "--hidden", "8", "--latent", "2", "-q"],
+        [
+            "model",
+            "train",
+            "--data",
+            source,
+            "-o",
+            model,
+            "--steps",
+            "1",
+            "--hidden",
+            "8",
+            "--latent",
+            "2",
+            "-q",
+        ],
         capsys,
     )
     obj = torch.load(model, weights_only=False)
     obj["config"]["max_nodes"] = None
     torch.save(obj, model)
-    code, _, err = run(["decode", "--model", model, "--z", "0 0", "-o", tmp_path / "o.json"], capsys)
+    code, _, err = run(["model", "decode", "--model", model, "--z", "0 0", "-o", tmp_path / "o.json"], capsys)
     assert code == 2 and "config.max_nodes: expected a positive integer, got None" in err, err

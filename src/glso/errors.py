@@ -2,13 +2,25 @@
 
 Every error a user can cause (a bad file, a bad argument) is a subclass of ``GlsoError``. The command
 line prints its message on one line and exits non-zero; library callers can catch it.
+
+An error about a setting's value speaks of the setting by its library name (``seed -1: ...``,
+``budget must be at least 1``) and lists that name in ``fields``; the command line shows the same
+message with the name replaced by its flag (``--seed -1: ...``), in one place (``glso.cli.flags``).
 """
 
 from __future__ import annotations
 
 
 class GlsoError(Exception):
-    """Base class of errors caused by user input."""
+    """Base class of errors caused by user input.
+
+    ``field``: the name, or names, of the settings (config fields, function arguments) whose values
+    the message is about, each written in the message as it is named here.
+    """
+
+    def __init__(self, *args: object, field: str | tuple[str, ...] | None = None) -> None:
+        super().__init__(*args)
+        self.fields: tuple[str, ...] = (field,) if isinstance(field, str) else tuple(field or ())
 
 
 class GrammarError(GlsoError):

@@ -13,7 +13,8 @@ One rule each, checked here and nowhere else (the command line and the Python AP
   the machine it runs on). More threads than CPUs only make a run slower (the threads take turns),
   so it is refused rather than accepted silently.
 
-Both raise ``OptionError`` (a ``GlsoError``) with a one-line message that names the option.
+Both raise ``OptionError`` (a ``GlsoError``) with a one-line message that names the setting
+(``seed``, ``threads``; the command line shows it as its flag).
 """
 
 from __future__ import annotations
@@ -31,17 +32,19 @@ class OptionError(GlsoError):
     """An option's value is out of its range."""
 
 
-def _integer(value: Any, what: str, kind: str) -> int:
+def _integer(value: Any, what: str, kind: str, field: str) -> int:
     if isinstance(value, bool) or not hasattr(value, "__index__"):
-        raise OptionError(f"{what} {value!r}: expected an integer {kind}")
+        raise OptionError(f"{what} {value!r}: expected an integer {kind}", field=field)
     return int(value.__index__())
 
 
-def check_seed(seed: Any, what: str = "--seed") -> int:
-    """``seed`` as an int if ``0 <= seed <= MAX_SEED``; ``OptionError`` naming ``what`` otherwise."""
-    value = _integer(seed, what, "seed")
+def check_seed(seed: Any, what: str = "seed", field: str | None = None) -> int:
+    """``seed`` as an int if ``0 <= seed <= MAX_SEED``; ``OptionError`` naming ``what`` otherwise
+    (``field``: the setting named in ``what``, by default ``what`` itself)."""
+    field = field or what
+    value = _integer(seed, what, "seed", field)
     if not 0 <= value <= MAX_SEED:
-        raise OptionError(f"{what} {value}: a seed must be in 0..{MAX_SEED} (2**32 - 1)")
+        raise OptionError(f"{what} {value}: a seed must be in 0..{MAX_SEED} (2**32 - 1)", field=field)
     return value
 
 
@@ -50,16 +53,17 @@ def machine_cpus() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def check_threads(threads: Any, what: str = "--threads") -> int:
+def check_threads(threads: Any, what: str = "threads") -> int:
     """``threads`` as an int if ``1 <= threads <= machine_cpus()``; ``OptionError`` otherwise."""
-    value = _integer(threads, what, "thread count")
+    value = _integer(threads, what, "thread count", what)
     cpus = machine_cpus()
     if value < 1:
-        raise OptionError(f"{what} {value}: must be at least 1")
+        raise OptionError(f"{what} {value}: must be at least 1", field=what)
     if value > cpus:
         raise OptionError(
             f"{what} {value}: more than the {cpus} CPU(s) of this machine (threads would only take "
-            f"turns); use 1..{cpus}"
+            f"turns); use 1..{cpus}",
+            field=what,
         )
     return value
 

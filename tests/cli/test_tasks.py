@@ -139,7 +139,7 @@ def test_optimize_study_verify_and_report_on_task_files(capsys, tmp_path, monkey
 
     monkeypatch.setattr(task_module, "_BY_KEY", {})
     code, _, err = run(capsys, "runs", "verify", "2", "--db", str(db), "--n", "1")
-    assert code == 2 and "pass its file with --task" in err
+    assert code == 2 and "give its file as the task" in err
     code, out, err = run(
         capsys, "runs", "verify", "2", "--db", str(db), "--n", "1", "--task", str(b / "mine.toml")
     )

@@ -45,7 +45,7 @@ def contents(db):
 def test_shards_partition_the_grid(tmp_path):
     assert parse_shard("0/3") == (0, 3) and parse_shard(" 2/3 ") == (2, 3)
     for bad in ("3/3", "-1/2", "1", "a/b", "0/0"):
-        with pytest.raises(GlsoError, match="--shard"):
+        with pytest.raises(GlsoError, match=r"^shard\b"):
             parse_shard(bad)
     jobs = build_jobs(
         ["flat", "frozen"],

@@ -1,4 +1,9 @@
-"""Command line interface. ``main`` turns user errors into one-line messages and a non-zero exit."""
+"""Command line interface. ``main`` turns user errors into one-line messages and a non-zero exit.
+
+Each command parses its options, builds the library's config object, calls one library function and
+prints; the defaults shown in ``--help`` are the config dataclasses' own, and a library error about
+a setting is shown with the setting's flag (``glso.cli.flags``).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import warnings
 from glso.errors import GlsoError
 
 from .app import app
+from .flags import flag_message
 
 
 def _register_commands() -> None:
@@ -17,7 +23,7 @@ def _register_commands() -> None:
     import pkgutil
 
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name not in ("app",):
+        if info.name not in ("app", "flags"):
             importlib.import_module(f"{__name__}.{info.name}")
 
 
@@ -29,14 +35,36 @@ def _mro_names(exc: BaseException) -> set[str]:
     return {cls.__name__ for cls in type(exc).__mro__}
 
 
+def _hide_flag_types(command) -> None:  # type: ignore[no-untyped-def]
+    """No ``<bool>`` beside a flag in ``--help``: a flag takes no value (typer shows one for every
+    option); applied to every command of the tree."""
+    import click
+
+    help_option = command.get_help_option(click.Context(command))  # made once, then cached
+    for param in [*getattr(command, "params", ()), help_option]:
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    for sub in getattr(command, "commands", {}).values():
+        _hide_flag_types(sub)
+
+
+def command():  # type: ignore[no-untyped-def]
+    """The ``glso`` click command with every command registered (what ``main`` runs)."""
+    import typer.main
+
+    _register_commands()
+    cmd = typer.main.get_command(app)
+    _hide_flag_types(cmd)
+    return cmd
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``glso`` console script."""
     warnings.showwarning = _show_warning  # one line per warning, no source excerpt
-    _register_commands()
     try:
-        code = app(args=argv, prog_name="glso", standalone_mode=False)
+        code = command().main(args=argv, prog_name="glso", standalone_mode=False)
     except GlsoError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {flag_message(exc)}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -75,4 +103,4 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(code)
 
 
-__all__ = ["app", "main"]
+__all__ = ["app", "command", "main"]

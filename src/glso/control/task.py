@@ -253,7 +253,8 @@ def get_task(name: str | Path | Task, terrain_seed: int | None = None) -> Task:
             elif "@" in str(name):
                 raise SimulationError(
                     f"task {name!r} comes from a task file or a registered task not loaded here; "
-                    "pass its file with --task PATH.toml"
+                    "give its file as the task (PATH.toml)",
+                    field="task",
                 )
             else:
                 raise SimulationError(

@@ -95,11 +95,11 @@ class CollectSpec:
 
     def __post_init__(self) -> None:
         if self.n < 1:
-            raise GlsoError(f"--n must be at least 1, got {self.n}")
+            raise GlsoError(f"n must be at least 1, got {self.n}", field="n")
         if self.workers < 1:
-            raise GlsoError(f"--workers must be at least 1, got {self.workers}")
+            raise GlsoError(f"workers must be at least 1, got {self.workers}", field="workers")
         if self.min_links < 1:
-            raise GlsoError(f"--min-links must be at least 1, got {self.min_links}")
+            raise GlsoError(f"min_links must be at least 1, got {self.min_links}", field="min_links")
         check_seed(self.seed)
 
     @property
@@ -160,7 +160,7 @@ def _hopeless(stats: ChunkStats, before: dict[str, int], spec: CollectSpec) -> G
     reason, count = max(recent.items(), key=lambda kv: kv[1])
     hint = {
         "nonterminal": f"no derivation ended terminal within {spec.max_depth} rules; check the grammar",
-        "too_few_links": f"lower --min-links (now {spec.min_links})",
+        "too_few_links": f"lower min_links (now {spec.min_links})",
     }.get(reason, "the designs fail the physics filters")
     return GlsoError(
         f"no design passed the filters in {MAX_CONSECUTIVE_REJECTIONS} attempts in a row "

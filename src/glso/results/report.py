@@ -467,27 +467,29 @@ def _check_rescore_options(
 
     if not rescore:
         named = [
-            flag
-            for flag, value in (
-                ("--rescore-fidelity", fidelity),
-                ("--rescore-top", top),
-                ("--rescore-runs", runs),
-                ("--workers", None if workers == 1 else workers),
+            name
+            for name, value in (
+                ("rescore_fidelity", fidelity),
+                ("rescore_top", top),
+                ("rescore_runs", runs),
+                ("workers", None if workers == 1 else workers),
             )
             if value is not None
         ]
         if named:
-            raise GlsoError(f"{', '.join(named)}: apply only with --rescore N (N > 0)")
+            raise GlsoError(
+                f"{', '.join(named)}: apply only with rescore N (N > 0)", field=(*named, "rescore")
+            )
         return None, TopSpec(), None
     if workers < 1:
-        raise GlsoError(f"--workers {workers}: expected at least 1")
+        raise GlsoError(f"workers {workers}: expected at least 1", field="workers")
     if fidelity is not None:
         from glso.control.fidelity import get_fidelity
 
         try:
             fidelity = get_fidelity(fidelity).name
         except GlsoError as exc:
-            raise GlsoError(f"--rescore-fidelity: {exc}") from None
+            raise GlsoError(f"rescore_fidelity: {exc}", field="rescore_fidelity") from None
     spec = top if isinstance(top, TopSpec) else parse_top(top)
     ids = parse_run_ids(runs) if isinstance(runs, str) else (None if runs is None else frozenset(runs))
     if ids is not None:
@@ -495,8 +497,9 @@ def _check_rescore_options(
         missing = sorted(ids - known)
         if missing:
             raise GlsoError(
-                f"--rescore-runs: no run {', '.join(map(str, missing[:5]))}"
-                f"{' ...' if len(missing) > 5 else ''} in {store.path} (see `glso runs list`)"
+                f"rescore_runs: no run {', '.join(map(str, missing[:5]))}"
+                f"{' ...' if len(missing) > 5 else ''} in {store.path} (see `glso runs list`)",
+                field="rescore_runs",
             )
     return fidelity, spec, ids
 
@@ -540,8 +543,13 @@ def build_report(
             from glso.errors import GlsoError
 
             raise GlsoError(
-                f"--reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})"
+                f"reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})",
+                field="reference",
             )
+    if threads is not None:
+        from glso.limits import check_threads
+
+        check_threads(threads)
     rescore_fidelity, top_spec, run_ids = _check_rescore_options(
         store, rescore, rescore_fidelity, rescore_top, rescore_runs, workers
     )

@@ -156,14 +156,14 @@ class TopSpec:
 
 
 def parse_top(text: str | int | None, methods: Iterable[str] | None = None) -> TopSpec:
-    """``--rescore-top``: ``K`` for every run, or ``METHOD=K,...`` with ``default=K`` for the other
+    """``rescore_top``: ``K`` for every run, or ``METHOD=K,...`` with ``default=K`` for the other
     methods (1 when not given), e.g. ``glso=3,mcts=3,default=1``; K a positive integer. ``methods``
     (default: the registered ones) are the names a key may take."""
     if text is None:
         return TopSpec()
     if isinstance(text, int):
         if text < 1:
-            raise GlsoError(f"--rescore-top {text}: expected a positive number of designs")
+            raise GlsoError(f"rescore_top {text}: expected a positive number of designs", field="rescore_top")
         return TopSpec(text)
     raw = str(text).strip()
     if re.fullmatch(r"\d+", raw):
@@ -179,16 +179,18 @@ def parse_top(text: str | int | None, methods: Iterable[str] | None = None) -> T
         key = key.strip().lower()
         if not sep or not key or not re.fullmatch(r"\s*\d+\s*", value) or int(value) < 1:
             raise GlsoError(
-                f"--rescore-top {raw!r}: expected K or METHOD=K,...,default=K with K a positive "
-                f"integer (e.g. glso=3,mcts=3,default=1), got {part.strip()!r}"
+                f"rescore_top {raw!r}: expected K or METHOD=K,...,default=K with K a positive "
+                f"integer (e.g. glso=3,mcts=3,default=1), got {part.strip()!r}",
+                field="rescore_top",
             )
         if key != DEFAULT_TOP_KEY and key not in known:
             raise GlsoError(
-                f"--rescore-top {raw!r}: unknown method {key!r} (methods: {', '.join(sorted(known))}; "
-                f"{DEFAULT_TOP_KEY} for the others)"
+                f"rescore_top {raw!r}: unknown method {key!r} (methods: {', '.join(sorted(known))}; "
+                f"{DEFAULT_TOP_KEY} for the others)",
+                field="rescore_top",
             )
         if key in seen:
-            raise GlsoError(f"--rescore-top {raw!r}: {key} is named twice")
+            raise GlsoError(f"rescore_top {raw!r}: {key} is named twice", field="rescore_top")
         seen.add(key)
         if key == DEFAULT_TOP_KEY:
             default = int(value)
@@ -198,7 +200,7 @@ def parse_top(text: str | int | None, methods: Iterable[str] | None = None) -> T
 
 
 def parse_run_ids(text: str | None) -> frozenset[int] | None:
-    """``--rescore-runs``: run ids, comma-separated, with ranges (``3,5,7-12``); None: every run."""
+    """``rescore_runs``: run ids, comma-separated, with ranges (``3,5,7-12``); None: every run."""
     if text is None:
         return None
     ids: set[int] = set()
@@ -206,8 +208,9 @@ def parse_run_ids(text: str | None) -> frozenset[int] | None:
         m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
         if m is None or (m.group(2) is not None and int(m.group(2)) < int(m.group(1))):
             raise GlsoError(
-                f"--rescore-runs {text!r}: expected run ids, comma-separated, with ranges A-B "
-                f"(e.g. 3,5,7-12), got {part.strip()!r}"
+                f"rescore_runs {text!r}: expected run ids, comma-separated, with ranges A-B "
+                f"(e.g. 3,5,7-12), got {part.strip()!r}",
+                field="rescore_runs",
             )
         first = int(m.group(1))
         ids.update(range(first, int(m.group(2) or first) + 1))
@@ -278,7 +281,7 @@ def rescore_designs(
     from glso.design.design_file import loads_design
 
     if workers < 1:
-        raise GlsoError(f"--workers {workers}: expected at least 1")
+        raise GlsoError(f"workers {workers}: expected at least 1", field="workers")
     from glso.sim.version import use_sim_version
 
     cache = load_episodes(cache_path)

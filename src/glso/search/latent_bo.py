@@ -414,7 +414,7 @@ class LatentBO(Searcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         if context.decoder is None:
-            raise SearchError("the glso method needs a latent decoder (--model)")
+            raise SearchError("the glso method needs a latent decoder (a model)", field="model")
         self.decoder: LatentDecoder = context.decoder
         o = context.options
         self.dim = int(self.decoder.latent_dim)
@@ -690,7 +690,7 @@ def load_vae_decoder(path: Path, grammar: Any = None) -> LatentDecoder:
 
 
 def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str, str | None]:
-    """``--model`` -> (decoder, label stored in the run's identity, model path or None).
+    """A run's ``model`` setting -> (decoder, label stored in the run's identity, model path or None).
 
     ``None``/``default``: the shipped model; ``toy`` or ``toy:D``: a ``ToyDecoder`` of dimension D (4);
     anything else: a checkpoint path, or the name of a shipped model file (``nopred.pt``).
@@ -699,20 +699,25 @@ def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str
         path = shipped_model_path()
         if path is None:
             raise SearchError(
-                "no VAE model is shipped with this glso; pass --model FILE (or --model toy, a stand-in)"
+                "no VAE model is shipped with this glso; give a model file (or the model toy, a stand-in)",
+                field="model",
             )
         return load_vae_decoder(path, grammar), f"{path.name}@{model_digest(path)}", str(path)
     if model == "toy" or model.startswith("toy:"):
         dim_text = model.partition(":")[2] or "4"
         if not dim_text.isdigit() or int(dim_text) < 1:
-            raise SearchError(f"--model {model}: expected toy or toy:DIM with DIM a positive integer")
+            raise SearchError(
+                f"model {model}: expected toy or toy:DIM with DIM a positive integer", field="model"
+            )
         dim = int(dim_text)
         return ToyDecoder(grammar, latent_dim=dim), f"toy:{dim}", None
     path = Path(model)
     if not path.is_file():
         shipped = shipped_model_path(model)
         if shipped is None:
-            raise SearchError(f"--model {model}: no such model file (and no shipped model of that name)")
+            raise SearchError(
+                f"model {model}: no such model file (and no shipped model of that name)", field="model"
+            )
         path = shipped
     return load_vae_decoder(path, grammar), f"{path.name}@{model_digest(path)}", str(path.resolve())
 

@@ -28,7 +28,7 @@ class LatentRandom(Searcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         if context.decoder is None:
-            raise SearchError("the latent-random method needs a latent decoder (--model)")
+            raise SearchError("the latent-random method needs a latent decoder (a model)", field="model")
         self.decoder: LatentDecoder = context.decoder
         bound = float(context.options.get("bound", LATENT_RANDOM_DEFAULTS["bound"]))
         if not bound > 0:

@@ -545,7 +545,7 @@ class TurboBO(Searcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         if context.decoder is None:
-            raise SearchError("the glso-turbo method needs a latent decoder (--model)")
+            raise SearchError("the glso-turbo method needs a latent decoder (a model)", field="model")
         self.decoder: LatentDecoder = context.decoder
         self.opts = TurboOptions.from_options(context.options)
         self.dim = int(self.decoder.latent_dim)

@@ -57,22 +57,22 @@ class Job:
 
 def split_list(text: str, what: str) -> list[str]:
     """``a, b,c`` -> [a, b, c]; an empty list or an empty item (``a,,b``) is an error naming the
-    option ``--WHAT``."""
+    setting ``what``."""
     items = [x.strip() for x in text.split(",")]
     if not any(items):
-        raise GlsoError(f"--{what}: expected a comma-separated list")
+        raise GlsoError(f"{what}: expected a comma-separated list", field=what)
     if not all(items):
-        raise GlsoError(f"--{what} {text!r}: an empty item")
+        raise GlsoError(f"{what} {text!r}: an empty item", field=what)
     return items
 
 
 def no_repeats(items: list[Any], what: str) -> None:
-    """An error naming ``--WHAT`` and the first item that ``items`` has twice (the command line's
+    """An error naming the setting ``what`` and the first item that ``items`` has twice (the command line's
     grid; a plan file runs a run it names twice once)."""
     seen: set[Any] = set()
     for item in items:
         if item in seen:
-            raise GlsoError(f"--{what}: {item!r} twice")
+            raise GlsoError(f"{what}: {item!r} twice", field=what)
         seen.add(item)
 
 
@@ -90,19 +90,21 @@ def parse_seeds(text: str) -> list[int]:
             lo, _, hi = text.partition("-")
             first, last = int(lo), int(hi)
             if last - first + 1 > MAX_SEEDS:
-                raise GlsoError(f"--seeds {text!r}: more than {MAX_SEEDS} seeds")
+                raise GlsoError(f"seeds {text!r}: more than {MAX_SEEDS} seeds", field="seeds")
             seeds = list(range(first, last + 1))
         else:
             count = int(text)
             if count > MAX_SEEDS:
-                raise GlsoError(f"--seeds {text!r}: more than {MAX_SEEDS} seeds")
+                raise GlsoError(f"seeds {text!r}: more than {MAX_SEEDS} seeds", field="seeds")
             seeds = list(range(count))
     except ValueError:
-        raise GlsoError(f"--seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)") from None
+        raise GlsoError(
+            f"seeds {text!r}: expected a count (3), a list (0,1,2) or a range (0-2)", field="seeds"
+        ) from None
     if not seeds:
-        raise GlsoError(f"--seeds {text!r}: expected at least one seed")
+        raise GlsoError(f"seeds {text!r}: expected at least one seed", field="seeds")
     for s in seeds:
-        check_seed(s, f"--seeds {text!r}: seed")
+        check_seed(s, f"seeds {text!r}: seed", field="seeds")
     return seeds
 
 
@@ -114,7 +116,7 @@ def parse_shard(text: str) -> tuple[int, int]:
     except ValueError:
         shard, count = -1, 0
     if not sep or count < 1 or not 0 <= shard < count:
-        raise GlsoError(f"--shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4 ... 3/4)")
+        raise GlsoError(f"shard {text!r}: expected K/N with 0 <= K < N (e.g. 0/4 ... 3/4)", field="shard")
     return shard, count
 
 
@@ -135,15 +137,17 @@ def split_set_key(key: str, methods: list[str] | set[str]) -> tuple[str, str]:
 
 
 def parse_method_sets(values: list[str] | None, methods: list[str]) -> dict[str, dict[str, Any]]:
-    """``--set METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
+    """``set`` items ``METHOD.KEY=VALUE`` -> {method: {key: value}} (values parsed as JSON when they are)."""
     out: dict[str, dict[str, Any]] = {}
     for item in values or []:
         key, sep, text = item.partition("=")
         method, name = split_set_key(key.strip(), methods)
         if not sep or not method or not name:
-            raise GlsoError(f"--set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)")
+            raise GlsoError(
+                f"set {item!r}: expected METHOD.KEY=VALUE (e.g. ghs.num_iterations=200)", field="set"
+            )
         if method not in methods:
-            raise GlsoError(f"--set {item!r}: method {method!r} is not in --methods")
+            raise GlsoError(f"set {item!r}: method {method!r} is not in methods", field=("set", "methods"))
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
@@ -172,20 +176,22 @@ def build_jobs(
 
     sets = sets or {}
     for seed in seeds:
-        check_seed(seed, "--seeds: seed")
+        check_seed(seed, "seeds: seed", field="seeds")
     if threads is not None:
         check_threads(threads)
     for token in methods:  # unknown methods, misplaced models and options fail before anything runs
         name, colon, token_model = token.partition(":")
         spec = get_method(name)
         if colon and not spec.uses_model:
-            raise GlsoError(f"--methods {token!r}: {spec.name} uses no model")
+            raise GlsoError(f"methods {token!r}: {spec.name} uses no model", field="methods")
         if colon and not token_model.strip():
-            raise GlsoError(f"--methods {token!r}: expected {name}:MODEL (a VAE checkpoint)")
+            raise GlsoError(f"methods {token!r}: expected {name}:MODEL (a VAE checkpoint)", field="methods")
         for key in {**sets.get(name, {}), **sets.get(token, {})}:
             if key not in spec.defaults:
                 known = ", ".join(sorted(spec.defaults)) or "none"
-                raise GlsoError(f"--set {name}.{key}: {spec.name} has no option {key!r} (options: {known})")
+                raise GlsoError(
+                    f"set {name}.{key}: {spec.name} has no option {key!r} (options: {known})", field="set"
+                )
     jobs: list[Job] = []
     for seed in seeds:
         for task in tasks:
@@ -308,8 +314,7 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
                 task_list, method_list, seeds, budget, fidelity, db, model, threads, method_sets, max_stall
             )
         except GlsoError as exc:  # name the file and the grid
-            message = str(exc).replace("--", "", 1) if str(exc).startswith("--") else str(exc)
-            raise GlsoError(f"{where}: {message}") from None
+            raise GlsoError(f"{where}: {exc}") from None
         for job in jobs:
             identity = (job.method, job.task, job.seed, job.budget, job.fidelity, job.model)
             identity += (json.dumps(job.options, sort_keys=True),)
