@@ -356,7 +356,7 @@ def test_mutated_datasets(tmp_path, dataset_file, data):
     code, _, err = invoke(["dataset", "info", path])
     check_outcome(code, err)
     model = folder / "m.pt"
-    args = ["train", "--data", path, "-o", model, "--steps", "2", "--hidden", "8", "--latent", "2"]
+    args = ["model", "train", "--data", path, "-o", model, "--steps", "2", "--hidden", "8", "--latent", "2"]
     code, _, err = invoke([*args, "--batch", "2", "--quiet", "--threads", "1"])
     check_outcome(code, err)
     assert model.exists() == (code == 0)
@@ -369,7 +369,20 @@ def test_mutated_datasets(tmp_path, dataset_file, data):
 @pytest.fixture(scope="module")
 def model_file(tmp_path_factory, dataset_file) -> Path:
     path = tmp_path_factory.mktemp("model") / "m.pt"
-    args = ["train", "--data", dataset_file, "-o", path, "--steps", "2", "--hidden", "8", "--latent", "2"]
+    args = [
+        "model",
+        "train",
+        "--data",
+        dataset_file,
+        "-o",
+        path,
+        "--steps",
+        "2",
+        "--hidden",
+        "8",
+        "--latent",
+        "2",
+    ]
     main([str(a) for a in [*args, "--batch", "2", "--quiet", "--threads", "1"]])
     return path
 
@@ -399,12 +412,12 @@ def test_mutated_models(tmp_path, model_file, design_data, data):
         torch.save(obj, path)
     design = folder / "d.json"
     design.write_text(json.dumps(design_data))
-    code, out, err = invoke(["encode", "--model", path, design])
+    code, out, err = invoke(["model", "encode", "--model", path, design])
     check_outcome(code, err)
     if code == 0:
         assert np.isfinite([float(x) for x in out.split()]).all()
     decoded = folder / "out.json"
-    code, _, err = invoke(["decode", "--model", path, "--z", "0 0", "-o", decoded])
+    code, _, err = invoke(["model", "decode", "--model", path, "--z", "0 0", "-o", decoded])
     check_outcome(code, err)
     assert decoded.exists() == (code == 0)
 

@@ -7,12 +7,14 @@ import random
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from click.testing import CliRunner
 
-from glso.cli import _register_commands, app
+from glso.cli import command
+from glso.cli.flags import flag_message
+from glso.errors import GlsoError
 
-_register_commands()
 runner = CliRunner()
+MODEL_COMMANDS = ("train", "eval", "encode", "decode", "plot", "interpolate", "smoothness")
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -49,8 +51,14 @@ def write_dataset(path, n=40, seed=0, grammar_hash=None):
 
 
 def run(*args):
-    result = runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
-    return result
+    """``glso model ARGS`` (``glso ARGS`` for the other commands); a refusal raises the GlsoError with
+    the message as the command line shows it."""
+    group = ["model"] if args[0] in MODEL_COMMANDS else []
+    try:
+        return runner.invoke(command(), [*group, *(str(a) for a in args)], catch_exceptions=False)
+    except GlsoError as exc:
+        exc.args = (flag_message(exc),)
+        raise
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +104,7 @@ def test_train_writes_a_checkpoint_and_log(trained):
 
 def test_vae_eval_json(trained):
     tmp, data, model = trained
-    r = run("vae-eval", "--data", data, "--model", model, "--n", 20, "--json")
+    r = run("eval", "--data", data, "--model", model, "--n", 20, "--json")
     assert r.exit_code == 0, r.output
     out = json.loads(r.output)
     for key in ("reconstruction", "prior_valid", "prior_unique", "prior_novel"):
@@ -106,18 +114,18 @@ def test_vae_eval_json(trained):
     assert sum(total for _, total in by_size.values()) == 8
     assert sum(hits for hits, _ in by_size.values()) == round(out["reconstruction"] * 8)
     out = json.loads(
-        run("vae-eval", "--data", data, "--model", model, "--n", 50, "--split", "train", "--json").output
+        run("eval", "--data", data, "--model", model, "--n", 50, "--split", "train", "--json").output
     )
     assert out["split"] == "train" and out["n_designs"] == 32  # 40 designs, 8 held out
     other = write_dataset(tmp / "other.npz", n=12, seed=7)
-    out = json.loads(run("vae-eval", "--data", other, "--model", model, "--n", 5, "--json").output)
+    out = json.loads(run("eval", "--data", other, "--model", model, "--n", 5, "--json").output)
     assert out["split"] == "all" and out["n_designs"] == 5
     from glso.errors import GlsoError
 
     with pytest.raises(GlsoError, match="not the file the model was trained on"):
-        run("vae-eval", "--data", other, "--model", model, "--split", "train")
+        run("eval", "--data", other, "--model", model, "--split", "train")
     with pytest.raises(GlsoError, match="--split"):
-        run("vae-eval", "--data", data, "--model", model, "--split", "heldout")
+        run("eval", "--data", data, "--model", model, "--split", "heldout")
 
 
 def test_link_buckets_cover_every_size():
@@ -143,7 +151,7 @@ def test_eval_refuses_data_from_another_grammar(trained):
     tmp, _, model = trained
     foreign = write_dataset(tmp / "foreign.npz", n=5, grammar_hash="00000000deadbeef")
     with pytest.raises(ModelError, match="grammar"):
-        run("vae-eval", "--data", foreign, "--model", model, "--n", 5)
+        run("eval", "--data", foreign, "--model", model, "--n", 5)
 
 
 def test_encode_decode_round_trip(trained):
@@ -166,10 +174,38 @@ def test_encode_decode_round_trip(trained):
         run("decode", "--z", "1 2", "--model", model, "-o", tmp / "x.json")
 
 
+def test_decode_takes_the_vector_as_argument_or_from_stdin(trained, capsys, monkeypatch):
+    """glso model decode "$(glso model encode a.json)" -o b.json: a vector that starts with a minus
+    sign is the argument, not an unknown option; "-" or no vector reads standard input."""
+    import io
+
+    from glso.cli import main
+    from glso.design.design_file import load_design
+
+    tmp, _, model = trained
+    run("sample", "--n", 1, "--seed", 4, "-o", tmp / "one")
+    design = next((tmp / "one").glob("*.json"))
+    z = run("encode", design, "--model", model).output.strip()
+    negative = " ".join(["-0.25", *z.split()[1:]])
+    main(["model", "decode", negative, "--model", str(model), "-o", str(tmp / "arg.json")])
+    monkeypatch.setattr("sys.stdin", io.StringIO(negative + "\n"))
+    main(["model", "decode", "--model", str(model), "-o", str(tmp / "stdin.json")])
+    monkeypatch.setattr("sys.stdin", io.StringIO(negative))
+    main(["model", "decode", "-", "--model", str(model), "-o", str(tmp / "dash.json")])
+    main(["model", "decode", "--z", negative, "--model", str(model), "-o", str(tmp / "opt.json")])
+    hashes = {load_design(tmp / f"{name}.json").hash for name in ("arg", "stdin", "dash", "opt")}
+    assert len(hashes) == 1
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["model", "decode", negative, "--z", negative, "--model", str(model), "-o", str(tmp / "x.json")])
+    assert exc.value.code == 2 and "once" in capsys.readouterr().err
+    assert not (tmp / "x.json").exists()
+
+
 def test_plot_and_interpolate(trained):
     tmp, data, model = trained
     for color in ("legs", "links", "contacts"):
-        r = run("plot-latent", "--data", data, "--model", model, "-o", tmp / f"{color}.png", "--color", color)
+        r = run("plot", "--data", data, "--model", model, "-o", tmp / f"{color}.png", "--color", color)
         assert r.exit_code == 0, r.output
         assert (tmp / f"{color}.png").stat().st_size > 1000
     from glso.errors import GlsoError
@@ -177,7 +213,7 @@ def test_plot_and_interpolate(trained):
     (tmp / "adir").mkdir()
     for bad, message in [("adir", "is a directory"), ("pl.jpg", "expected a .png file name")]:
         with pytest.raises(GlsoError, match=f"-o: .*{bad}: {message}"):
-            run("plot-latent", "--data", data, "--model", model, "-o", tmp / bad, "-n", 4)
+            run("plot", "--data", data, "--model", model, "-o", tmp / bad, "-n", 4)
     assert not (tmp / "adir.png").exists() and not (tmp / "pl.jpg").exists()
     run("sample", "--n", 2, "--seed", 4, "-o", tmp / "pair")
     a, b = sorted((tmp / "pair").glob("*.json"))
@@ -228,20 +264,20 @@ def test_plot_latent_coloured_by_a_run(trained):
     )
     assert r.exit_code == 0, r.output
     out = tmp / "by-run.png"
-    r = run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "1", "--db", db)
+    r = run("plot", "--data", data, "--model", model, "-o", out, "--color", "1", "--db", db)
     assert r.exit_code == 0, r.output
     assert out.stat().st_size > 1000 and "points of run1-glso" in r.output
     with pytest.raises(GlsoError, match="no run"):
-        run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "7", "--db", db)
+        run("plot", "--data", data, "--model", model, "-o", out, "--color", "7", "--db", db)
     with pytest.raises(GlsoError, match="expected legs"):
-        run("plot-latent", "--data", data, "--model", model, "-o", out, "--color", "speed", "--db", db)
+        run("plot", "--data", data, "--model", model, "-o", out, "--color", "speed", "--db", db)
 
 
 def test_bad_sibling_order_is_a_one_line_error(trained):
     from glso.errors import GlsoError
 
     tmp, data, _ = trained
-    with pytest.raises(GlsoError, match="sibling_order: expected one of canonical, robot"):
+    with pytest.raises(GlsoError, match="--sibling-order: expected one of canonical, robot"):
         run("train", "--data", data, "-o", tmp / "bad.pt", "--steps", 1, "--sibling-order", "bfs")
     assert not (tmp / "bad.pt").exists()
 
@@ -253,17 +289,18 @@ def test_train_refuses_non_finite_numbers(trained, capsys):
 
     def error(*args):
         with pytest.raises(SystemExit) as info:
-            main(["train", "--data", str(data), "-o", str(tmp / "nf.pt"), "--quiet", *args])
+            main(["model", "train", "--data", str(data), "-o", str(tmp / "nf.pt"), "--quiet", *args])
         assert info.value.code == 2
         return capsys.readouterr().err.strip()
 
+    # checked by TrainConfig (and train() for --minutes), named by the command line's flag
     for option, value in [("--lr", "inf"), ("--lr", "nan"), ("--gamma", "inf"), ("--beta-max", "nan")]:
-        assert error("--steps", "1", option, value) == (
-            f"error: Invalid value for '{option}': must be a finite number >= 0, got {value} "
-            "(see 'glso train --help')"
+        assert (
+            error("--steps", "1", option, value) == f"error: {option} {value}: must be a finite number >= 0"
         )
-    assert "'--minutes': must be a finite number >= 0, got inf" in error("--minutes", "inf")
-    assert "'--holdout': must be a finite number from 0 to 0.5, got nan" in error("--holdout", "nan")
+    assert error("--minutes", "inf") == "error: --minutes inf: must be a finite number >= 0"
+    assert error("--holdout", "nan") == "error: --holdout nan: must be a finite number from 0 to 0.5"
+    assert error("--steps", "1", "--batch", "0") == "error: --batch 0: must be an integer >= 1"
     assert not (tmp / "nf.pt").exists()
 
 
@@ -285,7 +322,7 @@ def test_resume_refuses_options_that_disagree_with_the_checkpoint(trained, tmp_p
         (("--readout", "root"), "--readout root: .* was trained with sum"),
         (("--seed", 0), "--seed 0: .* was trained with 1"),
         (("--no-ppn",), "--no-ppn: .* was trained with the property predictor"),
-        (("--bf16",), "--bf16: .* was trained without --bf16"),
+        (("--bf16",), "--bf16: .* was trained without bf16"),
     ]:
         with pytest.raises(GlsoError, match=message):
             run(*resume, *option)

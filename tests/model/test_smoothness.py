@@ -78,7 +78,7 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
         for seed in (0, 1):
             config = RunConfig("random", "flat", 20, seed=seed, fidelity="smoke", threads=1)
             Runner(store, config, evaluator=fake_evaluator).run()
-    main(["latent-smoothness", "--db", str(db), "--k", "3", "--boot", "50", "--json"])
+    main(["model", "smoothness", "--db", str(db), "--k", "3", "--boot", "50", "--json"])
     out = json.loads(capsys.readouterr().out)
     (row,) = out["models"]
     assert row["model"] == "shipped" and row["designs"] >= 20 and row["k"] == 3
@@ -92,7 +92,8 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
         ).run()
     main(
         [
-            "latent-smoothness",
+            "model",
+            "smoothness",
             "--db",
             str(db),
             "--k",
@@ -124,7 +125,7 @@ def test_cli_scores_the_designs_of_a_database(tmp_path, capsys):
         (["--db", str(db), "--methods", "random,,mcts"], "--methods 'random,,mcts': an empty item"),
     ):
         with pytest.raises(SystemExit) as exit_info:
-            main(["latent-smoothness", *args])
+            main(["model", "smoothness", *args])
         assert exit_info.value.code != 0
         err = capsys.readouterr().err.strip()
         assert needle in err and len(err.splitlines()) == 1

@@ -266,3 +266,51 @@ def test_two_processes_train_like_one(tmp_path, monkeypatch):
     assert resumed["step"] == 9
     with pytest.raises(ModelError, match="workers"):
         train(data, tmp_path / "x.pt", model_config=TINY, cfg=cfg, steps=1, progress=False, workers=0)
+
+
+def test_train_owns_the_resume_policy(tmp_path):
+    """An existing file continues only with resume; settings given again must agree with the
+    checkpoint's; a run already at ``steps`` is left as it is."""
+    data = make_data(16)
+    out = tmp_path / "m.pt"
+    first = train(data, out, model_config=TINY, cfg=FAST, steps=3, progress=False)
+    assert first["updates"] == 3 and "updates" not in read_model_file(out)
+    with pytest.raises(ModelError, match="exists; continue it with resume") as exc:
+        train(data, out, model_config=TINY, cfg=FAST, steps=4, progress=False)
+    assert exc.value.fields == ("resume",)
+    other = replace(FAST, lr=0.5)
+    with pytest.raises(ModelError, match=r"^lr 0.5: \S*m\.pt was trained with 0.003; leave it out") as exc:
+        train(data, out, cfg=other, steps=4, resume=True, progress=False, given={"lr"})
+    assert exc.value.fields == ("lr",)
+    with pytest.raises(ModelError, match=r"hidden 30: .* was trained with 24"):
+        train(data, out, model_config=replace(TINY, hidden=30), steps=4, resume=True, progress=False,
+              given={"hidden"})  # fmt: skip
+    with pytest.raises(ModelError, match=r"ppn: .* was trained with the property predictor"):
+        train(data, out, model_config=replace(TINY, ppn=False), steps=4, resume=True, progress=False,
+              given={"ppn"})  # fmt: skip
+    # a setting not given, or given with the checkpoint's value, is the checkpoint's
+    before = out.stat().st_mtime_ns
+    same = train(data, out, cfg=other, steps=3, resume=True, progress=False, given={"batch"})
+    assert same["updates"] == 0 and same["step"] == 3 and out.stat().st_mtime_ns == before
+    more = train(data, out, cfg=other, steps=5, resume=True, progress=False)
+    assert more["updates"] == 2 and more["train"]["lr"] == FAST.lr
+
+
+def test_train_config_checks_every_value():
+    from glso.model.config import ConfigError
+
+    for bad in ({"lr": float("nan")}, {"batch": 0}, {"holdout": 0.7}, {"gamma": -1.0}, {"beta_every": 1.5}):
+        with pytest.raises(ConfigError) as exc:
+            TrainConfig(**bad)
+        assert exc.value.fields == (next(iter(bad)),)
+    with pytest.raises(ConfigError, match=r"config\.readout: expected one of sum, average, root"):
+        VAEConfig(readout="max")
+
+
+def test_the_config_module_loads_neither_torch_nor_numpy():
+    import subprocess
+    import sys
+
+    code = "import sys, glso.model.config; print(sorted({'torch', 'numpy'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -1,9 +1,11 @@
-"""Graph VAE commands: train, vae-eval, encode, decode, plot-latent, interpolate."""
+"""``glso model``: the graph VAE's commands (train, eval, encode, decode, plot, interpolate, smoothness)."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
@@ -11,9 +13,41 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
-from glso.limits import check_seed, check_threads
+from glso.limits import check_seed
+from glso.model.config import TrainConfig, VAEConfig
+from glso.model.pictures import PROPERTY_COLORS
 
 from .app import app
+
+model_app = typer.Typer(
+    help="The graph VAE: train, evaluate, encode, decode, plot, interpolate, smoothness.",
+    no_args_is_help=True,
+)
+app.add_typer(model_app, name="model")
+
+
+def model_command(
+    name: str, old: str, **settings: Any
+) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    """Register a command as ``glso model NAME`` and, for one release, as the hidden top-level
+    ``glso OLD`` that it was before, which says so on stderr (``settings``: typer's command settings)."""
+
+    def register(fn: Callable[..., None]) -> Callable[..., None]:
+        model_app.command(name, **settings)(fn)
+
+        @functools.wraps(fn)
+        def alias(*args: Any, **kwargs: Any) -> None:
+            print(
+                f"note: `glso {old}` is now `glso model {name}`; the old name goes in the next release",
+                file=sys.stderr,
+            )
+            fn(*args, **kwargs)
+
+        app.command(old, hidden=True, **settings)(alias)
+        return fn
+
+    return register
+
 
 ModelOpt = Annotated[
     Path | None,
@@ -34,126 +68,52 @@ def _load_model(path: Path | None):
     return load_model(path)
 
 
-def _finite(low: float, high: float | None = None) -> Callable[[str], float]:
-    """Parser of a float option: a finite number in [low, high] (typer's ranges let nan and inf through)."""
-    what = f"a finite number >= {low:g}" if high is None else f"a finite number from {low:g} to {high:g}"
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except (TypeError, ValueError):
-            raise typer.BadParameter(f"expected {what}, got {text!r}") from None
-        if not (math.isfinite(value) and value >= low and (high is None or value <= high)):
-            raise typer.BadParameter(f"must be {what}, got {text}")
-        return value
-
-    return parse
+def _given(ctx: typer.Context, names: tuple[str, ...]) -> set[str]:
+    """The parameters among ``names`` that the command line set (not left at their defaults)."""
+    return {
+        name
+        for name in names
+        if getattr(ctx.get_parameter_source(name), "name", "DEFAULT") not in ("DEFAULT", "DEFAULT_MAP")
+    }
 
 
-#: train options that fix the model or the training; a resumed run keeps its checkpoint's (see docs/model.md)
-_RESUME_FIXED = (
-    "no_ppn",
-    "hidden",
-    "latent",
-    "batch",
-    "seed",
-    "lr",
-    "lr_every",
-    "beta_warmup",
-    "beta_every",
-    "beta_step",
-    "beta_max",
-    "gamma",
-    "readout",
-    "holdout",
-    "bf16",
-    "sibling_order",
-)
+_T, _V = TrainConfig, VAEConfig  # the defaults shown are the config dataclasses' own
 
 
-def _check_resume(ctx: typer.Context, output: Path, ckpt: dict[str, Any], given: dict[str, Any]) -> None:
-    """Refuse an option given on the command line that disagrees with the checkpoint being resumed."""
-    from glso.model.checkpoint import ModelError
-    from glso.model.train import TrainConfig
-    from glso.model.vae import VAEConfig
-
-    try:
-        mc = VAEConfig.from_dict(ckpt["config"])
-        # checkpoints written before sibling_order existed were trained in the robot's order (as train())
-        tc = TrainConfig.from_dict({"sibling_order": "robot", **ckpt["train"]})
-    except (KeyError, TypeError, ValueError, AttributeError, GlsoError) as exc:
-        raise ModelError(f"{output}: malformed model file: {' '.join(str(exc).split())}") from None
-    trained = {name: getattr(tc, name, None) for name in _RESUME_FIXED}
-    trained.update(hidden=mc.hidden, latent=mc.latent, readout=mc.readout, no_ppn=not mc.ppn)
-    for name in _RESUME_FIXED:
-        source = ctx.get_parameter_source(name)
-        if source is None or source.name in ("DEFAULT", "DEFAULT_MAP"):
-            continue
-        if name == "gamma" and given["no_ppn"]:
-            continue  # --no-ppn trains with gamma 0 whatever --gamma says
-        value, then = given[name], trained[name]
-        if value == then:
-            continue
-        option = "--" + name.replace("_", "-")
-        if name == "no_ppn":
-            raise GlsoError(
-                f"--no-ppn: {output} was trained with the property predictor; leave it out to resume"
-            )
-        if name == "bf16":
-            raise GlsoError(f"--bf16: {output} was trained without --bf16; leave it out to resume")
-        shown = f"{value:g}" if isinstance(value, float) else str(value)
-        was = f"{then:g}" if isinstance(then, float) else str(then)
-        raise GlsoError(f"{option} {shown}: {output} was trained with {was}; leave it out to resume")
-
-
-@app.command("train")
+@model_command("train", old="train")
 def train_cmd(
     ctx: typer.Context,
     data: DataOpt,
     output: Annotated[Path, typer.Option("--output", "-o", help="Model/checkpoint file to write.")],
     no_ppn: Annotated[bool, typer.Option("--no-ppn", help="No property predictor (nopred/nogram).")] = False,
-    hidden: Annotated[int, typer.Option("--hidden", min=1, help="Hidden size (GLSO: 450).")] = 450,
-    latent: Annotated[int, typer.Option("--latent", min=1, help="Latent size (GLSO: 28).")] = 28,
-    batch: Annotated[int, typer.Option("--batch", min=1, help="Designs per step (GLSO: 32).")] = 32,
-    steps: Annotated[int | None, typer.Option("--steps", min=1, help="Total training steps.")] = None,
-    minutes: Annotated[
-        float | None,
-        typer.Option("--minutes", min=0.0, parser=_finite(0.0), help="Wall-clock budget of this run."),
-    ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Seed (init, split, data order, noise).")] = 0,
+    hidden: Annotated[int, typer.Option("--hidden", help="Hidden size (GLSO's).")] = _V.hidden,
+    latent: Annotated[int, typer.Option("--latent", help="Latent size (GLSO's).")] = _V.latent,
+    batch: Annotated[int, typer.Option("--batch", help="Designs per step (GLSO's).")] = _T.batch,
+    steps: Annotated[int | None, typer.Option("--steps", help="Total training steps.")] = None,
+    minutes: Annotated[float | None, typer.Option("--minutes", help="Wall-clock budget of this run.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed (init, split, data order, noise).")] = _T.seed,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the checkpoint at -o.")] = False,
-    lr: Annotated[
-        float, typer.Option("--lr", min=0.0, parser=_finite(0.0), help="Adam learning rate.")
-    ] = 1e-3,
-    lr_every: Annotated[
-        int, typer.Option("--lr-every", min=1, help="LR x0.9 every this many steps.")
-    ] = 40_000,
-    beta_warmup: Annotated[int, typer.Option("--beta-warmup", min=0, help="KL ramp start step.")] = 40_000,
-    beta_every: Annotated[int, typer.Option("--beta-every", min=1, help="KL ramp period (steps).")] = 2_000,
-    beta_step: Annotated[
-        float, typer.Option("--beta-step", min=0.0, parser=_finite(0.0), help="KL weight increment.")
-    ] = 0.002,
-    beta_max: Annotated[
-        float, typer.Option("--beta-max", min=0.0, parser=_finite(0.0), help="KL weight cap.")
-    ] = 1.0,
-    gamma: Annotated[
-        float, typer.Option("--gamma", min=0.0, parser=_finite(0.0), help="PPN loss weight.")
-    ] = 20.0,
-    readout: Annotated[str, typer.Option("--readout", help="Graph readout: sum, average or root.")] = "sum",
+    lr: Annotated[float, typer.Option("--lr", help="Adam learning rate.")] = _T.lr,
+    lr_every: Annotated[int, typer.Option("--lr-every", help="LR x0.9 every this many steps.")] = _T.lr_every,
+    beta_warmup: Annotated[int, typer.Option("--beta-warmup", help="KL ramp start step.")] = _T.beta_warmup,
+    beta_every: Annotated[int, typer.Option("--beta-every", help="KL ramp period (steps).")] = _T.beta_every,
+    beta_step: Annotated[float, typer.Option("--beta-step", help="KL weight increment.")] = _T.beta_step,
+    beta_max: Annotated[float, typer.Option("--beta-max", help="KL weight cap.")] = _T.beta_max,
+    gamma: Annotated[float, typer.Option("--gamma", help="PPN loss weight.")] = _T.gamma,
+    readout: Annotated[
+        str, typer.Option("--readout", help="Graph readout: sum, average or root.")
+    ] = _V.readout,
     holdout: Annotated[
-        float,
-        typer.Option(
-            "--holdout", min=0.0, max=0.5, parser=_finite(0.0, 0.5), help="Held-out fraction (at most 2000)."
-        ),
-    ] = 0.05,
-    bf16: Annotated[bool, typer.Option("--bf16", help="bfloat16 autocast on CPU.")] = False,
+        float, typer.Option("--holdout", help="Held-out fraction, 0 to 0.5 (at most 2000 designs).")
+    ] = _T.holdout,
+    bf16: Annotated[bool, typer.Option("--bf16", help="bfloat16 autocast on CPU.")] = _T.bf16,
     sibling_order: Annotated[
         str,
         typer.Option(
             "--sibling-order",
             help="Children order taught to the decoder: canonical (sorted) or robot (GLSO's).",
         ),
-    ] = "canonical",
+    ] = _T.sibling_order,
     log: Annotated[
         Path | None, typer.Option("--log", help="Metrics JSONL (default: OUTPUT.metrics.jsonl).")
     ] = None,
@@ -163,94 +123,44 @@ def train_cmd(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     workers: Annotated[
         int,
-        typer.Option(
-            "--workers", "-w", min=1, help="Processes sharing each batch (data-parallel; same updates)."
-        ),
+        typer.Option("--workers", "-w", help="Processes sharing each batch (data-parallel; same updates)."),
     ] = 1,
 ) -> None:
-    """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
-    from glso.model.encoder import READOUTS
-    from glso.model.train import TrainConfig, train
-    from glso.model.vae import VAEConfig
+    """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option).
 
-    if steps is None and minutes is None:
-        raise GlsoError("give --steps N or --minutes M")
-    if steps is not None and minutes is not None:
-        raise GlsoError("give either --steps or --minutes, not both")
-    if readout not in READOUTS:
-        raise GlsoError(f"--readout: expected one of {', '.join(READOUTS)}, got {readout!r}")
-    if output.exists() and not resume:
-        raise GlsoError(f"{output}: exists; pass --resume to continue it, or remove it")
-    if resume and output.exists():
-        from glso.model.checkpoint import read_model_file
+    A resumed run (--resume) keeps its checkpoint's settings; giving one that differs is refused."""
+    from glso.model.train import load_training_data, train
 
-        ckpt = read_model_file(output)
-        given = {
-            "no_ppn": no_ppn,
-            "hidden": hidden,
-            "latent": latent,
-            "batch": batch,
-            "seed": seed,
-            "lr": lr,
-            "lr_every": lr_every,
-            "beta_warmup": beta_warmup,
-            "beta_every": beta_every,
-            "beta_step": beta_step,
-            "beta_max": beta_max,
-            "gamma": gamma,
-            "readout": readout,
-            "holdout": holdout,
-            "bf16": bf16,
-            "sibling_order": sibling_order,
-        }
-        _check_resume(ctx, output, ckpt, given)
-        done = int(ckpt.get("step", 0))
-        if steps is not None and done >= steps:
-            print(f"{output} is already at step {done} (--steps {steps}); nothing to do, left it as it is")
-            return
-    if threads is not None:
-        import torch
-
-        torch.set_num_threads(check_threads(threads))
-    cfg = TrainConfig(
-        batch=batch,
-        lr=lr,
-        lr_every=lr_every,
-        beta_warmup=beta_warmup,
-        beta_every=beta_every,
-        beta_step=beta_step,
-        beta_max=beta_max,
-        gamma=0.0 if no_ppn else gamma,
-        seed=seed,
-        holdout=holdout,
-        bf16=bf16,
-        sibling_order=sibling_order,
-    )
+    settings = {
+        "batch": batch, "lr": lr, "lr_every": lr_every, "beta_warmup": beta_warmup,
+        "beta_every": beta_every, "beta_step": beta_step, "beta_max": beta_max, "seed": seed,
+        "holdout": holdout, "bf16": bf16, "sibling_order": sibling_order,
+        "gamma": 0.0 if no_ppn else gamma,
+    }  # fmt: skip
+    cfg = TrainConfig(**settings)
     mc = VAEConfig(hidden=hidden, latent=latent, readout=readout, ppn=not no_ppn)
-    ds = _load_data(data)
+    given = _given(ctx, (*settings, "hidden", "latent", "readout", "no_ppn"))
+    given = {"ppn" if name == "no_ppn" else name for name in given}
     ckpt = train(
-        ds,
-        output,
-        model_config=mc,
-        cfg=cfg,
-        steps=steps,
-        minutes=minutes,
-        resume=resume,
-        log_path=log,
-        progress=not quiet,
-        workers=workers,
-    )
+        load_training_data(data), output, model_config=mc, cfg=cfg, steps=steps, minutes=minutes,
+        resume=resume, log_path=log, progress=not quiet, workers=workers, given=given, threads=threads,
+    )  # fmt: skip
+    if ckpt["updates"] == 0 and resume:
+        print(
+            f"{output} is already at step {ckpt['step']} (--steps {steps}); nothing to do, left it as it is"
+        )
+        return
     last = ckpt.get("last", {})
     summary = ", ".join(f"{k} {last[k]:.3f}" for k in ("loss", "label_acc", "stop_acc") if k in last)
     tail = f", {summary}" if summary else ""
     print(f"wrote {output} (step {ckpt['step']}, {ckpt['elapsed_s'] / 60:.1f} min{tail})")
 
 
-@app.command("vae-eval")
+@model_command("eval", old="vae-eval")
 def vae_eval_cmd(
     data: DataOpt,
     model: ModelOpt = None,
-    n: Annotated[int, typer.Option("--n", "-n", min=1, help="Designs measured and prior samples.")] = 1000,
+    n: Annotated[int, typer.Option("--n", "-n", help="Designs measured and prior samples.")] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the prior samples / subsample.")] = 0,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
     split: Annotated[
@@ -264,50 +174,15 @@ def vae_eval_cmd(
 ) -> None:
     """Reconstruction (held-out split of the model's own training file, else every design), prior
     validity, uniqueness and novelty, PPN error."""
-    import numpy as np
+    from glso.model.metrics import evaluate_on_data
 
-    from glso.model.checkpoint import check_vocabulary
-    from glso.model.metrics import evaluate
-
-    check_seed(seed)
-    if split not in (None, "held-out", "train", "all"):
-        raise GlsoError(f"--split: expected held-out, train or all, got {split!r}")
     loaded = _load_model(model)
-    ds = _load_data(data)
-    check_vocabulary(loaded, ds.vocabulary, ds.grammar_hash, f"the data {data}")
-    own = loaded.meta.get("data", {}).get("fingerprint") == ds.fingerprint
-    if not own and split in ("held-out", "train"):
-        raise GlsoError(f"--split {split}: {data} is not the file the model was trained on")
-    held = np.asarray(loaded.meta.get("holdout", []), dtype=np.int64) if own else np.zeros(0, np.int64)
-    split = split or ("held-out" if own else "all")
-    if split == "held-out":
-        idx = held
-        if len(idx) == 0:
-            raise GlsoError(f"{data}: the model was trained on every design of this file (no held-out split)")
-    elif split == "train":
-        keep = np.ones(len(ds), dtype=bool)
-        keep[held] = False
-        idx = np.flatnonzero(keep)
-    else:
-        idx = np.arange(len(ds))
-    if len(idx) > n:
-        idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
-    train_hashes = _train_hashes(loaded, ds, own)
-    res = evaluate(
-        loaded,
-        [ds.trees[i] for i in idx],
-        hashes=[ds.hashes[i] for i in idx] if ds.hashes is not None else None,
-        contacts=ds.contacts[idx] if ds.contacts is not None else None,
-        train_hashes=train_hashes,
-        n_prior=n,
-        seed=seed,
-        split=split,
-    )
+    res = evaluate_on_data(loaded, _load_data(data), n=n, seed=seed, split=split)
     out = res.to_dict()
     if as_json:
         print(json.dumps(out, indent=2))
         return
-    print(f"model {loaded.path}  data {data} ({split}, {res.n_designs} designs)")
+    print(f"model {loaded.path}  data {data} ({res.split}, {res.n_designs} designs)")
     print(f"  reconstruction  {res.reconstruction:.3f}")
     for size, (hits, total) in res.reconstruction_by_links.items():
         print(f"    {size:>5} links  {hits / total:.3f}  ({hits}/{total})")
@@ -317,16 +192,6 @@ def vae_eval_cmd(
     print(f"  prior novel     {res.prior_novel:.3f}")
     if res.ppn_mse is not None:
         print(f"  PPN MSE         {res.ppn_mse:.4f}")
-
-
-def _train_hashes(loaded: Any, ds: Any, own: bool) -> set[str]:
-    stored = loaded.meta.get("train_hashes")
-    if stored is not None:
-        return {f"{int(h) & 0xFFFFFFFFFFFFFFFF:016x}" for h in stored.tolist()}
-    if own and ds.hashes is not None:
-        held = set(int(i) for i in loaded.meta.get("holdout", []))
-        return {h for i, h in enumerate(ds.hashes) if i not in held}
-    return set()
 
 
 def _design_tree(loaded: Any, path: Path):
@@ -349,7 +214,7 @@ def _design_tree(loaded: Any, path: Path):
     return tree_info(parents, labels)
 
 
-@app.command("encode")
+@model_command("encode", old="encode")
 def encode_cmd(
     design: Annotated[Path, typer.Argument(help="Design JSON file.")],
     model: ModelOpt = None,
@@ -369,15 +234,19 @@ def _parse_z(text: str, latent: int):
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        raise GlsoError("--z: expected space-separated numbers") from None
+        raise GlsoError("the latent vector: expected space-separated numbers") from None
     if len(values) != latent:
-        raise GlsoError(f"--z: the model's latent space has {latent} dimensions, got {len(values)} numbers")
+        raise GlsoError(
+            f"the latent vector: the model's latent space has {latent} dimensions, got {len(values)} numbers"
+        )
     top = float(np.finfo(np.float32).max)
     for text, value in zip(parts, values, strict=True):
         if not math.isfinite(value):
-            raise GlsoError(f"--z: {text} is not a finite number")
+            raise GlsoError(f"the latent vector: {text} is not a finite number")
         if abs(value) > top:  # finite, but the model computes in float32
-            raise GlsoError(f"--z: {text} is out of range (a latent coordinate must be within +-{top:.3g})")
+            raise GlsoError(
+                f"the latent vector: {text} is out of range (a latent coordinate must be within +-{top:.3g})"
+            )
     return np.array(values, dtype=np.float32)
 
 
@@ -393,29 +262,37 @@ def _save_decoded(loaded: Any, parents: Any, labels: Any, output: Path) -> Any:
     return design
 
 
-@app.command("decode")
+#: a vector that starts with a minus sign ("-0.1 2.3 ...") is the argument, not an unknown option
+@model_command("decode", old="decode", context_settings={"ignore_unknown_options": True})
 def decode_cmd(
-    z: Annotated[str, typer.Option("--z", help="Latent vector, space-separated.")],
     output: Annotated[Path, typer.Option("--output", "-o", help="Design JSON file to write.")],
+    vector: Annotated[
+        str | None,
+        typer.Argument(
+            help="Latent vector, space- or comma-separated (what `glso model encode` prints); "
+            "- or left out: read it from standard input.",
+            show_default=False,
+        ),
+    ] = None,
+    z: Annotated[str | None, typer.Option("--z", help="The latent vector, as an option.")] = None,
     model: ModelOpt = None,
 ) -> None:
-    """Greedily decode a latent vector into a design file."""
+    """Greedily decode a latent vector into a design file.
+
+    The vector composes with encode: glso model decode "$(glso model encode a.json)" -o b.json, or
+    glso model encode a.json | glso model decode -o b.json."""
+    if vector is not None and z is not None:
+        raise GlsoError("give the latent vector once: as the argument or as --z")
+    text = z if z is not None else vector
+    if text is None or text == "-":
+        if text is None and sys.stdin.isatty():
+            raise GlsoError("give a latent vector (the argument, --z, or standard input)")
+        text = sys.stdin.read()
     loaded = _load_model(model)
-    vec = _parse_z(z, loaded.config.latent)
+    vec = _parse_z(text, loaded.config.latent)
     parents, labels = loaded.model.decode(vec[None, :])[0]
     design = _save_decoded(loaded, parents, labels, output)
     print(f"wrote {output} ({len(parents)} links, hash {design.hash})")
-
-
-def _limb_count(t: Any, body: set[int]) -> int:
-    return sum(
-        1 for i in range(1, t.size) if int(t.labels[i]) not in body and int(t.labels[t.parents[i]]) in body
-    )
-
-
-def _contact_count(row: Any) -> int:
-    pts = row.reshape(-1, 2)
-    return int(sum(1 for x, zz in pts if not (abs(x - 2.0) < 1e-6 and abs(zz) < 1e-6)))
 
 
 def _check_png(output: Path) -> None:
@@ -425,7 +302,7 @@ def _check_png(output: Path) -> None:
         raise GlsoError(f"-o: {output}: expected a .png file name")
 
 
-@app.command("plot-latent")
+@model_command("plot", old="plot-latent")
 def plot_latent_cmd(
     data: DataOpt,
     output: Annotated[Path, typer.Option("--output", "-o", help="Image file (.png).")],
@@ -447,7 +324,7 @@ def plot_latent_cmd(
     import numpy as np
 
     from glso.model.checkpoint import check_vocabulary
-    from glso.model.metrics import encode_means
+    from glso.model.pictures import plot_latent
 
     check_seed(seed)
     _check_png(output)
@@ -467,30 +344,12 @@ def plot_latent_cmd(
     idx = np.arange(len(ds))
     if len(idx) > n:
         idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
-    trees = [ds.trees[i] for i in idx]
-    mu = encode_means(loaded, trees)
-    mean = mu.mean(0)
-    centred = mu - mean
-    _, s, vt = np.linalg.svd(centred, full_matrices=False)
-    xy = centred @ vt[:2].T
-    explained = (s[:2] ** 2) / max(1e-12, float((s**2).sum()))
+    overlay = None if run_points is None else (run_points[0], run_points[1], f"reward ({run_points[2]})")
+    plot_latent(loaded, [ds.trees[i] for i in idx], output, color, ds.contacts, idx, overlay)
     if run_points is not None:
-        z, rewards, label = run_points
-        _scatter(xy, None, "", explained, output, overlay=((z - mean) @ vt[:2].T, rewards, label))
-        print(f"wrote {output} ({len(idx)} designs, {len(z)} points of {label})")
-        return
-    body = set(loaded.config.body_labels)
-    if color == "legs":
-        values = np.array([_limb_count(t, body) for t in trees])
-    elif color == "links":
-        values = np.array([t.size for t in trees])
+        print(f"wrote {output} ({len(idx)} designs, {len(run_points[0])} points of {run_points[2]})")
     else:
-        values = np.array([_contact_count(ds.contacts[i]) for i in idx])
-    _scatter(xy, values, color, explained, output)
-    print(f"wrote {output} ({len(idx)} designs)")
-
-
-PROPERTY_COLORS = ("legs", "links", "contacts")
+        print(f"wrote {output} ({len(idx)} designs)")
 
 
 def _run_latents(db: Path, ref: str, model: Path | None) -> tuple[Any, Any, str]:
@@ -518,33 +377,7 @@ def _run_latents(db: Path, ref: str, model: Path | None) -> tuple[Any, Any, str]
     return z, rewards, run.label
 
 
-def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path, overlay: Any = None) -> None:
-    import matplotlib
-    import numpy as np
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=120)
-    if overlay is None:
-        sc = ax.scatter(xy[:, 0], xy[:, 1], c=values, s=6, cmap="viridis", alpha=0.8, linewidths=0)
-        fig.colorbar(sc, ax=ax, label=label)
-    else:
-        pts, rewards, run_label = overlay
-        ax.scatter(xy[:, 0], xy[:, 1], c="0.8", s=4, alpha=0.6, linewidths=0, label="designs")
-        order = np.argsort(rewards)  # best points on top
-        sc = ax.scatter(pts[order, 0], pts[order, 1], c=rewards[order], s=14, cmap="viridis", linewidths=0)
-        fig.colorbar(sc, ax=ax, label=f"reward ({run_label})")
-    ax.set_xlabel(f"PC 1 ({100 * explained[0]:.0f}% var.)")
-    ax.set_ylabel(f"PC 2 ({100 * explained[1]:.0f}% var.)")
-    ax.set_title("latent means")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(output)
-    plt.close(fig)
-
-
-@app.command("interpolate")
+@model_command("interpolate", old="interpolate")
 def interpolate_cmd(
     a: Annotated[Path, typer.Argument(help="First design JSON file.")],
     b: Annotated[Path, typer.Argument(help="Second design JSON file.")],
@@ -554,99 +387,14 @@ def interpolate_cmd(
     schematic: Annotated[bool, typer.Option("--schematic", help="Draw trees instead of rendering.")] = False,
 ) -> None:
     """Decode the straight line between two designs' latent means into a strip of images."""
-    import numpy as np
-
     from glso.model.metrics import encode_means
+    from glso.model.pictures import interpolation_strip
 
     _check_png(output)
     loaded = _load_model(model)
     mu = encode_means(loaded, [_design_tree(loaded, a), _design_tree(loaded, b)])
-    ts = np.linspace(0.0, 1.0, k, dtype=np.float32)
-    z = (1 - ts)[:, None] * mu[0] + ts[:, None] * mu[1]
-    trees = loaded.model.decode(z)
-    images = None if schematic else _render_trees(loaded, trees)
-    if images is None:
-        _draw_schematic(loaded, trees, ts, output)
-    else:
-        import imageio.v2 as imageio
-
-        output.parent.mkdir(parents=True, exist_ok=True)
-        imageio.imwrite(output, np.concatenate(images, axis=1))
+    interpolation_strip(loaded, mu[0], mu[1], k, output, schematic=schematic)
     print(f"wrote {output} ({k} designs)")
-
-
-def _render_trees(loaded: Any, trees: Any) -> list | None:
-    try:
-        import mujoco
-
-        from glso.control.evaluate import prepare
-        from glso.design.robot import build_robot
-        from glso.model.metrics import tree_graph
-        from glso.sim import render
-
-        if not render.rendering_available():
-            return None
-        images = []
-        for p, lab in trees:
-            prepared = prepare(build_robot(tree_graph(loaded, p, lab)), "flat", build_self_colliding=True)
-            if prepared.sim is None:
-                return None
-            data = mujoco.MjData(prepared.sim.model)
-            mujoco.mj_forward(prepared.sim.model, data)
-            with render.Frames(prepared.sim, 320, 240) as frames:
-                images.append(frames.render(data))
-        return images
-    except (GlsoError, ImportError, RuntimeError):
-        return None
-
-
-def _draw_schematic(loaded: Any, trees: Any, ts: Any, output: Path) -> None:
-    """Each tree drawn top-down from the root; body links thick, limbs thin, colour = link type."""
-    import matplotlib
-    import numpy as np
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    body = set(loaded.config.body_labels)
-    n_j = loaded.vocabulary.n_joints if loaded.vocabulary is not None else 1
-    fig, axes = plt.subplots(1, len(trees), figsize=(2.2 * len(trees), 2.6), dpi=110)
-    for ax, (p, lab), t in zip(np.atleast_1d(axes), trees, ts, strict=True):
-        x = _layout(p)
-        depth = [0] * len(p)
-        for i in range(1, len(p)):
-            depth[i] = depth[p[i]] + 1
-        for i in range(1, len(p)):
-            ax.plot([x[p[i]], x[i]], [-depth[p[i]], -depth[i]], color="0.5", lw=1, zorder=1)
-        colors = [plt.cm.tab10(int(lab_) // n_j) for lab_ in lab]
-        sizes = [60 if int(lab_) in body else 25 for lab_ in lab]
-        ax.scatter(x, [-d for d in depth], c=colors, s=sizes, zorder=2)
-        ax.set_title(f"t={t:.2f}, {len(p)} links", fontsize=8)
-        ax.axis("off")
-    fig.tight_layout()
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output)
-    plt.close(fig)
-
-
-def _layout(parents: Any) -> list[float]:
-    kids: list[list[int]] = [[] for _ in parents]
-    for i in range(1, len(parents)):
-        kids[int(parents[i])].append(i)
-    x = [0.0] * len(parents)
-    counter = [0.0]
-
-    def place(v: int) -> None:
-        if not kids[v]:
-            x[v] = counter[0]
-            counter[0] += 1.0
-            return
-        for c in kids[v]:
-            place(c)
-        x[v] = sum(x[c] for c in kids[v]) / len(kids[v])
-
-    place(0)
-    return x
 
 
 def _evaluated_designs(
@@ -683,7 +431,7 @@ def _evaluated_designs(
     return [d for d, _ in seen.values()], np.array([r for _, r in seen.values()])
 
 
-@app.command("latent-smoothness")
+@model_command("smoothness", old="latent-smoothness")
 def latent_smoothness_cmd(
     db: Annotated[Path, typer.Option("--db", help="Results database with evaluated designs.")],
     models: Annotated[
@@ -695,8 +443,8 @@ def latent_smoothness_cmd(
         str,
         typer.Option("--methods", help="Runs whose designs are used: a comma list, or 'all'."),
     ] = "random,mcts,ghs,ga",
-    k: Annotated[int, typer.Option("--k", min=1, help="Neighbours per design.")] = 5,
-    boot: Annotated[int, typer.Option("--boot", min=10, help="Bootstrap resamples.")] = 1000,
+    k: Annotated[int, typer.Option("--k", help="Neighbours per design (at least 1).")] = 5,
+    boot: Annotated[int, typer.Option("--boot", help="Bootstrap resamples (at least 10).")] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the bootstrap and permutations.")] = 0,
     fidelity: Annotated[
         str | None, typer.Option("--fidelity", help="Only runs at this fidelity (needed when runs mix them).")
@@ -713,23 +461,14 @@ def latent_smoothness_cmd(
     scored (Spearman rho, R^2, the shuffled-reward null, bootstrap intervals; glso.model.smoothness).
     By default the designs come from the runs that do not search a latent space (random, mcts, ghs,
     ga), so that no model is favoured by where its own search went."""
-    import numpy as np
-
     from glso.control.fidelity import get_fidelity
     from glso.control.task import get_task
-    from glso.design.design_file import loads_design
-    from glso.design.encoding import encode_robot
-    from glso.design.robot import build_robot
-    from glso.model.batching import tree_info
-    from glso.model.metrics import encode_means
-    from glso.model.smoothness import bootstrap_indices, latent_smoothness, paired_difference
+    from glso.model.smoothness import compare_models
     from glso.search.base import get_method
-
-    check_seed(seed)
-    if not db.is_file():
-        raise GlsoError(f"{db}: no such results database")
     from glso.study.plan import split_list
 
+    if not db.is_file():
+        raise GlsoError(f"{db}: no such results database")
     wanted = None if methods.strip() == "all" else split_list(methods, "methods")
     # unknown names are errors, as in the other commands (not an empty selection)
     task = get_task(task).key
@@ -737,40 +476,18 @@ def latent_smoothness_cmd(
     wanted = [get_method(m).name for m in wanted] if wanted is not None else None
     designs, rewards = _evaluated_designs(db, task, wanted, fidelity, max_run)
     paths = list(models) if models else [None]
-    loaded = [_load_model(p) for p in paths]
     names = [p.name if p is not None else "shipped" for p in paths]
-    trees: list[dict[int, Any]] = []
-    for model in loaded:
-        encoded = {}
-        for i, text in enumerate(designs):
-            try:
-                parents, labels = encode_robot(build_robot(loads_design(text).graph), model.vocabulary)
-            except GlsoError:  # a design outside this model's vocabulary
-                continue
-            encoded[i] = tree_info(parents, labels)
-        trees.append(encoded)
-    common = sorted(set.intersection(*(set(t) for t in trees)))
-    if len(common) <= k:
-        raise GlsoError(
-            f"{db}: only {len(common)} designs on {task} that every model encodes; need more than k={k}"
+    try:
+        out, n_common = compare_models(
+            [_load_model(p) for p in paths], names, designs, rewards, k, boot, seed
         )
-    y = rewards[common]
-    rng = np.random.default_rng(seed)
-    resamples = bootstrap_indices(len(common), boot, rng)
-    scores = []
-    for model, encoded in zip(loaded, trees, strict=True):
-        z = encode_means(model, [encoded[i] for i in common])
-        scores.append(latent_smoothness(z, y, k, resamples=resamples, rng=rng))
-    out = []
-    for name, path, score in zip(names, paths, scores, strict=True):
-        row = {"model": name, "path": None if path is None else str(path), **score.to_dict()}
-        if score is not scores[0]:
-            diff, ci = paired_difference(score, scores[0], y, resamples)
-            finite = [float(v) if np.isfinite(v) else None for v in (diff, *ci)]
-            row["spearman_minus_first"] = finite[0]
-            row["spearman_minus_first_ci"] = finite[1:]
-        out.append(row)
-    skipped = len(designs) - len(common)
+    except GlsoError as exc:
+        if str(exc).startswith("only "):
+            raise GlsoError(f"{db}: {exc} on {task}") from None
+        raise
+    for row, path in zip(out, paths, strict=True):
+        row["path"] = None if path is None else str(path)
+    skipped = len(designs) - n_common
     if as_json:
         print(
             json.dumps(
@@ -780,7 +497,7 @@ def latent_smoothness_cmd(
         return
     source = "all methods" if wanted is None else ", ".join(wanted)
     outside = f"; {skipped} outside a model's vocabulary" if skipped else ""
-    print(f"{task}: {len(common)} distinct valid designs ({source}{outside}), k = {k}, {boot} resamples")
+    print(f"{task}: {n_common} distinct valid designs ({source}{outside}), k = {k}, {boot} resamples")
     for row in out:
 
         def f(x: float | None, sign: str = "") -> str:

@@ -27,17 +27,14 @@ from typing import Any
 import torch
 
 from glso.errors import GlsoError
-from glso.model.vae import GraphVAE, VAEConfig
+from glso.model.config import ModelError, VAEConfig
+from glso.model.vae import GraphVAE
 from glso.output import atomic_write
 
 FORMAT = "glso-vae"
 VERSION = 1
 #: The shipped default model inside the package.
 SHIPPED_MODEL = "data/default_vae.pt"
-
-
-class ModelError(GlsoError):
-    """A model file is missing, malformed, or does not fit the data or grammar it is used with."""
 
 
 @dataclass
@@ -89,8 +86,9 @@ def resolve_model_path(path: str | os.PathLike[str] | None) -> Path:
     shipped = shipped_model_path()
     if shipped is None:
         raise ModelError(
-            "no model given and no default model is shipped with this glso; train one with "
-            "`glso train --data FILE -o model.pt` and pass --model model.pt"
+            "no model given and no default model is shipped with this glso; train one (docs/model.md) "
+            "and give its file as the model",
+            field="model",
         )
     return shipped
 

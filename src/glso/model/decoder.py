@@ -24,10 +24,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from glso.model.batching import TreeBatch
+from glso.model.config import MAX_NODES
 from glso.model.encoder import TreeGRU, run_levels
-
-#: The original's decode limit is 100 steps, i.e. 50 nodes.
-MAX_NODES = 50
 
 
 class TreeDecoder(nn.Module):

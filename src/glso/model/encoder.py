@@ -20,8 +20,7 @@ import torch
 from torch import nn
 
 from glso.model.batching import Level, TreeBatch
-
-READOUTS = ("sum", "average", "root")
+from glso.model.config import READOUTS
 
 
 class TreeGRU(nn.Module):

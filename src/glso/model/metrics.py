@@ -171,3 +171,66 @@ def design_tree(loaded: LoadedModel, graph) -> TreeInfo:
 
     parents, labels = encode_robot(build_robot(graph), loaded.vocabulary)
     return tree_info(parents, labels)
+
+
+SPLITS = ("held-out", "train", "all")
+
+
+def evaluate_on_data(
+    loaded: LoadedModel, data: Any, *, n: int = 1000, seed: int = 0, split: str | None = None
+) -> EvalResult:
+    """``evaluate`` on the designs of ``data`` (``glso.model.train.TrainingData``): for the model's
+    own training file (same fingerprint) its recorded held-out split by default, or ``split``
+    ``train`` or ``all``; another file whole. At most ``n`` designs (a subset drawn with ``seed``)
+    and ``n`` prior samples."""
+    from glso.errors import GlsoError
+    from glso.limits import check_seed
+    from glso.model.checkpoint import check_vocabulary
+
+    check_seed(seed)
+    if n < 1:
+        raise GlsoError(f"n {n}: must be at least 1", field="n")
+    if split not in (None, *SPLITS):
+        raise GlsoError(f"split: expected held-out, train or all, got {split!r}", field="split")
+    check_vocabulary(loaded, data.vocabulary, data.grammar_hash, f"the data {data.path}")
+    own = loaded.meta.get("data", {}).get("fingerprint") == data.fingerprint
+    if not own and split in ("held-out", "train"):
+        raise GlsoError(f"split {split}: {data.path} is not the file the model was trained on", field="split")
+    held = np.asarray(loaded.meta.get("holdout", []), dtype=np.int64) if own else np.zeros(0, np.int64)
+    split = split or ("held-out" if own else "all")
+    if split == "held-out":
+        idx = held
+        if len(idx) == 0:
+            raise GlsoError(
+                f"{data.path}: the model was trained on every design of this file (no held-out split)"
+            )
+    elif split == "train":
+        keep = np.ones(len(data), dtype=bool)
+        keep[held] = False
+        idx = np.flatnonzero(keep)
+    else:
+        idx = np.arange(len(data))
+    if len(idx) > n:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
+    return evaluate(
+        loaded,
+        [data.trees[i] for i in idx],
+        hashes=[data.hashes[i] for i in idx] if data.hashes is not None else None,
+        contacts=data.contacts[idx] if data.contacts is not None else None,
+        train_hashes=_train_hashes(loaded, data, own),
+        n_prior=n,
+        seed=seed,
+        split=split,
+    )
+
+
+def _train_hashes(loaded: LoadedModel, data: Any, own: bool) -> set[str]:
+    """The canonical hashes of the model's training designs (for novelty): stored in the model
+    file, else those of its own training file."""
+    stored = loaded.meta.get("train_hashes")
+    if stored is not None:
+        return {f"{int(h) & 0xFFFFFFFFFFFFFFFF:016x}" for h in stored.tolist()}
+    if own and data.hashes is not None:
+        held = set(int(i) for i in loaded.meta.get("holdout", []))
+        return {h for i, h in enumerate(data.hashes) if i not in held}
+    return set()

@@ -19,6 +19,7 @@ the agreement between prediction and reward is scored:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -154,9 +155,73 @@ def paired_difference(
     return a.spearman - b.spearman, _interval(diff)
 
 
+def compare_models(
+    models: list[Any],
+    names: list[str],
+    designs: list[str],
+    rewards: np.ndarray,
+    k: int,
+    boot: int,
+    seed: int,
+    source: str = "the designs",
+) -> tuple[list[dict[str, Any]], int]:
+    """Score each loaded model's latent smoothness on the same designs (design JSON texts) and
+        rewards: (one row per model, ``Smoothness.to_dict`` with the model's name, and for every model
+        after the first its Spearman difference to the first with a bootstrap interval; the number of
+        designs every model encodes). Designs outside a model's vocabulary are left out for all of them;
+        the bootstrap resamples are shared, so the differences are paired. ``source`` names the designs
+    in an error."""
+    from glso.design.design_file import loads_design
+    from glso.design.encoding import encode_robot
+    from glso.design.robot import build_robot
+    from glso.errors import GlsoError
+    from glso.limits import check_seed
+    from glso.model.batching import tree_info
+    from glso.model.metrics import encode_means
+
+    check_seed(seed)
+    if k < 1:
+        raise GlsoError(f"k {k}: must be at least 1", field="k")
+    if boot < 10:
+        raise GlsoError(f"boot {boot}: must be at least 10", field="boot")
+    trees: list[dict[int, Any]] = []
+    for model in models:
+        encoded = {}
+        for i, text in enumerate(designs):
+            try:
+                parents, labels = encode_robot(build_robot(loads_design(text).graph), model.vocabulary)
+            except GlsoError:  # a design outside this model's vocabulary
+                continue
+            encoded[i] = tree_info(parents, labels)
+        trees.append(encoded)
+    common = sorted(set.intersection(*(set(t) for t in trees)))
+    if len(common) <= k:
+        raise GlsoError(
+            f"{source}: only {len(common)} designs that every model encodes; need more than k={k}"
+        )
+    y = rewards[common]
+    rng = np.random.default_rng(seed)
+    resamples = bootstrap_indices(len(common), boot, rng)
+    scores = []
+    for model, encoded in zip(models, trees, strict=True):
+        z = encode_means(model, [encoded[i] for i in common])
+        scores.append(latent_smoothness(z, y, k, resamples=resamples, rng=rng))
+    out = []
+    for name, score in zip(names, scores, strict=True):
+        row = {"model": name, **score.to_dict()}
+        if score is not scores[0]:
+            diff, ci = paired_difference(score, scores[0], y, resamples)
+            finite = [float(v) if np.isfinite(v) else None for v in (diff, *ci)]
+            row["spearman_minus_first"] = finite[0]
+            row["spearman_minus_first_ci"] = finite[1:]
+        out.append(row)
+    return out, len(common)
+
+
 __all__ = [
     "Smoothness",
     "bootstrap_indices",
+    "compare_models",
     "duplicate_points",
     "latent_smoothness",
     "neighbour_weights",

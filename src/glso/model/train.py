@@ -20,17 +20,19 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from glso.limits import check_seed
+from glso.errors import GlsoError
+from glso.limits import check_threads
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
-from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
+from glso.model.checkpoint import FORMAT, VERSION, read_model_file, save_atomic
+from glso.model.config import ModelError, TrainConfig
 from glso.model.parallel import GradientGroup, step_generator
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 from glso.output import atomic_write
@@ -115,64 +117,6 @@ def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
         path=str(path),
         hashes=[f"{int(h):016x}" for h in ds.hashes],
     )
-
-
-SIBLING_ORDERS = ("canonical", "robot")
-
-
-@dataclass
-class TrainConfig:
-    """Optimisation settings; defaults are the original's (reference §6)."""
-
-    batch: int = 32
-    lr: float = 1e-3
-    lr_decay: float = 0.9
-    lr_every: int = 40_000
-    clip: float = 50.0
-    beta0: float = 0.0
-    beta_warmup: int = 40_000
-    beta_step: float = 0.002
-    beta_every: int = 2_000
-    beta_max: float = 1.0
-    gamma: float = 20.0
-    seed: int = 0
-    holdout: float = 0.05  # fraction of the data held out (at most holdout_max designs)
-    holdout_max: int = 2_000
-    bf16: bool = False
-    log_every: int = 50
-    checkpoint_every: int = 1_000
-    checkpoint_minutes: float = 5.0
-    #: "canonical": siblings sorted by ``canonical_sibling_order`` before training (glso's default; the
-    #: encoder cannot see sibling order, so the decoder should not have to guess it); "robot": the built
-    #: robot's breadth-first order, as the original trains.
-    sibling_order: str = "canonical"
-
-    def __post_init__(self) -> None:
-        check_seed(self.seed)
-        if self.sibling_order not in SIBLING_ORDERS:
-            raise ModelError(
-                f"sibling_order: expected one of {', '.join(SIBLING_ORDERS)}, got {self.sibling_order!r}"
-            )
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
-
-    def lr_at(self, step: int) -> float:
-        return self.lr * self.lr_decay ** (1 + step // self.lr_every)
-
-    def beta_at(self, step: int) -> float:
-        """beta used by update ``step`` (0-based): increments after updates k = beta_every, 2 beta_every, ...
-        with k >= beta_warmup and k <= step."""
-        if step < 1 or self.beta_every <= 0:
-            return min(self.beta_max, self.beta0)
-        first = max(self.beta_warmup, self.beta_every)
-        first = math.ceil(first / self.beta_every) * self.beta_every
-        n = 0 if step < first else (step - first) // self.beta_every + 1
-        return min(self.beta_max, self.beta0 + n * self.beta_step)
 
 
 def training_trees(data: TrainingData, sibling_order: str) -> list[TreeInfo]:
@@ -261,31 +205,51 @@ def train(
     progress: bool = True,
     on_log: Callable[[dict[str, Any]], None] | None = None,
     workers: int = 1,
+    given: Collection[str] = (),
+    threads: int | None = None,
 ) -> dict[str, Any]:
-    """Train (or resume) and write the checkpoint ``out``; returns the final checkpoint dictionary.
+    """Train (or resume) and write the checkpoint ``out``; returns the final checkpoint dictionary
+    with ``updates``, the number of updates this call made, added (not stored).
 
     ``steps`` is the total number of updates (a resumed run continues up to it); ``minutes`` bounds the
     wall time of this call. At least one of them must be given. ``workers`` > 1 shares each batch among
-    that many processes (``glso.model.parallel``: the same updates up to rounding).
+    that many processes (``glso.model.parallel``: the same updates up to rounding); ``threads`` sets
+    torch's CPU threads in this process (1..CPUs; None: torch's choice).
+
+    An existing ``out`` is continued only with ``resume``; a resumed run keeps its checkpoint's
+    settings, and ``given`` names the settings of ``cfg`` and ``model_config`` (fields, and ``ppn``)
+    the caller chose: one that differs from the checkpoint's is refused (``ModelError``). A resumed
+    run that is already at ``steps`` is left as it is (``updates`` 0).
     """
     if steps is None and minutes is None:
-        raise ModelError("give --steps or --minutes")
+        raise ModelError("give steps or minutes (or both)", field=("steps", "minutes"))
+    if steps is not None and steps < 1:
+        raise ModelError(f"steps {steps}: must be at least 1", field="steps")
+    if minutes is not None and not (math.isfinite(minutes) and minutes >= 0):
+        raise ModelError(f"minutes {minutes}: must be a finite number >= 0", field="minutes")
     if workers < 1:
-        raise ModelError(f"workers: expected at least 1, got {workers}")
+        raise ModelError(f"workers: expected at least 1, got {workers}", field="workers")
+    if threads is not None:
+        torch.set_num_threads(check_threads(threads))
     if data.vocabulary is None:
         # the model file must carry the vocabulary: load_model refuses one without it (no decoding)
         raise ModelError(f"{data.path or 'training data'}: no vocabulary (the labels cannot be decoded)")
     out = Path(out)
     log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
     if resume and not out.exists():
-        raise ModelError(f"{out}: cannot resume: no checkpoint there (leave out --resume to start one)")
+        raise ModelError(f"{out}: cannot resume: no checkpoint there (start one without resume)")
+    if out.exists() and not resume:
+        raise ModelError(f"{out}: exists; continue it with resume, or remove it", field="resume")
     if resume:
         ckpt = read_model_file(out)
+        trained_cfg, trained_mc = _checkpoint_configs(out, ckpt)
+        _check_resumable(out, trained_cfg, trained_mc, cfg, model_config, given)
+        if steps is not None and int(ckpt.get("step", 0)) >= steps:
+            return {**ckpt, "updates": 0}
         if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
             raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
-        # checkpoints written before sibling_order existed were trained in the robot's order
-        cfg = TrainConfig.from_dict({"sibling_order": "robot", **ckpt["train"]})
-        model = GraphVAE(VAEConfig.from_dict(ckpt["config"]))
+        cfg = trained_cfg
+        model = GraphVAE(trained_mc)
         model.load_state_dict(ckpt["model"])
         held = np.asarray(ckpt["holdout"], dtype=np.int64)
         keep = np.ones(len(data), dtype=bool)
@@ -316,6 +280,7 @@ def train(
     if resume and "optimizer" in ckpt:
         optimizer.load_state_dict(ckpt["optimizer"])
     step = int(ckpt["step"])
+    first_step = step
     elapsed0 = float(ckpt["elapsed_s"])
     contacts = torch.from_numpy(data.contacts) if data.contacts is not None else None
     use_ppn = model.predictor is not None and contacts is not None
@@ -415,14 +380,62 @@ def train(
         if group is not None:
             group.close(graceful=finished)
     save()
-    return ckpt
+    return {**ckpt, "updates": step - first_step}
+
+
+#: The settings a resumed run keeps from its checkpoint (TrainConfig fields; VAEConfig's below).
+RESUME_FIXED = (
+    "batch", "seed", "lr", "lr_every", "beta_warmup", "beta_every", "beta_step", "beta_max", "gamma",
+    "holdout", "bf16", "sibling_order",
+)  # fmt: skip
+RESUME_FIXED_MODEL = ("hidden", "latent", "readout", "ppn")
+
+
+def _checkpoint_configs(out: Path, ckpt: dict[str, Any]) -> tuple[TrainConfig, VAEConfig]:
+    """The training settings and the architecture a checkpoint was made with."""
+    try:
+        # checkpoints written before sibling_order existed were trained in the robot's order
+        cfg = TrainConfig.from_dict({"sibling_order": "robot", **ckpt["train"]})
+        return cfg, VAEConfig.from_dict(ckpt["config"])
+    except (KeyError, TypeError, ValueError, AttributeError, GlsoError) as exc:
+        raise ModelError(f"{out}: malformed model file: {' '.join(str(exc).split())}") from None
+
+
+def _check_resumable(
+    out: Path,
+    trained: TrainConfig,
+    trained_mc: VAEConfig,
+    cfg: TrainConfig | None,
+    mc: VAEConfig | None,
+    given: Collection[str],
+) -> None:
+    """Refuse a setting in ``given`` that disagrees with the checkpoint being resumed."""
+    cfg, mc = cfg or TrainConfig(), mc or VAEConfig()
+    for name in [*RESUME_FIXED_MODEL, *RESUME_FIXED]:
+        if name not in given or (name == "gamma" and not mc.ppn):
+            continue  # no property predictor trains with gamma 0 whatever gamma says
+        model_setting = name in RESUME_FIXED_MODEL
+        value = getattr(mc if model_setting else cfg, name)
+        then = getattr(trained_mc if model_setting else trained, name)
+        if name == "ppn" and not value and then:
+            raise ModelError(
+                f"ppn: {out} was trained with the property predictor; leave it out to resume", field="ppn"
+            )
+        if name == "bf16" and value and not then:
+            raise ModelError(f"bf16: {out} was trained without bf16; leave it out to resume", field="bf16")
+        if value == then or name in ("ppn", "bf16"):
+            continue
+        shown = f"{value:g}" if isinstance(value, float) else str(value)
+        was = f"{then:g}" if isinstance(then, float) else str(then)
+        raise ModelError(f"{name} {shown}: {out} was trained with {was}; leave it out to resume", field=name)
 
 
 def _diverged(out: Path, step: int, what: str) -> ModelError:
     """The error of a run whose numbers stopped being finite; what ``out`` holds is left as it was."""
     kept = f"{out} keeps its last checkpoint" if out.exists() else f"{out} was not written"
     return ModelError(
-        f"{out}: training diverged at step {step} ({what}); {kept} (try a lower --lr, or check the data)"
+        f"{out}: training diverged at step {step} ({what}); {kept} "
+        "(try a lower learning rate, or check the data)"
     )
 
 

@@ -8,8 +8,6 @@ Initialisation as the original: every 1-D parameter 0, every other Xavier-normal
 from __future__ import annotations
 
 import contextlib
-from dataclasses import asdict, dataclass, field
-from typing import Any
 
 import numpy as np
 import torch
@@ -17,50 +15,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from glso.model.batching import TreeBatch
-from glso.model.decoder import MAX_NODES, TreeDecoder
+from glso.model.config import VAEConfig
+from glso.model.decoder import TreeDecoder
 from glso.model.encoder import TreeEncoder
 from glso.model.predictor import PropertyPredictor
-
-
-@dataclass(frozen=True)
-class VAEConfig:
-    """Architecture. Defaults are GLSO's (hidden 450, latent 28, sum-of-leaves readout, PPN to 16)."""
-
-    vocab_size: int = 42
-    hidden: int = 450
-    latent: int = 28
-    readout: str = "sum"
-    body_labels: tuple[int, ...] = field(default_factory=tuple)
-    ppn: bool = True
-    contact_size: int = 16
-    ppn_width: int = 128
-    ppn_layers: int = 2
-    max_nodes: int = MAX_NODES
-
-    def __post_init__(self) -> None:
-        # A config read from a file is checked here once: every size a positive integer (not a bool),
-        # readout a string, ppn a bool (a damaged model file fails here, not in the middle of a decode).
-        sizes = ("vocab_size", "hidden", "latent", "contact_size", "ppn_width", "ppn_layers", "max_nodes")
-        for name in sizes:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not hasattr(value, "__index__") or value < 1:
-                raise ValueError(f"config.{name}: expected a positive integer, got {value!r}")
-        if not isinstance(self.readout, str):
-            raise ValueError(f"config.readout: expected a string, got {self.readout!r}")
-        if not isinstance(self.ppn, bool):
-            raise ValueError(f"config.ppn: expected true or false, got {self.ppn!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["body_labels"] = list(self.body_labels)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> VAEConfig:
-        known = {k: v for k, v in d.items() if k in cls.__dataclass_fields__}
-        if "body_labels" in known:
-            known["body_labels"] = tuple(int(v) for v in known["body_labels"])
-        return cls(**known)
 
 
 def init_parameters(module: nn.Module) -> None:
@@ -155,5 +113,5 @@ class GraphVAE(nn.Module):
     @torch.no_grad()
     def predict_contacts(self, mu: torch.Tensor | np.ndarray) -> np.ndarray:
         if self.predictor is None:
-            raise ValueError("this model has no property predictor (trained with --no-ppn)")
+            raise ValueError("this model has no property predictor (it was trained without one)")
         return self.predictor(torch.as_tensor(np.asarray(mu, dtype=np.float32))).numpy()
