@@ -566,7 +566,7 @@ def test_stop_after_stops_a_study_gracefully(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*args, "--stop-after", "0.1"])  # 6 s, a part of the 300 evaluations
     assert exc.value.code == STOPPED_EXIT
-    assert "study stopped (--stop-after 0.1): 1 of 1 run(s) unfinished" in capsys.readouterr().err
+    assert "study stopped (after 0.1 minutes): 1 of 1 run(s) unfinished" in capsys.readouterr().err
     with Store(db, create=False) as store:
         assert all(r.status == "running" and r.n_counted < 300 for r in store.list_runs())
     with pytest.raises(SystemExit) as exc:

@@ -33,42 +33,35 @@ the study exits with status 143; a rerun resumes every stopped run where it stop
 from __future__ import annotations
 
 import json
-import math
-import os
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from glso.errors import GlsoError
-from glso.limits import check_threads
 from glso.study import (
     RECENT_EVALUATIONS,
     STOPPED_EXIT,
     Job,
-    StudyStop,
-    build_jobs,
     check_jobs,
     job_progress,
-    load_plan,
-    no_repeats,
-    parse_method_sets,
     parse_seeds,
     parse_shard,
-    run_study,
-    select_shard,
     split_list,
+)
+from glso.study.conduct import (
+    GRID_SETTINGS,
+    OLD_DEFAULT_DB,
+    StudyConfig,
+    check_plan_alone,
+    conduct_study,
+    study_jobs,
 )
 
 from .app import app
-
-#: The same default database as ``glso optimize``, ``glso runs`` and ``glso report`` read.
-DEFAULT_STUDY_DB = Path("runs") / "glso.sqlite"
-DEFAULT_TASKS = "flat,frozen,ridged,wall"
-DEFAULT_METHODS = "glso,random,mcts,ghs,ga"
+from .evaluate import FIDELITY_REASON
+from .flags import flag
 
 
 class StudyView:
@@ -214,28 +207,37 @@ def _summary(outcomes: list[dict[str, Any]]) -> None:
     Console(width=max(100, Console().width)).print(table)
 
 
+_S = StudyConfig  # the defaults shown are the config dataclass's own
+
+
 @app.command("study")
 def study_cmd(
     ctx: typer.Context,
     tasks: Annotated[
         str, typer.Option("--tasks", help="Comma-separated tasks: names or task files (.toml).")
-    ] = DEFAULT_TASKS,
+    ] = ",".join(_S.tasks),
     methods: Annotated[
         str, typer.Option("--methods", help="Comma-separated methods; glso:MODEL uses another VAE.")
-    ] = DEFAULT_METHODS,
-    seeds: Annotated[str, typer.Option("--seeds", help="Seed count (3 = 0,1,2), list or range.")] = "3",
-    budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations per run.")] = 500,
-    fidelity: Annotated[str, typer.Option("--fidelity", "-f", help="paper, fast or smoke.")] = "paper",
-    db: Annotated[Path, typer.Option("--db", help="Results database (SQLite).")] = DEFAULT_STUDY_DB,
-    workers: Annotated[int, typer.Option("--workers", "-w", help="Runs in parallel (processes).")] = 1,
+    ] = ",".join(_S.methods),
+    seeds: Annotated[str, typer.Option("--seeds", help="Seed count (3 = 0,1,2), list or range.")] = str(
+        len(_S.seeds)
+    ),
+    budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations per run.")] = _S.budget,
+    fidelity: Annotated[
+        str, typer.Option("--fidelity", "-f", help=f"paper, fast or smoke. {FIDELITY_REASON}")
+    ] = _S.fidelity,
+    db: Annotated[Path, typer.Option("--db", help="Results database (SQLite).")] = _S.db,
+    workers: Annotated[
+        int, typer.Option("--workers", "-w", help="Runs in parallel (processes).")
+    ] = _S.workers,
     threads: Annotated[
         int | None, typer.Option("--threads", "-j", help="MPPI threads per run (default: CPUs / workers).")
-    ] = None,
-    model: Annotated[str | None, typer.Option("--model", help="VAE for glso (default: shipped).")] = None,
+    ] = _S.threads,
+    model: Annotated[str | None, typer.Option("--model", help="VAE for glso (default: shipped).")] = _S.model,
     sets: Annotated[list[str] | None, typer.Option("--set", help="METHOD.KEY=VALUE option.")] = None,
     max_stall: Annotated[
         int, typer.Option("--max-stall", help="Stop a run after this many uncounted records in a row.")
-    ] = 1000,
+    ] = _S.max_stall,
     plan: Annotated[
         Path | None,
         typer.Option("--plan", help="TOML study plan (\\[\\[grid]] tables) instead of the grid options."),
@@ -254,7 +256,7 @@ def study_cmd(
     ] = None,
     archive_every: Annotated[
         float, typer.Option("--archive-every", help="Minutes between archive passes.")
-    ] = 10.0,
+    ] = _S.archive_every,
     stop_after: Annotated[
         float | None,
         typer.Option(
@@ -264,123 +266,71 @@ def study_cmd(
     ] = None,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
-    from glso.control.fidelity import get_fidelity
-    from glso.control.task import task_argument
+    from glso.results.archive import PeriodicArchive
 
     if plan is not None:
-        grid_options = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "sets", "max_stall")
-        given = [
-            "--" + ("set" if name == "sets" else name.replace("_", "-"))
-            for name in grid_options
-            if getattr(ctx.get_parameter_source(name), "name", "DEFAULT") != "DEFAULT"
-        ]
-        if given:
-            raise GlsoError(f"--plan {plan}: the plan file defines the grid; drop {', '.join(given)}")
-    else:
-        task_list = [task_argument(t) for t in split_list(tasks, "tasks")]
-        method_list = split_list(methods, "methods")
-        seed_list = parse_seeds(seeds)
-        for items, what in ((task_list, "tasks"), (method_list, "methods"), (seed_list, "seeds")):
-            no_repeats(items, what)
-        get_fidelity(fidelity)
-    if budget < 1:
-        raise GlsoError("--budget must be at least 1")
-    if workers < 1:
-        raise GlsoError("--workers must be at least 1")
-    if threads is not None:
-        check_threads(threads)
-    if threads is None:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-    if max_stall < 1:
-        raise GlsoError("--max-stall must be at least 1")
-    if not (math.isfinite(archive_every) and archive_every > 0):
-        raise GlsoError("--archive-every must be a positive number of minutes")
-    if stop_after is not None and not (math.isfinite(stop_after) and stop_after > 0):
-        raise GlsoError("--stop-after must be a positive number of minutes")
-    if archive is not None and archive.exists() and not archive.is_dir():
-        raise GlsoError(f"--archive {archive}: not a directory")
-    part = parse_shard(shard) if shard is not None else None
-    if plan is not None:
-        jobs = load_plan(plan, db, threads)
-    else:
-        method_sets = parse_method_sets(sets, [m.partition(":")[0] for m in method_list] + method_list)
-        jobs = build_jobs(
-            task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
-        )
-    grid = len(jobs)
-    if part is not None:
-        jobs = select_shard(jobs, *part)
+        given = [flag(name) for name in GRID_SETTINGS if _given(ctx, name)]
+        check_plan_alone(plan, given)
+    config = StudyConfig(
+        tasks=tuple(split_list(tasks, "tasks")), methods=tuple(split_list(methods, "methods")),
+        seeds=tuple(parse_seeds(seeds)), budget=budget, fidelity=fidelity, model=model,
+        sets=tuple(sets or ()), max_stall=max_stall, plan=plan, db=db, workers=workers, threads=threads,
+        shard=parse_shard(shard) if shard is not None else None, archive=archive,
+        archive_every=archive_every, stop_after=stop_after,
+    )  # fmt: skip
+    jobs, grid = study_jobs(config)
     if status:
         print_status(jobs, db, as_json, workers)
         return
-    check_jobs(jobs)  # bad option values and models fail here, before any run starts
     if dry_run:
+        check_jobs(jobs)
         for job in jobs:
             opts = "" if not job.options else " " + json.dumps(job.options, sort_keys=True)
             print(f"{job.index:3d} {job.label} budget {job.budget} {job.fidelity}{opts}")
         return
-    old_default = Path("runs") / "study.sqlite"
-    if getattr(ctx.get_parameter_source("db"), "name", "") == "DEFAULT" and old_default.exists():
+    if not _given(ctx, "db") and OLD_DEFAULT_DB.exists():
         print(
-            f"note: {old_default} exists (glso study's default database before it became {db}); "
-            f"pass --db {old_default} to continue the study in it",
+            f"note: {OLD_DEFAULT_DB} exists (glso study's default database before it became {db}); "
+            f"pass --db {OLD_DEFAULT_DB} to continue the study in it",
             file=sys.stderr,
         )
-    db.parent.mkdir(parents=True, exist_ok=True)
-    archiver = None
-    if archive is not None:
-        from glso.results.archive import PeriodicArchive
-        from glso.results.store import Store
-
-        Store(db).close()  # a new study's database exists before the first pass reads it
-        archiver = PeriodicArchive(db, archive, archive_every * 60.0)
-        archiver.archive()  # a conflict with the archive stops the study before it runs anything
-        archiver.start()
-    live = sys.stdout.isatty() and not as_json
     if not as_json:
+        part = config.shard
         share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"
         print(
-            f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), {threads} MPPI thread(s) each)"
+            f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), "
+            f"{config.run_threads} MPPI thread(s) each)"
         )
-    stop = StudyStop()
-    timer = None
-    if stop_after is not None:
-        timer = threading.Timer(stop_after * 60.0, stop.request, args=(f"--stop-after {stop_after:g}",))
-        timer.daemon = True
-        timer.start()
-    with stop.on_sigterm():  # through the last archive pass, which a second SIGTERM must not cut
-        try:
-            view = StudyView(jobs, live and not as_json, quiet=as_json)
-            try:
-                outcomes = run_study(jobs, workers, view.event, stop=stop)
-            finally:
-                view.stop()
-        finally:
-            if timer is not None:
-                timer.cancel()
-            if archiver is not None:
-                actions = archiver.stop()
-                if not as_json:
-                    written = sum(a.action == "written" for a in actions)
-                    print(f"archived {len(actions)} run(s) into {archive} ({written} rewritten)")
+    view = StudyView(jobs, sys.stdout.isatty() and not as_json, quiet=as_json)
+    try:
+        result = conduct_study(config, jobs, view.event, archiver=PeriodicArchive)
+    finally:
+        view.stop()
+    if result.archived is not None and not as_json:
+        written = sum(a.action == "written" for a in result.archived)
+        print(f"archived {len(result.archived)} run(s) into {archive} ({written} rewritten)")
     if as_json:
-        print(json.dumps(outcomes, indent=1))
+        print(json.dumps(result.outcomes, indent=1))
     else:
-        _summary(outcomes)
-    errors = [] if as_json else [o for o in outcomes if o["status"] == "error"]  # JSON carries them
+        _summary(result.outcomes)
+    errors = [] if as_json else result.errors  # JSON carries them
     for o in errors:
         print(f"error: {o['label']}: {o['error']}", file=sys.stderr)
-    if stop.is_set():
-        left = [r for r in job_progress(jobs, db) if r["status"] not in ("done", "stalled")]
-        if left:
-            print(
-                f"study stopped ({stop.reason}): {len(left)} of {len(jobs)} run(s) unfinished "
-                f"(first: {left[0]['label']}); rerun to resume",
-                file=sys.stderr,
-            )
-            raise typer.Exit(STOPPED_EXIT)
+    if result.unfinished:
+        left = result.unfinished
+        print(
+            f"study stopped ({result.stop_reason}): {len(left)} of {len(jobs)} run(s) unfinished "
+            f"(first: {left[0]['label']}); rerun to resume",
+            file=sys.stderr,
+        )
+        raise typer.Exit(STOPPED_EXIT)
     if errors:
         raise typer.Exit(1)
+
+
+def _given(ctx: typer.Context, name: str) -> bool:
+    """Whether the command line set parameter ``name`` (rather than leaving its default)."""
+    return getattr(ctx.get_parameter_source(name), "name", "DEFAULT") not in ("DEFAULT", "DEFAULT_MAP")
 
 
 __all__ = ["StudyView", "study_cmd"]

@@ -2,8 +2,9 @@
 
 A study is the layer above ``glso.search``: its plan (``glso.study.plan``) lists the runs, each an
 ordinary resumable run of ``glso.search.runner``; ``glso.study.execute`` runs them, several at once in
-worker processes, and stops them gracefully; ``glso.study.progress`` says how far they have come and
-how long the rest will take. ``glso study`` is the command line over these pieces, and
+worker processes, and stops them gracefully; ``glso.study.conduct`` runs a whole study from its
+settings (``StudyConfig``: shard, archive, timer, SIGTERM); ``glso.study.progress`` says how far
+they have come and how long the rest will take. ``glso study`` is the command line over these pieces, and
 ``glso report`` (``glso.results.report``) draws the study's figures from the same database.
 
     from glso.study import build_jobs, run_study
@@ -13,6 +14,7 @@ how long the rest will take. ``glso study`` is the command line over these piece
         outcomes = run_study(jobs, workers=2)
 """
 
+from .conduct import StudyConfig, StudyResult, conduct_study, study_jobs
 from .execute import NOT_STARTED, ORPHAN_EXIT, STOPPED_EXIT, StudyStop, check_jobs, run_job, run_study
 from .plan import (
     PLAN_KEYS,
@@ -44,9 +46,12 @@ __all__ = [
     "RECENT_EVALUATIONS",
     "STOPPED_EXIT",
     "Job",
+    "StudyConfig",
+    "StudyResult",
     "StudyStop",
     "build_jobs",
     "check_jobs",
+    "conduct_study",
     "job_progress",
     "load_plan",
     "no_repeats",
@@ -59,4 +64,5 @@ __all__ = [
     "seconds_per_evaluation",
     "select_shard",
     "split_list",
+    "study_jobs",
 ]
