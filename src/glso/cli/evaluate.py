@@ -9,7 +9,6 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError, SimulationError
-from glso.limits import check_threads
 
 from .app import app
 
@@ -26,6 +25,12 @@ TerrainSeedOpt = Annotated[
     ),
 ]
 VIDEO_SUFFIXES = (".mp4", ".gif")
+#: Why the commands that simulate default to ``paper`` fidelity (issue: the cost against fast's).
+FIDELITY_REASON = (
+    "Default paper: RoboGrammar's MPPI schedule, the one scores are compared at; fast costs a quarter "
+    "and ranks designs nearly as well (docs/simulation.md), which is why the demo and the studies "
+    "here use it."
+)
 #: The first bytes of every .npy file.
 NPY_MAGIC = b"\x93NUMPY"
 
@@ -96,7 +101,7 @@ def evaluate_cmd(
     design: DesignArg,
     task: TaskOpt,
     fidelity: Annotated[
-        str, typer.Option("--fidelity", "-f", help="paper (RoboGrammar's schedule), fast or smoke.")
+        str, typer.Option("--fidelity", "-f", help=f"paper, fast or smoke. {FIDELITY_REASON}")
     ] = "paper",
     seed: Annotated[int, typer.Option("--seed", "-s", help="MPPI seed.")] = 0,
     threads: Annotated[
@@ -104,7 +109,12 @@ def evaluate_cmd(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     video: Annotated[
-        Path | None, typer.Option("--video", help="Write a video of the episode (.mp4 or .gif).")
+        Path | None,
+        typer.Option(
+            "--video",
+            help="Write a video of the episode (.mp4 or .gif): a frame per control step, in real time "
+            "(15 frames/s on the built-in tasks), as every glso video.",
+        ),
     ] = None,
     save_inputs: Annotated[
         Path | None,
@@ -135,8 +145,6 @@ def evaluate_cmd(
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
     _check_save_inputs(save_inputs)
-    if threads is not None:
-        check_threads(threads)
     if seeds is not None:
         from .study import parse_seeds
 

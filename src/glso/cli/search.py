@@ -12,9 +12,9 @@ from typing import Annotated, Any
 import typer
 
 from glso.errors import GlsoError
-from glso.limits import check_threads
 
 from .app import app
+from .evaluate import FIDELITY_REASON
 
 DEFAULT_DB = Path("runs") / "glso.sqlite"
 
@@ -44,6 +44,7 @@ class _Progress:
     """Live progress of a run: evaluations, best reward, rate and ETA (rich), or plain lines."""
 
     def __init__(self, run: Any, done: int, budget: int, live: bool) -> None:
+        self.run_id = run.id
         self.budget = budget
         self.start_done = done
         self.start = time.perf_counter()
@@ -108,54 +109,41 @@ def run_search(
     video: bool = True,
     quiet: bool = False,
     max_stall: int | None = None,
-) -> dict[str, Any]:
-    """Run or resume a search and write its best design; the shared body of optimize and demo."""
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner, best_design_files
+) -> Any:
+    """Run or resume a search with progress lines (``glso.search.session``); optimize's and demo's."""
+    from glso.search.runner import RunConfig
+    from glso.search.session import search_into
 
-    config = RunConfig(
-        method=method,
-        task=task,
-        budget=budget,
-        seed=seed,
-        fidelity=fidelity,
-        model=model,
-        options=options,
-        threads=threads,
-    )
-    # the settings are checked (and a model loaded) before the database is created or touched
-    runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
-    with Store(db) as store:
-        store.check_intact()  # damage found now, not after the run's row is written
-        runner.store = store
-        existing = store.find_run(runner.run_spec)
-        done = 0 if existing is None else existing.n_counted
-        run, _ = runner.open()
-        if not quiet:
-            if existing is None:
-                print(f"run {run.id} ({run.label}) started in {db}")
-            elif done >= run.budget or run.status != "running":
-                print(f"run {run.id} ({run.label}) is already {run.status}: {done}/{run.budget} evaluations")
-            else:
-                print(f"run {run.id} ({run.label}): resuming after {done}/{run.budget} evaluations")
-        progress = _Progress(run, done, run.budget, live=not quiet and sys.stdout.isatty())
-        runner.on_record = progress if not quiet else None
-        try:
-            result = runner.run()
-        except KeyboardInterrupt:
+    config = RunConfig(method, task, budget, seed, fidelity, model, options, threads)
+    shown: list[_Progress] = []
+
+    def opened(run: Any, done: int, new: bool) -> None:
+        if new:
+            print(f"run {run.id} ({run.label}) started in {db}")
+        elif done >= run.budget or run.status != "running":
+            print(f"run {run.id} ({run.label}) is already {run.status}: {done}/{run.budget} evaluations")
+        else:
+            print(f"run {run.id} ({run.label}): resuming after {done}/{run.budget} evaluations")
+        shown.append(_Progress(run, done, run.budget, live=sys.stdout.isatty()))
+
+    extra = {} if max_stall is None else {"max_stall": max_stall}
+    try:
+        return search_into(
+            db, config, video=video, on_open=None if quiet else opened,
+            on_record=None if quiet else (lambda *args: shown[0](*args)), **extra,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        if shown:
+            shown[0].stop()
+            print(f"interrupted; rerun the same command to resume run {shown[0].run_id}", file=sys.stderr)
+        raise typer.Exit(130) from None
+    finally:
+        for progress in shown:
             progress.stop()
-            print(f"interrupted; rerun the same command to resume run {run.id}", file=sys.stderr)
-            raise typer.Exit(130) from None
-        finally:
-            progress.stop()
-        run = result.run
-        out_dir = Path(db).parent / run.label
-        files = best_design_files(store, run, out_dir, video=video)
-    return {"result": result, "run": run, "files": files, "out_dir": out_dir}
 
 
-def _print_outcome(outcome: dict[str, Any]) -> None:
-    result, run, files = outcome["result"], outcome["run"], outcome["files"]
+def _print_outcome(outcome: Any) -> None:
+    result, run, files = outcome.result, outcome.run, outcome.files
     seconds = sum(r.seconds for r in result.records)
     repeats = sum(r.repeat for r in result.records)
     uncounted = sum((not r.counted) and (not r.repeat) for r in result.records)
@@ -206,7 +194,9 @@ def optimize_cmd(
     ],
     budget: Annotated[int, typer.Option("--budget", "-n", help="Evaluations (designs simulated) to spend.")],
     seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
-    fidelity: Annotated[str, typer.Option("--fidelity", "-f", help="paper, fast or smoke.")] = "paper",
+    fidelity: Annotated[
+        str, typer.Option("--fidelity", "-f", help=f"paper, fast or smoke. {FIDELITY_REASON}")
+    ] = "paper",
     model: Annotated[
         str | None,
         typer.Option(
@@ -222,7 +212,12 @@ def optimize_cmd(
         typer.Option("--domain-reduction/--no-domain-reduction", help="glso: sequential domain reduction."),
     ] = True,
     init: Annotated[
-        int | None, typer.Option("--init", help="glso, glso-turbo: random initial points (default 50).")
+        int | None,
+        typer.Option(
+            "--init",
+            help="glso, glso-turbo: random initial points before the BO (default 50, GLSO's; the demo "
+            "uses 20 so that its short run reaches the BO phase).",
+        ),
     ] = None,
     sets: Annotated[
         list[str] | None, typer.Option("--set", help="Method option KEY=VALUE (see docs/search.md).")
@@ -525,8 +520,6 @@ def report_cmd(
     from glso.results.store import Store
 
     _load_task_files(task_files)
-    if threads is not None:
-        check_threads(threads)
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: exists and is not a directory")
@@ -589,19 +582,29 @@ def demo_cmd(
     ] = None,
     seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
     threads: Annotated[int | None, typer.Option("--threads", "-j", help="MPPI threads.")] = None,
+    init: Annotated[
+        int,
+        typer.Option(
+            "--init",
+            help="Random initial points before the BO. Default 20, not GLSO's 50 (glso optimize's "
+            "default), so that the demo's short run reaches the BO phase.",
+        ),
+    ] = DEMO_GLSO_INIT,
     fidelity: Annotated[str, typer.Option("--fidelity", hidden=True)] = "fast",
 ) -> None:
-    """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes)."""
+    """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes).
+
+    fast, not paper as glso optimize: a quarter of the cost, so that the demo ends in minutes."""
     from glso.results.plots import best_so_far, plot_best_so_far
     from glso.search.latent_bo import shipped_model_path
 
     options: dict[str, Any] = {}
     if shipped_model_path() is not None:
         method = "glso"
-        options = {"init": DEMO_GLSO_INIT}
+        options = {"init": init}
         print(
             "demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, "
-            f"{fidelity} fidelity; {DEMO_GLSO_INIT} initial random points instead of GLSO's 50, "
+            f"{fidelity} fidelity; {init} initial random points instead of GLSO's 50, "
             "so the BO phase shows"
         )
     else:
@@ -623,13 +626,13 @@ def demo_cmd(
         options=options,
     )
     _print_outcome(outcome)
-    records = [r for r in outcome["result"].records if r.counted]
+    records = [r for r in outcome.result.records if r.counted]
     curve = plot_best_so_far(
-        {outcome["run"].series: [best_so_far([r.reward for r in records])]},
-        outcome["out_dir"] / "curve.png",
+        {outcome.run.series: [best_so_far([r.reward for r in records])]},
+        outcome.out_dir / "curve.png",
         title=f"flat ({fidelity} fidelity)",
     )
-    files = outcome["files"]
+    files = outcome.files
     print("where to look:")
     print(f"  best design: {files.get('json', '-')}")
     print(f"  its gait:    {files.get('video', '- (no video)')}")

@@ -167,12 +167,12 @@ class Runner:
         from glso.grammar.loader import load_grammar
 
         if config.budget < 1:
-            raise SearchError("--budget must be at least 1")
+            raise SearchError("budget must be at least 1", field="budget")
         check_seed(config.seed)  # before anything (the run's row) is made
         if config.threads is not None:
             check_threads(config.threads)
         if max_stall < 1:
-            raise SearchError("--max-stall must be at least 1")
+            raise SearchError("max_stall must be at least 1", field="max_stall")
         self.store = store
         self.config = config
         self.spec: MethodSpec = get_method(config.method)
@@ -194,7 +194,9 @@ class Runner:
 
             self.decoder, self.model_label, self.model_path = resolve_decoder(config.model, self.grammar)
         elif not self.spec.uses_model and config.model:
-            raise SearchError(f"method {self.spec.name!r} does not use a model; drop --model")
+            raise SearchError(
+                f"method {self.spec.name!r} does not use a model; leave model out", field="model"
+            )
         from glso.results.store import RunSpec
 
         self.run_spec = RunSpec(
@@ -472,8 +474,9 @@ def best_design_files(
             else:
                 prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
                 video_result = render.record_controls(
-                    prepared.sim, inputs.T, out / "best.mp4", steps_per_control=task.interval
-                )
+                    prepared.sim, inputs.T, out / "best.mp4", steps_per_control=task.interval,
+                    fps=1.0 / (task.interval * task.time_step),  # a frame per control step, as evaluate
+                )  # fmt: skip
                 result["video"] = video_result.path
     except GlsoError as exc:
         result["warnings"].append(f"rendering failed ({exc}); video skipped")
