@@ -55,6 +55,9 @@ def test_train_defaults_are_the_config_dataclasses():
 
 
 def test_study_defaults_are_study_configs_and_fidelities_agree():
+    import inspect
+
+    from glso.control.evaluate import evaluate
     from glso.search.runner import DEFAULT_MAX_STALL, RunConfig
     from glso.study import StudyConfig
 
@@ -66,11 +69,17 @@ def test_study_defaults_are_study_configs_and_fidelities_agree():
         assert study[name].default == getattr(config, name), name
     # one default fidelity and stall limit for every command that runs searches or episodes
     assert params("optimize")["fidelity"].default == RunConfig.fidelity == config.fidelity == "paper"
-    assert params("evaluate")["fidelity"].default == "paper"
+    library = inspect.signature(evaluate).parameters
+    for name in ("fidelity", "seed", "invalid_policy"):
+        assert params("evaluate")[name].default == library[name].default, name
     assert params("optimize")["max_stall"].default == DEFAULT_MAX_STALL == config.max_stall
     # and the help says why
     assert "RoboGrammar's MPPI schedule" in params("evaluate")["fidelity"].help
-    assert "GLSO's" in params("optimize")["init"].help and "BO phase" in params("demo")["init"].help
+    assert (
+        "GLSO's" in params("optimize")["init"].help
+        and "BO phase" in params("demo")["init"].help
+        and params("demo")["init"].default == 20
+    )
 
 
 def test_library_errors_name_the_setting_and_the_cli_the_flag(capsys):

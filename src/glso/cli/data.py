@@ -148,48 +148,17 @@ def _load(path: Path):
     return load_dataset(path)
 
 
-def _in_filter_order(collection: dict) -> dict[str, int]:
-    counts = dict(collection.get("rejections", {}))
-    order = (collection.get("filters") or {}).get("order", [])
-    out = {reason: counts.pop(reason) for reason in order if reason in counts}
-    out.update(sorted(counts.items()))
-    return out
-
-
 @dataset_app.command("info")
 def dataset_info(
     file: Annotated[Path, typer.Argument(help="Dataset file.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Size, unique designs, label and node-count histograms, rejection counts."""
+    from glso.data.store import dataset_summary
+
     ds = _load(file)
     vocab = ds.vocabulary
-    collection = ds.metadata.get("collection", {})
-    labels = ds.label_histogram()
-    nodes = ds.node_count_histogram()
-    summary = {
-        "file": str(file),
-        "format": ds.metadata.get("format"),
-        "version": ds.metadata.get("version"),
-        "kind": ds.kind,
-        "designs": len(ds),
-        "unique": ds.unique_count(),
-        "vocabulary": vocab.size,
-        "vocabulary_numbering": vocab.numbering,
-        "has_contacts": ds.has_contacts,
-        "grammar": ds.metadata.get("grammar"),
-        "seed": collection.get("seed"),
-        "workers": collection.get("workers"),
-        "attempts": collection.get("attempts"),
-        "rejections": _in_filter_order(collection),
-        "label_histogram": [int(c) for c in labels],
-        "node_count_histogram": {str(k): v for k, v in nodes.items()},
-        "links": {
-            "min": int(ds.node_counts().min()) if len(ds) else 0,
-            "mean": float(ds.node_counts().mean()) if len(ds) else 0.0,
-            "max": int(ds.node_counts().max()) if len(ds) else 0,
-        },
-    }
+    summary = dataset_summary(ds, file)
     if as_json:
         print(json.dumps(summary))
         return
@@ -217,13 +186,13 @@ def dataset_info(
     table = Table(title="node counts")
     table.add_column("links", justify="right")
     table.add_column("designs", justify="right")
-    for k, v in nodes.items():
-        table.add_row(str(k), str(v))
+    for k, v in summary["node_count_histogram"].items():
+        table.add_row(k, str(v))
     console.print(table)
     table = Table(title="labels")
     for col in ("label", "link x joint", "count"):
         table.add_column(col)
-    for label, count in enumerate(labels):
+    for label, count in enumerate(summary["label_histogram"]):
         if count:
             table.add_row(str(label), vocab.describe(label), str(int(count)))
     console.print(table)

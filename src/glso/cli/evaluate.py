@@ -31,8 +31,6 @@ FIDELITY_REASON = (
     "and ranks designs nearly as well (docs/simulation.md), which is why the demo and the studies "
     "here use it."
 )
-#: The first bytes of every .npy file.
-NPY_MAGIC = b"\x93NUMPY"
 
 
 def _load(design: Path) -> Any:
@@ -67,33 +65,6 @@ def _check_save_inputs(path: Path | None) -> None:
         raise GlsoError(f"--save-inputs: {path}: is a directory, expected a .npy file name")
     if path.suffix != ".npy":
         raise GlsoError(f"--save-inputs: {path}: expected a .npy file name")
-
-
-def _write_video(robot: Any, task: Any, inputs: Any, path: Path) -> float:
-    """Replay ``inputs`` while filming them with the tracking camera; returns the replayed reward.
-
-    One frame per control step (16 physics steps = 1/15 s), written at 15 frames/s: real time. The
-    replay is the exact open-loop replay, so the filmed episode is the evaluated one.
-    """
-    from glso.control.evaluate import quiet_mujoco_warnings, replay_episode_of
-    from glso.sim import render
-
-    fps = 1.0 / (task.interval * task.time_step)
-    frames: list[Any] = []
-
-    def on_step(model: Any, data: Any, j: int) -> None:
-        if not frames:
-            frames.append(render.Frames(model))
-            frames.append(render.VideoWriter(path, fps=fps))
-        frames[1].append(frames[0].render(data))
-
-    try:
-        with quiet_mujoco_warnings():
-            episode, _ = replay_episode_of(robot, task, inputs, on_step=on_step)
-    finally:
-        for item in reversed(frames):
-            item.close()
-    return episode.score
 
 
 @app.command("evaluate")
@@ -140,21 +111,19 @@ def evaluate_cmd(
 
     from glso.control.evaluate import evaluate
     from glso.control.fidelity import get_fidelity
+    from glso.control.recording import film_inputs
 
     fid = get_fidelity(fidelity)
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
     _check_save_inputs(save_inputs)
     if seeds is not None:
-        from .study import parse_seeds
+        from glso.study import parse_seeds
 
         if video is not None or save_inputs is not None or seed != 0:
             raise GlsoError("--seeds runs several episodes; --seed, --video and --save-inputs are for one")
         seed_list = parse_seeds(seeds.strip())
-        if len(set(seed_list)) != len(seed_list):
-            raise GlsoError(f"--seeds {seeds!r}: a seed twice gives the same episode twice; name each once")
-        robot = _load(design)
-        _evaluate_seeds(design, robot, the_task, fid, seed_list, threads, invalid_policy, as_json)
+        _evaluate_seeds(design, _load(design), the_task, fid, seed_list, threads, invalid_policy, as_json)
         return
     robot = _load(design)
     if as_json:
@@ -181,7 +150,7 @@ def evaluate_cmd(
         save_inputs.parent.mkdir(parents=True, exist_ok=True)
         np.save(save_inputs, result.inputs)
     if video is not None and result.inputs is not None:
-        _write_video(robot, the_task, result.inputs, video)
+        film_inputs(robot, the_task, result.inputs, video)
     if as_json:
         out = result.to_dict()
         out["design"] = str(design)
@@ -207,22 +176,6 @@ def evaluate_cmd(
         print(f"video written to {video}")
 
 
-def seed_spread(rewards: list[float | None]) -> dict[str, Any]:
-    """Mean, standard deviation (n - 1), min and max of the valid rewards of several MPPI seeds."""
-    import numpy as np
-
-    valid = np.array([r for r in rewards if r is not None], dtype=float)
-    out: dict[str, Any] = {"n": len(rewards), "n_valid": int(valid.size)}
-    if valid.size:
-        out.update(
-            mean=float(valid.mean()),
-            std=float(valid.std(ddof=1)) if valid.size > 1 else 0.0,
-            min=float(valid.min()),
-            max=float(valid.max()),
-        )
-    return out
-
-
 def _evaluate_seeds(
     design: Path,
     robot: Any,
@@ -234,17 +187,15 @@ def _evaluate_seeds(
     as_json: bool,
 ) -> None:
     """``glso evaluate --seeds``: one MPPI episode per seed, then the spread of the scores."""
-    from glso.control.evaluate import evaluate
+    from glso.control.spread import evaluate_seeds
 
-    results = []
-    for seed in seeds:
-        result = evaluate(robot, task, fid, seed, threads, invalid_policy)
-        results.append(result)
+    def shown(seed: int, result: Any) -> None:
         if not as_json:
-            shown = "invalid" if not result.valid else f"reward {result.reward:.4f}"
-            print(f"{design.name} on {result.task} [{result.fidelity}, seed {seed}]: {shown}; "
+            verdict = "invalid" if not result.valid else f"reward {result.reward:.4f}"
+            print(f"{design.name} on {result.task} [{result.fidelity}, seed {seed}]: {verdict}; "
                   f"{result.seconds:.1f} s")  # fmt: skip
-    spread = seed_spread([r.reward if r.valid else None for r in results])
+
+    results, spread = evaluate_seeds(robot, task, fid, seeds, threads, invalid_policy, on_result=shown)
     if as_json:
         out = {"design": str(design), "task": task.name, "fidelity": fid.name, "seeds": seeds, **spread}
         out["results"] = [r.to_dict() for r in results]
@@ -258,23 +209,6 @@ def _evaluate_seeds(
         f"(sd; min {spread['min']:.4f}, max {spread['max']:.4f}) over {spread['n_valid']} of "
         f"{len(seeds)} seed(s)"
     )
-
-
-def _load_inputs(path: Path):
-    import numpy as np
-
-    if not path.exists():
-        raise GlsoError(f"{path}: no such file")
-    if path.is_dir():
-        raise GlsoError(f"{path}: is a directory, expected a .npy input array")
-    with path.open("rb") as fh:
-        magic = fh.read(len(NPY_MAGIC))
-    if magic != NPY_MAGIC:
-        raise GlsoError(f"{path}: not a .npy input array (saved by `glso evaluate --save-inputs`)")
-    try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise GlsoError(f"{path}: not a .npy input array ({exc})") from None
 
 
 @app.command("replay")
@@ -294,10 +228,11 @@ def replay_cmd(
     import time
 
     from glso.control.evaluate import check_inputs, quiet_mujoco_warnings, replay_episode_of
+    from glso.control.recording import film_inputs, load_inputs
 
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
-    arr = _load_inputs(inputs)
+    arr = load_inputs(inputs)
     robot = _load(design)
     try:
         arr = check_inputs(arr, robot.n_dofs)
@@ -305,13 +240,11 @@ def replay_cmd(
         raise SimulationError(f"{inputs}: {exc}") from None
     start = time.perf_counter()
     if video is not None:
-        reward = _write_video(robot, the_task, arr, video)
-        steps = arr.shape[1] * the_task.interval
-        stable = reward == reward
+        episode = film_inputs(robot, the_task, arr, video)
     else:
         with quiet_mujoco_warnings():
             episode, _ = replay_episode_of(robot, the_task, arr)
-        reward, steps, stable = episode.score, episode.physics_steps, episode.stable
+    reward, steps, stable = episode.score, episode.physics_steps, episode.stable
     seconds = time.perf_counter() - start
     if as_json:
         out = {

@@ -586,7 +586,7 @@ def demo_cmd(
         int,
         typer.Option(
             "--init",
-            help="Random initial points before the BO. Default 20, not GLSO's 50 (glso optimize's "
+            help="Random initial points before the BO: fewer than GLSO's 50 (glso optimize's "
             "default), so that the demo's short run reaches the BO phase.",
         ),
     ] = DEMO_GLSO_INIT,

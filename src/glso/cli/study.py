@@ -294,18 +294,25 @@ def study_cmd(
             f"pass --db {OLD_DEFAULT_DB} to continue the study in it",
             file=sys.stderr,
         )
-    if not as_json:
-        part = config.shard
-        share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"
-        print(
-            f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), "
-            f"{config.run_threads} MPPI thread(s) each)"
-        )
-    view = StudyView(jobs, sys.stdout.isatty() and not as_json, quiet=as_json)
+    views: list[StudyView] = []
+
+    def start() -> None:
+        if not as_json:
+            part = config.shard
+            share = "" if part is None else f" (shard {part[0]}/{part[1]} of a {grid}-run grid)"
+            print(
+                f"study: {len(jobs)} runs{share} into {db} ({workers} worker(s), "
+                f"{config.run_threads} MPPI thread(s) each)"
+            )
+        views.append(StudyView(jobs, sys.stdout.isatty() and not as_json, quiet=as_json))
+
     try:
-        result = conduct_study(config, jobs, view.event, archiver=PeriodicArchive)
+        result = conduct_study(
+            config, jobs, lambda *event: views[0].event(*event), archiver=PeriodicArchive, on_start=start
+        )
     finally:
-        view.stop()
+        for view in views:
+            view.stop()
     if result.archived is not None and not as_json:
         written = sum(a.action == "written" for a in result.archived)
         print(f"archived {len(result.archived)} run(s) into {archive} ({written} rewritten)")

@@ -175,6 +175,40 @@ class Dataset:
         return {int(k): int(v) for k, v in enumerate(counts) if v}
 
 
+def dataset_summary(ds: Dataset, file: str | os.PathLike[str]) -> dict[str, Any]:
+    """What ``glso dataset info`` shows: size, unique designs, vocabulary, grammar, collection
+    settings, rejection counts in filter order, label and node-count histograms, links per design."""
+    collection = ds.metadata.get("collection", {})
+    counts = dict(collection.get("rejections", {}))
+    order = (collection.get("filters") or {}).get("order", [])
+    rejections = {reason: counts.pop(reason) for reason in order if reason in counts}
+    rejections.update(sorted(counts.items()))
+    links = ds.node_counts()
+    return {
+        "file": str(file),
+        "format": ds.metadata.get("format"),
+        "version": ds.metadata.get("version"),
+        "kind": ds.kind,
+        "designs": len(ds),
+        "unique": ds.unique_count(),
+        "vocabulary": ds.vocabulary.size,
+        "vocabulary_numbering": ds.vocabulary.numbering,
+        "has_contacts": ds.has_contacts,
+        "grammar": ds.metadata.get("grammar"),
+        "seed": collection.get("seed"),
+        "workers": collection.get("workers"),
+        "attempts": collection.get("attempts"),
+        "rejections": rejections,
+        "label_histogram": [int(c) for c in ds.label_histogram()],
+        "node_count_histogram": {str(k): v for k, v in ds.node_count_histogram().items()},
+        "links": {
+            "min": int(links.min()) if len(ds) else 0,
+            "mean": float(links.mean()) if len(ds) else 0.0,
+            "max": int(links.max()) if len(ds) else 0,
+        },
+    }
+
+
 def hash_to_int(hex_hash: str) -> int:
     return int(hex_hash, 16)
 
@@ -454,6 +488,7 @@ __all__ = [
     "DatasetError",
     "Ragged",
     "concatenate",
+    "dataset_summary",
     "from_records",
     "load_dataset",
     "read_npz",

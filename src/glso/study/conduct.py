@@ -149,11 +149,13 @@ def conduct_study(
     jobs: list[Job],
     on_event: Callable[..., None] | None = None,
     archiver: Callable[[Path, Path, float], Archiver] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> StudyResult:
     """Run ``jobs`` (``study_jobs(config)``) with the archive, the timer and SIGTERM around them.
 
     ``archiver(db, folder, every_s)`` makes the archiver of ``config.archive`` (required with it);
-    ``on_event`` receives the runs' progress events (``run_study``)."""
+    ``on_start()`` is called once every job is checked and the first archive pass is written, before
+    the first run; ``on_event`` receives the runs' progress events (``run_study``)."""
     from glso.results.store import Store
 
     check_jobs(jobs)  # bad option values and models fail here, before any run starts
@@ -166,6 +168,8 @@ def conduct_study(
         keeper = archiver(config.db, config.archive, config.archive_every * 60.0)
         keeper.archive()  # a conflict with the archive stops the study before it runs anything
         keeper.start()
+    if on_start is not None:
+        on_start()
     stop = StudyStop()
     timer = None
     if config.stop_after is not None:
