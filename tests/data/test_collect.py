@@ -206,8 +206,13 @@ def test_a_hopeless_collection_stops_with_the_reason(tmp_path, monkeypatch):
     import glso.data.collect as collect_module
 
     monkeypatch.setattr(collect_module, "MAX_CONSECUTIVE_REJECTIONS", 300)
-    with pytest.raises(GlsoError, match=r"300 attempts in a row .*too_few_links.*--min-links \(now 500\)"):
+    with pytest.raises(
+        GlsoError, match=r"300 attempts in a row .*too_few_links.*lower min_links \(now 500\)"
+    ) as exc:
         collect(tmp_path / "none.npz", CollectSpec(n=2, seed=0, workers=1, min_links=500), in_process=True)
+    from glso.cli.flags import flag_message
+
+    assert flag_message(exc.value).endswith("lower --min-links (now 500)")  # as the command line shows it
 
 
 def test_collection_xml_is_elementtrees_text(grammar):

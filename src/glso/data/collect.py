@@ -164,7 +164,8 @@ def _hopeless(stats: ChunkStats, before: dict[str, int], spec: CollectSpec) -> G
     }.get(reason, "the designs fail the physics filters")
     return GlsoError(
         f"no design passed the filters in {MAX_CONSECUTIVE_REJECTIONS} attempts in a row "
-        f"({count} rejected as {reason}): {hint}"
+        f"({count} rejected as {reason}): {hint}",
+        field="min_links" if reason == "too_few_links" else None,
     )
 
 
