@@ -28,7 +28,7 @@ class LatentRandom(Searcher):
     def __init__(self, context: SearchContext) -> None:
         super().__init__(context)
         if context.decoder is None:
-            raise SearchError("the latent-random method needs a latent decoder (--model)")
+            raise SearchError("the latent-random method needs a latent decoder (a model)", field="model")
         self.decoder: LatentDecoder = context.decoder
         bound = LatentRandomOptions.from_dict(context.options).bound
         dim = int(self.decoder.latent_dim)
