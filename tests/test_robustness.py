@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import warnings
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -12,7 +13,15 @@ import numpy as np
 import pytest
 
 from glso.cli import main
-from glso.limits import MAX_SEED, OptionError, check_seed, check_threads, machine_cpus
+from glso.limits import (
+    MAX_SEED,
+    MAX_THREADS,
+    OptionError,
+    ThreadWarning,
+    check_seed,
+    check_threads,
+    machine_cpus,
+)
 
 FLAT = "0,12,7,1,12,3,10,1,3,1,12,12,1,3,10,2,16,8,1,3,12,4,1,3,2,12,18,9,18,8,5,5,1,12,6,3"
 
@@ -53,6 +62,18 @@ def test_thread_counts_are_checked_against_this_machine():
     for bad in (0, -3, machine_cpus() + 1, 1000):
         with pytest.raises(OptionError, match="--threads"):
             check_threads(bad)
+
+
+def test_reproducing_stored_work_may_use_more_threads_than_this_machine_with_a_warning():
+    more = machine_cpus() + 1
+    with pytest.warns(ThreadWarning, match=f"--threads {more}: more than the {machine_cpus()} CPU"):
+        assert check_threads(more, reproduce=True) == more
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # within the machine: no warning
+        assert check_threads(machine_cpus(), reproduce=True) == machine_cpus()
+    for bad in (0, -1, MAX_THREADS + 1, True, 2.0):
+        with pytest.raises(OptionError, match="--threads"):
+            check_threads(bad, reproduce=True)
 
 
 def test_sample_negative_seed_is_not_seed_one(tmp_path, capsys):

@@ -7,11 +7,16 @@ One rule each, checked here and nowhere else (the command line and the Python AP
   ``SeedSequence``, ``random.Random`` (which would silently use ``abs(seed)``, making -1 the same as
   1), torch's ``manual_seed`` and the MPPI sampler's 64-bit stream keys (a seed plus the samples
   drawn so far); booleans are not seeds.
-* a **thread count** (MPPI rollout threads, torch threads) is an integer ``1 <= n <= cpus``,
-  ``cpus`` being ``os.cpu_count()`` of the machine that runs the work: the check runs in the
-  process that does the work (for ``glso study --workers``, each run's threads are checked against
-  the machine it runs on). More threads than CPUs only make a run slower (the threads take turns),
-  so it is refused rather than accepted silently.
+* a **thread count** (MPPI rollout threads, torch threads) for new work is an integer
+  ``1 <= n <= cpus``, ``cpus`` being ``os.cpu_count()`` of the machine that runs the work: the check
+  runs in the process that does the work (for ``glso study --workers``, each run's threads are
+  checked against the machine it runs on). More threads than CPUs only make a run slower (the
+  threads take turns), so it is refused rather than accepted silently.
+* a thread count that **reproduces** stored work (``glso runs verify`` evaluating a record again
+  with the thread count it was made with: an MPPI result depends on it, so no other count can
+  reproduce it) may exceed ``cpus``: the record was made on a larger machine, and taking turns
+  changes the time, not the result. It is then accepted with one ``ThreadWarning`` line; above
+  ``MAX_THREADS`` (no machine glso runs on; a damaged value) it is refused as well.
 
 Both raise ``OptionError`` (a ``GlsoError``) with a one-line message that names the option.
 """
@@ -19,16 +24,24 @@ Both raise ``OptionError`` (a ``GlsoError``) with a one-line message that names 
 from __future__ import annotations
 
 import os
+import warnings
 from typing import Any
 
 from glso.errors import GlsoError
 
 #: Largest seed: the range of a 32-bit unsigned integer, what every seeded generator takes as is.
 MAX_SEED = 2**32 - 1
+#: Largest thread count even for reproducing stored work: far above the machines glso runs on, so a
+#: count beyond it is a damaged value (each thread gets its own ``MjData``), not a bigger machine.
+MAX_THREADS = 1024
 
 
 class OptionError(GlsoError):
     """An option's value is out of its range."""
+
+
+class ThreadWarning(UserWarning):
+    """Stored work is reproduced with more threads than this machine has CPUs (slower, same result)."""
 
 
 def _integer(value: Any, what: str, kind: str) -> int:
@@ -50,13 +63,25 @@ def machine_cpus() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def check_threads(threads: Any, what: str = "--threads") -> int:
-    """``threads`` as an int if ``1 <= threads <= machine_cpus()``; ``OptionError`` otherwise."""
+def check_threads(threads: Any, what: str = "--threads", *, reproduce: bool = False) -> int:
+    """``threads`` as an int if ``1 <= threads <= machine_cpus()``; ``OptionError`` otherwise.
+
+    ``reproduce``: the count that stored work was made with, to make it again: more than
+    ``machine_cpus()`` (up to ``MAX_THREADS``) is accepted with a ``ThreadWarning``."""
     value = _integer(threads, what, "thread count")
     cpus = machine_cpus()
     if value < 1:
         raise OptionError(f"{what} {value}: must be at least 1")
-    if value > cpus:
+    if reproduce and value > MAX_THREADS:
+        raise OptionError(f"{what} {value}: more than {MAX_THREADS}, the most glso runs (a damaged value?)")
+    if reproduce and value > cpus:
+        warnings.warn(
+            f"{what} {value}: more than the {cpus} CPU(s) of this machine, used to reproduce work made "
+            "with that many (the threads take turns: slower, the same result)",
+            ThreadWarning,
+            stacklevel=2,
+        )
+    elif value > cpus:
         raise OptionError(
             f"{what} {value}: more than the {cpus} CPU(s) of this machine (threads would only take "
             f"turns); use 1..{cpus}"
@@ -64,4 +89,12 @@ def check_threads(threads: Any, what: str = "--threads") -> int:
     return value
 
 
-__all__ = ["MAX_SEED", "OptionError", "check_seed", "check_threads", "machine_cpus"]
+__all__ = [
+    "MAX_SEED",
+    "MAX_THREADS",
+    "OptionError",
+    "ThreadWarning",
+    "check_seed",
+    "check_threads",
+    "machine_cpus",
+]

@@ -254,19 +254,21 @@ def evaluate(
     options: Any = None,
     model_hook: ModelHook | None = None,
     progress: Callable[[int, int], None] | None = None,
+    reproduce: bool = False,
 ) -> EvalResult:
     """Evaluate a design (``Robot``, ``Design``, graph or design path) on a task with MPPI.
 
     ``seed`` seeds the optimiser (RoboGrammar's ``opt_seed``); the same seed and thread count give
-    bit-identical results. ``threads`` defaults to the CPUs available. ``progress(done, total)`` is
-    called after every control step.
+    bit-identical results. ``threads`` defaults to the CPUs available; ``reproduce``: the evaluation
+    repeats a stored one with its thread count, which may then exceed this machine's CPUs (a warning,
+    ``glso.limits.check_threads``). ``progress(done, total)`` is called after every control step.
     """
     if invalid_policy not in INVALID_POLICIES:
         raise SimulationError(
             f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
         )
     seed = check_seed(seed, "seed")
-    threads = None if threads is None else check_threads(threads, "threads")
+    threads = None if threads is None else check_threads(threads, "threads", reproduce=reproduce)
     task = get_task(task, terrain_seed)
     fid = get_fidelity(fidelity)
     with quiet_mujoco_warnings() as warnings:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from glso.limits import check_seed
+from glso.limits import check_seed, check_threads
 
 from .base import Record, SearchError
 
@@ -68,20 +68,27 @@ def pick_records(records: list[Record], n: int, seed: int, steps: list[int] | No
     return sorted(chosen, key=lambda r: r.step)
 
 
+def _reproduce(graph: Any, task: Any, fidelity: str, seed: int, threads: int, policy: str) -> Any:
+    """``runner.default_evaluator`` for a stored record: its thread count may exceed this machine's."""
+    from glso.control.evaluate import evaluate
+
+    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy, reproduce=True)
+
+
 def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any = None) -> list[Check]:
     """Evaluate ``records`` of ``run`` again and compare them with what ``store`` holds."""
     from glso.design.design_file import loads_design
     from glso.sim.version import sim_version_of, use_sim_version
 
-    from .runner import default_evaluator
-
-    evaluate = evaluator or default_evaluator
+    evaluate = evaluator or _reproduce
     version = sim_version_of(getattr(run, "glso_version", ""))  # the physics the run was scored with
     checks = []
     for rec in records:
         graph = loads_design(rec.design_json, f"<run {run.id} step {rec.step}>").graph
+        # The record's own thread count (the result depends on it), even above this machine's CPUs.
+        threads = check_threads(rec.threads, f"step {rec.step}: threads", reproduce=True)
         with use_sim_version(version):
-            result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, rec.threads, run.invalid_policy)
+            result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, threads, run.invalid_policy)
         stored = store.inputs(run.id, rec.step)
         diff = None
         if stored is not None:
