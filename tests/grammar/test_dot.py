@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import warnings
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from glso.errors import GrammarError
+from glso.grammar import dot
 from glso.grammar.dot import GrammarWarning, parse_dot, read_dot
 from glso.grammar.graph import ControlMode, EdgeAttrs, JointType, NodeAttrs, Shape
 
@@ -432,3 +436,61 @@ def test_read_dot_from_file(tmp_path):
     g = read_dot(path)
     assert g.name == "tiny" and g.source == str(path)
     assert g.rules[0].rhs.nodes[0].attrs.shape is Shape.CAPSULE
+
+
+# --------------------------------------------------------------------------------------------------
+# Attribute lists read whole and token by token
+
+
+@contextlib.contextmanager
+def _token_by_token():
+    """The reader with the scanner that never takes a whole attribute list as one token."""
+    saved = dot._SCAN
+    dot._SCAN = dot._SCAN_TOKENS
+    try:
+        yield
+    finally:
+        dot._SCAN = saved
+
+
+def _outcome(text: str) -> tuple:
+    """What parsing ``text`` gives: the rules or the error message, and the warnings."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result: tuple = ("rules", repr(parse_dot(text, path="g.dot").rules))
+        except GrammarError as exc:
+            result = ("error", str(exc))
+    return (*result, [str(w.message) for w in caught])
+
+
+_KEYS = ["label", "require_label", "length", "radius", "shape", "type", "joint_axis", "id", "color", "foo"]
+_VALUES = ["0.1", "-2", ".5", '"0 0 1"', '"a b"', "hinge", "capsule", "x1", '"q\\"r"', "true", "1.0abc",
+           "edge", "Node", '""', "3."]  # fmt: skip
+_item = st.tuples(
+    st.sampled_from([*_KEYS, "node", '"label"', "1"]),
+    st.sampled_from(["=", " = ", "\n=", ""]),
+    st.sampled_from(_VALUES),
+    st.sampled_from([",", ";", "", " ", ",,", " ;\n"]),
+)
+_attr_list = st.builds(
+    lambda items, close: "[" + "".join(k + eq + v + sep for k, eq, v, sep in items) + close,
+    st.lists(_item, max_size=4),
+    st.sampled_from(["]", "] ", "", "]["]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(node=_attr_list, edge=_attr_list, defaults=_attr_list, more=st.sampled_from(["", "[label=z]"]))
+def test_attribute_lists_read_whole_as_token_by_token(node, edge, defaults, more):
+    """A well-formed list is one token, converted once per distinct text (``dot.apply_list``); read
+    token by token (the scanner without that alternative) every file gives the same rules, the same
+    error at the same place and the same warnings."""
+    text = (
+        f"digraph r {{\n subgraph L {{ node {defaults} a {node}{more} }}\n"
+        f" subgraph R {{ a -> b {edge}; b {node} }}\n}}\n"
+    )
+    whole = _outcome(text)
+    with _token_by_token():
+        by_token = _outcome(text)
+    assert whole == by_token

@@ -34,9 +34,10 @@ import itertools
 import math
 import re
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 from glso.errors import GrammarError, GrammarWarning, located
 from glso.grammar.grammar import Grammar, read_grammar_text
@@ -80,11 +81,12 @@ _NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
 
 
 class _Tok(NamedTuple):
-    kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "eof"
+    kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "attrs" (a list), "eof"
     text: str  # for "str": the content between the quotes, escapes kept as written
     pos: int  # offset of the token's first character in ``src``
     src: str  # the whole text (shared): line and column are computed from it only when asked
     is_id: bool  # an id (identifier, numeral or quoted string) and not a keyword
+    tag: str  # what the parser compares: an operator's text, a keyword in lower case, else ``kind``
 
     @property
     def line(self) -> int:
@@ -95,13 +97,15 @@ class _Tok(NamedTuple):
         return self.pos - self.src.rfind("\n", 0, self.pos)
 
     def is_kw(self, word: str) -> bool:
-        return self.kind == "id" and self.text.lower() == word
+        return self.tag == word
 
     def describe(self) -> str:
         if self.kind == "eof":
             return "end of file"
         if self.kind == "str":
             return f'string "{self.text}"'
+        if self.kind == "attrs":
+            return "'['"
         return f"'{self.text}'"
 
 
@@ -113,31 +117,44 @@ def _is_id_char(ch: str) -> bool:
     return _is_id_start(ch) or "0" <= ch <= "9"
 
 
-# One scanner for the whole file: each match skips layout and comments, then takes one token
-# (identifier, punctuation or edge operator, numeral, quoted string) or what is malformed (an
-# unterminated comment or string, any other character), or the end of the text. Repetitions are
-# possessive, so nothing is scanned twice (an unterminated string never backtracks onto an escaped
-# quote) and the scan is one linear pass over the text.
-_SCAN = re.compile(
-    r"""
-    (?:[ \t\r\f\v\n]+ | (?:\#|//)[^\n]* | /\*(?s:.*?)\*/)*+
-    (?:
-      (?P<id>[A-Za-z_\u0080-\U0010ffff][A-Za-z0-9_\u0080-\U0010ffff]*)
-      | (?P<op>[{}\[\]=;,:] | -> | --)
-      | (?P<num>-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?))
-      | (?P<str>"(?:\\"|[^"])*+")
-      | (?P<open_block>/\*)
-      | (?P<open_str>")
-      | (?P<end>\Z)
-      | (?P<other>(?s:.))
-    )
-    """,
-    re.VERBOSE,
+_ID = r"[A-Za-z_\u0080-\U0010ffff][A-Za-z0-9_\u0080-\U0010ffff]*"
+_STR = r'"(?:\\"|[^"])*+"'
+#: A numeral not followed by what would make it a bad one (``_tokenize`` reports those).
+_NUM_ALONE = r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?![A-Za-z0-9_.\u0080-\U0010ffff])"
+_WS = r"[ \t\r\f\v\n]*+"
+_VALUE = rf"{_ID}|{_NUM_ALONE}"
+#: One ``key = value`` of a well-formed attribute list, with its optional separator; groups: the key,
+#: an unquoted value or a quoted one (with its quotes).
+_ITEMS = re.compile(rf"({_ID}){_WS}={_WS}(?:({_VALUE})|({_STR})){_WS}(?:[;,]{_WS})?")
+_ITEM_PLAIN = rf"{_ID}{_WS}={_WS}(?:{_VALUE}|{_STR}){_WS}(?:[;,]{_WS})?"
+_LAYOUT = r"(?:[ \t\r\f\v\n]++|(?:#|//)[^\n]*+|/\*(?s:.*?)\*/)*+"
+_TOKEN = (
+    rf"(?P<id>{_ID})"
+    r"|(?P<op>[{}\[\]=;,:]|->|--)"
+    r"|(?P<num>-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?))"
+    rf"|(?P<str>{_STR})"
+    r"|(?P<open_block>/\*)"
+    r'|(?P<open_str>")'
+    r"|(?P<end>\Z)"
+    r"|(?P<other>(?s:.))"
 )
 
+# One scanner for the whole file: each match skips layout and comments, then takes one token: a whole
+# attribute list when it is well-formed and has no comment inside (most of a grammar's tokens, kept
+# as one ``attrs`` token and converted once per distinct text, see ``_Parser.apply_list``), an
+# identifier, punctuation or edge operator, numeral, quoted string, what is malformed (an
+# unterminated comment or string, any other character), or the end of the text. An attribute list
+# that is not well-formed fails its alternative and is scanned token by token. Repetitions are
+# possessive, so nothing is scanned twice (an unterminated string never backtracks onto an escaped
+# quote) and the scan is one linear pass over the text.
+_SCAN = re.compile(rf"{_LAYOUT}(?:(?P<attrs>\[{_WS}(?:{_ITEM_PLAIN})*+\])|{_TOKEN})")
+#: The same scanner without the ``attrs`` alternative: an attribute list token by token.
+_SCAN_TOKENS = re.compile(rf"{_LAYOUT}(?:{_TOKEN})")
 
-def _tokenize(text: str, path: str) -> list[_Tok]:
-    """The tokens of ``text``, in time linear in its length, then two end-of-file tokens."""
+
+def _tokenize(text: str, path: str, span: tuple[int, int] | None = None) -> list[_Tok]:
+    """The tokens of ``text``, in time linear in its length, then two end-of-file tokens; with
+    ``span`` (start, end), the tokens of that part of it, without attribute-list tokens or end."""
     toks: list[_Tok] = []
     append = toks.append
     n = len(text)
@@ -146,33 +163,46 @@ def _tokenize(text: str, path: str) -> list[_Tok]:
         line = text.count("\n", 0, i) + 1
         return GrammarError(located(path, line, i - text.rfind("\n", 0, i), message))
 
-    for m in _SCAN.finditer(text):
-        kind = m.lastgroup
-        if kind == "id":
-            word = m.group(kind)
-            append(_Tok("id", word, m.start(kind), text, word.lower() not in KEYWORDS))
-        elif kind == "op":
-            append(_Tok("op", m.group(kind), m.start(kind), text, False))
-        elif kind == "str":
-            i = m.start(kind)
-            append(_Tok("str", text[i + 1 : m.end() - 1], i, text, True))
-        elif kind == "num":
-            i, j = m.start(kind), m.end()
-            if j < n and (_is_id_char(text[j]) or text[j] == "."):
-                raise fail(i, f"bad numeral {text[i : j + 1]!r}")
-            append(_Tok("num", m.group(kind), i, text, True))
-        elif kind == "end":
-            break
-        elif kind == "open_block":
-            raise fail(m.start(kind), "unterminated /* comment")
-        elif kind == "open_str":
-            raise fail(m.start(kind), "unterminated quoted string")
-        else:
-            ch = m.group(kind)
-            if ch == "<":
-                raise fail(m.start(kind), "HTML strings (<...>) are not supported")
-            raise fail(m.start(kind), f"unexpected character {ch!r}")
-    eof = _Tok("eof", "", n, text, False)
+    def scan(matches: Iterator[re.Match[str]]) -> None:
+        for m in matches:
+            kind = m.lastgroup
+            if kind == "attrs":
+                append(_Tok("attrs", m.group(kind), m.start(kind), text, False, "attrs"))
+            elif kind == "id":
+                word = m.group(kind)
+                lower = word.lower()
+                if lower in KEYWORDS:
+                    append(_Tok("id", word, m.start(kind), text, False, lower))
+                else:
+                    append(_Tok("id", word, m.start(kind), text, True, "id"))
+            elif kind == "op":
+                word = m.group(kind)
+                append(_Tok("op", word, m.start(kind), text, False, word))
+            elif kind == "str":
+                i = m.start(kind)
+                append(_Tok("str", text[i + 1 : m.end() - 1], i, text, True, "str"))
+            elif kind == "num":
+                i, j = m.start(kind), m.end()
+                if j < n and (_is_id_char(text[j]) or text[j] == "."):
+                    raise fail(i, f"bad numeral {text[i : j + 1]!r}")
+                append(_Tok("num", m.group(kind), i, text, True, "num"))
+            elif kind == "end":
+                return
+            elif kind == "open_block":
+                raise fail(m.start(kind), "unterminated /* comment")
+            elif kind == "open_str":
+                raise fail(m.start(kind), "unterminated quoted string")
+            else:
+                ch = m.group(kind)
+                if ch == "<":
+                    raise fail(m.start(kind), "HTML strings (<...>) are not supported")
+                raise fail(m.start(kind), f"unexpected character {ch!r}")
+
+    if span is not None:
+        scan(_SCAN_TOKENS.finditer(text, *span))
+        return toks
+    scan(_SCAN.finditer(text))
+    eof = _Tok("eof", "", n, text, False, "eof")
     toks += [eof, eof, eof]  # looking two tokens ahead at the end needs no bounds check
     return toks
 
@@ -296,6 +326,11 @@ def _edge_change(key: str, value: str) -> dict[str, object]:
 # Parser
 
 
+_Attrs = TypeVar("_Attrs", NodeAttrs, EdgeAttrs)
+_NODE_DEFAULTS = NodeAttrs()
+_EDGE_DEFAULTS = EdgeAttrs()
+
+
 @dataclass(slots=True)
 class _Scope:
     name: str | None  # None for the root graph and anonymous subgraphs
@@ -326,11 +361,14 @@ class _Parser:
         self.toks = _tokenize(text, path)
         self.pos = 0
         self.unknown: dict[str, int] = {}  # unknown attribute key -> first line
+        # (node?, id(attrs), list text) -> (attrs, attrs with the list applied): see apply_list
+        self.converted: dict[tuple[bool, int, str], tuple[Any, Any]] = {}
         # per-graph state
         self.nodes: dict[str, _NodeState] = {}
         self.edges: list[_EdgeState] = []
         self.scopes: list[_Scope] = []
         self.subgraph_names: set[str] = set()
+        self.in_lhs = self.in_rhs = False
 
     # -- token helpers ---------------------------------------------------------------------------
 
@@ -347,8 +385,7 @@ class _Parser:
         return GrammarError(located(self.path, tok.line, tok.col, msg))
 
     def at_op(self, text: str) -> bool:
-        tok = self.peek()
-        return tok.kind == "op" and tok.text == text
+        return self.toks[self.pos].tag == text
 
     def expect_op(self, text: str, context: str) -> _Tok:
         tok = self.next()
@@ -384,7 +421,8 @@ class _Parser:
             raise self.error(name_tok, f"expected a rule name after '{kw.text}'")
         self.next()
         self.nodes, self.edges, self.subgraph_names = {}, [], set()
-        self.scopes = [_Scope(None, NodeAttrs(), EdgeAttrs())]
+        self.scopes = [_Scope(None, _NODE_DEFAULTS, _EDGE_DEFAULTS)]  # shared: see apply_list
+        self.in_lhs = self.in_rhs = False  # inside a subgraph named L (R), at any depth
         self.expect_op("{", f"after graph name {name_tok.text!r}")
         self.parse_stmt_list()
         self.expect_op("}", "to close the graph")  # parse_stmt_list stops only at '}' or errors
@@ -404,37 +442,39 @@ class _Parser:
     # -- statements ------------------------------------------------------------------------------
 
     def parse_stmt_list(self) -> None:
+        toks = self.toks
         while True:
-            tok = self.peek()
-            if tok.kind == "op" and tok.text == "}":
+            tag = toks[self.pos].tag
+            if tag == "}":
                 return
-            if tok.kind == "eof":
-                raise self.error(tok, "unexpected end of file, expected '}'")
+            if tag == "eof":
+                raise self.error(toks[self.pos], "unexpected end of file, expected '}'")
             self.parse_stmt()
-            if self.at_op(";"):
-                self.next()
+            if toks[self.pos].tag == ";":
+                self.pos += 1
 
     def parse_stmt(self) -> None:
-        tok = self.peek()
-        if tok.is_kw("graph") or tok.is_kw("node") or tok.is_kw("edge"):
+        tok = self.toks[self.pos]
+        kind = tok.tag
+        if kind in ("graph", "node", "edge"):
             self.next()
-            if not self.at_op("["):
+            if not self.at_attrs():
                 raise self.error(self.peek(), f"expected '[' after '{tok.text}'")
-            items = self.parse_attr_lists()
-            kind = tok.text.lower()
             scope = self.scopes[-1]
             if kind == "node":
-                scope.node_defaults = self.apply_node(scope.node_defaults, items)
+                scope.node_defaults = self.parse_attrs(scope.node_defaults, True)
             elif kind == "edge":
-                scope.edge_defaults = self.apply_edge(scope.edge_defaults, items)
-            return  # graph attributes are discarded
-        if tok.is_kw("subgraph") or (tok.kind == "op" and tok.text == "{"):
+                scope.edge_defaults = self.parse_attrs(scope.edge_defaults, False)
+            else:
+                self.parse_attrs(NodeAttrs(), None)  # graph attributes are discarded
+            return
+        if kind in ("subgraph", "{"):
             operand = self.parse_subgraph()
             if self.at_edge_op():
                 self.parse_edge_rest(operand)
             return
         if tok.is_id:
-            if self.peek(1).kind == "op" and self.peek(1).text == "=":
+            if self.toks[self.pos + 1].tag == "=":
                 self.next()
                 self.next()
                 self.expect_id("a value after '='")
@@ -443,19 +483,21 @@ class _Parser:
             if self.at_edge_op():
                 self.parse_edge_rest([name])
                 return
-            items = self.parse_attr_lists() if self.at_op("[") else []
             state = self.nodes[name]
-            state.attrs = self.apply_node(state.attrs, items)
+            state.attrs = self.parse_attrs(state.attrs, True)
             return
         raise self.error(tok, f"expected a statement, found {tok.describe()}")
 
+    def at_attrs(self) -> bool:
+        return self.toks[self.pos].tag in ("attrs", "[")
+
     def at_edge_op(self) -> bool:
-        tok = self.peek()
-        return tok.kind == "op" and tok.text in ("->", "--")
+        return self.toks[self.pos].tag in ("->", "--")
 
     def parse_node_id(self) -> str:
-        tok = self.next()
-        if self.at_op(":"):
+        tok = self.toks[self.pos]  # an id: the callers checked
+        self.pos += 1
+        if self.toks[self.pos].tag == ":":
             raise self.error(self.peek(), "ports (node:port) are not supported")
         self.mention(tok.text)
         return tok.text
@@ -466,10 +508,10 @@ class _Parser:
             state = self.nodes[name] = _NodeState(self.scopes[-1].node_defaults)
         for scope in self.scopes[1:]:
             scope.members.setdefault(name, None)
-            if scope.name == "L":
-                state.in_lhs = True
-            elif scope.name == "R":
-                state.in_rhs = True
+        if self.in_lhs:
+            state.in_lhs = True
+        if self.in_rhs:
+            state.in_rhs = True
 
     def parse_subgraph(self) -> list[str]:
         """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order."""
@@ -483,9 +525,13 @@ class _Parser:
         self.expect_op("{", "to open the subgraph")
         scope = _Scope(name, parent.node_defaults, parent.edge_defaults)
         self.scopes.append(scope)
+        outer = self.in_lhs, self.in_rhs
+        self.in_lhs = self.in_lhs or name == "L"
+        self.in_rhs = self.in_rhs or name == "R"
         self.parse_stmt_list()
         self.expect_op("}", "to close the subgraph")
         self.scopes.pop()
+        self.in_lhs, self.in_rhs = outer
         return list(scope.members)
 
     def parse_edge_rest(self, first: list[str]) -> None:
@@ -493,16 +539,14 @@ class _Parser:
         while self.at_edge_op():
             self.next()
             tok = self.peek()
-            if tok.is_kw("subgraph") or (tok.kind == "op" and tok.text == "{"):
+            if tok.tag in ("subgraph", "{"):
                 operands.append(self.parse_subgraph())
             elif tok.is_id:
                 operands.append([self.parse_node_id()])
             else:
                 raise self.error(tok, f"expected a node or subgraph after '->', found {tok.describe()}")
-        items = self.parse_attr_lists() if self.at_op("[") else []
-        attrs = self.apply_edge(self.scopes[-1].edge_defaults, items)
-        in_lhs = any(s.name == "L" for s in self.scopes[1:])
-        in_rhs = any(s.name == "R" for s in self.scopes[1:])
+        attrs = self.parse_attrs(self.scopes[-1].edge_defaults, False)
+        in_lhs, in_rhs = self.in_lhs, self.in_rhs
         for tails, heads in itertools.pairwise(operands):
             for tail in tails:
                 for head in heads:
@@ -510,9 +554,58 @@ class _Parser:
 
     # -- attributes ------------------------------------------------------------------------------
 
-    def parse_attr_lists(self) -> list[_Item]:
+    def parse_attrs(self, attrs: _Attrs, node: bool | None) -> _Attrs:
+        """``attrs`` with every attribute list that follows applied in order (none: ``attrs``), as
+        node attributes, edge attributes, or (``node`` None) only checked, for graph attributes."""
+        while True:
+            tok = self.toks[self.pos]
+            if tok.tag == "attrs":
+                self.pos += 1
+                attrs = self.apply_list(attrs, tok, node)
+            elif tok.tag == "[":
+                items = self.parse_attr_list()
+                if node is not None:
+                    attrs = self.apply_node(attrs, items) if node else self.apply_edge(attrs, items)
+            else:
+                return attrs
+
+    def apply_list(self, attrs: _Attrs, tok: _Tok, node: bool | None) -> _Attrs:
+        """``attrs`` with the well-formed attribute list ``tok`` applied. A grammar repeats its lists
+        (the same link or joint, the same defaults), so each distinct (``attrs``, list text) pair is
+        converted once per file; the first conversion also records unknown keys and raises on bad
+        values, with the positions of the key and value."""
+        if node is None:
+            return attrs
+        key = (node, id(attrs), tok.text)
+        found = self.converted.get(key)
+        if found is not None:
+            return found[1]
+        src, items = tok.src, []
+        for m in _ITEMS.finditer(src, tok.pos + 1, tok.pos + len(tok.text) - 1):
+            name = _Tok("id", m.group(1), m.start(1), src, True, "id")
+            if m.group(3) is None:
+                value = _Tok("id", m.group(2), m.start(2), src, True, "id")
+                if value.text.lower() in KEYWORDS:
+                    name = value  # a keyword value: not an id
+            else:
+                value = _Tok("str", m.group(3)[1:-1], m.start(3), src, True, "str")
+            if name.text.lower() in KEYWORDS:
+                # A keyword where an id must be: the list is read token by token (which reports it).
+                self.pos -= 1
+                self.toks[self.pos : self.pos + 1] = _tokenize(
+                    src, self.path, (tok.pos, tok.pos + len(tok.text))
+                )
+                items = self.parse_attr_list()
+                break
+            items.append(_Item(name.text, value.text, name, value))
+        result = self.apply_node(attrs, items) if node else self.apply_edge(attrs, items)  # type: ignore[arg-type]
+        self.converted[key] = (attrs, result)  # (attrs kept alive: its id stays unique)
+        return result
+
+    def parse_attr_list(self) -> list[_Item]:
+        """The items of one attribute list ``[ ... ]`` read token by token."""
         items: list[_Item] = []
-        while self.at_op("["):
+        if self.at_op("["):
             opened = self.next()
             last: _Tok | None = None  # the last token of the previous item
             toks = self.toks
