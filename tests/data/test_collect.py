@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -228,3 +229,29 @@ def test_collection_xml_is_elementtrees_text(grammar):
     element.text = "text"  # not plain: left to ElementTree
     with pytest.raises(contacts._NotPlain):
         contacts._write_plain(element, [])
+
+
+def test_the_settle_in_one_call_is_the_settle_step_by_step(grammar, monkeypatch):
+    """``RestSim.evaluate`` runs the settle as one ``mj_step(model, data, nstep)`` call: the same
+    points, reasons and features as one ``mj_step`` call per step."""
+    import mujoco
+
+    from glso.data import contacts
+
+    sim = RestSim()
+    robots = _candidates(grammar, 12, 3)
+    together = [sim.evaluate(robot) for robot in robots]
+    calls = []
+
+    def one_by_one(model, data, nstep=1):
+        calls.append(nstep)
+        for _ in range(nstep):
+            mujoco.mj_step(model, data)
+
+    monkeypatch.setattr(contacts, "mujoco", SimpleNamespace(**{**vars(mujoco), "mj_step": one_by_one}))
+    apart = [sim.evaluate(robot) for robot in robots]
+    assert sim.config.steps in calls  # the settle did go through one call
+    for a, b in zip(together, apart, strict=True):
+        assert a.reason == b.reason and a.points.tobytes() == b.points.tobytes()
+        assert (a.features is None) == (b.features is None)
+        assert a.features is None or a.features.tobytes() == b.features.tobytes()

@@ -223,13 +223,18 @@ def _write_plain(element: ET.Element, out: list[str]) -> None:
     if type(tag) is not str or "{" in tag or element.text or element.tail:
         raise _NotPlain
     out.append("<" + tag)
-    for key, value in element.items():
+    items = element.items()
+    for key, value in items:
         if type(key) is not str or type(value) is not str or "{" in key:
             raise _NotPlain
-        if _SPECIAL.search(value):
-            for char, entity in _ESCAPES:
-                value = value.replace(char, entity)
-        out.append(f' {key}="{value}"')
+    if _SPECIAL.search("".join([value for _, value in items])):  # one search per element
+        for key, value in items:
+            if _SPECIAL.search(value):
+                for char, entity in _ESCAPES:
+                    value = value.replace(char, entity)
+            out.append(f' {key}="{value}"')
+    else:
+        out.append("".join([f' {key}="{value}"' for key, value in items]))
     if len(element):
         out.append(">")
         for child in element:
@@ -295,8 +300,7 @@ class RestSim:
         mujoco.mj_resetData(model, data)
         data.qpos[0:3] += shift
         data.ctrl[:] = 0.0
-        for _ in range(cfg.steps):
-            mujoco.mj_step(model, data)
+        mujoco.mj_step(model, data, cfg.steps)  # the settle's steps in one call (the same steps)
         mujoco.mj_forward(model, data)
         if not np.all(np.isfinite(data.qpos)):
             return RestResult("unstable", empty, None)
