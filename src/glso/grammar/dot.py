@@ -495,23 +495,23 @@ class _Parser:
         return self.toks[self.pos].tag in ("->", "--")
 
     def parse_node_id(self) -> str:
-        tok = self.toks[self.pos]  # an id: the callers checked
+        """A node mention: the node (made with the scope's defaults if new) joins every open
+        subgraph, and L or R when one of them is L or R."""
+        name = self.toks[self.pos].text  # an id: the callers checked
         self.pos += 1
         if self.toks[self.pos].tag == ":":
             raise self.error(self.peek(), "ports (node:port) are not supported")
-        self.mention(tok.text)
-        return tok.text
-
-    def mention(self, name: str) -> None:
         state = self.nodes.get(name)
+        scopes = self.scopes
         if state is None:
-            state = self.nodes[name] = _NodeState(self.scopes[-1].node_defaults)
-        for scope in self.scopes[1:]:
-            scope.members.setdefault(name, None)
+            state = self.nodes[name] = _NodeState(scopes[-1].node_defaults)
+        for k in range(1, len(scopes)):
+            scopes[k].members.setdefault(name, None)
         if self.in_lhs:
             state.in_lhs = True
         if self.in_rhs:
             state.in_rhs = True
+        return name
 
     def parse_subgraph(self) -> list[str]:
         """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order."""

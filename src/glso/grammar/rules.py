@@ -56,6 +56,18 @@ class Rule:
         return tuple(i for i in range(len(self.lhs.nodes)) if i not in common)
 
 
+class _EdgeWhere:
+    """``rule 'NAME': edge TAIL -> HEAD`` for messages, formatted when one is written."""
+
+    __slots__ = ("edge", "name")
+
+    def __init__(self, name: str, edge: RuleEdge) -> None:
+        self.name, self.edge = name, edge
+
+    def __format__(self, spec: str) -> str:
+        return f"rule {self.name!r}: edge {self.edge.tail} -> {self.edge.head}"
+
+
 def make_rule(name: str, nodes: list[RuleNode], edges: list[RuleEdge]) -> Rule:
     """Build a rule from its tagged nodes and edges (in file order).
 
@@ -88,7 +100,7 @@ def make_rule(name: str, nodes: list[RuleNode], edges: list[RuleEdge]) -> Rule:
     lhs_ids: dict[str, int] = {}
     rhs_ids: dict[str, int] = {}
     for edge in edges:
-        where = f"rule {name!r}: edge {edge.tail} -> {edge.head}"
+        where = _EdgeWhere(name, edge)  # formatted only in a message
         if edge.in_lhs and edge.in_rhs:
             raise GrammarError(f"{where} is in both L and R; use two edges with the same id instead")
         if not edge.in_lhs and not edge.in_rhs:
