@@ -223,18 +223,13 @@ def _write_plain(element: ET.Element, out: list[str]) -> None:
     if type(tag) is not str or "{" in tag or element.text or element.tail:
         raise _NotPlain
     out.append("<" + tag)
-    items = element.items()
-    for key, value in items:
+    for key, value in element.items():
         if type(key) is not str or type(value) is not str or "{" in key:
             raise _NotPlain
-    if _SPECIAL.search("".join([value for _, value in items])):  # one search per element
-        for key, value in items:
-            if _SPECIAL.search(value):
-                for char, entity in _ESCAPES:
-                    value = value.replace(char, entity)
-            out.append(f' {key}="{value}"')
-    else:
-        out.append("".join([f' {key}="{value}"' for key, value in items]))
+        if _SPECIAL.search(value):
+            for char, entity in _ESCAPES:
+                value = value.replace(char, entity)
+        out.append(f' {key}="{value}"')
     if len(element):
         out.append(">")
         for child in element:
