@@ -295,8 +295,7 @@ class RestSim:
         mujoco.mj_resetData(model, data)
         data.qpos[0:3] += shift
         data.ctrl[:] = 0.0
-        for _ in range(cfg.steps):
-            mujoco.mj_step(model, data)
+        mujoco.mj_step(model, data, cfg.steps)  # the settle's steps in one call (the same steps)
         mujoco.mj_forward(model, data)
         if not np.all(np.isfinite(data.qpos)):
             return RestResult("unstable", empty, None)
