@@ -28,6 +28,7 @@ LAYERS = [
     "glso.control",
     "glso.data",
     "glso.model",
+    "glso.exec",
     "glso.search.base",
     "glso.results.store",
     "glso.search",

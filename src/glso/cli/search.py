@@ -108,6 +108,10 @@ def run_search(
     video: bool = True,
     quiet: bool = False,
     max_stall: int | None = None,
+    parallel: int = 1,
+    synchronous: bool = False,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Run or resume a search and write its best design; the shared body of optimize and demo."""
     from glso.results.store import Store
@@ -122,6 +126,10 @@ def run_search(
         model=model,
         options=options,
         threads=threads,
+        parallel=parallel,
+        synchronous=synchronous,
+        backend=backend,
+        address=address,
     )
     # the settings are checked (and a model loaded) before the database is created or touched
     runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
@@ -232,6 +240,27 @@ def optimize_cmd(
         int,
         typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
     ] = 1000,  # glso.search.runner.DEFAULT_MAX_STALL (not imported: it loads numpy at startup)
+    parallel: Annotated[
+        int,
+        typer.Option(
+            "--parallel", help="Evaluations in flight at once (1: the sequential search; docs/search.md)."
+        ),
+    ] = 1,
+    synchronous: Annotated[
+        bool,
+        typer.Option(
+            "--synchronous", help="With --parallel Q: batches of Q, reproducible whatever the workers."
+        ),
+    ] = False,
+    backend: Annotated[
+        str, typer.Option("--backend", help="Where evaluations run: local (processes) or ray.")
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
+        ),
+    ] = None,
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method, method_names
@@ -259,6 +288,10 @@ def optimize_cmd(
         options=options,
         video=video,
         max_stall=max_stall,
+        parallel=parallel,
+        synchronous=synchronous,
+        backend=backend,
+        address=address,
     )
     _print_outcome(outcome)
 

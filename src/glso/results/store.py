@@ -619,6 +619,8 @@ class Store:
         run = self.get_run(ref)
         with self.transaction() as conn:
             conn.execute("DELETE FROM evaluations WHERE run_id = ?", (run.id,))
+            if self._has_pending_table():
+                conn.execute("DELETE FROM pending WHERE run_id = ?", (run.id,))
             conn.execute("DELETE FROM runs WHERE id = ?", (run.id,))
         return run
 
@@ -634,8 +636,49 @@ class Store:
 
     # -- evaluations -------------------------------------------------------------------------
 
-    def append(self, run: RunInfo, record: Any) -> None:
-        """Write one record (a ``glso.search.base.Record``) in its own transaction."""
+    # -- evaluations in flight (a parallel run) ----------------------------------------------
+    #
+    # A run with several evaluations in flight (``glso optimize --parallel``) keeps each candidate it
+    # has sent out in the ``pending`` table until its record is written, so that a killed driver
+    # re-issues exactly those evaluations. The table is made on first use (schema version 1 is
+    # unchanged; a database without it has nothing pending).
+
+    def _has_pending_table(self) -> bool:
+        row = self.conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'pending'")
+        return row.fetchone() is not None
+
+    def add_pending(self, run_id: int, ask: int, candidate: dict[str, Any]) -> None:
+        """Note that the candidate of ask ``ask`` (JSON-ready) is out for evaluation."""
+        with self.transaction() as conn:
+            conn.execute(
+                "CREATE TABLE IF NOT EXISTS pending (run_id INTEGER NOT NULL, ask INTEGER NOT NULL, "
+                "candidate TEXT NOT NULL, PRIMARY KEY (run_id, ask))"
+            )
+            conn.execute(
+                "INSERT OR REPLACE INTO pending (run_id, ask, candidate) VALUES (?, ?, ?)",
+                (run_id, int(ask), canonical_json(candidate)),
+            )
+
+    def pending(self, run_id: int) -> dict[int, dict[str, Any]]:
+        """The run's candidates out for evaluation, by ask index (empty for a sequential run)."""
+        if not self._has_pending_table():
+            return {}
+        rows = self.conn.execute(
+            "SELECT ask, candidate FROM pending WHERE run_id = ? ORDER BY ask", (run_id,)
+        ).fetchall()
+        return {int(ask): _loads(self.path, text) for ask, text in rows}
+
+    def drop_pending(self, run_id: int, asks: list[int]) -> None:
+        """Forget pending candidates (their records exist, or they are no longer wanted)."""
+        if asks and self._has_pending_table():
+            with self.transaction() as conn:
+                conn.executemany(
+                    "DELETE FROM pending WHERE run_id = ? AND ask = ?", [(run_id, int(a)) for a in asks]
+                )
+
+    def append(self, run: RunInfo, record: Any, *, pending_ask: int | None = None) -> None:
+        """Write one record (a ``glso.search.base.Record``) in its own transaction; ``pending_ask``:
+        the pending candidate it answers, forgotten in the same transaction."""
         latent = None if record.latent is None else json.dumps([float(x) for x in record.latent])
         now = _now()
         try:
@@ -678,6 +721,8 @@ class Store:
                     ),
                 )
                 conn.execute("UPDATE runs SET updated_at = ? WHERE id = ?", (now, run.id))
+                if pending_ask is not None and self._has_pending_table():
+                    conn.execute("DELETE FROM pending WHERE run_id = ? AND ask = ?", (run.id, pending_ask))
         except sqlite3.IntegrityError as exc:
             raise StoreError(
                 f"{self.path}: cannot write step {record.step} of run {run.id} ({exc}); "

@@ -17,6 +17,13 @@ A searcher that follows both continues, after a resume, the same sequence of can
 uninterrupted run. Batch methods (a GA population) still hand out one candidate per ``ask`` and must
 rebuild any pending batch from the told records.
 
+Pending evaluations (``glso optimize --parallel Q``, docs/search.md): the runner calls
+``add_pending(candidate, design_hash)`` after every ``ask`` and ``tell`` when its evaluation has
+come back, so several candidates can be out at once. ``ask`` seeds its streams with ``n_asked`` (told
+plus pending: the ask's own index, equal to the step in a sequential run), so two asks before a tell
+draw from different streams; ``pending`` holds what is out, and each method decides how it conditions
+on it. A record's ask index is ``ask_index(record)`` (``info["ask"]`` in a parallel run, else its step).
+
 New methods register with ``register_method``; the runner and the command line look them up by name.
 """
 
@@ -131,6 +138,9 @@ class SearchContext:
     options: dict[str, Any]
     decoder: LatentDecoder | None = None
 
+    #: Evaluations the runner keeps in flight at once (``--parallel``; 1: the sequential search).
+    parallel: int = 1
+
     def rng(self, step: int, stream: int = 0) -> np.random.Generator:
         """A numpy generator for ``step``: a function of (seed, step, stream) only."""
         return np.random.default_rng(np.random.SeedSequence([int(self.seed), int(step), 0x5EA2C4, stream]))
@@ -140,24 +150,59 @@ class SearchContext:
         return random.Random(f"glso-search:{int(self.seed)}:{int(step)}:{stream}")
 
 
+def ask_index(record: Record) -> int:
+    """The index of the ``ask`` that proposed ``record``: ``info["ask"]`` in a parallel run (whose
+    records are stored in completion order), else its step."""
+    value = record.info.get("ask")
+    return record.step if value is None else int(value)
+
+
+@dataclass
+class Pending:
+    """A candidate out for evaluation: its ask index, the candidate and its design hash."""
+
+    ask: int
+    candidate: Candidate
+    design_hash: str
+    told: int = 0  # records told when it was asked (a replaying restore asks it again there)
+
+
 class Searcher:
     """Base class of search methods. Subclasses implement ``ask`` and ``tell``."""
 
     def __init__(self, context: SearchContext) -> None:
         self.context = context
         self.n_told = 0
+        #: Candidates asked for and not told yet, by ask index (``add_pending``).
+        self.in_flight: dict[int, Pending] = {}
+
+    @property
+    def n_asked(self) -> int:
+        """Candidates asked for so far (told plus pending): the index of the next ``ask``."""
+        return self.n_told + len(self.in_flight)
 
     def ask(self) -> Candidate:
         raise NotImplementedError
 
+    def add_pending(self, candidate: Candidate, design_hash: str, ask: int | None = None) -> None:
+        """Note that ``candidate`` is out for evaluation: the latest ``ask`` (``ask`` None), or one
+        re-issued on resume with its stored ask index. Subclasses that condition on pending
+        evaluations extend this."""
+        index = self.n_asked if ask is None else int(ask)
+        self.in_flight[index] = Pending(index, candidate, design_hash)
+
     def tell(self, record: Record) -> None:
         """Learn from one record. Subclasses should call ``super().tell(record)``."""
+        self.in_flight.pop(ask_index(record), None)
         self.n_told += 1
 
-    def restore(self, records: Sequence[Record]) -> None:
-        """Rebuild the state from a run's stored records (in step order)."""
+    def restore(self, records: Sequence[Record], pending: Sequence[Pending] = ()) -> None:
+        """Rebuild the state from a run's stored records (in step order) and, on the resume of a
+        parallel run, the evaluations that were in flight (``pending``, re-issued by the runner)."""
         for record in records:
             self.tell(record)
+        for item in pending:
+            self.add_pending(item.candidate, item.design_hash, ask=item.ask)
 
 
 @dataclass(frozen=True)
@@ -287,10 +332,12 @@ __all__ = [
     "Candidate",
     "LatentDecoder",
     "MethodSpec",
+    "Pending",
     "Record",
     "SearchContext",
     "SearchError",
     "Searcher",
+    "ask_index",
     "decode_candidate",
     "get_method",
     "method_names",

@@ -291,7 +291,6 @@ class GASearcher(ReplaySearcher):
         self.seen: set[str] = set()  # design hashes proposed so far
         self.queue: list[_Pending] = []
         self.generation = 0
-        self._proposed: _Pending | None = None
         self.discarded_self_collision = 0
         self.failed_evaluated = 0
         self._presim_cache: dict[str, bool] = {}
@@ -326,7 +325,7 @@ class GASearcher(ReplaySearcher):
     # -- phases -----------------------------------------------------------------------------------
     def _initial(self) -> _Pending:
         """A fresh random grammar design that does not self-collide (initial population)."""
-        rng = self.context.pyrandom(self.n_told)
+        rng = self.context.pyrandom(self.n_asked)
         for _ in range(100_000):
             derivation = random_derivation(self.context.grammar, rng, self.max_depth)
             robot = build_robot(derivation.graph)
@@ -339,7 +338,7 @@ class GASearcher(ReplaySearcher):
 
     def _generation(self) -> list[_Pending]:
         """The children of one generation, best upper confidence bound first."""
-        rng = self.context.rng(self.n_told, stream=1)
+        rng = self.context.rng(self.n_asked, stream=1)
         pop = self.population()
         rewards = np.asarray([r for _, r in pop])
         children: dict[str, tuple[Tree, str]] = {}
@@ -403,14 +402,14 @@ class GASearcher(ReplaySearcher):
                 self.queue = self._generation()
             pending = self.queue.pop(0)
             pending.info.update(self._info(pending.info["origin"]))
-        self._proposed = pending
+        self._remember(pending)
         return Candidate(pending.graph, rules=pending.rules, info=dict(pending.info))
 
     def tell(self, record: Record) -> None:
+        pending = self._recall(record)
         super().tell(record)
-        if self._proposed is None:
+        if pending is None:
             raise SearchError("ga: tell() without a matching ask()")
-        pending, self._proposed = self._proposed, None
         self.seen.add(record.design_hash)
         result = record_result(record)
         if result is None:

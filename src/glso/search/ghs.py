@@ -135,7 +135,6 @@ class GHSSearcher(ReplaySearcher):
         self._features: dict[str, StateFeatures] = {}  # pool states
         self._cache: dict[str, StateFeatures] = {}  # recently scored states (bounded)
         self._collides: dict[str, bool] = {}
-        self._proposed: _Drawn | None = None
         self.invalid = {"no_action": 0, "step_exceeded": 0, "self_collision": 0}
         self.last_loss: float | None = None
         self._evaluated: set[str] = set()  # design hashes told so far
@@ -217,7 +216,7 @@ class GHSSearcher(ReplaySearcher):
         raise SearchError(f"ghs: no valid design in {self.o['max_attempts']} attempts")
 
     def ask(self) -> Candidate:
-        epoch = self.n_told
+        epoch = self.n_asked
         rng = self.context.pyrandom(epoch)
         o = self.o
         eps = epsilon(
@@ -241,7 +240,7 @@ class GHSSearcher(ReplaySearcher):
                 redraws += 1
         best = int(np.argmax(predicted))
         chosen = drawn[best]
-        self._proposed = chosen
+        self._remember(chosen)
         info = {
             "epoch": epoch,
             "eps": eps,
@@ -257,10 +256,10 @@ class GHSSearcher(ReplaySearcher):
     # -- learning ----------------------------------------------------------------------------------
     def tell(self, record: Record) -> None:
         step = self.n_told
+        drawn = self._recall(record)
         super().tell(record)
-        if self._proposed is None:
+        if drawn is None:
             raise SearchError("ghs: tell() without a matching ask()")
-        drawn, self._proposed = self._proposed, None
         self._evaluated.add(record.design_hash)
         result = record_result(record)
         reward = float(self.o["invalid_reward"]) if result is None else result

@@ -68,7 +68,16 @@ import numpy as np
 
 from glso.errors import GlsoError
 
-from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
+from .base import (
+    Candidate,
+    LatentDecoder,
+    Record,
+    SearchContext,
+    Searcher,
+    SearchError,
+    ask_index,
+    decode_candidate,
+)
 from .domain_reduction import SequentialDomainReduction
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
@@ -83,6 +92,9 @@ DEFAULT_GP_SCAN = 32
 WARM_RANGE = 4.0
 #: Reward assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
+#: In a parallel run (``--parallel`` Q > 1) an EI step decodes up to this many of its best points
+#: and takes the first whose design is neither evaluated nor pending (``novel_tries``, when set, wins).
+PARALLEL_NOVEL_TRIES = 16
 
 
 # -- the GP ------------------------------------------------------------------------------------
@@ -137,6 +149,37 @@ class FittedGP:
         """Raw-unit posterior mean and standard deviation of f at ``x`` (torch, n x d), differentiable."""
         mean, var = self.predict_standardised(x)
         return self.y_mean + self.y_std * mean, self.y_std * var.sqrt()
+
+    def with_fantasies(self, x_pending: np.ndarray) -> FittedGP:
+        """This GP conditioned on pending points at its own posterior mean (the *kriging believer*
+        fantasy of batch BO; Ginsbourger et al. 2010), with the fitted length scale and the target
+        scaling unchanged: the posterior variance at and near a pending point collapses, so expected
+        improvement there drops to almost nothing, while the mean elsewhere is the same."""
+        import torch
+
+        xp = torch.as_tensor(np.asarray(x_pending, dtype=float), dtype=torch.float64).reshape(
+            -1, self.train_x.shape[-1]
+        )
+        with torch.no_grad():
+            believed, _ = self.predict_standardised(xp)
+            train_x = torch.cat([self.train_x, xp])
+            train_y = torch.cat([self.train_y, believed])
+            eye = torch.eye(train_x.shape[0], dtype=torch.float64)
+            chol = torch.linalg.cholesky(self.kernel.forward(train_x, train_x) + self.noise * eye)
+            alpha = torch.cholesky_solve(train_y.unsqueeze(-1), chol).squeeze(-1)
+        return FittedGP(
+            self.kernel,
+            train_x,
+            train_y,
+            chol,
+            alpha,
+            self.noise,
+            self.y_mean,
+            self.y_std,
+            self.lengthscale,
+            self.log_marginal_likelihood,
+            self.fit,
+        )
 
     def botorch_model(self) -> Any:
         """The same GP as a BoTorch ``SingleTaskGP`` (standardised targets), in eval mode."""
@@ -436,6 +479,10 @@ class LatentBO(Searcher):
         if self.novel_tries < 0:
             raise SearchError("glso options: novel_tries must be non-negative (0: the EI maximum, as GLSO)")
         self.seen: set[str] = set()  # the design hashes of this run's records (novel_tries)
+        # how many of an EI step's best points are decoded to find a design not evaluated (or
+        # pending): novel_tries, or PARALLEL_NOVEL_TRIES in a parallel run, else 0 (GLSO: the maximum)
+        parallel = int(getattr(context, "parallel", 1))
+        self.novel_limit = self.novel_tries or (PARALLEL_NOVEL_TRIES if parallel > 1 else 0)
         self._decoded: tuple[np.ndarray, Any] | None = None  # (z, graph) that suggest decoded already
         bound = float(o.get("bound", 3.0))
         if not bound > 0:
@@ -504,12 +551,16 @@ class LatentBO(Searcher):
         if self.gp_warm:
             info["gp_fit"] = gp.fit
         y_max = float(np.max(self.y))
+        pending = [p.candidate.latent for p in self.in_flight.values() if p.candidate.latent is not None]
+        if pending:  # a parallel run: condition on the evaluations still out (kriging believer)
+            gp = gp.with_fantasies(np.stack(pending))
+            info["pending"] = len(pending)
 
         def acq(xt: Any) -> Any:
             mu, sigma = gp.predict(xt)
             return expected_improvement(mu, sigma, y_max, self.xi)
 
-        ranked: list[tuple[np.ndarray, float]] | None = [] if self.novel_tries else None
+        ranked: list[tuple[np.ndarray, float]] | None = [] if self.novel_limit else None
         z, value = maximize_acquisition(
             acq,
             self.bounds,
@@ -517,7 +568,7 @@ class LatentBO(Searcher):
             self.n_warmup,
             self.n_starts,
             ranked=ranked,
-            rank_limit=self.novel_tries or None,
+            rank_limit=self.novel_limit or None,
         )
         if ranked:
             z, value, info["novel"] = self.first_novel(ranked)
@@ -531,11 +582,13 @@ class LatentBO(Searcher):
         and rank -1 when none is."""
         from glso.design.design_file import record_key
 
-        for rank, (z, value) in enumerate(ranked[: self.novel_tries]):
+        pending = {p.design_hash for p in self.in_flight.values()}  # empty in a sequential run
+        for rank, (z, value) in enumerate(ranked[: self.novel_limit]):
             graph = self._decode(z)
             if graph is None:  # a failed decode is not a new design
                 continue
-            if record_key(graph, self.context.grammar) not in self.seen:
+            key = record_key(graph, self.context.grammar)
+            if key not in self.seen and key not in pending:
                 self._decoded = (z, graph)
                 return z, value, rank
         self._decoded = None
@@ -550,7 +603,7 @@ class LatentBO(Searcher):
     def ask(self) -> Candidate:
         with torch_threads(1):
             self._decoded = None
-            z, info = self.suggest(self.n_told)
+            z, info = self.suggest(self.n_asked)
             if self._decoded is not None and self._decoded[0] is z:  # novel_tries decoded it
                 return Candidate(self._decoded[1], latent=z, info=info)
             return decode_candidate(self.decoder, z, info)
@@ -558,8 +611,8 @@ class LatentBO(Searcher):
     def tell(self, record: Record) -> None:
         if record.latent is None:
             raise SearchError(f"step {record.step} has no latent point; not a glso record")
-        phase = self.phase(self.n_told)
-        if self.novel_tries:
+        phase = self.phase(ask_index(record))
+        if self.novel_limit:
             self.seen.add(record.design_hash)
         self.x.append(np.asarray(record.latent, dtype=float))
         self.y.append(MISSING_REWARD if record.reward is None else float(record.reward))

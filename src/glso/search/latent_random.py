@@ -42,7 +42,7 @@ class LatentRandom(Searcher):
         return self.context.rng(step, 0).uniform(self.bounds[:, 0], self.bounds[:, 1])
 
     def ask(self) -> Candidate:
-        z = self.point(self.n_told)
+        z = self.point(self.n_asked)
         info: dict[str, object] = {"phase": "random"}
         with torch_threads(1):
             return decode_candidate(self.decoder, z, info)

@@ -49,7 +49,7 @@ from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
 
-from .base import Candidate, Record, SearchContext, Searcher, SearchError
+from .base import Candidate, Pending, Record, SearchContext, Searcher, SearchError, ask_index
 
 #: RoboGrammar's rollout budget per iteration (``TreeSearch.max_tries``).
 MAX_TRIES = 1000
@@ -69,18 +69,49 @@ class ReplaySearcher(Searcher):
     stored design, and tells the record.
     """
 
-    def restore(self, records: Sequence[Record]) -> None:
+    def __init__(self, context: SearchContext) -> None:
+        super().__init__(context)
+        self._proposals: dict[int, Any] = {}  # the bookkeeping of each ask not told yet, by ask index
+
+    def restore(self, records: Sequence[Record], pending: Sequence[Pending] = ()) -> None:
+        """A parallel run's records (``info["told"]``) and its re-issued ``pending`` evaluations are
+        replayed in the order things happened: every ask after the tells that preceded it."""
         from glso.design.canonical import design_hash
 
-        for record in records:
+        def replay(step: int, stored: str) -> Candidate:
             candidate = self.ask()
             digest = design_hash(candidate.graph)
-            if digest != record.design_hash:
+            if digest != stored:
                 raise SearchError(
-                    f"{self.context.method}: cannot resume: step {record.step} replays design {digest}, "
-                    f"the store has {record.design_hash} (code or options changed since the run started?)"
+                    f"{self.context.method}: cannot resume: step {step} replays design {digest}, "
+                    f"the store has {stored} (code or options changed since the run started?)"
                 )
+            return candidate
+
+        if not pending and not any("told" in record.info for record in records):
+            for record in records:
+                replay(record.step, record.design_hash)
+                self.tell(record)
+            return
+        asks = [(ask_index(r), int(r.info.get("told", r.step)), r.design_hash, r.step) for r in records]
+        asks += [(p.ask, p.told, p.design_hash, -1) for p in pending]
+        told = 0
+        for _, before, stored, step in sorted(asks):
+            while told < before:
+                self.tell(records[told])
+                told += 1
+            candidate = replay(step, stored)
+            self.add_pending(candidate, stored)
+        for record in records[told:]:
             self.tell(record)
+
+    def _remember(self, proposal: Any) -> None:
+        """Keep the bookkeeping of the ask being answered, for the tell of its record."""
+        self._proposals[self.n_asked] = proposal
+
+    def _recall(self, record: Record) -> Any:
+        """The bookkeeping of the ask that proposed ``record`` (None when there was none)."""
+        return self._proposals.pop(ask_index(record), None)
 
 
 def record_result(record: Record) -> float | None:
@@ -311,7 +342,6 @@ class MCTSSearcher(ReplaySearcher):
         )
         self.max_tries = int(opts.get("max_tries", MAX_TRIES))
         self._iteration: _Iteration | None = None
-        self._proposed: tuple[list[str], list[int]] | None = None
         # State hashes of terminal graphs whose design came back invalid in this run: the runner answers
         # a repeated design from its cache, so proposing one again can only fail again.
         self._known_invalid: set[str] = set()
@@ -322,7 +352,7 @@ class MCTSSearcher(ReplaySearcher):
         self.failed_evaluated = 0  # proposed designs that came back invalid
 
     def ask(self) -> Candidate:
-        rng = self.context.pyrandom(self.n_told)
+        rng = self.context.pyrandom(self.n_asked)
         while True:
             if self._iteration is None:
                 graphs, keys, rules = self.tree.selection(rng)
@@ -345,7 +375,7 @@ class MCTSSearcher(ReplaySearcher):
             if keys[-1] in self._known_invalid:
                 self.failed_known_invalid += 1
                 continue
-            self._proposed = (keys, rules)
+            self._remember((keys, rules))
             return Candidate(final, rules=tuple(rules), info=self._info(it))
 
     def _info(self, it: _Iteration) -> dict[str, Any]:
@@ -360,11 +390,11 @@ class MCTSSearcher(ReplaySearcher):
         }
 
     def tell(self, record: Record) -> None:
+        proposed = self._recall(record)
         super().tell(record)
-        if self._proposed is None:
+        if proposed is None:
             raise SearchError("mcts: tell() without a matching ask()")
-        keys, rules = self._proposed
-        self._proposed = None
+        keys, rules = proposed
         result = record_result(record)
         if result is None:
             self.failed_evaluated += 1

@@ -25,7 +25,7 @@ class RandomSearch(Searcher):
 
     def ask(self) -> Candidate:
         derivation = random_derivation(
-            self.context.grammar, self.context.pyrandom(self.n_told), self.max_depth
+            self.context.grammar, self.context.pyrandom(self.n_asked), self.max_depth
         )
         return Candidate(derivation.graph, rules=derivation.rules)
 

@@ -78,6 +78,13 @@ class RunConfig:
     model: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
     threads: int | None = None
+    #: Evaluations in flight at once (``--parallel``; 1: the sequential run, ``glso.search.parallel``).
+    parallel: int = 1
+    #: Batches of ``parallel``, each asked for after the previous one returned (``--synchronous``).
+    synchronous: bool = False
+    #: Where evaluations run when ``parallel`` > 1 or ``backend`` is ``ray`` (``glso.exec``).
+    backend: str = "local"
+    address: str | None = None  # a Ray cluster's address (``backend`` ray only)
 
 
 @dataclass
@@ -161,6 +168,7 @@ class Runner:
         on_record: Callable[[Record, int, Record | None], None] | None = None,
         max_stall: int = DEFAULT_MAX_STALL,
         grammar: Any = None,
+        executor: Any = None,
     ) -> None:
         from glso.control.fidelity import get_fidelity
         from glso.control.task import get_task
@@ -173,6 +181,16 @@ class Runner:
             check_threads(config.threads)
         if max_stall < 1:
             raise SearchError("--max-stall must be at least 1")
+        from glso.exec import check_backend
+
+        check_backend(config.backend, config.address)
+        if isinstance(config.parallel, bool) or not isinstance(config.parallel, int) or config.parallel < 1:
+            raise SearchError(f"--parallel must be a positive integer, got {config.parallel!r}")
+        if config.synchronous and config.parallel < 2:
+            raise SearchError("--synchronous goes with --parallel Q, Q of 2 or more (batches of Q)")
+        #: An executor to run evaluations on (None: one is made for each parallel run and shut down).
+        self.executor = executor
+        self.wall_seconds: float | None = None  # of the latest parallel run() call
         self.store = store
         self.config = config
         self.spec: MethodSpec = get_method(config.method)
@@ -204,13 +222,27 @@ class Runner:
             fidelity=self.fidelity,
             model=self.model_label if self.spec.uses_model else "",
             budget=int(config.budget),
-            options=self.spec.changed_options(self.options),
+            options=self.spec.changed_options(self.options) | self.parallel_identity(),
         )
         # Built now so that bad option values fail before the run's row exists; the first run() uses it.
         self._fresh: Searcher | None = self.spec.build(self.context())
 
+    def parallel_identity(self) -> dict[str, Any]:
+        """What a parallel run adds to its identity (``RunSpec.options``): ``parallel`` Q and, for
+        batches, ``synchronous``; nothing for ``--parallel 1``, whose run is the sequential one."""
+        if self.config.parallel < 2:
+            return {}
+        return {"parallel": int(self.config.parallel)} | (
+            {"synchronous": True} if self.config.synchronous else {}
+        )
+
+    @property
+    def uses_executor(self) -> bool:
+        """Whether evaluations go to an executor (``glso.search.parallel``) rather than run here."""
+        return self.config.parallel > 1 or self.config.backend != "local" or self.executor is not None
+
     def context(self) -> SearchContext:
-        return SearchContext(
+        context = SearchContext(
             method=self.spec.name,
             task=self.task,
             seed=int(self.config.seed),
@@ -219,6 +251,8 @@ class Runner:
             options=dict(self.options),
             decoder=self.decoder,
         )
+        context.parallel = int(self.config.parallel)
+        return context
 
     def open(self):
         """The run's store row (created if new) and its stored records."""
@@ -347,6 +381,10 @@ class Runner:
             return self._run_records(run, records, max_new)
 
     def _run_records(self, run: Any, records: list[Record], max_new: int | None) -> RunResult:
+        if self.uses_executor:
+            from .parallel import run_parallel
+
+            return run_parallel(self, run, records, max_new)
         resumed_from = len(records)
         searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
         self._fresh = None
@@ -370,6 +408,7 @@ class Runner:
             step = len(records)
             candidate = searcher.ask()
             record = self._evaluate(candidate, step, n_counted, cache)
+            searcher.add_pending(candidate, record.design_hash)
             self.store.append(run, record)
             written += 1
             record.inputs = None  # kept in the store only

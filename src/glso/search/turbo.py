@@ -630,10 +630,13 @@ class TurboBO(Searcher):
         from .latent_bo import torch_threads
 
         with torch_threads(1):
-            candidate = self._ask(self.n_told + len(self.pending))
+            return self._ask(self.n_asked)
+
+    def add_pending(self, candidate: Candidate, design_hash: str, ask: int | None = None) -> None:
+        """A pending evaluation's latent point joins the acquisition's ``X_pending`` (``acquisition``)."""
+        super().add_pending(candidate, design_hash, ask)
         if candidate.latent is not None:
             self.pending.append(np.asarray(candidate.latent, dtype=float))
-        return candidate
 
     def _ask(self, step: int) -> Candidate:
         import torch
@@ -734,8 +737,11 @@ class TurboBO(Searcher):
         from glso.design.design_file import record_key
 
         graph = self._decode(z)
-        if graph is None or record_key(graph, self.context.grammar) in self.seen:
+        if graph is None:
             return False
+        key = record_key(graph, self.context.grammar)
+        if key in self.seen or any(p.design_hash == key for p in self.in_flight.values()):
+            return False  # evaluated, or out for evaluation (a parallel run)
         self._decoded = (z, graph)
         return True
 

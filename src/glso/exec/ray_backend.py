@@ -1,0 +1,127 @@
+"""The Ray executor: each evaluation is a Ray task (``pip install "glso[ray]"``).
+
+Without an address it starts a private Ray instance on this machine with one CPU per thread of every
+worker, bound to 127.0.0.1 and without the dashboard; with ``--address`` (``HOST:PORT`` of a head
+started by ``ray start --head``, or ``auto``) it joins that cluster (docs/cluster.md). Each task asks
+for as many CPUs as its MPPI threads, so Ray places it where they are free; a task whose worker
+process or node dies is run again by Ray itself (``max_retries``), elsewhere if need be. The driver
+alone writes the results store: workers only return outcomes.
+
+A lost cluster (the head gone, or a cluster that cannot run a task at all) is an ``ExecutorError``
+with one line, found within ``HEALTH_SECONDS`` of the loss, never a hang.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from .base import EvalOutcome, EvalRequest, Executor, ExecutorConfig, ExecutorError, Submission, run_request
+
+#: While waiting, the cluster is checked this often (seconds).
+HEALTH_SECONDS = 5.0
+
+
+def _ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError('--backend ray needs Ray: pip install "glso[ray]"') from None
+    return ray
+
+
+class RayExecutor(Executor):
+    """Evaluations as Ray tasks of ``config.threads`` CPUs each (module docstring)."""
+
+    backend = "ray"
+
+    def __init__(self, config: ExecutorConfig) -> None:
+        ray = _ray()
+        self.config = config
+        self.workers = int(config.workers)
+        self._owned = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            try:
+                if config.address is None:
+                    ray.init(
+                        num_cpus=self.workers * int(config.threads), _node_ip_address="127.0.0.1", **kwargs
+                    )
+                else:
+                    ray.init(address=config.address, **kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                where = config.address or "a local Ray instance"
+                message = " ".join(str(exc).split())[:300]
+                raise ExecutorError(f"--backend ray: cannot start or join {where} ({message})") from None
+            self._owned = True
+        largest = max(
+            (float(node.get("Resources", {}).get("CPU", 0)) for node in ray.nodes() if node.get("Alive")),
+            default=0.0,
+        )
+        if largest < int(config.threads):
+            self.shutdown()
+            raise ExecutorError(
+                f"--threads {config.threads}: no node of the Ray cluster has that many CPUs "
+                f"(the largest has {largest:g}); an evaluation could never start"
+            )
+        self._remote = ray.remote(num_cpus=int(config.threads), max_retries=int(config.max_retries))(
+            run_request
+        )
+
+    def submit(self, request: EvalRequest) -> Submission:
+        return Submission(request, self._remote.remote(request))
+
+    def _check_cluster(self) -> None:
+        ray = _ray()
+        try:
+            alive = [node for node in ray.nodes() if node.get("Alive")]
+        except Exception as exc:  # the GCS (on the head) cannot be reached
+            message = " ".join(str(exc).split())[:200]
+            raise ExecutorError(f"the Ray cluster was lost (its head does not answer: {message})") from None
+        if not alive:
+            raise ExecutorError("the Ray cluster was lost (no node is alive)")
+
+    def wait(self, submissions: Sequence[Submission], timeout: float | None = None) -> list[Submission]:
+        ray = _ray()
+        by_ref = {s.handle: s for s in submissions}
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = HEALTH_SECONDS if deadline is None else min(HEALTH_SECONDS, deadline - time.monotonic())
+            ready, _ = ray.wait(list(by_ref), num_returns=1, timeout=max(0.0, left))
+            if ready:
+                return [by_ref[r] for r in ready]
+            if deadline is not None and time.monotonic() >= deadline:
+                return []
+            self._check_cluster()
+
+    def outcome(self, submission: Submission) -> EvalOutcome:
+        ray = _ray()
+        from ray import exceptions as rex
+
+        try:
+            return ray.get(submission.handle)
+        except rex.RayTaskError as exc:  # the evaluator raised: the same error as in a sequential run
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, BaseException):
+                raise cause from None
+            raise
+        except (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError) as exc:
+            message = " ".join(str(exc).split())[:200]
+            raise ExecutorError(
+                f"evaluation {submission.key}: its worker died "
+                f"{self.config.max_retries + 1} times ({message})"
+            ) from None
+
+    def cancel(self, submission: Submission) -> None:
+        with contextlib.suppress(Exception):  # already finished, or the cluster is gone
+            _ray().cancel(submission.handle, force=True)
+
+    def shutdown(self) -> None:
+        if self._owned:
+            _ray().shutdown()
+            self._owned = False
+
+
+__all__ = ["HEALTH_SECONDS", "RayExecutor"]
