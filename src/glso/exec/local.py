@@ -1,19 +1,39 @@
 """The local executor: evaluations in a pool of processes on this machine (``concurrent.futures``).
 
 The pool's processes are started with ``spawn`` (a fresh interpreter each: no forked MuJoCo or torch
-state). A process that dies mid-evaluation (killed, out of memory) breaks the whole pool in
-``concurrent.futures``; the executor then starts a new pool and submits every evaluation that had
-not finished again, each at most ``max_retries`` times.
+state) and exit by themselves within ``PARENT_CHECK_SECONDS`` once the driver that started them is
+gone (a killed driver leaves no evaluations running on). A process that dies mid-evaluation (killed,
+out of memory) breaks the whole pool in ``concurrent.futures``; the executor then starts a new pool
+and submits every evaluation that had not finished again, each at most ``max_retries`` times.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
+import threading
+import time
 from collections.abc import Sequence
 from concurrent.futures.process import BrokenProcessPool
 
 from .base import EvalOutcome, EvalRequest, Executor, ExecutorConfig, ExecutorError, Submission, run_request
+
+#: How often a worker process checks that its driver is still alive (seconds).
+PARENT_CHECK_SECONDS = 1.0
+#: Exit status of a worker whose driver is gone.
+ORPHAN_EXIT = 3
+
+
+def _watch_parent(parent: int) -> None:
+    """Pool initializer: a daemon thread that ends this worker when its parent process is gone."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK_SECONDS)
+        os._exit(ORPHAN_EXIT)
+
+    threading.Thread(target=watch, name="glso-parent-watch", daemon=True).start()
 
 
 class LocalExecutor(Executor):
@@ -29,7 +49,10 @@ class LocalExecutor(Executor):
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_watch_parent,
+            initargs=(os.getpid(),),
         )
 
     def submit(self, request: EvalRequest) -> Submission:
