@@ -8,12 +8,13 @@ process or node dies is run again by Ray itself (``max_retries``), elsewhere if 
 alone writes the results store: workers only return outcomes.
 
 A lost cluster (the head gone, or a cluster that cannot run a task at all) is an ``ExecutorError``
-with one line, found within ``HEALTH_SECONDS`` of the loss, never a hang.
+with one line, found ``LOST_SECONDS`` to ``LOST_SECONDS + HEALTH_SECONDS`` after the loss, never a hang.
 """
 
 from __future__ import annotations
 
 import contextlib
+import socket
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -22,6 +23,9 @@ from .base import EvalOutcome, EvalRequest, Executor, ExecutorConfig, ExecutorEr
 
 #: While waiting, the cluster is checked this often (seconds).
 HEALTH_SECONDS = 5.0
+#: A head that accepts no connection for this long is lost (seconds); each try waits CONNECT_SECONDS.
+LOST_SECONDS = 15.0
+CONNECT_SECONDS = 2.0
 
 
 def _ray() -> Any:
@@ -66,6 +70,8 @@ class RayExecutor(Executor):
                 f"--threads {config.threads}: no node of the Ray cluster has that many CPUs "
                 f"(the largest has {largest:g}); an evaluation could never start"
             )
+        self._gcs = str(ray.get_runtime_context().gcs_address)
+        self._unreachable_since: float | None = None
         self._remote = ray.remote(num_cpus=int(config.threads), max_retries=int(config.max_retries))(
             run_request
         )
@@ -74,14 +80,22 @@ class RayExecutor(Executor):
         return Submission(request, self._remote.remote(request))
 
     def _check_cluster(self) -> None:
-        ray = _ray()
+        """``ExecutorError`` when the head's GCS has not accepted a connection for ``LOST_SECONDS``
+        (a plain TCP connect with a timeout: Ray's own calls block while they try to reconnect)."""
+        host, _, port = self._gcs.rpartition(":")
         try:
-            alive = [node for node in ray.nodes() if node.get("Alive")]
-        except Exception as exc:  # the GCS (on the head) cannot be reached
-            message = " ".join(str(exc).split())[:200]
-            raise ExecutorError(f"the Ray cluster was lost (its head does not answer: {message})") from None
-        if not alive:
-            raise ExecutorError("the Ray cluster was lost (no node is alive)")
+            socket.create_connection((host, int(port)), timeout=CONNECT_SECONDS).close()
+        except OSError as exc:
+            now = time.monotonic()
+            self._unreachable_since = self._unreachable_since or now
+            if now - self._unreachable_since >= LOST_SECONDS:
+                raise ExecutorError(
+                    f"the Ray cluster was lost: its head ({self._gcs}) has not answered for "
+                    f"{now - self._unreachable_since:.0f} s ({exc.__class__.__name__}); rerun the same "
+                    "command once the cluster is back to resume"
+                ) from None
+            return
+        self._unreachable_since = None
 
     def wait(self, submissions: Sequence[Submission], timeout: float | None = None) -> list[Submission]:
         ray = _ray()
