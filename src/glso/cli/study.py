@@ -262,6 +262,16 @@ def study_cmd(
             help="Stop gracefully after this many minutes, as SIGTERM does (runs resume on a rerun).",
         ),
     ] = None,
+    backend: Annotated[
+        str,
+        typer.Option("--backend", help="local (worker processes) or ray (evaluations as Ray tasks)."),
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
+        ),
+    ] = None,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.control.fidelity import get_fidelity
@@ -283,14 +293,17 @@ def study_cmd(
         for items, what in ((task_list, "tasks"), (method_list, "methods"), (seed_list, "seeds")):
             no_repeats(items, what)
         get_fidelity(fidelity)
+    from glso.exec import check_backend
+
+    check_backend(backend, address)
     if budget < 1:
         raise GlsoError("--budget must be at least 1")
     if workers < 1:
         raise GlsoError("--workers must be at least 1")
     if threads is not None:
         check_threads(threads)
-    if threads is None:
-        threads = max(1, (os.cpu_count() or 1) // workers)
+    if threads is None:  # (on Ray: one CPU per evaluation, wherever it runs)
+        threads = 1 if backend == "ray" else max(1, (os.cpu_count() or 1) // workers)
     if max_stall < 1:
         raise GlsoError("--max-stall must be at least 1")
     if not (math.isfinite(archive_every) and archive_every > 0):
@@ -352,7 +365,7 @@ def study_cmd(
         try:
             view = StudyView(jobs, live and not as_json, quiet=as_json)
             try:
-                outcomes = run_study(jobs, workers, view.event, stop=stop)
+                outcomes = run_study(jobs, workers, view.event, stop=stop, backend=backend, address=address)
             finally:
                 view.stop()
         finally:

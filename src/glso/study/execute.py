@@ -69,8 +69,11 @@ def check_jobs(jobs: list[Job]) -> None:
             decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
 
 
-def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None) -> dict[str, Any]:
-    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples.
+def run_job(
+    job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None, executor: Any = None
+) -> dict[str, Any]:
+    """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples; ``executor``
+    (``glso.exec``, a study on Ray): where the run's evaluations go, one at a time, as in a local run.
 
     With ``parent_pid`` (set for worker processes) the job stops, right after writing its latest
     record, once its parent is no longer that process: a killed study leaves no worker running on
@@ -79,7 +82,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner, RunStopped
 
-    if job.threads is not None:
+    if job.threads is not None and executor is None:  # (on Ray, MPPI's threads are the tasks')
         import torch
 
         torch.set_num_threads(job.threads)
@@ -103,7 +106,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
         return _outcome(job, NOT_STARTED, 0, None, 0.0, True)
     try:
         with Store(job.db) as store:
-            runner = Runner(store, config, max_stall=job.max_stall)
+            runner = Runner(store, config, max_stall=job.max_stall, executor=executor)
             existing = store.find_run(runner.run_spec)
             if existing is not None and existing.status != "running":
                 emit("skip", existing.n_counted, existing.best_reward, existing.status)
@@ -221,21 +224,72 @@ class StudyStop:
             signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
+def _run_on_ray(
+    jobs: list[Job], workers: int, notify: Callable[..., None], stop: StudyStop, address: str | None
+) -> dict[int, dict[str, Any]]:
+    """``run_study`` with ``backend="ray"``: ``workers`` runs at once, each a thread of this process
+    (the driver, the only writer of the database) whose evaluations are Ray tasks of ``threads``
+    CPUs, placed by Ray wherever they are free on the cluster."""
+    import queue as queue_mod
+    from concurrent.futures import ThreadPoolExecutor
+
+    import torch
+
+    from glso.exec import ExecutorConfig, make_executor
+
+    torch.set_num_threads(1)  # the driver only proposes; the GP runs on one thread (latent_bo)
+    threads = next((j.threads for j in jobs if j.threads is not None), None) or 1
+    executor = make_executor(ExecutorConfig("ray", workers=workers, threads=threads, address=address))
+    events: queue_mod.Queue = queue_mod.Queue()
+    outcomes: dict[int, dict[str, Any]] = {}
+    try:
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="glso-run") as pool:
+            futures = {pool.submit(run_job, job, events, None, stop.event, executor): job for job in jobs}
+            pending = set(futures)
+            while pending:
+                try:
+                    while True:
+                        notify(*events.get(timeout=0.2))
+                except queue_mod.Empty:
+                    pass
+                if stop.is_set():
+                    for fut in pending:
+                        fut.cancel()  # runs not begun are not begun; running ones stop themselves
+                for fut in [f for f in pending if f.done()]:
+                    pending.discard(fut)
+                    if not fut.cancelled() and fut.result()["status"] != NOT_STARTED:
+                        outcomes[futures[fut].index] = fut.result()
+        while not events.empty():
+            notify(*events.get_nowait())
+    finally:
+        executor.shutdown()
+    return outcomes
+
+
 def run_study(
     jobs: list[Job],
     workers: int,
     on_event: Callable[..., None] | None = None,
     stop: StudyStop | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every job (``workers`` at a time; 1: in this process) and return their outcomes in grid
     order; ``on_event(index, kind, *values)`` receives every job's progress events (module
     docstring), in this process. Once ``stop`` is requested (e.g. by SIGTERM,
     ``StudyStop.on_sigterm``), running jobs end after their current record and jobs not started are
-    left out of the outcomes. A worker process that dies gives its job an ``error`` outcome."""
+    left out of the outcomes. A worker process that dies gives its job an ``error`` outcome.
+    ``backend="ray"`` (``address``: a cluster to join): the runs are threads of this process and
+    their evaluations Ray tasks (``_run_on_ray``); the records are those of a local study."""
+    from glso.exec import check_backend
+
+    check_backend(backend, address)
     notify = on_event if on_event is not None else (lambda *event: None)
     outcomes: dict[int, dict[str, Any]] = {}
     stop = stop if stop is not None else StudyStop()
-    if workers <= 1:
+    if backend == "ray":
+        outcomes = _run_on_ray(jobs, workers, notify, stop, address)
+    elif workers <= 1:
 
         class _Direct:
             def put(self, item: tuple) -> None:

@@ -1,0 +1,71 @@
+"""A study on a real local Ray instance (``run_study(..., backend="ray")``, ``glso study --backend
+ray``): the runs' records are those of the local study, a stop ends every run after its next record
+and a rerun resumes them, and ``--address`` without ``--backend ray`` is refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from glso.cli import main  # noqa: E402
+from glso.results.store import Store  # noqa: E402
+from glso.study import build_jobs  # noqa: E402
+from glso.study.execute import StudyStop, run_study  # noqa: E402
+
+SETS = {"glso": {"init": 2, "n_warmup": 200, "n_starts": 2, "gp_restarts": 1, "gp_scan": 8}}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def records_of(db: Path) -> dict[str, list[tuple]]:
+    with Store(db) as store:
+        return {
+            run.label: [
+                (r.step, r.design_hash, r.reward, r.mppi_seed, r.threads, r.repeat, r.counted)
+                for r in store.records(run.id)
+            ]
+            for run in store.list_runs()
+        }
+
+
+def test_a_study_on_ray_stops_resumes_and_equals_the_local_study(tmp_path: Path, local_ray) -> None:
+    grid = {"tasks": ["flat"], "methods": ["random", "glso"], "seeds": [0, 1], "budget": 3}
+
+    def jobs(db: Path):
+        return build_jobs(**grid, fidelity="smoke", db=db, model="toy", threads=1, sets=SETS)
+
+    local = tmp_path / "local.sqlite"
+    run_study(jobs(local), 1)
+    on_ray = tmp_path / "ray.sqlite"
+    stop = StudyStop()
+
+    def on_event(index, kind, *values) -> None:
+        if kind == "record":
+            stop.request("test")  # as SIGTERM or --stop-after do
+
+    stopped = run_study(jobs(on_ray), 2, on_event, stop=stop, backend="ray")
+    assert stopped and {o["status"] for o in stopped} <= {"stopped", "done"}
+    assert "stopped" in {o["status"] for o in stopped}
+    finished = run_study(jobs(on_ray), 2, backend="ray")
+    assert {o["status"] for o in finished} == {"done"}
+    assert records_of(on_ray) == records_of(local)
+
+
+def test_address_without_ray_is_refused(tmp_path: Path, capsys) -> None:
+    db = tmp_path / "s.sqlite"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["study", "--tasks", "flat", "--methods", "random", "--seeds", "1", "--budget", "1",
+              "--db", str(db), "--address", "127.0.0.1:6379"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_info.value.code == 2 and err == [
+        "error: --address goes with --backend ray (a Ray cluster's address)"
+    ]
+    assert not db.exists()
