@@ -1,5 +1,7 @@
 """Running a study's jobs: one in this process (``run_job``) or several at once in worker processes
 (``run_study``), each an ordinary resumable run of ``glso.search.runner`` into the study's database.
+On Ray (``backend="ray"``) the jobs run as threads of this process, the database's only writer, and
+each run's evaluations are Ray tasks (``glso.exec``; docs/cluster.md).
 
 A finished run is skipped, an interrupted one resumes where it stopped. Progress reaches the caller as
 events ``(job index, kind, *values)``: ``start``/``record``/``end``/``skip`` with (evaluations, best
