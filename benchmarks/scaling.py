@@ -32,13 +32,12 @@ def efficiency(workers: list[int], sleep: float, per_worker: int) -> list[dict]:
     import ray
 
     from glso.exec import ExecutorConfig, make_executor
+    from glso.exec.ray_backend import start_local_ray
     from glso.exec.standin import StandInEvaluator
     from glso.results.store import Store
     from glso.search.runner import RunConfig, Runner
 
-    ray.init(
-        num_cpus=max(workers), include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False
-    )
+    start_local_ray(max(workers))  # localhost only, no dashboard
     out = []
     try:
         executor = make_executor(ExecutorConfig(backend="ray", workers=max(workers)))

@@ -18,7 +18,10 @@ from tests.search.test_parallel import rows, stand_in_run  # noqa: E402
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    from glso.exec.ray_backend import start_local_ray
+
+    start_local_ray(2)  # localhost only, no dashboard
+    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
     yield
     ray.shutdown()
 

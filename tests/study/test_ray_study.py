@@ -20,7 +20,10 @@ SETS = {"glso": {"init": 2, "n_warmup": 200, "n_starts": 2, "gp_restarts": 1, "g
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    from glso.exec.ray_backend import start_local_ray
+
+    start_local_ray(2)  # localhost only, no dashboard
+    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
     yield
     ray.shutdown()
 

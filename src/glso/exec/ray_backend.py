@@ -14,6 +14,7 @@ with one line, found ``LOST_SECONDS`` to ``LOST_SECONDS + HEALTH_SECONDS`` after
 from __future__ import annotations
 
 import contextlib
+import os
 import socket
 import time
 from collections.abc import Sequence
@@ -21,11 +22,37 @@ from typing import Any
 
 from .base import EvalOutcome, EvalRequest, Executor, ExecutorConfig, ExecutorError, Submission, run_request
 
+#: Ray's switch of its cluster mode (``start_local_ray``).
+LOCAL_ONLY_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 #: While waiting, the cluster is checked this often (seconds).
 HEALTH_SECONDS = 5.0
 #: A head that accepts no connection for this long is lost (seconds); each try waits CONNECT_SECONDS.
 LOST_SECONDS = 15.0
 CONNECT_SECONDS = 2.0
+
+
+def start_local_ray(num_cpus: int) -> None:
+    """Start a private Ray instance on this machine bound to 127.0.0.1, without the dashboard.
+
+    Ray on Linux replaces a loopback node address by the machine's network address
+    (``ray._private.services.resolve_ip_for_localhost``) unless its cluster mode is off, which is
+    what ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` does (it is the default on macOS and Windows); it is
+    set here while Ray starts, for this process and the ones Ray starts (its GCS, raylet, workers)."""
+    ray = _ray()
+    from ray._private import ray_constants
+
+    before_env = os.environ.get(LOCAL_ONLY_ENV)
+    before = ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[LOCAL_ONLY_ENV] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(num_cpus=int(num_cpus), include_dashboard=False, log_to_driver=False)
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before
+        if before_env is None:
+            os.environ.pop(LOCAL_ONLY_ENV, None)
+        else:
+            os.environ[LOCAL_ONLY_ENV] = before_env
 
 
 def _ray() -> Any:
@@ -50,9 +77,7 @@ class RayExecutor(Executor):
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
             try:
                 if config.address is None:
-                    ray.init(
-                        num_cpus=self.workers * int(config.threads), _node_ip_address="127.0.0.1", **kwargs
-                    )
+                    start_local_ray(self.workers * int(config.threads))
                 else:
                     ray.init(address=config.address, **kwargs)
             except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -138,4 +163,4 @@ class RayExecutor(Executor):
             self._owned = False
 
 
-__all__ = ["HEALTH_SECONDS", "RayExecutor"]
+__all__ = ["HEALTH_SECONDS", "RayExecutor", "start_local_ray"]
