@@ -13,6 +13,7 @@ on a local Ray cluster, and the BO proposal time with Q points pending.
     ``--parallel`` 1, 4, 8, real MPPI): hours on a small machine, run separately.
 
     python benchmarks/scaling.py                          # (a) and (c)
+    python benchmarks/scaling.py --proposals-only         # (c)
     python benchmarks/scaling.py --sample-efficiency      # (b)
 """
 
@@ -119,13 +120,19 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
             for _ in range(q):  # q asks out
                 c = searcher.ask()
                 searcher.add_pending(c, describe_candidate(c, grammar)[1])
-            times = []
+            times, cpu = [], []
             for _ in range(repeats):
                 with torch_threads(1):
-                    start = time.perf_counter()
+                    start, start_cpu = time.perf_counter(), time.process_time()
                     searcher.ask()
                     times.append(time.perf_counter() - start)
-            row = {"gp_points": n, "pending": q, "ask_s": round(float(np.median(times)), 3)}
+                    cpu.append(time.process_time() - start_cpu)
+            row = {
+                "gp_points": n,
+                "pending": q,
+                "ask_s": round(float(np.median(times)), 3),
+                "ask_cpu_s": round(float(np.median(cpu)), 3),
+            }
             print(json.dumps(row), flush=True)
             out.append(row)
     return out
@@ -157,6 +164,7 @@ def main() -> None:
     parser.add_argument("--pending", default="0,4,8,16")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sample-efficiency", action="store_true")
+    parser.add_argument("--proposals-only", action="store_true", help="(c) only")
     parser.add_argument("--db", default="scaling.sqlite", help="(b)'s database (resumable)")
     args = parser.parse_args()
     import ray
@@ -168,7 +176,8 @@ def main() -> None:
     if args.sample_efficiency:
         sample_efficiency(3, 100, [1, 4, 8], Path(args.db))
         return
-    efficiency([int(w) for w in args.workers.split(",")], args.sleep, args.per_worker)
+    if not args.proposals_only:
+        efficiency([int(w) for w in args.workers.split(",")], args.sleep, args.per_worker)
     proposal_times(
         [int(n) for n in args.gp_points.split(",")], [int(q) for q in args.pending.split(",")], args.repeats
     )
