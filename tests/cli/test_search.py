@@ -155,6 +155,10 @@ def test_max_stall_defaults_agree():
         (["--method", "glso", "--model", "toy", "--set", "bound=-1"], "bound must be positive"),
         (["--method", "random", "--set", "max_depth=0"], "max_depth must be at least 1"),
         (["--method", "mcts", "--set", "max_tries=0"], "max_tries must be at least 1"),
+        (["--method", "random", "--address", "127.0.0.1:6379"], "--address goes with --backend ray"),
+        (["--method", "random", "--backend", "slurm"], "--backend slurm: expected one of local, ray"),
+        (["--method", "random", "--parallel", "0"], "--parallel must be a positive integer"),
+        (["--method", "random", "--synchronous"], "--synchronous goes with --parallel Q"),
     ],
 )
 def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv, needle):
