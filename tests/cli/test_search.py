@@ -167,6 +167,10 @@ def test_max_stall_defaults_agree():
             ["--method", "mcts", "--set", "max_tries=0"],
             "option 'mcts.max_tries': must be an integer >= 1, got 0",
         ),
+        (["--method", "random", "--address", "127.0.0.1:6379"], "--address goes with --backend ray"),
+        (["--method", "random", "--backend", "slurm"], "--backend slurm: expected one of local, ray"),
+        (["--method", "random", "--parallel", "0"], "--parallel must be a positive integer"),
+        (["--method", "random", "--synchronous"], "--synchronous goes with --parallel Q"),
     ],
 )
 def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv, needle):

@@ -106,12 +106,19 @@ def run_search(
     video: bool = True,
     quiet: bool = False,
     max_stall: int | None = None,
+    parallel: int = 1,
+    synchronous: bool = False,
+    backend: str = "local",
+    address: str | None = None,
 ) -> Any:
     """Run or resume a search with progress lines (``glso.search.session``); optimize's and demo's."""
     from glso.search.runner import RunConfig
     from glso.search.session import search_into
 
-    config = RunConfig(method, task, budget, seed, fidelity, model, options, threads)
+    config = RunConfig(
+        method, task, budget, seed, fidelity, model, options, threads,
+        parallel=parallel, synchronous=synchronous, backend=backend, address=address,
+    )  # fmt: skip
     shown: list[_Progress] = []
 
     def opened(run: Any, done: int, new: bool) -> None:
@@ -224,6 +231,27 @@ def optimize_cmd(
         int,
         typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
     ] = DEFAULT_MAX_STALL,
+    parallel: Annotated[
+        int,
+        typer.Option(
+            "--parallel", help="Evaluations in flight at once (1: the sequential search; docs/search.md)."
+        ),
+    ] = 1,
+    synchronous: Annotated[
+        bool,
+        typer.Option(
+            "--synchronous", help="With --parallel Q: batches of Q, reproducible whatever the workers."
+        ),
+    ] = False,
+    backend: Annotated[
+        str, typer.Option("--backend", help="Where evaluations run: local (processes) or ray.")
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
+        ),
+    ] = None,
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method, method_names
@@ -251,6 +279,10 @@ def optimize_cmd(
         options=options,
         video=video,
         max_stall=max_stall,
+        parallel=parallel,
+        synchronous=synchronous,
+        backend=backend,
+        address=address,
     )
     _print_outcome(outcome)
 

@@ -264,6 +264,16 @@ def study_cmd(
             help="Stop gracefully after this many minutes, as SIGTERM does (runs resume on a rerun).",
         ),
     ] = None,
+    backend: Annotated[
+        str,
+        typer.Option("--backend", help="local (worker processes) or ray (evaluations as Ray tasks)."),
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
+        ),
+    ] = None,
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.results.archive import PeriodicArchive
@@ -276,7 +286,7 @@ def study_cmd(
         seeds=tuple(parse_seeds(seeds)), budget=budget, fidelity=fidelity, model=model,
         sets=tuple(sets or ()), max_stall=max_stall, plan=plan, db=db, workers=workers, threads=threads,
         shard=parse_shard(shard) if shard is not None else None, archive=archive,
-        archive_every=archive_every, stop_after=stop_after,
+        archive_every=archive_every, stop_after=stop_after, backend=backend, address=address,
     )  # fmt: skip
     jobs, grid = study_jobs(config)
     if status:

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from glso.errors import GlsoError
+from glso.exec import check_backend
 from glso.limits import check_threads
 from glso.search.options import DEFAULT_MAX_STALL
 
@@ -75,8 +76,11 @@ class StudyConfig:
     archive: Path | None = None
     archive_every: float = 10.0
     stop_after: float | None = None
+    backend: str = "local"
+    address: str | None = None
 
     def __post_init__(self) -> None:
+        check_backend(self.backend, self.address)
         if self.budget < 1:
             raise GlsoError("budget must be at least 1", field="budget")
         if self.workers < 1:
@@ -97,8 +101,10 @@ class StudyConfig:
 
     @property
     def run_threads(self) -> int:
-        """MPPI threads per run."""
-        return self.threads if self.threads is not None else max(1, (os.cpu_count() or 1) // self.workers)
+        """MPPI threads per run (on Ray: one CPU per evaluation, wherever it runs)."""
+        if self.threads is not None:
+            return self.threads
+        return 1 if self.backend == "ray" else max(1, (os.cpu_count() or 1) // self.workers)
 
 
 def check_plan_alone(plan: Path, given: list[str]) -> None:
@@ -181,7 +187,9 @@ def conduct_study(
     archived = None
     with stop.on_sigterm():  # through the last archive pass, which a second SIGTERM must not cut
         try:
-            outcomes = run_study(jobs, config.workers, on_event, stop=stop)
+            outcomes = run_study(
+                jobs, config.workers, on_event, stop=stop, backend=config.backend, address=config.address
+            )
         finally:
             if timer is not None:
                 timer.cancel()
