@@ -26,6 +26,7 @@ LAYERS = [
     "glso.design",
     "glso.sim",
     "glso.control",
+    "glso.view",
     "glso.data",
     "glso.model",
     "glso.search.base",
