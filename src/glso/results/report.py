@@ -26,14 +26,16 @@
   exact one-sided sign and permutation p), in ``statistics.csv``, ``paired.csv`` and
   ``statistics.json``;
 * ``best/<task>-<fidelity>/`` -- the best design over all its runs: ``best.json``, ``best.xml``
-  (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
+  (MJCF), ``best-inputs.npy`` (its stored MPPI inputs, for ``glso replay`` and ``glso view``),
+  ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
 * ``best/<task>-<fidelity>/series/<series>/`` -- the best design each series found (JSON, MJCF and a
   still), shown side by side in a table, to see what each method ends up building;
 * with re-scoring (``glso.results.rescore``): ``rescore.csv`` (each run's best design),
   ``rescore-episodes.csv`` (every episode of every re-scored design), ``rescore-summary.csv`` and
   their tables;
 
-and ``report.md`` tying them together (and listing every run; series names escaped for Markdown).
+and ``report.md`` tying them together (and listing every run; series names escaped for Markdown),
+also as ``index.html``, a page that opens from disk (``glso.results.html``);
 
 The x-axis counts evaluations as the budget does (repeats and resampled invalid designs excluded)
 except in ``-proposals.png``; the y-axis is the reward the method saw (GLSO's invalid scores included
@@ -116,6 +118,7 @@ class ReportResult:
     warnings: list[str]
     head_to_head: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     series_best: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    index: Path | None = None  # index.html (glso.results.html)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -752,7 +755,14 @@ def build_report(
     if rescore:
         text = _with_rescore(text, groups, again_rows, rescore, rescore_fidelity, again_summary, top_spec)
     markdown.write_text(text)
-    return ReportResult(out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best)
+    from .html import write_index
+
+    index = write_index(
+        store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best
+    )
+    return ReportResult(
+        out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best, index
+    )
 
 
 #: Columns of ``rescore-summary.csv``: per task and series, the re-scored designs over its runs.

@@ -412,8 +412,9 @@ def best_design_files(
     image: bool = False,
     record: Record | None = None,
 ) -> dict[str, Any]:
-    """Write the run's best design as ``best.json`` and ``best.xml`` (MJCF) under ``out_dir``, plus a
-    video of its gait (``best.mp4``, replaying the stored MPPI inputs) and optionally ``best.png``.
+    """Write the run's best design as ``best.json`` and ``best.xml`` (MJCF) under ``out_dir``, its stored
+    MPPI inputs as ``best-inputs.npy`` (``dof x steps``, as ``glso evaluate --save-inputs`` writes
+    them), plus a video of its gait (``best.mp4``, replaying those inputs) and optionally ``best.png``.
 
     Returns the paths written and, under ``"warnings"``, why a video or image was skipped.
     """
@@ -447,6 +448,12 @@ def best_design_files(
     motor = motor_for(sim_version_of(run.glso_version))  # the physics the run was scored with
     mjcf.write_text(robot_to_mjcf(robot, name=f"run{run.id}_step{best.step}", motor=motor))
     result["mjcf"] = mjcf
+    source = best if not best.repeat else records[best.repeat_of]
+    inputs = store.inputs(run.id, source.step)
+    if inputs is not None and inputs.size:  # the gait, for `glso replay` and `glso view --inputs`
+        with (out / "best-inputs.npy").open("wb") as fh:
+            np.save(fh, inputs)
+        result["inputs"] = out / "best-inputs.npy"
     if not (video or image):
         return result
     from glso.sim import render
@@ -462,8 +469,6 @@ def best_design_files(
         prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
         if image:
             result["image"] = render.render_still(prepared.sim, None, out / "best.png")
-        source = best if not best.repeat else records[best.repeat_of]
-        inputs = store.inputs(run.id, source.step)
         if video:
             if inputs is None:
                 result["warnings"].append("the best design has no stored gait (not simulated); video skipped")

@@ -62,7 +62,7 @@ class Gait:
         if len(self.poses) == 1 or t <= 0:
             return self.poses[0].copy()
         x = min(t / self.frame_time, len(self.poses) - 1)
-        i = min(int(math.floor(x)), len(self.poses) - 2)
+        i = min(math.floor(x), len(self.poses) - 2)
         alpha = x - i
         velocity = np.zeros(self.model.nv)
         mujoco.mj_differentiatePos(self.model, velocity, 1.0, self.poses[i], self.poses[i + 1])
