@@ -30,7 +30,7 @@ th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertic
 th { background: #f3f3f3; }
 img.figure { max-width: 100%; }
 .media { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
-.media video, .media img { max-width: 480px; width: 100%; }
+.media video, .media img { max-width: 460px; width: 100%; }
 pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; }
 .note { color: #666; font-size: 0.9em; }
 """
@@ -148,7 +148,9 @@ def _best_html(group: Any, files: dict[str, Any], out: Path) -> list[str]:
             f'src="{_src(files["video"], out)}">gait video: {_src(files["video"], out)}</video>'
         )
     if "image" in files:
-        media.append(f'<img src="{_src(files["image"], out)}" alt="best design on {html.escape(group.task)}">')
+        media.append(
+            f'<img src="{_src(files["image"], out)}" alt="best design on {html.escape(group.task)}">'
+        )
     if media:
         parts.append('<div class="media">' + "".join(media) + "</div>")
     else:

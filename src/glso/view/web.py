@@ -39,8 +39,7 @@ FRAME_RATE = 60.0
 HOLD_SECONDS = 1.0
 #: Why MuJoCo's web viewer is missing, and the fix.
 MISSING = (
-    "glso view needs MuJoCo's web viewer (the mujoco-studio package, MuJoCo >= 4.1): "
-    "pip install 'glso[view]'"
+    "glso view needs MuJoCo's web viewer (the mujoco-studio package, MuJoCo >= 4.1): pip install 'glso[view]'"
 )
 
 
