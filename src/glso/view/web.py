@@ -37,6 +37,8 @@ HOST = "127.0.0.1"
 FRAME_RATE = 60.0
 #: Seconds the last pose is held before the gait starts again.
 HOLD_SECONDS = 1.0
+#: Seconds a browser may take for its first /ui message (``_patient_handshake``).
+HANDSHAKE_SECONDS = 60.0
 #: Why MuJoCo's web viewer is missing, and the fix.
 MISSING = (
     "glso view needs MuJoCo's web viewer (the mujoco-studio package, MuJoCo >= 4.1): pip install 'glso[view]'"
@@ -75,9 +77,23 @@ def _overview_camera(gait: Gait, camera: mujoco.MjvCamera) -> None:
     span = float(np.linalg.norm(end[:2] - start[:2]))
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.lookat[:] = (start + end) / 2
-    camera.distance = max(0.6, 1.8 * gait.size, 1.2 * (span + gait.size))
+    camera.distance = max(0.6, 1.8 * gait.size, 0.9 * (span + gait.size))
     camera.azimuth = 90.0  # looking along +y: the robot walks across the picture (+x)
-    camera.elevation = -20.0
+    camera.elevation = -25.0
+
+
+def _patient_handshake() -> None:
+    """Give the browser's first /ui message more time than MuJoCo's 5 seconds.
+
+    MuJoCo's web server closes a /ui connection whose handshake takes longer than
+    ``_HANDSHAKE_TIMEOUT_SEC`` (5 s in MuJoCo 4.1); a browser drawing WebGL in software on a busy
+    machine takes longer, and the page then logs an error and reconnects. The constant is private to
+    MuJoCo, so it is raised only where it exists, for this process's viewer alone.
+    """
+    from mujoco.studio.web import web_server
+
+    if isinstance(getattr(web_server, "_HANDSHAKE_TIMEOUT_SEC", None), int | float):
+        web_server._HANDSHAKE_TIMEOUT_SEC = max(web_server._HANDSHAKE_TIMEOUT_SEC, HANDSHAKE_SECONDS)
 
 
 def _wait(event: threading.Event, handle: Any, message: str) -> None:
@@ -133,6 +149,7 @@ def serve(
                     imgui.Text(line)
             imgui.End()
 
+    _patient_handshake()
     config = viewer_protocol.ViewerConfig(
         gfx="web", http_port=int(port), private=True, title=title, open_browser=False
     )
