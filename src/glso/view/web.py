@@ -31,7 +31,7 @@ from glso.errors import GlsoError
 
 from .gait import Gait
 
-#: Where the viewer listens: this machine only.
+#: Where the viewer listens: this machine only (MuJoCo takes ::1 where there is no IPv4).
 HOST = "127.0.0.1"
 #: Poses sent to the browser per second of wall time.
 FRAME_RATE = 60.0
@@ -131,6 +131,7 @@ def serve(
         @messages.handler
         def on_init(self, event: viewer_protocol.ViewerInitEvent) -> None:
             where["port"] = int(getattr(event.viewer, "port", port))
+            where["host"] = str(getattr(event.viewer, "host", HOST))  # ::1 where IPv4 is missing
             _overview_camera(gait, event.viewer.camera)
             ready.set()
 
@@ -175,7 +176,8 @@ def serve(
                     ) from None
                 handle.set_model(gait.model, data=data)
                 _wait(published, handle, "the web viewer stopped before it showed the model")
-            url = f"http://{HOST}:{where['port']}/"
+            host = f"[{where['host']}]" if ":" in where["host"] else where["host"]
+            url = f"http://{host}:{where['port']}/"
             if on_ready is not None:
                 on_ready(url)
             loop_seconds = gait.duration + HOLD_SECONDS
