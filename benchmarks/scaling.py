@@ -81,8 +81,9 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
 
     from glso.control.task import get_task
     from glso.grammar.loader import load_grammar
-    from glso.search.base import Record, SearchContext, get_method
+    from glso.search.base import Record, SearchContext
     from glso.search.latent_bo import ToyDecoder, torch_threads
+    from glso.search.registry import get_method
     from glso.search.runner import describe_candidate
 
     grammar = load_grammar(None)

@@ -21,7 +21,8 @@ from glso.exec import ExecutorConfig
 from glso.exec.local import LocalExecutor
 from glso.exec.standin import StandInEvaluator
 from glso.results.store import Store
-from glso.search.base import SearchContext, ask_index, get_method
+from glso.search.base import SearchContext, ask_index
+from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner, SearchError
 
 REFERENCE = Path(__file__).with_name("parallel1_reference.json")
