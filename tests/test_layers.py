@@ -22,6 +22,7 @@ LAYERS = [
     "glso.errors",
     "glso.limits",
     "glso.output",
+    "glso.gymnasium_registration",
     "glso.grammar",
     "glso.design",
     "glso.sim",

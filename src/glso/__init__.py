@@ -9,12 +9,16 @@ The names most programs need are importable from here (``docs/api.md`` walks thr
     result = glso.evaluate(graph, "flat", fidelity="fast", seed=0)
 
 They are loaded on first use, so ``import glso`` itself stays cheap (the command line imports it).
+It also registers the Gymnasium environment ``glso/Locomotion-v0`` (``glso.control.gym_env``) without
+importing Gymnasium (``glso.gymnasium_registration``).
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import Any
+
+from glso import gymnasium_registration as _gymnasium_registration
 
 __version__ = "0.2.0"
 
@@ -42,6 +46,9 @@ _EXPORTS = {
     "Task": "glso.control.task",
     "register_task": "glso.control.task",
     "load_task_file": "glso.control.task",
+    # Gymnasium (gymnasium.make("glso/Locomotion-v0", design=..., task=...))
+    "LocomotionEnv": "glso.control.gym_env",
+    "MppiPolicy": "glso.control.gym_policy",
     # search and results
     "RunConfig": "glso.search.runner",
     "Runner": "glso.search.runner",
@@ -56,6 +63,8 @@ _EXPORTS = {
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]
+
+_gymnasium_registration.install()
 
 
 def __getattr__(name: str) -> Any:
