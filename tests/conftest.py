@@ -1,4 +1,20 @@
-"""Shared fixtures: the RoboGrammar grammar files beside the project (../shared/grammars)."""
+"""Shared fixtures: grammars, as ``.dot`` files the project writes itself or as RoboGrammar's originals.
+
+RoboGrammar's ``grammar_apr30.dot`` and ``grammar_apr24.dot`` may lie beside the project
+(``../shared/grammars``); a clone without them still runs nearly every test:
+
+* ``apr30`` is the original when it is there, else the shipped default grammar (the same 20 rules in
+  the same order, the same ``content_hash``) written as ``grammar_apr30.dot`` by
+  ``glso.grammar.dot.write_dot`` and read back;
+* ``node_replacement`` is the project's own small grammar ``tests/grammar/data/segments.toml``, whose
+  rules replace nodes in the middle of a chain as apr24's do, written as ``.dot`` and read back;
+* ``apr24`` and the tests marked ``robogrammar_originals`` read RoboGrammar's files themselves (their
+  exact rules, line numbers, native conversions): they skip without them, and fail instead when
+  ``GLSO_REQUIRE_SHARED=1`` (CI) says the files must be there.
+
+``GLSO_SHARED_GRAMMARS=DIR`` looks for the originals in DIR instead (an empty folder: a clone
+without them).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +23,11 @@ from pathlib import Path
 
 import pytest
 
-GRAMMARS = Path(__file__).resolve().parents[2] / "shared" / "grammars"
+GRAMMARS = Path(
+    os.environ.get("GLSO_SHARED_GRAMMARS") or Path(__file__).resolve().parents[2] / "shared" / "grammars"
+)
+SEGMENTS = Path(__file__).resolve().parent / "grammar" / "data" / "segments.toml"
+ORIGINALS_MARK = "robogrammar_originals"
 APR30 = GRAMMARS / "grammar_apr30.dot"
 APR24 = GRAMMARS / "grammar_apr24.dot"
 
@@ -35,13 +55,46 @@ def _missing_shared(path: Path) -> None:
     pytest.skip(message)
 
 
-@pytest.fixture(scope="session")
-def apr30():
-    if not APR30.exists():
-        _missing_shared(APR30)
-    from glso.grammar.dot import read_dot
+def pytest_configure(config) -> None:
+    config.addinivalue_line(
+        "markers", f"{ORIGINALS_MARK}: reads RoboGrammar's own grammar files from ../shared/grammars"
+    )
 
-    return read_dot(APR30)
+
+def pytest_runtest_setup(item) -> None:
+    if item.get_closest_marker(ORIGINALS_MARK) is not None:
+        for path in (APR30, APR24):
+            if not path.exists():
+                _missing_shared(path)
+
+
+def written_dot(grammar, path: Path):
+    """``grammar`` written as a ``.dot`` file at ``path`` by the project's writer, and read back."""
+    from glso.grammar.dot import read_dot, write_dot
+
+    path.write_text(write_dot(grammar), encoding="utf-8")
+    back = read_dot(path)
+    assert back.content_hash == grammar.content_hash
+    return back
+
+
+@pytest.fixture(scope="session")
+def apr30(tmp_path_factory):
+    """RoboGrammar's grammar_apr30: the original if present, else the shipped grammar as its .dot."""
+    from glso.grammar.dot import read_dot
+    from glso.grammar.loader import load_grammar
+
+    if APR30.exists():
+        return read_dot(APR30)
+    return written_dot(load_grammar(None), tmp_path_factory.mktemp("grammars") / APR30.name)
+
+
+@pytest.fixture(scope="session")
+def node_replacement(tmp_path_factory):
+    """The project's node-replacement test grammar (tests/grammar/data/segments.toml) as .dot."""
+    from glso.grammar.native import read_native
+
+    return written_dot(read_native(SEGMENTS), tmp_path_factory.mktemp("grammars") / "segments.dot")
 
 
 @pytest.fixture(scope="session")

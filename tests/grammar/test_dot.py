@@ -5,18 +5,17 @@ from __future__ import annotations
 import math
 import re
 import warnings
-from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from glso.errors import GrammarError
-from glso.grammar.dot import GrammarWarning, parse_dot, read_dot
+from glso.grammar.dot import GrammarWarning, parse_dot, read_dot, write_dot
 from glso.grammar.graph import ControlMode, EdgeAttrs, JointType, NodeAttrs, Shape
+from tests.conftest import APR24, ORIGINALS_MARK
 
-GRAMMARS = Path(__file__).resolve().parents[3] / "shared" / "grammars"
-APR30 = GRAMMARS / "grammar_apr30.dot"
-APR24 = GRAMMARS / "grammar_apr24.dot"
-needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")
+originals = getattr(pytest.mark, ORIGINALS_MARK)
 
 C45 = math.cos(math.pi / 4)
 S45 = math.sin(math.pi / 4)
@@ -42,9 +41,8 @@ def error_at(text: str) -> str:
 # The shared grammars
 
 
-@needs_grammars
-def test_apr30_rules_and_order():
-    g = read_dot(APR30)
+def test_apr30_rules_and_order(apr30):
+    g = apr30
     assert g.name == "grammar_apr30"
     assert len(g) == 20
     names = [r.name for r in g.rules]
@@ -58,9 +56,8 @@ def test_apr30_rules_and_order():
     assert names[-1] == "make_backwards_lift_limb_joint"
 
 
-@needs_grammars
-def test_apr30_make_body_with_legs():
-    rule = read_dot(APR30).rules[2]
+def test_apr30_make_body_with_legs(apr30):
+    rule = apr30.rules[2]
     assert rule.name == "make_body_with_legs"
     assert [n.name for n in rule.lhs.nodes] == ["body"]
     assert [n.name for n in rule.rhs.nodes] == ["body", "limb_mount", "limb_link", "limb"]
@@ -82,9 +79,8 @@ def test_apr30_make_body_with_legs():
     assert plain.attrs == EdgeAttrs()
 
 
-@needs_grammars
-def test_apr30_common_edges_and_joint_rules():
-    g = read_dot(APR30)
+def test_apr30_common_edges_and_joint_rules(apr30):
+    g = apr30
     append_body = g.rules[1]
     assert [n.name for n in append_body.lhs.nodes] == ["tail", "parent"]
     assert [n.name for n in append_body.rhs.nodes] == ["tail", "parent", "body"]
@@ -102,7 +98,7 @@ def test_apr30_common_edges_and_joint_rules():
     assert [n.name for n in end_head.rhs.nodes] == ["child"]
 
 
-@needs_grammars
+@originals
 def test_apr24_node_replacement_rules():
     g = read_dot(APR24)
     assert len(g) == 20
@@ -432,3 +428,133 @@ def test_read_dot_from_file(tmp_path):
     g = read_dot(path)
     assert g.name == "tiny" and g.source == str(path)
     assert g.rules[0].rhs.nodes[0].attrs.shape is Shape.CAPSULE
+
+
+# --------------------------------------------------------------------------------------------------
+# The writer
+
+
+def test_written_default_grammar_reads_back_as_apr30(tmp_path):
+    from glso.grammar.loader import load_grammar
+
+    default = load_grammar(None)
+    path = tmp_path / "grammar_apr30.dot"
+    path.write_text(write_dot(default))
+    back = read_dot(path)
+    assert back.name == "grammar_apr30" and back.rules == default.rules
+    assert back.content_hash == default.content_hash
+    # a fixed point: the same text again, the comment line with the name aside
+    assert write_dot(back).split("\n")[1:] == write_dot(default).split("\n")[1:]
+
+
+def test_written_grammars_keep_node_order_across_sides():
+    # R lists a new node before a kept one (a native grammar can): declaring every node up front in
+    # rule order, before L mentions the kept one, keeps both sides' orders
+    from glso.grammar.grammar import Grammar
+    from glso.grammar.rules import RuleEdge, RuleNode, make_rule
+
+    new = RuleNode("new", NodeAttrs(shape=Shape.CAPSULE, length=0.2), False, True)
+    keep = RuleNode("keep", NodeAttrs(require_label="x"), True, True)
+    joint = EdgeAttrs(type=JointType.HINGE, limits=(math.radians(-30), math.radians(45)))
+    rule = make_rule("r", [new, keep], [RuleEdge("new", "keep", joint, False, True)])
+    assert [n.name for n in rule.rhs.nodes] == ["new", "keep"]
+    g = Grammar("g", (rule,))
+    back = parse_dot(write_dot(g))
+    assert back.rules == g.rules and back.content_hash == g.content_hash
+
+
+unit = st.floats(0.0, 1.0, allow_nan=False)
+size = st.floats(1e-3, 9.0, allow_nan=False)
+label = st.text(st.characters(blacklist_characters='"\\\n\r', blacklist_categories=("Cs",)), max_size=6)
+
+
+@st.composite
+def node_attrs(draw) -> NodeAttrs:
+    return NodeAttrs(
+        label=draw(label),
+        shape=draw(st.sampled_from(list(Shape))),
+        length=draw(size),
+        radius=draw(st.floats(1e-3, 0.9)),
+        density=draw(size),
+        friction=draw(st.floats(0.0, 9.0)),
+        base=draw(st.booleans()),
+        color=tuple(draw(unit) for _ in range(3)),
+        require_label=draw(label),
+    )
+
+
+@st.composite
+def edge_attrs(draw, id_: str = "") -> EdgeAttrs:
+    from glso.grammar.graph import axis_angle_to_quat
+
+    axis = draw(st.sampled_from([(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (0.5, -1, 2)]))
+    lo, hi = sorted(draw(st.integers(-180, 180)) for _ in range(2))
+    return EdgeAttrs(
+        id=id_,
+        label=draw(label),
+        type=draw(st.sampled_from(list(JointType))),
+        offset=draw(unit),
+        joint_rot=axis_angle_to_quat(*axis, draw(st.integers(-360, 360))),
+        joint_axis=draw(st.sampled_from([(1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.3, -0.4, 0.5)])),
+        kp=draw(st.floats(0.0, 9.0)),
+        kd=draw(st.floats(0.0, 0.99)),
+        torque=draw(st.floats(0.0, 9.0)),
+        limits=(math.radians(lo), math.radians(hi)),
+        control_mode=draw(st.sampled_from(list(ControlMode))),
+        scale=draw(st.floats(-5.0, 5.0)),
+        mirror=draw(st.booleans()),
+        color=tuple(draw(unit) for _ in range(3)),
+        require_label=draw(label),
+    )
+
+
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_write_then_read_gives_the_same_grammar(data):
+    from glso.grammar.grammar import Grammar
+    from glso.grammar.rules import RuleEdge, RuleNode, make_rule
+
+    rules = []
+    for r in range(data.draw(st.integers(1, 3))):
+        sides = data.draw(st.lists(st.sampled_from(["L", "R", "both"]), min_size=1, max_size=4))
+        sides[0] = "L" if sides[0] == "R" else sides[0]  # L is never empty
+        nodes = [
+            RuleNode(f"n{i} {r}", data.draw(node_attrs()), side != "R", side != "L")
+            for i, side in enumerate(sides)
+        ]
+        edges = []
+        for k in range(data.draw(st.integers(0, 4))):
+            in_lhs = data.draw(st.booleans())
+            ends = [n.name for n in nodes if (n.in_lhs if in_lhs else n.in_rhs)]
+            if ends:
+                tail, head = data.draw(st.sampled_from(ends)), data.draw(st.sampled_from(ends))
+                attrs = data.draw(edge_attrs(f"e{k}" if data.draw(st.booleans()) else ""))
+                edges.append(RuleEdge(tail, head, attrs, in_lhs, not in_lhs))
+        rules.append(make_rule(f"rule-{r}", nodes, edges))
+    grammar = Grammar("random", tuple(rules))
+    back = parse_dot(write_dot(grammar))
+    assert back.rules == grammar.rules and back.content_hash == grammar.content_hash
+
+
+def test_what_dot_cannot_say_is_refused_by_name():
+    from dataclasses import replace
+
+    from glso.grammar.grammar import Grammar
+    from glso.grammar.graph import Edge, Graph
+    from glso.grammar.loader import load_grammar
+
+    default = load_grammar(None)
+    with pytest.raises(GrammarError, match=r"start label 'worm'.*native \.toml"):
+        write_dot(Grammar("worms", default.rules, start_label="worm"))
+    quoted = parse_dot(rule_text('subgraph L { a [require_label="say \\"hi\\""] } subgraph R { a }'))
+    assert quoted.rules[0].lhs.nodes[0].attrs.require_label == 'say \\"hi\\"'  # the backslashes stay
+    assert parse_dot(write_dot(quoted)).content_hash == quoted.content_hash
+    bad = Grammar("bad", (replace(quoted.rules[0], name='a "b"'),))
+    with pytest.raises(GrammarError, match=r"rule 'a \"b\"'.*cannot be written in \.dot"):
+        write_dot(bad)
+    rule = default.rules[2]
+    edge = rule.rhs.edges[0]
+    tilted = Edge(edge.tail, edge.head, replace(edge.attrs, joint_rot=(0.6, 0.1, 0.7, 0.2)))
+    odd = replace(rule, rhs=Graph(list(rule.rhs.nodes), [tilted, *rule.rhs.edges[1:]], rule.rhs.name))
+    with pytest.raises(GrammarError, match=r"make_body_with_legs.*no exact axis_angle"):
+        write_dot(Grammar("odd", (odd,)))

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import textwrap
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -26,11 +25,9 @@ from glso.grammar.graph import (
 from glso.grammar.loader import default_grammar, load_grammar
 from glso.grammar.native import parse_native, read_native, write_native
 from glso.grammar.rules import RuleEdge, RuleNode, make_rule
+from tests.conftest import APR30, ORIGINALS_MARK
 
-GRAMMARS = Path(__file__).resolve().parents[3] / "shared" / "grammars"
-APR30 = GRAMMARS / "grammar_apr30.dot"
-APR24 = GRAMMARS / "grammar_apr24.dot"
-needs_grammars = pytest.mark.skipif(not APR30.exists(), reason="shared grammars not available")
+originals = getattr(pytest.mark, ORIGINALS_MARK)
 
 HEADER = 'name = "t"\nversion = 1\n'
 # Most grammars here are rule fixtures with no rule for the start graph; that warning is tested below.
@@ -66,7 +63,7 @@ edges = [
 # Default grammar and equivalence with grammar_apr30.dot
 
 
-@needs_grammars
+@originals
 def test_default_grammar_is_apr30():
     default = default_grammar()
     apr30 = read_dot(APR30)
@@ -241,10 +238,9 @@ def test_name_defaults_to_file_stem(tmp_path):
 # Round trips
 
 
-@needs_grammars
-@pytest.mark.parametrize("path", [APR30, APR24])
-def test_write_parse_round_trip_shared(path):
-    g = read_dot(path)
+@pytest.mark.parametrize("name", ["apr30", "apr24", "node_replacement"])
+def test_write_parse_round_trip_dot_grammars(request, name):
+    g = request.getfixturevalue(name)
     text = write_native(g)
     again = parse_native(text)
     assert again.content_hash == g.content_hash
@@ -515,12 +511,11 @@ def test_invalid_toml_has_line_and_column():
 # Loader
 
 
-@needs_grammars
-def test_loader_dispatches_on_suffix(tmp_path):
-    assert load_grammar(APR30).content_hash == read_dot(APR30).content_hash
+def test_loader_dispatches_on_suffix(apr30, node_replacement, tmp_path):
+    assert load_grammar(apr30.source).content_hash == read_dot(apr30.source).content_hash
     path = tmp_path / "g.toml"
-    path.write_text(write_native(read_dot(APR24)))
-    assert load_grammar(str(path)).content_hash == read_dot(APR24).content_hash
+    path.write_text(write_native(node_replacement))
+    assert load_grammar(str(path)).content_hash == node_replacement.content_hash
 
 
 def test_loader_errors(tmp_path):

@@ -95,8 +95,8 @@ def random_states(grammar, seed, count=8):
 
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000))
-def test_fast_matcher_equals_naive_matcher(apr30, apr24, seed):
-    for grammar in (apr30, apr24):
+def test_fast_matcher_equals_naive_matcher(apr30, node_replacement, seed):
+    for grammar in (apr30, node_replacement):
         for state in random_states(grammar, seed, count=2):
             index = TargetIndex(state)
             for rule in grammar.rules:
@@ -200,25 +200,29 @@ def test_legs_are_two_parallel_edges_one_mirrored(apr30):
     assert [g.edges[m].attrs.mirror for m in mounts] == [False, True]
 
 
-def test_node_replacement_moves_both_edges(apr24):
-    i = apr24.rule_index("make_body_with_legs")
-    rule = apr24.rules[i]
+def test_node_replacement_moves_both_edges(node_replacement):
+    grammar = node_replacement  # a segment placeholder in mid-chain becomes a link with two fins
+    rule = grammar.rules[grammar.rule_index("make_finned_segment")]
     assert len(rule.common_edges) == 2
-    g = derive(apr24, [0])
+    g = derive(grammar, [0])
     out = apply_rule(rule, g, first_applicable_match(rule, g))
     old_names = {n.name for n in g.nodes}
     new = [n for n in out.nodes if n.name not in old_names]
     assert new and all(n.attrs.label == "" for n in new if n.attrs.shape is Shape.CAPSULE)
-    assert "body" not in [n.attrs.label for n in out.nodes]
-    body_link = next(k for k, n in enumerate(out.nodes) if n.attrs.radius == 0.045)
-    assert any(e.head == body_link and e.attrs.label == "body_joint" for e in out.edges)
-    assert any(e.tail == body_link and e.attrs.label == "body_joint" for e in out.edges)
+    assert "segment" not in [n.attrs.label for n in out.nodes]
+    link = next(k for k, n in enumerate(out.nodes) if n.attrs.radius == 0.04)
+    assert any(e.head == link and e.attrs.label == "link" for e in out.edges)
+    assert any(e.tail == link and e.attrs.label == "link" for e in out.edges)
 
 
-def test_node_replacement_needs_parent_and_child(apr24):
-    # after end_head the body has no parent: apr24's make_body_* cannot apply to it
-    g = derive(apr24, [0, 7])
-    assert apr24.rule_index("make_body_with_legs") not in available_rules(apr24.rules, g)
+def test_node_replacement_needs_parent_and_child(node_replacement):
+    # after end_head the segment has no parent: the segment rules cannot apply to it
+    grammar = node_replacement
+    g = derive(grammar, [0, grammar.rule_index("end_head")])
+    available = available_rules(grammar.rules, g)
+    assert grammar.rule_index("make_finned_segment") not in available
+    assert grammar.rule_index("make_plain_segment") not in available
+    assert grammar.rule_index("make_finned_segment") in available_rules(grammar.rules, derive(grammar, [0]))
 
 
 def test_parallel_edges_map_together():

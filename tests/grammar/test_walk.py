@@ -52,9 +52,17 @@ def test_compact_walk_equals_the_reference_on_robogrammars_grammar(seed, depth):
     _same_walks(load_grammar(None), seed, 60, depth)
 
 
-def test_compact_walk_equals_the_reference_on_apr30_and_falls_back_on_apr24(apr30, apr24):
+def test_compact_walk_equals_the_reference_on_apr30_and_falls_back_on_node_replacement(
+    apr30, node_replacement
+):
     _same_walks(apr30, 3, 300, 40)
-    # apr24's body and limb-link rules match three-node paths: the reference walk runs them.
+    # the segment rules match three-node paths: the reference walk runs them.
+    assert compact_walker(node_replacement) is None
+    _same_walks(node_replacement, 3, 50, 40)
+
+
+def test_the_walk_falls_back_on_apr24(apr24):
+    # apr24's body and limb-link rules match three-node paths, as the segment rules above do
     assert compact_walker(apr24) is None
     _same_walks(apr24, 3, 50, 40)
 

@@ -26,6 +26,11 @@ syntax error or bad attribute value raises :class:`~glso.errors.GrammarError` wi
 ``path:line:col: what is wrong``. Unknown attribute keys are ignored, as in the original, but one
 :class:`GrammarWarning` per file lists them. Ports (``a:p``) and HTML strings (``<...>``) are rejected
 with a clear error.
+
+``write_dot`` writes any grammar that the format can express as ``.dot`` text that this reader reads
+back to the same ``content_hash``: every node is declared once with its attributes, in rule order,
+at the top of its rule's graph, and the ``L`` and ``R`` subgraphs then mention it by name (the
+semantics above, RoboGrammar's, make those mentions add it to a side without changing it).
 """
 
 from __future__ import annotations
@@ -51,7 +56,7 @@ from glso.grammar.graph import (
 )
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
 
-__all__ = ["GrammarWarning", "parse_dot", "read_dot"]
+__all__ = ["GrammarWarning", "parse_dot", "read_dot", "write_dot"]
 
 
 KEYWORDS = frozenset({"graph", "digraph", "strict", "subgraph", "node", "edge"})
@@ -577,3 +582,142 @@ class _Parser:
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"edge attribute {item.key!r}: {exc}") from None
         return replace(attrs, **changes) if changes else attrs
+
+
+# --------------------------------------------------------------------------------------------------
+# Writer
+
+
+def write_dot(grammar: Grammar) -> str:
+    """``grammar`` as RoboGrammar ``.dot`` text; ``parse_dot`` of it has the same ``content_hash``.
+
+    The file's name gives the grammar's name when it is read. What ``.dot`` cannot say raises
+    ``GrammarError`` naming the rule and the attribute: a start label other than ``robot``, a joint
+    rotation that no ``axis_angle`` reproduces exactly, limits that no degree values reproduce, or a
+    string with a double quote that is not preceded by a backslash or ending in one (the format keeps
+    backslashes and has no other escape).
+    """
+    from glso.grammar.native import _rule_nodes  # one merge of a rule's L and R node lists
+
+    if grammar.start_label != DEFAULT_START:
+        raise GrammarError(
+            f"grammar {grammar.name!r}: start label {grammar.start_label!r}; a .dot grammar always starts "
+            f"from {DEFAULT_START!r} (write it as a native .toml grammar instead)"
+        )
+    out = [f"// {grammar.name}: written by glso.grammar.dot.write_dot"]
+    for rule in grammar.rules:
+        where = f"rule {rule.name!r}"
+        try:
+            nodes = _rule_nodes(rule)
+        except ValueError as exc:
+            raise GrammarError(str(exc)) from None
+        out += ["", f"digraph {_dot_str(rule.name, where)} {{"]
+        for name, _side, attrs in nodes:
+            items = _dot_node_items(attrs, f"{where}, node {name!r}")
+            out.append(f"  {_dot_str(name, where)}{_dot_attrs(items)};")
+        for side, graph in (("L", rule.lhs), ("R", rule.rhs)):
+            out.append(f"  subgraph {side} {{")
+            for node in graph.nodes:
+                out.append(f"    {_dot_str(node.name, where)};")
+            for edge in graph.edges:
+                tail, head = graph.nodes[edge.tail].name, graph.nodes[edge.head].name
+                items = _dot_edge_items(edge.attrs, f"{where}, edge {tail} -> {head}")
+                out.append(f"    {_dot_str(tail, where)} -> {_dot_str(head, where)}{_dot_attrs(items)};")
+            out.append("  }")
+        out.append("}")
+    return "\n".join(out) + "\n"
+
+
+#: The label RoboGrammar's ``.dot`` grammars start from (``Grammar.start_label``'s default).
+DEFAULT_START = "robot"
+
+
+def _dot_str(value: str, where: str) -> str:
+    """``value`` as a quoted ``.dot`` id that reads back as exactly ``value``."""
+    unquoted = any(ch == '"' and (i == 0 or value[i - 1] != "\\") for i, ch in enumerate(value))
+    if unquoted or value.endswith("\\") or "\n" in value:
+        raise GrammarError(
+            f"{where}: {value!r} cannot be written in .dot (a double quote not preceded by a backslash, "
+            "a trailing backslash or a line break); write the grammar as a native .toml grammar instead"
+        )
+    return f'"{value}"'
+
+
+def _dot_attrs(items: list[tuple[str, str]]) -> str:
+    if not items:
+        return ""
+    return " [" + ", ".join(f'{key}="{value}"' for key, value in items) + "]"
+
+
+def _dot_float(x: float) -> str:
+    return repr(float(x))
+
+
+def _dot_floats(xs: Any) -> str:
+    return " ".join(_dot_float(x) for x in xs)
+
+
+def _dot_node_items(attrs: NodeAttrs, where: str) -> list[tuple[str, str]]:
+    from glso.grammar.native import _same
+
+    d = NodeAttrs()
+    items: list[tuple[str, str]] = []
+    for key in ("label", "require_label"):
+        if getattr(attrs, key) != getattr(d, key):
+            items.append((key, _dot_str(getattr(attrs, key), where)[1:-1]))
+    if attrs.shape is not d.shape:
+        if attrs.shape not in _SHAPES.values():
+            raise GrammarError(f"{where}: shape {attrs.shape.value!r} cannot be written in .dot")
+        items.append(("shape", attrs.shape.value))
+    for key in ("length", "radius", "density", "friction"):
+        if not _same(getattr(attrs, key), getattr(d, key)):
+            items.append((key, _dot_float(getattr(attrs, key))))
+    if attrs.base:
+        items.append(("base", "true"))
+    if not _same(attrs.color, d.color):
+        items.append(("color", _dot_floats(attrs.color)))
+    return items
+
+
+def _dot_edge_items(attrs: EdgeAttrs, where: str) -> list[tuple[str, str]]:
+    from glso.grammar.native import _axis_angle_for, _degrees_for, _same
+
+    d = EdgeAttrs()
+    items: list[tuple[str, str]] = []
+    for key in ("id", "label", "require_label"):
+        if getattr(attrs, key) != getattr(d, key):
+            items.append((key, _dot_str(getattr(attrs, key), where)[1:-1]))
+    if attrs.type is not d.type:
+        items.append(("type", attrs.type.value))
+    if not _same(attrs.offset, d.offset):
+        items.append(("offset", _dot_float(attrs.offset)))
+    if not _same(attrs.joint_rot, d.joint_rot):
+        axis_angle = _axis_angle_for(attrs.joint_rot)
+        if axis_angle is None:
+            raise GrammarError(
+                f"{where}: joint rotation {attrs.joint_rot} has no exact axis_angle; "
+                "write the grammar as a native .toml grammar (quaternion) instead"
+            )
+        items.append(("axis_angle", _dot_floats(axis_angle)))
+    if not _same(attrs.joint_axis, d.joint_axis):
+        items.append(("joint_axis", _dot_floats(attrs.joint_axis)))
+    for key in ("kp", "kd", "torque"):
+        if not _same(getattr(attrs, key), getattr(d, key)):
+            items.append((key, _dot_float(getattr(attrs, key))))
+    if not _same(attrs.limits, d.limits):
+        degrees = [_degrees_for(r) for r in attrs.limits]
+        if None in degrees:
+            raise GrammarError(
+                f"{where}: limits {attrs.limits} (radians) have no exact degree values; "
+                "write the grammar as a native .toml grammar (limits_rad) instead"
+            )
+        items.append(("limits", _dot_floats(degrees)))
+    if attrs.control_mode is not d.control_mode:
+        items.append(("control_mode", attrs.control_mode.value))
+    if not _same(attrs.scale, d.scale):
+        items.append(("scale", _dot_float(attrs.scale)))
+    if attrs.mirror:
+        items.append(("mirror", "true"))
+    if not _same(attrs.color, d.color):
+        items.append(("color", _dot_floats(attrs.color)))
+    return items

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import itertools
 import math
 import re
 import tomllib
@@ -758,22 +759,23 @@ def _axis_angle_for(q: tuple[float, ...]) -> list[float] | None:
     s = math.sqrt(x * x + y * y + z * z)
     if s == 0.0:
         return None
-    base = math.degrees(2.0 * math.atan2(s, w))
-    for sign in (1.0, -1.0):
-        for digits in (9, 12, None):
-            deg = sign * base if digits is None else round(sign * base, digits)
-            half_sin = math.sin(math.radians(deg) / 2.0)
-            if half_sin == 0.0:
-                continue
-            raw = [v / half_sin for v in (x, y, z)]
-            for adigits in (9, 12, None):
-                for axis in (
-                    [(v if adigits is None else round(v, adigits)) + 0.0 for v in raw],
-                    [v if adigits is None else round(v, adigits) for v in raw],
-                ):
-                    candidate = [*axis, deg]
-                    if _same(axis_angle_to_quat(*candidate), tuple(q)):
-                        return candidate
+    # the angle from the vector part's length (exact for a unit axis) or, as RoboGrammar does not
+    # normalise its axes, from w = cos(angle / 2) alone
+    bases = (math.degrees(2.0 * math.atan2(s, w)), math.degrees(2.0 * math.acos(max(-1.0, min(1.0, w)))))
+    for base, sign, digits in itertools.product(bases, (1.0, -1.0), (9, 12, None)):
+        deg = sign * base if digits is None else round(sign * base, digits)
+        half_sin = math.sin(math.radians(deg) / 2.0)
+        if half_sin == 0.0:
+            continue
+        raw = [v / half_sin for v in (x, y, z)]
+        for adigits in (9, 12, None):
+            for axis in (
+                [(v if adigits is None else round(v, adigits)) + 0.0 for v in raw],
+                [v if adigits is None else round(v, adigits) for v in raw],
+            ):
+                candidate = [*axis, deg]
+                if _same(axis_angle_to_quat(*candidate), tuple(q)):
+                    return candidate
     return None
 
 
