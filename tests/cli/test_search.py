@@ -123,15 +123,40 @@ def test_errors_are_one_line(tmp_path, capsys):
         assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)
 
 
-def test_demo_runs_and_says_where_things_are(tmp_path, capsys):
+def test_demo_runs_and_says_where_things_are(tmp_path, capsys, monkeypatch):
     from glso.search.latent_bo import shipped_model_path
 
-    db = tmp_path / "demo.sqlite"
-    out = cli(capsys, "demo", "--db", str(db), "--budget", "2", "--threads", "1", "--fidelity", "smoke")
+    monkeypatch.chdir(tmp_path)  # the demo, runs list and report: one default database
+    out = cli(capsys, "demo", "--budget", "2", "--threads", "1", "--fidelity", "smoke")
     if shipped_model_path() is None:
         assert "no VAE model is shipped" in out and "random search" in out
     assert "best design:" in out and "the curve:" in out
-    assert list(tmp_path.glob("run1-*/curve.png"))
+    assert list((tmp_path / "runs").glob("run1-*/curve.png"))
+    # progress from the first evaluation, with the time left at the recent pace
+    assert "  evaluation 1/2: reward " in out and "left (" in out and "s per evaluation over the last 1)" in out
+    # the closing lines say what their numbers are
+    assert "2/2 evaluations (designs simulated and counted against the budget)" in out
+    assert "found at evaluation " in out and " of 2 (proposal " in out
+    assert "4.0 is standing still upright" in out
+    assert "glso runs list    (its database: runs/glso.sqlite)" in out and "glso report -o report\n" in out
+    listing = json.loads(cli(capsys, "runs", "list", "--json"))
+    assert [r["evaluations"] for r in listing] == [2]
+    assert "wrote report/report.md" in cli(capsys, "report", "-o", "report", "--no-video")
+
+
+def test_every_command_reads_and_writes_one_default_database():
+    import inspect
+
+    from glso.cli import model, search, study
+
+    defaults = {
+        name: inspect.signature(command).parameters["db"].default
+        for module in (model, search, study)
+        for name, command in vars(module).items()
+        if name.endswith("_cmd") and "db" in inspect.signature(command).parameters
+    }
+    given = {name: value for name, value in defaults.items() if value is not inspect.Parameter.empty}
+    assert len(given) >= 8 and set(given.values()) == {search.DEFAULT_DB}, given  # the rest require --db
 
 
 def test_max_stall_defaults_agree():

@@ -41,51 +41,56 @@ def _parse_sets(values: list[str] | None) -> dict[str, Any]:
 
 
 class _Progress:
-    """Live progress of a run: evaluations, best reward, rate and ETA (rich), or plain lines."""
+    """Live progress of a run from its first evaluation: evaluations, best reward and the time left
+    at the recent pace (``glso.search.pace``), as a rich bar or as plain lines."""
 
     def __init__(self, run: Any, done: int, budget: int, live: bool) -> None:
+        from glso.search.pace import Pace
+
         self.budget = budget
-        self.start_done = done
-        self.start = time.perf_counter()
+        self.pace = Pace(budget, done)
         self.best: float | None = run.best_reward
         self.records = 0
         self.live = live
         self.bar = None
+        # plain lines: every evaluation of a short run, about 20 lines of a long one
+        self.every = max(1, budget // 20)
         if live:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
             self.bar = Progress(
                 TextColumn(f"[bold]{run.label}[/]"),
                 BarColumn(),
                 MofNCompleteColumn(),
-                TextColumn("evals  best {task.fields[best]}  {task.fields[rate]}  ETA"),
-                TimeRemainingColumn(),
+                TextColumn("evaluations  best reward {task.fields[best]}  {task.fields[eta]}"),
                 transient=False,
             )
-            self.job = self.bar.add_task("search", total=budget, completed=done, best=self._best(), rate="-")
+            eta = "time left: after the first evaluation"
+            self.job = self.bar.add_task("search", total=budget, completed=done, best=self._best(), eta=eta)
             self.bar.start()
 
     def _best(self) -> str:
         return "-" if self.best is None else f"{self.best:.4f}"
 
-    def rate(self, done: int) -> tuple[float, float | None]:
-        elapsed = time.perf_counter() - self.start
-        new = done - self.start_done
-        per_min = 60.0 * new / elapsed if elapsed > 0 else 0.0
-        eta = (self.budget - done) * elapsed / new if new > 0 else None
-        return per_min, eta
-
     def __call__(self, record: Any, done: int, best: Any) -> None:
+        from glso.search.pace import phase_of
+
         self.records += 1
         if best is not None and best.reward is not None:
             self.best = best.reward
-        per_min, eta = self.rate(done)
+        if not record.counted:
+            return
+        self.pace.add(done, phase_of(record.info))
+        estimate = self.pace.estimate()
+        eta = "" if estimate is None else estimate.describe()
         if self.bar is not None:
-            self.bar.update(self.job, completed=done, best=self._best(), rate=f"{per_min:.1f}/min")
-        elif record.counted and (done % 10 == 0 or done == self.budget):
-            eta_text = "-" if eta is None else f"{eta:.0f} s"
+            self.bar.update(self.job, completed=done, best=self._best(), eta=eta)
+        elif done <= 3 or done % self.every == 0 or done == self.budget:
+            reward = "-" if record.reward is None else f"{record.reward:.4f}"
+            if not record.valid:
+                reward += f" (invalid: {record.reason})"
             print(
-                f"  {done}/{self.budget} evaluations, best {self._best()}, {per_min:.1f}/min, ETA {eta_text}",
+                f"  evaluation {done}/{self.budget}: reward {reward}, best so far {self._best()}; {eta}",
                 flush=True,
             )
 
@@ -160,19 +165,42 @@ def _print_outcome(outcome: dict[str, Any]) -> None:
     repeats = sum(r.repeat for r in result.records)
     uncounted = sum((not r.counted) and (not r.repeat) for r in result.records)
     print(
-        f"run {run.id} {result.status}: {run.n_counted}/{run.budget} evaluations, "
-        f"{len(result.records)} records "
-        f"({repeats} repeats, {uncounted} resampled invalid), {seconds:.0f} s evaluating"
+        f"run {run.id} {result.status}: {run.n_counted}/{run.budget} evaluations (designs simulated and "
+        f"counted against the budget), {seconds:.0f} s simulating"
     )
+    if repeats or uncounted:
+        print(
+            f"  the searcher proposed {len(result.records)} designs: {repeats} it had already evaluated "
+            f"(repeats: answered from the run's records, not simulated, not counted) and {uncounted} "
+            "invalid ones it replaced (not counted)"
+        )
     best = files.get("record")
     if best is not None:
         validity = "" if best.valid else f" (invalid: {best.reason})"
-        print(f"best reward {best.reward:.4f}{validity} at evaluation {best.eval_index} (step {best.step})")
+        print(
+            f"best reward {best.reward:.4f}{validity}, found at evaluation {best.eval_index} of "
+            f"{run.n_counted} (proposal {best.step + 1} of {len(result.records)})"
+        )
+        if _builtin_task(run.task):
+            print(
+                "  the reward is RoboGrammar's score, the episode's mean per-step reward: 4.0 is standing "
+                "still upright, and every 1.0 above it takes at least 0.5 m/s of mean forward speed"
+            )
     for key, what in (("json", "design"), ("mjcf", "MJCF"), ("video", "video")):
         if key in files:
             print(f"  {what}: {files[key]}")
     for warning in files.get("warnings", []):
         print(f"warning: {warning}")
+
+
+def _builtin_task(name: str) -> bool:
+    """Whether ``name`` is a shipped task (RoboGrammar's objective, whose scale the closing lines explain)."""
+    from glso.control.task import get_task
+
+    try:
+        return get_task(name).builtin
+    except GlsoError:
+        return False
 
 
 TaskFilesOpt = Annotated[
@@ -579,11 +607,13 @@ def _evaluation_counts(text: str) -> tuple[int, ...]:
 #: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
 DEMO_BUDGET = {"glso": 40, "random": 80}
 DEMO_GLSO_INIT = 20
+#: What the demo's default budget took (docs/search.md, "The demo"): said before it starts.
+DEMO_MINUTES = "about 4 minutes"
 
 
 @app.command("demo")
 def demo_cmd(
-    db: DbOpt = Path("runs") / "demo.sqlite",
+    db: DbOpt = DEFAULT_DB,
     budget: Annotated[
         int | None, typer.Option("--budget", "-n", help="Evaluations (default: about 5 minutes).")
     ] = None,
@@ -611,6 +641,11 @@ def demo_cmd(
             f"(random grammar derivations) on flat, {fidelity} fidelity"
         )
     n = budget if budget is not None else DEMO_BUDGET[method]
+    if budget is None and fidelity == "fast":
+        print(
+            f"demo: {n} evaluations (each one simulates a design with MPPI): {DEMO_MINUTES} on two idle "
+            "cores, longer on a busy machine; a progress line follows every evaluation"
+        )
     outcome = run_search(
         method=method,
         task="flat",
@@ -634,3 +669,6 @@ def demo_cmd(
     print(f"  best design: {files.get('json', '-')}")
     print(f"  its gait:    {files.get('video', '- (no video)')}")
     print(f"  the curve:   {curve}")
+    where = "" if db == DEFAULT_DB else f" --db {db}"
+    print(f"  the run:     glso runs list{where}    (its database: {db})")
+    print(f"  a report:    glso report -o report{where}")
