@@ -133,7 +133,8 @@ def test_demo_runs_and_says_where_things_are(tmp_path, capsys, monkeypatch):
     assert "best design:" in out and "the curve:" in out
     assert list((tmp_path / "runs").glob("run1-*/curve.png"))
     # progress from the first evaluation, with the time left at the recent pace
-    assert "  evaluation 1/2: reward " in out and "left (" in out and "s per evaluation over the last 1)" in out
+    assert "  evaluation 1/2: reward " in out and "left (" in out
+    assert "s per evaluation over the last 1)" in out
     # the closing lines say what their numbers are
     assert "2/2 evaluations (designs simulated and counted against the budget)" in out
     assert "found at evaluation " in out and " of 2 (proposal " in out

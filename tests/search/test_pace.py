@@ -56,4 +56,5 @@ def test_durations_and_phases():
         "0 s", "45 s", "90 s", "4 min", "90 min", "1.5 h", "2.5 h",
     ]  # fmt: skip
     assert phase_of({"phase": "init"}) == "init"
-    assert phase_of({"phase": "ei"}) == phase_of({"phase": "bo"}) == phase_of({}) == phase_of(None) == "search"
+    assert phase_of({"phase": "ei"}) == phase_of({"phase": "bo"}) == "search"
+    assert phase_of({}) == phase_of(None) == "search"
