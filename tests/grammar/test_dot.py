@@ -558,3 +558,10 @@ def test_what_dot_cannot_say_is_refused_by_name():
     odd = replace(rule, rhs=Graph(list(rule.rhs.nodes), [tilted, *rule.rhs.edges[1:]], rule.rhs.name))
     with pytest.raises(GrammarError, match=r"make_body_with_legs.*no exact axis_angle"):
         write_dot(Grammar("odd", (odd,)))
+
+
+def test_a_zero_rotation_keeps_the_signs_of_its_zeros():
+    # axis_angle "0.5 -1 2 0" is the quaternion (1, 0, -0, 0), which the grammar hash tells from (1, 0, 0, 0)
+    g = parse_dot(rule_text('subgraph L { a; b; a -> b [axis_angle="0.5 -1 2 0"] } subgraph R { a; b }'))
+    assert repr(g.rules[0].lhs.edges[0].attrs.joint_rot) == "(1.0, 0.0, -0.0, 0.0)"
+    assert parse_dot(write_dot(g)).content_hash == g.content_hash

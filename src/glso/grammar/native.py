@@ -758,7 +758,9 @@ def _axis_angle_for(q: tuple[float, ...]) -> list[float] | None:
     w, x, y, z = q
     s = math.sqrt(x * x + y * y + z * z)
     if s == 0.0:
-        return None
+        # no rotation: 0 degrees about an axis whose signs give the zeros' signs (-0.0 included)
+        candidate = [math.copysign(1.0, v) for v in (x, y, z)] + [0.0]
+        return candidate if _same(axis_angle_to_quat(*candidate), tuple(q)) else None
     # the angle from the vector part's length (exact for a unit axis) or, as RoboGrammar does not
     # normalise its axes, from w = cos(angle / 2) alone
     bases = (math.degrees(2.0 * math.atan2(s, w)), math.degrees(2.0 * math.acos(max(-1.0, min(1.0, w)))))
