@@ -19,7 +19,7 @@ import json
 import statistics
 import time
 
-from glso.results.store import open_readonly
+from glso.records.store import open_readonly
 from glso.study import PAUSE_S
 
 

@@ -38,7 +38,7 @@ def main() -> None:
 
     import torch
 
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.latent_bo import expected_improvement, fit_gp, maximize_acquisition
 
     torch.set_num_threads(1)

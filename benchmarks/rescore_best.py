@@ -5,7 +5,7 @@ reward is the design, and how much the one MPPI episode that found it (issue 7).
 directory alone (``evaluations.csv`` and ``best/<task>-<fidelity>/series/*/best.json``), for a report
 whose database is gone: it takes every series' best design, evaluates it with each of ``--seeds``
 (MPPI seeds other than the search's, which come from a hash of the run seed and step) through the
-same code as ``glso report --rescore`` (``glso.results.rescore``, whose cache ``REPORT/rescore.jsonl``
+same code as ``glso report --rescore`` (``glso.report.rescore``, whose cache ``REPORT/rescore.jsonl``
 it shares, so a killed run loses at most one episode and a rerun evaluates only what is missing), and
 prints, per task and series, the reward the search recorded against the mean, spread and range of
 the new episodes.
@@ -21,8 +21,8 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
-from glso.results.report import series_slug
-from glso.results.rescore import CACHE_NAME, rescore_runs
+from glso.report.report import series_slug
+from glso.report.rescore import CACHE_NAME, rescore_runs
 from glso.study import parse_seeds
 
 

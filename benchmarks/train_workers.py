@@ -27,7 +27,8 @@ from vae_speed import designs
 
 
 def measure(data, hidden: int, batch: int, steps: int, workers: int) -> dict:
-    from glso.model.train import TrainConfig, train
+    from glso.model.train import train
+    from glso.model.train_config import TrainConfig
     from glso.model.vae import VAEConfig
 
     rows: list[dict] = []

@@ -70,9 +70,10 @@ class Objective:
 
 def run_one(method: str, seed: int, args, grammar) -> dict:
     from glso.design.canonical import design_hash
-    from glso.results.store import Store
+    from glso.records.record import best_record
+    from glso.records.store import Store
     from glso.search.base import SearchContext
-    from glso.search.runner import RunConfig, Runner, best_record
+    from glso.search.runner import RunConfig, Runner
     from glso.search.turbo import final_incumbent
 
     decoder = CellDecoder(grammar, args.dim, args.cell)

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from glso.results.report import EVALUATION_COLUMNS
+from glso.report.report import EVALUATION_COLUMNS
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -101,7 +101,7 @@ def test_seed_lists_are_checked_and_bounded():
 
 def test_train_and_collect_specs_check_seeds():
     from glso.data.collect import CollectSpec
-    from glso.model.train import TrainConfig
+    from glso.model.train_config import TrainConfig
 
     with pytest.raises(OptionError):
         TrainConfig(seed=-1)
@@ -117,7 +117,7 @@ def fake_evaluator(graph, task, fidelity, seed, threads, policy):
 
 
 def damaged_db(tmp_path: Path) -> Path:
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     db = tmp_path / "d.sqlite"
@@ -151,7 +151,7 @@ def test_damaged_database_is_one_line_error(tmp_path, capsys):
 
 
 def test_store_keeps_integrity_errors_for_its_own_handling(tmp_path):
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(tmp_path / "x.sqlite") as store, pytest.raises(sqlite3.IntegrityError):
         store.conn.execute("INSERT INTO meta (key, value) VALUES ('schema_version', 'x')")

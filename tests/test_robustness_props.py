@@ -414,7 +414,7 @@ def test_mutated_models(tmp_path, model_file, design_data, data):
 
 @pytest.fixture(scope="module")
 def database_file(tmp_path_factory) -> Path:
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     db = tmp_path_factory.mktemp("db") / "r.sqlite"

@@ -47,8 +47,8 @@ _EXPORTS = {
     "Runner": "glso.search.runner",
     "get_method": "glso.search.base",
     "method_names": "glso.search.base",
-    "Store": "glso.results.store",
-    "build_report": "glso.results.report",
+    "Store": "glso.records.store",
+    "build_report": "glso.report.report",
     # the VAE
     "load_model": "glso.model.checkpoint",
     # errors

@@ -96,7 +96,7 @@ def test_optimize_glso_with_toy_model(tmp_path, capsys):
 
 
 def test_errors_are_one_line(tmp_path, capsys):
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     db = str(tmp_path / "g.sqlite")
     Store(db).close()  # an empty results database (bad settings below never create one)
@@ -163,7 +163,7 @@ def test_bad_option_values_fail_before_the_run_is_created(tmp_path, capsys, argv
     assert err.startswith("error: ") and needle in err and err.count("\n") == 1, err
     assert "started" not in capsys.readouterr().out
     if db.exists():  # nothing stored: no run stays "running" forever
-        from glso.results.store import Store
+        from glso.records.store import Store
 
         with Store(db) as store:
             assert store.list_runs() == []

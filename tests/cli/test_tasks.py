@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from glso.cli import main
-from glso.results.store import Store
+from glso.records.store import Store
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "tasks"
 RIDGED = [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8]

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from glso.control.evaluate import evaluate, prepare
-from glso.control.task import BUILTIN_TASKS, TASKS, Task, get_task, register_task
-from glso.control.task_file import TaskFileError, parse_task, read_task
+from glso.control.task import BUILTIN_TASKS, TASKS, Task, get_task, parse_task, read_task, register_task
+from glso.control.task_file import TaskFileError
 from glso.design.robot import build_robot
 from glso.grammar.derive import derive
 from glso.grammar.loader import load_grammar

@@ -28,7 +28,7 @@ from glso.design.encoding import decode_tree, encode_robot, vocabulary_for_gramm
 from glso.design.robot import build_robot
 from glso.errors import GlsoError
 from glso.grammar.derive import derive, random_derivation
-from glso.sim.presim import presimulate
+from glso.sim.model import presimulate
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from glso.model.smoothness import (
     r_squared,
     spearman,
 )
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.runner import RunConfig, Runner
 
 

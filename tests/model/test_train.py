@@ -12,7 +12,8 @@ import pytest
 import torch
 
 from glso.model.checkpoint import ModelError, check_vocabulary, export_model, load_model, read_model_file
-from glso.model.train import TrainConfig, TrainingData, batch_indices, split_holdout, train
+from glso.model.train import TrainingData, split_holdout, train
+from glso.model.train_config import TrainConfig, batch_indices
 from glso.model.vae import VAEConfig
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -50,7 +51,7 @@ def test_schedules_match_the_original():
     assert cfg.beta_at(0) == 0.0 and cfg.beta_at(40_000) == pytest.approx(0.002)
     assert cfg.beta_at(39_999) == 0.0 and cfg.beta_at(41_999) == pytest.approx(0.002)
     assert cfg.beta_at(42_000) == pytest.approx(0.004)
-    # ~0.36 at 400k (reference §2.6), 1.0 cap reached around 1.04M
+    # ~0.36 at 400k (GLSO's vae_train.py schedule), 1.0 cap reached around 1.04M
     assert cfg.beta_at(400_000) == pytest.approx(0.362, abs=1e-9)
     assert cfg.beta_at(2_000_000) == 1.0
 
@@ -199,7 +200,7 @@ def test_sibling_order_is_validated_and_recorded():
     import pytest
 
     from glso.model.checkpoint import ModelError
-    from glso.model.train import TrainConfig
+    from glso.model.train_config import TrainConfig
 
     with pytest.raises(ModelError, match="sibling_order"):
         TrainConfig(sibling_order="bfs")

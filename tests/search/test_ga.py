@@ -15,7 +15,7 @@ from glso.design.encoding import vocabulary_for_grammar
 from glso.design.robot import build_robot
 from glso.grammar.derive import random_derivation
 from glso.grammar.loader import load_grammar
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import get_method
 from glso.search.ga import (
     MUTATIONS,

@@ -14,7 +14,7 @@ import torch
 from glso.design.robot import build_robot
 from glso.grammar.derive import derive, random_walk
 from glso.grammar.loader import load_grammar
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import get_method
 from glso.search.ghs import TargetTable, epsilon
 from glso.search.ghs_net import (

@@ -12,7 +12,7 @@ import pytest
 from glso.control.task import get_task
 from glso.design.canonical import design_hash
 from glso.grammar.derive import random_derivation
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import LatentDecoder, SearchContext
 from glso.search.latent_bo import LatentBO, ToyDecoder, resolve_decoder
 from glso.search.runner import RunConfig, Runner

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from glso.control.task import get_task
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search import get_method
 from glso.search.base import SearchContext
 from glso.search.latent_random import LatentRandom

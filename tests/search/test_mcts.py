@@ -11,7 +11,7 @@ import pytest
 
 from glso.control.task import get_task
 from glso.design.robot import build_robot
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import SearchContext, SearchError, get_method
 from glso.search.mcts import MCTS_DEFAULTS, MCTSSearcher, Node, Step, TreeSearch
 from glso.search.runner import RunConfig, Runner

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import pytest
 
 from glso.design.canonical import design_hash
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.runner import RunConfig, Runner
 
 

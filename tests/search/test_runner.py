@@ -26,7 +26,7 @@ COLUMNS = (
 SCRIPT = textwrap.dedent(
     """
     import os, signal, sys
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner, default_evaluator
 
     db, method, budget, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
@@ -153,7 +153,7 @@ def test_a_run_is_run_by_one_process_at_a_time(tmp_path):
     from types import SimpleNamespace
 
     from glso.design.canonical import design_hash
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     def evaluator(graph, task, fidelity, seed, threads, policy):
@@ -216,7 +216,7 @@ def _alarm(seconds: float):
 
 
 def test_run_locks_of_other_runs_do_not_wait(tmp_path):
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     def never() -> None:
         pytest.fail("waited for another run's lock")
@@ -231,7 +231,7 @@ def test_run_locks_of_other_runs_do_not_wait(tmp_path):
 def test_a_run_waiting_for_its_lock_stops_when_asked(tmp_path):
     """``should_stop`` ends the wait for another process's run (a study asked to stop), before the
     waiting runner evaluates anything; asked once more when the lock is taken."""
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner, RunStopped
 
     db = tmp_path / "s.sqlite"

@@ -16,7 +16,7 @@ from glso.cli import main
 from glso.control.task import get_task
 from glso.design.canonical import design_hash
 from glso.grammar.derive import random_derivation
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search import get_method
 from glso.search.base import SearchContext, SearchError
 from glso.search.runner import RunConfig, Runner, mppi_seed

@@ -62,7 +62,7 @@ def test_optimize_glso_with_a_model_file(tmp_path, tiny_model, capsys):
 def test_latent_random_with_a_model_file_matches_glso_initial_records(tmp_path, tiny_model, capsys):
     """The prior-only control on a real VAE file: its series is named by the file, and its records
     equal glso's initial ones for the same seed (same latent points, designs and rewards)."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     db = tmp_path / "g.sqlite"
     common = ["--model", str(tiny_model), "--task", "flat", "--seed", "1", "--fidelity", "smoke"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from glso.cli import main
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.runner import RunConfig, Runner
 from glso.search.verify import checkable, pick_records
 

@@ -125,8 +125,7 @@ def test_ridged_model_is_the_originals_geometry_with_bullets_friction_product():
     link with a ridge (top face or edge) at Bullet's 0.9 x 0.5 = 0.45."""
     import mujoco
 
-    from glso.sim.model import build_model
-    from glso.sim.presim import presimulate
+    from glso.sim.model import build_model, presimulate
     from tests.design.test_mjcf import chain_robot, hinge
 
     robot = chain_robot(hinge())  # two capsules in a row, lying along x

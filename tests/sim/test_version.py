@@ -64,7 +64,7 @@ def test_the_model_takes_the_motor_of_the_version_in_force():
 
 def test_a_run_keeps_the_version_it_started_with(tmp_path, monkeypatch):
     """A run records its version in glso_version; resumed under another default, it keeps it."""
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     seen: list[int] = []
@@ -86,7 +86,7 @@ def test_a_run_keeps_the_version_it_started_with(tmp_path, monkeypatch):
         (label,) = conn.execute("SELECT glso_version FROM runs").fetchone()
     assert label.endswith("+sim1")
     # a new run under the default (version 2) is refused in this database of version-1 runs ...
-    from glso.results.store import StoreError
+    from glso.records.store import StoreError
 
     other = RunConfig("random", "flat", 3, seed=1, fidelity="smoke", threads=1)
     with Store(db) as store, pytest.raises(StoreError, match=r"simulator version 1.*new database"):
@@ -114,9 +114,10 @@ def test_rescoring_uses_each_runs_version_and_keys_the_cache_by_it(tmp_path, mon
 
     import mujoco
 
-    from glso.results.rescore import rescore_runs
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner, best_record
+    from glso.records.record import best_record
+    from glso.records.store import Store
+    from glso.report.rescore import rescore_runs
+    from glso.search.runner import RunConfig, Runner
 
     def evaluator(graph, task, fidelity, seed, threads, policy):
         return SimpleNamespace(

@@ -9,7 +9,7 @@ import pytest
 
 from glso.cli import main
 from glso.errors import GlsoError
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.study import build_jobs, parse_method_sets, parse_seeds
 
 
@@ -249,7 +249,7 @@ def test_sigterm_stops_a_parallel_study_after_each_runs_record_and_archives(tmp_
     import subprocess
     import sys
 
-    from glso.results.store import open_readonly
+    from glso.records.store import open_readonly
     from glso.study import STOPPED_EXIT
 
     if os.name != "posix":

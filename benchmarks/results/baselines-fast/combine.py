@@ -12,7 +12,7 @@ fidelity, series, seed) this takes a finished run, the second database's if both
 that the combined report turns into the second database's alone as that one fills up), and else the
 longest run; the report names the database each seed came from.
 
-Tables and head-to-head comparisons are those of ``glso report`` (``glso.results.report``), computed on
+Tables and head-to-head comparisons are those of ``glso report`` (``glso.report.report``), computed on
 the evaluations' best-so-far curves. A run counts as finished when ``runs.json`` says so and the report's
 curve has all the evaluations ``runs.json`` counts (the two are written minutes apart). *Scored again*:
 the mean over MPPI seeds 0-3 of each finished run's best design, known for the second database's runs
@@ -34,8 +34,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from glso.results.plots import plot_best_so_far
-from glso.results.report import (
+from glso.report.plots import plot_best_so_far
+from glso.report.report import (
     TIE_TOLERANCE,
     Group,
     RunCurve,

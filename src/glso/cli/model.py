@@ -74,7 +74,7 @@ _RESUME_FIXED = (
 def _check_resume(ctx: typer.Context, output: Path, ckpt: dict[str, Any], given: dict[str, Any]) -> None:
     """Refuse an option given on the command line that disagrees with the checkpoint being resumed."""
     from glso.model.checkpoint import ModelError
-    from glso.model.train import TrainConfig
+    from glso.model.train_config import TrainConfig
     from glso.model.vae import VAEConfig
 
     try:
@@ -170,7 +170,8 @@ def train_cmd(
 ) -> None:
     """Train the graph VAE (GLSO's model and schedules; every size and schedule is an option)."""
     from glso.model.encoder import READOUTS
-    from glso.model.train import TrainConfig, train
+    from glso.model.train import train
+    from glso.model.train_config import TrainConfig
     from glso.model.vae import VAEConfig
 
     if steps is None and minutes is None:
@@ -496,7 +497,7 @@ PROPERTY_COLORS = ("legs", "links", "contacts")
 def _run_latents(db: Path, ref: str, model: Path | None) -> tuple[Any, Any, str]:
     """(latent points, rewards, run label) of run ``ref`` in ``db``, checked against the model."""
     from glso.model.checkpoint import resolve_model_path
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.latent_bo import model_digest
 
     if not (ref.isdigit() or ref.startswith("run")):
@@ -656,7 +657,7 @@ def _evaluated_designs(
     ``methods`` (None: all) at one fidelity, up to run id ``max_run``."""
     import numpy as np
 
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, readonly=True) as store:
         runs = [

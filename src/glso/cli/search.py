@@ -110,8 +110,9 @@ def run_search(
     max_stall: int | None = None,
 ) -> dict[str, Any]:
     """Run or resume a search and write its best design; the shared body of optimize and demo."""
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner, best_design_files
+    from glso.records.store import Store
+    from glso.report.best import best_design_files
+    from glso.search.runner import RunConfig, Runner
 
     config = RunConfig(
         method=method,
@@ -269,7 +270,7 @@ def runs_list_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:
     """List the runs in a database with their progress and best reward."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, create=False) as store:
         runs = store.list_runs()
@@ -316,7 +317,7 @@ def runs_export_cmd(
     output: Annotated[Path | None, typer.Option("--output", "-o", help="File (default: stdout).")] = None,
 ) -> None:
     """Export a run's evaluations (every record, in order) as CSV or JSON."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     if fmt not in ("csv", "json"):
         raise GlsoError(f"--format {fmt!r}: expected csv or json")
@@ -337,7 +338,7 @@ def runs_delete_cmd(
     yes: Annotated[bool, typer.Option("--yes", help="Really delete (required).")] = False,
 ) -> None:
     """Delete a run and every record of it (e.g. one started with the wrong model)."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, create=False) as store:
         info = store.get_run(run)
@@ -357,8 +358,8 @@ def runs_merge_cmd(
     ] = DEFAULT_DB,
 ) -> None:
     """Copy the runs of other databases (e.g. the shards of a study) into one; rerun to update."""
-    from glso.results.merge import merge_databases
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.study.merge import merge_databases
 
     for path in sources:
         if path.is_dir():
@@ -394,8 +395,8 @@ def runs_archive_cmd(
 ) -> None:
     """Write each run into a compressed file of its own (DIR/*.sqlite.gz), to commit or copy; only
     runs that moved are rewritten. `glso runs merge DIR/*.sqlite.gz --db DB` restores them."""
-    from glso.results.archive import archive_runs, orphans
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.study.archive import archive_runs, orphans
 
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: not a directory")
@@ -430,7 +431,7 @@ def runs_verify_cmd(
     task_files: TaskFilesOpt = None,
 ) -> None:
     """Evaluate stored records of a run again and check that reward and MPPI inputs reproduce exactly."""
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.verify import pick_records, verify_records
 
     _load_task_files(task_files)
@@ -521,8 +522,8 @@ def report_cmd(
     task_files: TaskFilesOpt = None,
 ) -> None:
     """Curves, tables, statistics, head-to-head comparisons and the best design per task, in report.md."""
-    from glso.results.report import build_report
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.report.report import build_report
 
     _load_task_files(task_files)
     if threads is not None:
@@ -592,7 +593,7 @@ def demo_cmd(
     fidelity: Annotated[str, typer.Option("--fidelity", hidden=True)] = "fast",
 ) -> None:
     """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes)."""
-    from glso.results.plots import best_so_far, plot_best_so_far
+    from glso.report.plots import best_so_far, plot_best_so_far
     from glso.search.latent_bo import shipped_model_path
 
     options: dict[str, Any] = {}

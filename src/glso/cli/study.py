@@ -11,7 +11,7 @@ A method token ``glso:MODEL`` runs GLSO with another VAE checkpoint (the ablatio
 ``--set METHOD.KEY=VALUE`` changes one method's option (``--set ghs.num_iterations=200``).
 
 ``--shard K/N`` runs only every N-th run of the grid, from run K on (K = 0 .. N-1), so N machines can
-share a grid, each into its own database; ``glso runs merge`` joins them (``glso.results.merge``).
+share a grid, each into its own database; ``glso runs merge`` joins them (``glso.study.merge``).
 
 ``--plan FILE`` reads the study from a TOML file instead: one or more ``[[grid]]`` tables (tasks,
 methods, seeds, and optionally budget, fidelity, model, set, max_stall, with top-level defaults), run
@@ -20,7 +20,7 @@ with one progress view and no idle worker between them. A top-level ``order = "g
 in the order written instead (each seed-major), to put some runs first.
 
 ``--archive DIR`` keeps the study's runs in DIR as well, one compressed file per run
-(``glso.results.archive``): once before the first run (a conflict stops the study there), every
+(``glso.study.archive``): once before the first run (a conflict stops the study there), every
 ``--archive-every`` minutes while it runs, and when it ends; ``glso runs merge DIR/*.sqlite.gz``
 restores them on another machine.
 
@@ -329,8 +329,8 @@ def study_cmd(
     db.parent.mkdir(parents=True, exist_ok=True)
     archiver = None
     if archive is not None:
-        from glso.results.archive import PeriodicArchive
-        from glso.results.store import Store
+        from glso.records.store import Store
+        from glso.study.archive import PeriodicArchive
 
         Store(db).close()  # a new study's database exists before the first pass reads it
         archiver = PeriodicArchive(db, archive, archive_every * 60.0)

@@ -1,7 +1,7 @@
 """Design evaluation: presimulation, one MPPI episode on a task, and the invalid-design policies.
 
-``evaluate`` follows RoboGrammar's ``simulate`` + ``RobotDesignEnv.get_result`` (reference §5.5,
-§7.1-7.2):
+``evaluate`` follows RoboGrammar's ``simulate`` + ``RobotDesignEnv.get_result`` (RoboGrammar's
+``design_search.py``; docs/simulation.md):
 
 1. presimulate: place the robot (front-most point at x = 0, lowest point on the ground) and test the
    rest pose for self-collision; a self-colliding design is invalid (reason ``"self_collision"``);
@@ -12,9 +12,10 @@
 
 Invalid designs never raise. Two policies decide their reported reward:
 
-* ``"reject"`` (RoboGrammar's search code): ``reward`` is ``None``;
-* ``"glso"`` (GLSO's Bayesian optimisation): ``reward`` is 3.8 for self-collision and 4.0 for a
-  blow-up, still marked ``valid = False`` with the reason.
+* ``REJECT_INVALID`` (``"reject"``, RoboGrammar's search code): ``reward`` is ``None``;
+* ``SCORE_INVALID`` (GLSO's Bayesian optimisation): ``reward`` is 3.8 for self-collision and 4.0 for
+  a blow-up, still marked ``valid = False`` with the reason. Its value is ``"glso"``, the paper's
+  name, kept because stored runs record it and ``--invalid-policy`` takes it.
 
 ``replay`` re-runs a saved ``dof x n`` input sequence open-loop on the same model and returns its
 mean per-step reward; for the inputs an evaluation saved it equals that evaluation's score exactly.
@@ -35,10 +36,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from glso.design.design_file import load_design
 from glso.design.mjcf import MotorModel, install_mujoco_warning_handler
 from glso.design.robot import Robot, build_robot
 from glso.errors import SimulationError
 from glso.limits import check_seed, check_threads
+from glso.sim.model import N_BASE_SENSORDATA, build_model, presimulate, reward_weights
 
 from .fidelity import Fidelity, get_fidelity
 from .mppi import (
@@ -53,7 +56,12 @@ from .task import Task, get_task
 
 #: Rewards GLSO's Bayesian optimisation assigns to invalid designs.
 GLSO_INVALID_REWARD = {"self_collision": 3.8, "unstable": 4.0}
-INVALID_POLICIES = ("reject", "glso")
+#: The invalid policy that reports no reward for an invalid design (RoboGrammar's searches).
+REJECT_INVALID = "reject"
+#: The invalid policy that scores invalid designs with ``GLSO_INVALID_REWARD`` (GLSO's BO). The value
+#: is the paper's name; stored runs record it and ``--invalid-policy`` takes it, so it stays.
+SCORE_INVALID = "glso"
+INVALID_POLICIES = (REJECT_INVALID, SCORE_INVALID)
 
 #: A hook that may modify the compiled model before simulation (tests, calibration).
 ModelHook = Callable[[mujoco.MjModel], None]
@@ -142,8 +150,6 @@ def as_robot(design: Any) -> Robot:
     if isinstance(design, Robot):
         return design
     if isinstance(design, str | os.PathLike):
-        from glso.design.design_file import load_design
-
         design = load_design(Path(design))
     graph = getattr(design, "graph", design)
     return build_robot(graph)
@@ -173,8 +179,6 @@ def task_reward(task: Task, n_dofs: int = 0) -> RewardFn:
     With a ``power_weight`` or an ``energy_weight`` the model carries the power sensors
     (``glso.sim.model.add_power_sensors`` of ``n_dofs`` motors) and the reward adds
     ``power_weight * sum(force * velocity) - energy_weight * sum(|force * velocity|)``."""
-    from glso.sim.model import N_BASE_SENSORDATA, reward_weights
-
     linear = linear_sensor_reward(
         reward_weights(task.base_dir_weight, task.base_up_weight, task.base_vel_weight)
     )
@@ -209,9 +213,6 @@ def prepare(
 
     A self-colliding design is not compiled unless ``build_self_colliding`` (rendering) is set.
     """
-    from glso.sim.model import build_model
-    from glso.sim.presim import presimulate
-
     install_mujoco_warning_handler()
     robot = as_robot(design)
     task = get_task(task)
@@ -238,7 +239,7 @@ def prepare(
 
 
 def _invalid(reason: str, policy: str) -> float | None:
-    return GLSO_INVALID_REWARD[reason] if policy == "glso" else None
+    return GLSO_INVALID_REWARD[reason] if policy == SCORE_INVALID else None
 
 
 def evaluate(
@@ -416,6 +417,8 @@ def replay(design: Any, task: Task | str, inputs: Any, **kwargs: Any) -> float:
 __all__ = [
     "GLSO_INVALID_REWARD",
     "INVALID_POLICIES",
+    "REJECT_INVALID",
+    "SCORE_INVALID",
     "EvalResult",
     "Prepared",
     "as_robot",

@@ -1,6 +1,6 @@
 """Fidelity presets: how much MPPI work one design evaluation does.
 
-* ``paper`` -- RoboGrammar's schedule exactly (reference §5.1): 512 samples for the first update,
+* ``paper`` -- RoboGrammar's schedule exactly (``design_search.py``): 512 samples for the first update,
   then 64 per control step, the task's horizon (16, or 32 on ``wall``), 128 control steps of 16
   physics steps. About 2.24 M physics steps per evaluation.
 * ``fast`` -- a cheaper schedule for experiments on a small machine: 128 samples first, then 32, and

@@ -1,4 +1,4 @@
-"""RoboGrammar's MPPI trajectory optimiser (reference §5) on MuJoCo's threaded rollouts.
+"""RoboGrammar's MPPI trajectory optimiser (``optim.cpp``) on MuJoCo's threaded rollouts.
 
 One ``update`` draws ``n`` input sequences (``dof x H``) from the :class:`DefaultInputSampler`,
 rolls each one out from the main simulation's full physics state for ``H`` control steps of
@@ -69,7 +69,7 @@ def default_threads() -> int:
 
 @dataclass(frozen=True, slots=True)
 class MPPIParams:
-    """The optimiser's schedule; the defaults are RoboGrammar's (reference §5.1)."""
+    """The optimiser's schedule; the defaults are RoboGrammar's (``design_search.py``)."""
 
     horizon: int = 16
     interval: int = 16
@@ -302,7 +302,7 @@ def run_episode(
     nthread: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Episode:
-    """RoboGrammar's ``simulate`` episode (reference §5.5) from the current state of ``data``.
+    """RoboGrammar's ``simulate`` episode (``design_search.py``) from the current state of ``data``.
 
     First update with ``first_samples`` samples, then per control step: update with ``samples``,
     take plan column 0, advance, and step the main simulation ``interval`` times, recording the

@@ -1,4 +1,4 @@
-"""RoboGrammar's ``DefaultInputSampler`` (reference §5.4), vectorised over samples.
+"""RoboGrammar's ``DefaultInputSampler`` (``optim.h``), vectorised over samples.
 
 A sample is a ``dof x H`` input sequence (H = planning horizon in control steps):
 

@@ -1,6 +1,6 @@
 """Locomotion tasks: a terrain, the MPPI schedule and RoboGrammar's dot-product objective.
 
-Every task is a ``ForwardSpeedTask`` in RoboGrammar's terms (reference §6): time step 1/240 s,
+Every task is a ``ForwardSpeedTask`` in RoboGrammar's ``tasks.py``: time step 1/240 s,
 16 physics steps per control step, 128 control steps, discount 0.99 per control step and horizon 16
 (32 on ``wall``). The objective weights are given in RoboGrammar's y-up world frame; the MuJoCo port
 maps them into its own frame (``glso.sim``), so a robot at rest, upright and facing +x scores 4.0
@@ -23,6 +23,7 @@ content hash (``digest``), so two different tasks with one name never share runs
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
@@ -30,8 +31,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from glso.design.mjcf import rg_to_mj
 from glso.errors import SimulationError
-from glso.sim.terrain import Terrain, TerrainSpec, start_area_overlaps
+from glso.sim.terrain import Terrain, TerrainSpec, box_extent, start_area_overlaps
+
+from .task_file import parse_task_fields, read_task_fields
 
 Vec3 = tuple[float, float, float]
 
@@ -132,6 +138,17 @@ class Task:
         return self.name if self.builtin else f"{self.name}@{self.digest[:KEY_DIGITS]}"
 
 
+def parse_task(text: str, path: str = "<string>", *, base: Path | None = None, builtin: bool = False) -> Task:
+    """The task of a task file's text (``glso.control.task_file``); ``path`` names it in messages,
+    ``base`` is the folder that a heightfield ``file`` is relative to (default: the current folder)."""
+    return Task(**parse_task_fields(text, path, base=base, builtin=builtin))
+
+
+def read_task(path: str | Path) -> Task:
+    """The task of a task file."""
+    return Task(**read_task_fields(path))
+
+
 # -- the registry ---------------------------------------------------------------------------------
 
 _BUILTIN: dict[str, Task] = {}
@@ -145,8 +162,6 @@ _plugins_loaded = False
 
 def _builtins() -> dict[str, Task]:
     if not _BUILTIN:
-        from .task_file import parse_task
-
         folder = resources.files("glso.control").joinpath("data", "tasks")
         for name in BUILTIN_TASKS:
             text = folder.joinpath(f"{name}.toml").read_text("utf-8")
@@ -201,9 +216,8 @@ def _load_plugins() -> None:
     if _plugins_loaded:
         return
     _plugins_loaded = True
-    from importlib.metadata import entry_points
 
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
+    for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         target = entry.load()
         if callable(target) and not isinstance(target, Task):
             target = target()
@@ -224,8 +238,6 @@ def is_task_path(text: str) -> bool:
 
 def load_task_file(path: str | Path) -> Task:
     """Read a task file (``docs/tasks.md``); its key then resolves in this process."""
-    from .task_file import read_task
-
     task = read_task(path)
     _BY_KEY[task.key] = task
     return task
@@ -268,11 +280,6 @@ def describe_task(task: Task) -> dict[str, Any]:
     """A JSON-ready summary of a task: identity, terrain (drawn with its seed), objective and schedule.
 
     Positions and weights are in MuJoCo's axes (x forward, y left, z up)."""
-    import numpy as np
-
-    from glso.design.mjcf import rg_to_mj
-    from glso.sim.terrain import box_extent
-
     terrain = task.build_terrain()
     lows, highs = [], []
     for box in terrain.boxes:
@@ -353,6 +360,8 @@ __all__ = [
     "get_task",
     "is_task_path",
     "load_task_file",
+    "parse_task",
+    "read_task",
     "register_task",
     "task_argument",
     "task_names",

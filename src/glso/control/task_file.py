@@ -19,6 +19,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from glso.errors import SimulationError, located
@@ -34,10 +35,9 @@ from glso.sim.terrain import (
     HeightfieldSpec,
     TerrainSpec,
     generator_parameters,
+    rg_rotation_to_mj,
     start_area_overlaps,
 )
-
-from .task import Task
 
 FORMAT_VERSION = 1
 UP_AXES = ("z", "y")
@@ -82,8 +82,8 @@ class _Fail(Exception):
         self.message = message
 
 
-def read_task(path: str | Path) -> Task:
-    """Read a task file."""
+def read_task_fields(path: str | Path) -> dict[str, Any]:
+    """Read a task file: the fields of its ``glso.control.task.Task``."""
     p = Path(path)
     try:
         text = p.read_text("utf-8")
@@ -91,12 +91,15 @@ def read_task(path: str | Path) -> Task:
         raise TaskFileError(f"{p}: no such task file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise TaskFileError(f"{p}: cannot read the task file ({exc})") from None
-    return parse_task(text, str(p), base=p.parent)
+    return parse_task_fields(text, str(p), base=p.parent)
 
 
-def parse_task(text: str, path: str = "<string>", *, base: Path | None = None, builtin: bool = False) -> Task:
-    """Parse the text of a task file; ``path`` names it in messages, ``base`` is the folder that a
-    heightfield ``file`` is relative to (default: the current folder)."""
+def parse_task_fields(
+    text: str, path: str = "<string>", *, base: Path | None = None, builtin: bool = False
+) -> dict[str, Any]:
+    """Parse the text of a task file into the fields of its ``glso.control.task.Task``; ``path`` names
+    it in messages, ``base`` is the folder that a heightfield ``file`` is relative to (default: the
+    current folder)."""
     data = load_toml(text, path, TaskFileError)
     reader = _Reader(text, path, base or Path("."))
     try:
@@ -191,9 +194,6 @@ def _rotation_quat(degrees: tuple[float, float, float], up: str) -> tuple[float,
     """MuJoCo-frame quaternion of rotations about the file's x, then y, then z axis (degrees)."""
     if degrees == (0.0, 0.0, 0.0):
         return IDENTITY_QUAT
-    import mujoco
-
-    from glso.sim.terrain import rg_rotation_to_mj
 
     ax, ay, az = (math.radians(d) for d in degrees)
     rx = np.array([[1, 0, 0], [0, math.cos(ax), -math.sin(ax)], [0, math.sin(ax), math.cos(ax)]])
@@ -217,7 +217,7 @@ class _Reader:
         self.path = path
         self.base = base
 
-    def task(self, data: dict[str, Any], source: str) -> Task:
+    def task(self, data: dict[str, Any], source: str) -> dict[str, Any]:
         _keys(data, (), _TOP_KEYS)
         if "version" not in data:
             raise _Fail((), f"missing key 'version' (this reader reads version = {FORMAT_VERSION})")
@@ -238,7 +238,8 @@ class _Reader:
         terrain, seed = self.terrain(data["terrain"], name, up)
         objective = self.objective(data.get("objective", {}), up)
         schedule = self.schedule(data.get("schedule", {}))
-        task = Task(
+        self.check_start_area(terrain, seed, data["terrain"])
+        return dict(
             name=name,
             terrain=terrain,
             description=description,
@@ -247,8 +248,6 @@ class _Reader:
             **objective,
             **schedule,
         )
-        self.check_start_area(task, data["terrain"])
-        return task
 
     # terrain
 
@@ -431,29 +430,27 @@ class _Reader:
             out["discount"] = d
         return out
 
-    def check_start_area(self, task: Task, table: dict[str, Any]) -> None:
-        terrain = task.build_terrain()
-        what = start_area_overlaps(terrain)
+    def check_start_area(self, spec: TerrainSpec, seed: int, table: dict[str, Any]) -> None:
+        what = start_area_overlaps(spec.build(seed))
         if what is None:
             return
         path: Path_ = ("terrain",)
         if what.startswith("box "):
             k = int(what.split()[1])
-            n_fixed = len(task.terrain.boxes)
+            n_fixed = len(spec.boxes)
             if k < n_fixed:
                 path = ("terrain", "box", k)
             else:
                 # which generator made box k
                 start = n_fixed
-                seed = task.terrain_seed
-                for i, call in enumerate(task.terrain.generators):
+                for i, call in enumerate(spec.generators):
                     made = len(GENERATORS[call.kind](seed, **call.kwargs()))
                     if k < start + made:
                         path = ("terrain", "generator", i)
                         what = f"its box {k - start}" + what[len(what.split("(")[0]) - 1 :]
                         break
                     start += made
-        elif task.terrain.heightfield is not None:
+        elif spec.heightfield is not None:
             path = ("terrain", "heightfield")
         raise _Fail(
             path,
@@ -462,4 +459,4 @@ class _Reader:
         )
 
 
-__all__ = ["FORMAT_VERSION", "TaskFileError", "parse_task", "read_task"]
+__all__ = ["FORMAT_VERSION", "TaskFileError", "parse_task_fields", "read_task_fields"]

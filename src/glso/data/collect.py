@@ -29,6 +29,7 @@ uninterrupted run. The final merge writes ``OUTPUT`` atomically, then removes th
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import multiprocessing as mp
 import os
@@ -36,6 +37,7 @@ import queue as queue_module
 import random
 import re
 import shutil
+import signal
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -343,9 +345,6 @@ def run_worker(job: WorkerJob, report: Callable[[int, int], None] | None = None)
 def _die_with_parent() -> None:
     """Linux: have the kernel kill this worker when the collector dies (even by ``kill -9``)."""
     with contextlib.suppress(Exception):
-        import ctypes
-        import signal
-
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
@@ -369,6 +368,7 @@ ProgressFn = Callable[[int, int, int], None]  # (designs done, total, attempts s
 
 @contextlib.contextmanager
 def _locked(folder: Path) -> Iterator[None]:
+    # POSIX only
     import fcntl
 
     fh = open(folder / "lock", "w")  # noqa: SIM115 - held for the whole block

@@ -2,7 +2,7 @@
 
 For one built robot, ``RestSim.evaluate`` runs, in order:
 
-1. **Self-collision at rest** (RoboGrammar's ``presimulate``, as ``glso.sim.presim``): the robot at the
+1. **Self-collision at rest** (RoboGrammar's ``presimulate``, as ``glso.sim.model``): the robot at the
    origin, joints at 0, one step under gravity with no terrain; rejected if any robot-robot contact
    penetrates. A closed-form pre-check (capsule segment distances in the zero pose, over the pairs that
    may collide, ``glso.design.mjcf.allowed_collision_pairs``) rejects designs that penetrate by more
@@ -48,8 +48,7 @@ from glso.design.mjcf import (
 )
 from glso.design.robot import Robot
 from glso.grammar.graph import Shape
-from glso.sim.model import TERRAIN_MATERIAL, SimOptions, add_terrain
-from glso.sim.presim import geom_aabb
+from glso.sim.model import TERRAIN_MATERIAL, SimOptions, add_terrain, geom_aabb
 from glso.sim.terrain import Terrain, make_terrain
 
 #: Designs penetrating by more than this (m) in the zero pose are rejected without simulation.
@@ -355,7 +354,7 @@ class RestSim:
 def _front_and_bottom(
     model: mujoco.MjModel, data: mujoco.MjData, link_geoms: np.ndarray
 ) -> tuple[float, float]:
-    """The robot's bounding box's largest x and smallest z: ``glso.sim.presim.geom_aabb`` over the
+    """The robot's bounding box's largest x and smallest z: ``glso.sim.model.geom_aabb`` over the
     link geoms, in one vectorised pass when they are all capsules (the same arithmetic per geom)."""
     if np.all(model.geom_type[link_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE):
         centre = data.geom_xpos[link_geoms]

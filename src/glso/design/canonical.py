@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 
-from glso.design.robot import Link, Robot
+from glso.design.robot import Link, Robot, build_robot
 from glso.grammar.graph import Graph
 
 
@@ -59,6 +59,4 @@ def robot_hash(robot: Robot) -> str:
 
 def design_hash(graph: Graph) -> str:
     """Canonical hash of the robot a design graph builds (see module docstring)."""
-    from glso.design.robot import build_robot
-
     return robot_hash(build_robot(graph))

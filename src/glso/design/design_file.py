@@ -31,8 +31,10 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from glso.design.canonical import design_hash
 from glso.design.robot import find_root
 from glso.errors import DesignError, GlsoError
+from glso.grammar.components import grammar_components
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
     DEFAULT_NODE_ATTRS,
@@ -46,6 +48,7 @@ from glso.grammar.graph import (
     Shape,
     attr_value_error,
 )
+from glso.grammar.loader import default_grammar
 from glso.output import atomic_write
 
 FORMAT = "glso-design"
@@ -68,8 +71,6 @@ class Design:
 
     @property
     def hash(self) -> str:
-        from glso.design.canonical import design_hash
-
         return design_hash(self.graph)
 
 
@@ -329,8 +330,6 @@ def _check_labels(graph: Graph, r: _Reader, grammar_name: Any, grammar_hash: Any
     """Labels name a grammar's nonterminals; one the grammar does not know is a typo or a design of
     another grammar. Checked against the shipped default grammar for a design that names it (or names
     no grammar); a design that names another grammar is checked by the grammar it is used with."""
-    from glso.grammar.loader import default_grammar
-
     default = default_grammar()
     if grammar_name not in (None, default.name) and grammar_hash != default.content_hash:
         return
@@ -429,7 +428,6 @@ def design_from_graph(graph: Graph, grammar: Any = None, rules: Any = None) -> D
     """A Design with provenance and component names taken from ``grammar`` (a Grammar) if given."""
     if grammar is None:
         return Design(graph, tuple(rules) if rules is not None else None)
-    from glso.grammar.components import grammar_components
 
     components = grammar_components(grammar)
     return Design(

@@ -28,9 +28,9 @@ Derived from a grammar's terminal components:
   For the default grammar this gives the 14 joints of GLSO's table (10 plain, 4 mirrored-only).
 
 For the default grammar (and any grammar whose derived sets equal GLSO's), ``vocabulary_for_grammar``
-numbers links and joints exactly as GLSO does (``numbering="glso"``): links 0 long limb, 1 body, 2 normal
-limb/mount; joints 0..13 as GLSO's ``get_link_edge_type``. So the root is always label 1 x 14 + 0 = 14.
-``numbering="grammar"`` keeps the derivation order above.
+numbers links and joints exactly as GLSO does (``PAPER_NUMBERING``, stored as ``"glso"``): links 0 long
+limb, 1 body, 2 normal limb/mount; joints 0..13 as GLSO's ``get_link_edge_type``. So the root is always
+label 1 x 14 + 0 = 14. ``GRAMMAR_NUMBERING`` (``"grammar"``) keeps the derivation order above.
 
 Matching a built link to a link type compares shape, length, radius and friction; density only breaks
 ties, because mass normalisation rewrites the body segments' density (``normalize_body_mass``).
@@ -297,7 +297,13 @@ def _fire(
 
 
 # ----------------------------------------------------------------------------------------------
-# GLSO's numbering (reference table: ``get_link_edge_type``)
+# GLSO's numbering (``get_link_edge_type`` in GLSO's ``collect_data.py``)
+
+#: The numbering of GLSO's table. The value is the paper's name; model files and datasets record it,
+#: so it stays.
+PAPER_NUMBERING = "glso"
+#: The numbering in derivation order (any grammar).
+GRAMMAR_NUMBERING = "grammar"
 
 #: GLSO link types: (length, radius), all capsules.
 GLSO_LINKS: tuple[tuple[float, float], ...] = ((0.15, 0.025), (0.15, 0.045), (0.10, 0.025))
@@ -320,7 +326,7 @@ GLSO_JOINTS: tuple[tuple[JointType, float, tuple[float, float, float], tuple | N
 )
 
 
-def _glso_joint_key(entry: tuple) -> tuple:
+def _paper_joint_key(entry: tuple) -> tuple:
     kind, offset, axis, rotation = entry
     quat = (1.0, 0.0, 0.0, 0.0) if rotation is None else axis_angle_to_quat(*rotation)
     defaults = EdgeAttrs()
@@ -347,7 +353,7 @@ class Vocabulary:
     joints: tuple[EdgeAttrs, ...]
     link_names: tuple[str, ...]
     joint_names: tuple[str, ...]
-    numbering: str = "grammar"  # "grammar" (derivation order) or "glso" (GLSO's table)
+    numbering: str = GRAMMAR_NUMBERING  # or PAPER_NUMBERING (GLSO's table)
 
     def __post_init__(self) -> None:
         if not self.links or not self.joints:
@@ -555,7 +561,7 @@ def _edge_component_names(grammar: Grammar) -> dict[EdgeAttrs, str]:
     return {attrs: "|".join(n) for attrs, n in names.items()}
 
 
-def glso_order(vocab: Vocabulary) -> Vocabulary | None:
+def paper_order(vocab: Vocabulary) -> Vocabulary | None:
     """``vocab`` renumbered as GLSO's table, or None when its links/joints are not exactly GLSO's."""
     if vocab.n_links != len(GLSO_LINKS) or vocab.n_joints != len(GLSO_JOINTS):
         return None
@@ -572,7 +578,7 @@ def glso_order(vocab: Vocabulary) -> Vocabulary | None:
     by_key = {joint_key(a): j for j, a in enumerate(vocab.joints)}
     joint_perm = []
     for entry in GLSO_JOINTS:
-        j = by_key.get(_glso_joint_key(entry))
+        j = by_key.get(_paper_joint_key(entry))
         if j is None:
             return None
         joint_perm.append(j)
@@ -583,19 +589,19 @@ def glso_order(vocab: Vocabulary) -> Vocabulary | None:
         tuple(vocab.joints[j] for j in joint_perm),
         tuple(vocab.link_names[k] for k in link_perm),
         tuple(vocab.joint_names[j] for j in joint_perm),
-        "glso",
+        PAPER_NUMBERING,
     )
 
 
 @functools.lru_cache(maxsize=16)
 def _cached_vocabulary(grammar: Grammar, numbering: str) -> Vocabulary:
     vocab = derive_vocabulary(grammar)
-    if numbering == "grammar":
+    if numbering == GRAMMAR_NUMBERING:
         return vocab
-    glso = glso_order(vocab)
-    if glso is not None:
-        return glso
-    if numbering == "glso":
+    paper = paper_order(vocab)
+    if paper is not None:
+        return paper
+    if numbering == PAPER_NUMBERING:
         raise DesignError(f"grammar {grammar.name!r} does not have GLSO's link and joint types")
     return vocab
 
@@ -603,7 +609,7 @@ def _cached_vocabulary(grammar: Grammar, numbering: str) -> Vocabulary:
 def vocabulary_for_grammar(grammar: Grammar, numbering: str = "auto") -> Vocabulary:
     """The grammar's vocabulary. ``numbering``: ``"auto"`` (GLSO's table when it applies, e.g. for the
     default grammar; else the grammar order), ``"glso"`` (required) or ``"grammar"``."""
-    if numbering not in ("auto", "glso", "grammar"):
+    if numbering not in ("auto", PAPER_NUMBERING, GRAMMAR_NUMBERING):
         raise DesignError(f"unknown vocabulary numbering {numbering!r} (auto, glso or grammar)")
     return _cached_vocabulary(_GrammarKey(grammar), numbering)  # type: ignore[arg-type]
 
@@ -683,6 +689,8 @@ def decode_tree(
 __all__ = [
     "GLSO_JOINTS",
     "GLSO_LINKS",
+    "GRAMMAR_NUMBERING",
+    "PAPER_NUMBERING",
     "ROOT_JOINT_TYPE",
     "ReachableJoints",
     "Vocabulary",
@@ -690,7 +698,7 @@ __all__ = [
     "decode_tree",
     "derive_vocabulary",
     "encode_robot",
-    "glso_order",
+    "paper_order",
     "reachable_joints",
     "vocabulary_for_grammar",
 ]

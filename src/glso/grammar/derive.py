@@ -66,11 +66,6 @@ def available(grammar: Grammar, graph: Graph) -> list[tuple[int, Graph]]:
     return out
 
 
-def available_rule_indices(grammar: Grammar, graph: Graph) -> list[int]:
-    """Indices of the rules with at least one applicable match in ``graph``."""
-    return [i for i, _ in rule_set(grammar.rules).first_applicable_nodes(TargetIndex(graph))]
-
-
 def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
     """One random derivation attempt: pick uniformly among applicable rules, apply at the first
     match; stop when the graph is terminal, no rule applies, or ``max_depth`` rules were applied.

@@ -287,13 +287,6 @@ def _no_dangling(removed_lhs: tuple[int, ...], match: Match, index: TargetIndex)
     return True
 
 
-def applicable_matches(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Iterator[Match]:
-    index = index or TargetIndex(target)
-    for match in find_matches(rule, target, index):
-        if is_applicable(rule, match, index):
-            yield match
-
-
 def first_applicable_match(rule: Rule, target: Graph, index: TargetIndex | None = None) -> Match | None:
     """The match every search applies a rule at, or None if the rule is not applicable."""
     return compiled_pattern(rule).first_applicable(index or TargetIndex(target))

@@ -26,6 +26,7 @@ from typing import Any
 
 import torch
 
+from glso.design.encoding import Vocabulary
 from glso.errors import GlsoError
 from glso.model.vae import GraphVAE, VAEConfig
 from glso.output import atomic_write
@@ -101,8 +102,6 @@ def load_model(path: str | os.PathLike[str] | None = None) -> LoadedModel:
     A file that cannot give a working model (an entry missing, a config that disagrees with the
     vocabulary or the weights, non-finite weights) is a one-line ``ModelError``.
     """
-    from glso.design.encoding import Vocabulary
-
     p = resolve_model_path(path)
     obj = read_model_file(p)
 

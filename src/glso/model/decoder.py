@@ -1,6 +1,7 @@
 """Tree decoder: depth-first generation from the root with a stop/expand head and a label head.
 
-Heads (reference §2.4), with z the latent vector and x_i the decoder's own embedding of node i's label::
+Heads (GLSO's ``jtnn_dec.py``), with z the latent vector and x_i the decoder's own embedding of node
+i's label::
 
     label  q      = softmax(W_o ReLU(W [h; z]))                          h: the message into the new node
     stop   logit  = U_o ReLU(U [ReLU(U_i [x_i; sum_k h_ki]); z])          > 0 means expand

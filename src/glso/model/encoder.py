@@ -1,6 +1,6 @@
 """Tree encoder: label embedding, GLSO's GRU message passing on directed edges, node and graph readout.
 
-GLSO's message update (reference §2.3), for the message ``i -> j`` with ``s = sum_k m_ki`` over the
+GLSO's message update (``jtnn_enc.py``), for the message ``i -> j`` with ``s = sum_k m_ki`` over the
 neighbours ``k`` of ``i`` other than ``j``::
 
     z    = sigmoid(W_z [x_i; s] + b_z)
@@ -113,14 +113,6 @@ class TreeEncoder(nn.Module):
         if mode == "sync":
             return run_sync(self.gru, x, batch, iterations)
         raise ValueError(f"unknown message mode {mode!r}")
-
-    def node_readout(self, batch: TreeBatch, messages: torch.Tensor) -> torch.Tensor:
-        """h_i for every node: (N, H)."""
-        x = self.embedding(batch.labels)
-        inward = messages.new_zeros(batch.n_nodes, self.hidden).index_add_(
-            0, batch.readout_pair_tgt, messages[batch.readout_pair_in]
-        )
-        return torch.relu(self.W_o(torch.cat([x, inward.to(x.dtype)], dim=1))).float()
 
     def forward(self, batch: TreeBatch, mode: str = "levels", iterations: int = 20) -> torch.Tensor:
         """Graph vectors (B, H)."""

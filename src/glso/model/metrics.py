@@ -3,7 +3,7 @@
 * ``reconstruction``: the fraction of designs whose greedy decode of the posterior mean builds the same
   robot, i.e. has the same canonical hash (``glso.design.canonical``: sibling order does not matter);
 * ``prior_valid``: the fraction of greedy decodes of z ~ N(0, I) that build into a robot and pass
-  presimulation (no self-collision at rest, ``glso.sim.presim``);
+  presimulation (no self-collision at rest, ``glso.sim.model``);
 * ``prior_unique``: distinct canonical hashes among the valid prior decodes / valid prior decodes;
 * ``prior_novel``: the fraction of those distinct valid designs that are not in the training data;
 * ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors;
@@ -19,8 +19,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from glso.model.batching import TreeInfo, make_batch, tree_info
+from glso.design.canonical import robot_hash
+from glso.design.encoding import decode_tree
+from glso.design.robot import build_robot
+from glso.errors import GlsoError
+from glso.model.batching import TreeInfo, make_batch
 from glso.model.checkpoint import LoadedModel
+from glso.sim.model import presimulate
 
 
 def encode_means(loaded: LoadedModel, trees: Sequence[TreeInfo], batch: int = 256) -> np.ndarray:
@@ -49,27 +54,17 @@ def decode_latents(
 
 
 def tree_graph(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray):
-    from glso.design.encoding import decode_tree
-
     if loaded.vocabulary is None:
         raise ValueError("the model has no vocabulary")
     return decode_tree(parents, labels, loaded.vocabulary)
 
 
 def tree_hash(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray) -> str:
-    from glso.design.canonical import robot_hash
-    from glso.design.robot import build_robot
-
     return robot_hash(build_robot(tree_graph(loaded, parents, labels)))
 
 
 def is_valid(loaded: LoadedModel, parents: np.ndarray, labels: np.ndarray) -> tuple[bool, str | None]:
     """(builds and passes presimulation, canonical hash or None)."""
-    from glso.design.canonical import robot_hash
-    from glso.design.robot import build_robot
-    from glso.errors import GlsoError
-    from glso.sim.presim import presimulate
-
     try:
         robot = build_robot(tree_graph(loaded, parents, labels))
         h = robot_hash(robot)
@@ -162,12 +157,3 @@ def evaluate(
         mean_nodes_prior=float(np.mean([len(p) for p, _ in prior])) if prior else 0.0,
         reconstruction_by_links={k: (buckets[k][0], buckets[k][1]) for k in _BUCKET_NAMES if k in buckets},
     )
-
-
-def design_tree(loaded: LoadedModel, graph) -> TreeInfo:
-    """Encode a design graph with the model's vocabulary."""
-    from glso.design.encoding import encode_robot
-    from glso.design.robot import build_robot
-
-    parents, labels = encode_robot(build_robot(graph), loaded.vocabulary)
-    return tree_info(parents, labels)

@@ -21,6 +21,7 @@ the flag says so, and after ``TIMEOUT_S`` of silence if rank 0 dies.
 from __future__ import annotations
 
 import shutil
+import signal
 import tempfile
 from datetime import timedelta
 from pathlib import Path
@@ -33,6 +34,7 @@ import torch.multiprocessing as mp
 
 from glso.model.batching import TreeInfo, make_batch
 from glso.model.checkpoint import ModelError
+from glso.model.train_config import STAT_KEYS, TrainConfig, batch_indices
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 
 #: How long a worker waits for rank 0 in a collective before it gives up (a killed trainer).
@@ -68,15 +70,13 @@ def share_gradient(
     contacts: torch.Tensor | None,
     idx: np.ndarray,
     step: int,
-    train_cfg: Any,
+    train_cfg: TrainConfig,
     rank: int,
     world: int,
     flag: float = 0.0,
 ) -> torch.Tensor:
     """[gradient of this rank's share (scaled by share / batch), share-weighted statistics, ``flag``] as one
     vector (the layout of the all-reduce)."""
-    from glso.model.train import STAT_KEYS
-
     params = list(model.parameters())
     for p in params:
         p.grad = None
@@ -124,10 +124,6 @@ def _resync(model: GraphVAE) -> None:
 
 
 def _worker(rank: int, world: int, store: str, payload: dict[str, Any], threads: int) -> None:
-    import signal
-
-    from glso.model.train import TrainConfig, batch_indices
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is rank 0's to handle
     torch.set_num_threads(threads)
     dist.init_process_group(
@@ -178,7 +174,7 @@ class GradientGroup:
         trees: list[TreeInfo],
         contacts: torch.Tensor | None,
         train_idx: np.ndarray,
-        train_cfg: Any,
+        train_cfg: TrainConfig,
     ) -> None:
         if world < 2:
             raise ModelError(f"workers: a gradient group needs at least 2 processes, got {world}")
@@ -232,8 +228,6 @@ class GradientGroup:
     def update(self, step: int, idx: np.ndarray, more: bool) -> dict[str, float]:
         """Update ``step`` on batch ``idx`` on every rank; ``more``: another update follows (else the
         workers stop). Returns the update's statistics."""
-        from glso.model.train import STAT_KEYS
-
         vec = share_gradient(
             self.model, self.trees, self.contacts, idx, step, self.cfg, 0, self.world, float(more)
         )

@@ -21,6 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.distance import cdist
+from scipy.stats import rankdata
 
 
 def neighbour_weights(z: np.ndarray, k: int) -> np.ndarray:
@@ -29,8 +31,6 @@ def neighbour_weights(z: np.ndarray, k: int) -> np.ndarray:
     Points tied with the k-th nearest (at the same distance, e.g. designs the encoder maps to the same
     latent mean) all count, with equal weight, so the prediction does not depend on the order of the
     designs; a point never counts as its own neighbour."""
-    from scipy.spatial.distance import cdist
-
     z = np.asarray(z, dtype=np.float64)
     n = len(z)
     if not 1 <= k < n:
@@ -49,8 +49,7 @@ def duplicate_points(z: np.ndarray) -> int:
 
 def spearman(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Spearman's rho along the last axis (NaN where either side is constant)."""
-    from scipy.stats import rankdata  # average ranks for ties, as Spearman's rho uses
-
+    # scipy's rankdata gives ties average ranks, as Spearman's rho uses
     ra = rankdata(np.asarray(a, float), axis=-1)
     rb = rankdata(np.asarray(b, float), axis=-1)
     ra = ra - ra.mean(-1, keepdims=True)

@@ -1,6 +1,6 @@
 """Training the graph VAE: data, schedules, the loop, checkpoints and resume.
 
-Schedules are pure functions of the step, as the original computes them (reference §2.6):
+Schedules are pure functions of the step, as GLSO's ``vae_train.py`` computes them:
 
 * learning rate ``lr * lr_decay ** (1 + step // lr_every)``: the original steps ``ExponentialLR(0.9)`` once
   before training (so it starts at 0.9 lr) and then every 40,000 steps;
@@ -21,17 +21,20 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from glso.limits import check_seed
+from glso.data import store
+from glso.design.robot import BODY_RADIUS
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, ModelError, read_model_file, save_atomic
 from glso.model.parallel import GradientGroup, step_generator
+from glso.model.train_config import STAT_KEYS, TrainConfig, batch_indices
 from glso.model.vae import GraphVAE, VAEConfig, autocast
 from glso.output import atomic_write
 
@@ -78,7 +81,6 @@ def body_labels(vocab: Any) -> tuple[int, ...]:
     """Labels whose link is a body segment (radius 0.045), from the vocabulary."""
     if vocab is None:
         return ()
-    from glso.design.robot import BODY_RADIUS
 
     body = [k for k, a in enumerate(vocab.links) if math.isclose(a.radius, BODY_RADIUS, rel_tol=1e-6)]
     return tuple(k * vocab.n_joints + j for k in body for j in range(vocab.n_joints))
@@ -99,8 +101,6 @@ def data_from_arrays(
 
 def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
     """Read a dataset file written by ``glso collect`` (see ``glso.data.store``)."""
-    from glso.data import store
-
     ds = store.load_dataset(path)
     vocab = ds.vocabulary
     kind = "random" if getattr(ds, "kind", "grammar") == "random" else "grammar"
@@ -115,64 +115,6 @@ def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
         path=str(path),
         hashes=[f"{int(h):016x}" for h in ds.hashes],
     )
-
-
-SIBLING_ORDERS = ("canonical", "robot")
-
-
-@dataclass
-class TrainConfig:
-    """Optimisation settings; defaults are the original's (reference §6)."""
-
-    batch: int = 32
-    lr: float = 1e-3
-    lr_decay: float = 0.9
-    lr_every: int = 40_000
-    clip: float = 50.0
-    beta0: float = 0.0
-    beta_warmup: int = 40_000
-    beta_step: float = 0.002
-    beta_every: int = 2_000
-    beta_max: float = 1.0
-    gamma: float = 20.0
-    seed: int = 0
-    holdout: float = 0.05  # fraction of the data held out (at most holdout_max designs)
-    holdout_max: int = 2_000
-    bf16: bool = False
-    log_every: int = 50
-    checkpoint_every: int = 1_000
-    checkpoint_minutes: float = 5.0
-    #: "canonical": siblings sorted by ``canonical_sibling_order`` before training (glso's default; the
-    #: encoder cannot see sibling order, so the decoder should not have to guess it); "robot": the built
-    #: robot's breadth-first order, as the original trains.
-    sibling_order: str = "canonical"
-
-    def __post_init__(self) -> None:
-        check_seed(self.seed)
-        if self.sibling_order not in SIBLING_ORDERS:
-            raise ModelError(
-                f"sibling_order: expected one of {', '.join(SIBLING_ORDERS)}, got {self.sibling_order!r}"
-            )
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
-
-    def lr_at(self, step: int) -> float:
-        return self.lr * self.lr_decay ** (1 + step // self.lr_every)
-
-    def beta_at(self, step: int) -> float:
-        """beta used by update ``step`` (0-based): increments after updates k = beta_every, 2 beta_every, ...
-        with k >= beta_warmup and k <= step."""
-        if step < 1 or self.beta_every <= 0:
-            return min(self.beta_max, self.beta0)
-        first = max(self.beta_warmup, self.beta_every)
-        first = math.ceil(first / self.beta_every) * self.beta_every
-        n = 0 if step < first else (step - first) // self.beta_every + 1
-        return min(self.beta_max, self.beta0 + n * self.beta_step)
 
 
 def training_trees(data: TrainingData, sibling_order: str) -> list[TreeInfo]:
@@ -196,13 +138,6 @@ def split_holdout(n: int, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     return train, held
 
 
-def batch_indices(train: np.ndarray, step: int, cfg: TrainConfig) -> np.ndarray:
-    per_epoch = math.ceil(len(train) / cfg.batch)
-    epoch, k = divmod(step, per_epoch)
-    perm = np.random.default_rng([cfg.seed, 0xE90C, epoch]).permutation(train)
-    return perm[k * cfg.batch : (k + 1) * cfg.batch]
-
-
 @dataclass
 class Meter:
     sums: dict[str, float] = field(default_factory=dict)
@@ -215,9 +150,6 @@ class Meter:
 
     def mean(self) -> dict[str, float]:
         return {k: v / max(1, self.n) for k, v in self.sums.items()}
-
-
-STAT_KEYS = ("loss", "label_loss", "stop_loss", "kl", "ppn", "label_acc", "stop_acc")
 
 
 def new_checkpoint(data: TrainingData, model: GraphVAE, cfg: TrainConfig, held: np.ndarray) -> dict[str, Any]:
@@ -470,7 +402,6 @@ class _NoBar:
 def _progress(enabled: bool, steps: int | None, minutes: float | None) -> Any:
     if not enabled:
         return _NoBar()
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     columns = [TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn()]
     if steps is not None:

@@ -1,6 +1,6 @@
 """The GLSO graph VAE: tree encoder, Gaussian posterior, DFS tree decoder and property predictor.
 
-loss = label CE + stop BCE + beta * KL + gamma * PPN MSE (reference §2.6). The posterior is
+loss = label CE + stop BCE + beta * KL + gamma * PPN MSE (GLSO's ``vae_train.py``). The posterior is
 mu = T_mean(h_G), log sigma^2 = -|T_var(h_G)| (so sigma^2 <= 1). The PPN reads mu, not the sample.
 Initialisation as the original: every 1-D parameter 0, every other Xavier-normal.
 """

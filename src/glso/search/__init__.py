@@ -17,7 +17,6 @@ from .base import (
     Candidate,
     LatentDecoder,
     MethodSpec,
-    Record,
     SearchContext,
     Searcher,
     SearchError,
@@ -27,7 +26,7 @@ from .base import (
 )
 from .turbo import TURBO_DEFAULTS
 
-#: Options of the ``glso`` method and their defaults (reference §5; docs/search.md).
+#: Options of the ``glso`` method and their defaults (GLSO's ``run_bo.py``; docs/search.md).
 GLSO_DEFAULTS = {
     "init": 50,
     "explore_every": 10,
@@ -113,7 +112,6 @@ __all__ = [
     "Candidate",
     "LatentDecoder",
     "MethodSpec",
-    "Record",
     "SearchContext",
     "SearchError",
     "Searcher",

@@ -23,7 +23,7 @@ New methods register with ``register_method``; the runner and the command line l
 from __future__ import annotations
 
 import importlib
-import json
+import importlib.metadata
 import random
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from glso.errors import GlsoError
+from glso.records.record import Record
 
 if TYPE_CHECKING:
     from glso.control.task import Task
@@ -49,7 +50,6 @@ class LatentDecoder(Protocol):
 
     @property
     def latent_dim(self) -> int: ...
-
     def decode(self, z: np.ndarray) -> Graph: ...
 
 
@@ -67,56 +67,6 @@ class Candidate:
     rules: tuple[int, ...] | None = None
     info: dict[str, Any] = field(default_factory=dict)
     replicate: bool = False
-
-
-@dataclass
-class Record:
-    """One design sent to the evaluator, or one repeat answered from the run's cache.
-
-    ``step`` numbers every record of a run from 0. ``counted`` records use up the budget;
-    ``eval_index`` numbers them from 1 (None for records that do not count: repeats, and invalid
-    designs that the method resamples). ``reward`` follows the method's invalid policy: the GLSO
-    scores (3.8 self-collision, 4.0 blow-up) for ``glso``, None for rejected designs. A *replicate*
-    (a design the run had evaluated, simulated again on the searcher's request with this step's MPPI
-    seed) is an ordinary evaluation (``repeat`` false, counted like any other) whose ``info`` holds
-    ``replicate_of``, the step of the design's first evaluation.
-    """
-
-    step: int
-    eval_index: int | None
-    latent: np.ndarray | None
-    design_json: str
-    design_hash: str
-    reward: float | None
-    valid: bool
-    reason: str | None
-    seconds: float
-    physics_steps: int
-    repeat: bool
-    repeat_of: int | None
-    counted: bool
-    mppi_seed: int
-    threads: int
-    info: dict[str, Any] = field(default_factory=dict)
-    inputs: np.ndarray | None = None  # executed MPPI inputs, dof x control steps
-
-    @property
-    def replicate_of(self) -> int | None:
-        """The step of the design's first evaluation when this record is a replicate, else None."""
-        value = self.info.get("replicate_of")
-        return None if value is None else int(value)
-
-    def design(self):
-        """The stored design as a ``glso.design.design_file.Design``."""
-        from glso.design.design_file import loads_design
-
-        return loads_design(self.design_json, f"<step {self.step}>")
-
-    @property
-    def rules(self) -> tuple[int, ...] | None:
-        data = json.loads(self.design_json)
-        rules = data.get("rules")
-        return None if rules is None else tuple(rules)
 
 
 @dataclass
@@ -166,7 +116,8 @@ class MethodSpec:
 
     ``factory`` is a callable ``(SearchContext) -> Searcher`` or a ``"module:attribute"`` string
     imported on first use (so listing methods stays cheap). ``invalid_policy`` is the evaluator's
-    policy (``"glso"``: scored invalid designs, ``"reject"``: reward None). ``counts_invalid``: whether
+    policy (``glso.control.evaluate.SCORE_INVALID``: scored invalid designs; ``REJECT_INVALID``:
+    reward None). ``counts_invalid``: whether
     an invalid design uses up budget (False: the method resamples, as RoboGrammar's searches do).
     ``uses_model``: the method decodes latent points and needs ``--model``. ``defaults``: its options.
     ``compatible``: options added to ``defaults`` after runs may have been stored, each with the value
@@ -248,9 +199,8 @@ def _load_plugins() -> None:
         except ModuleNotFoundError as exc:
             if exc.name != module:  # the plugin exists but one of its imports is missing
                 raise
-    from importlib.metadata import entry_points
 
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
+    for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         target = entry.load()
         if callable(target) and not isinstance(target, MethodSpec):
             target = target()
@@ -271,7 +221,7 @@ def get_method(name: str) -> MethodSpec:
     return _METHODS[key]
 
 
-def decode_candidate(decoder: Any, z: np.ndarray, info: dict[str, Any]) -> Candidate:
+def decode_candidate(decoder: LatentDecoder, z: np.ndarray, info: dict[str, Any]) -> Candidate:
     """The candidate of latent point ``z``: its decoded design, or, where decoding fails, no design and
     the error in ``info`` (the runner records it as a build error, GLSO's score 3.8)."""
     try:
@@ -287,7 +237,6 @@ __all__ = [
     "Candidate",
     "LatentDecoder",
     "MethodSpec",
-    "Record",
     "SearchContext",
     "SearchError",
     "Searcher",

@@ -1,4 +1,4 @@
-"""Sequential domain reduction (Stander & Craig 2002), as GLSO uses it through bayes_opt (reference §5).
+"""Sequential domain reduction (Stander & Craig 2002), as GLSO uses it through bayes_opt (``run_bo.py``).
 
 The search window is a box of width ``r`` (per dimension) centred on the incumbent (the best point so
 far). After every iteration:
@@ -12,7 +12,7 @@ far). After every iteration:
 Starting: the window is the whole box, centred on the box's centre, and ``r`` is contracted once by
 ``η`` (``d = 0`` at the start), as bayes_opt's transformer does when it is initialised.
 
-Widening (reference §8.14): bayes_opt's Aug-2022 code widened a too-narrow window symmetrically and
+Widening (docs/search.md): bayes_opt's Aug-2022 code widened a too-narrow window symmetrically and
 could spill past the global bounds; v1.4 keeps it inside. This implementation keeps it inside: a
 window widened past a global bound is shifted back so that it lies within the bounds (still at least
 ``minimum_window`` wide when the bounds allow it). ``r`` itself is never widened.

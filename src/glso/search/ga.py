@@ -1,8 +1,8 @@
 """A genetic algorithm on labelled link trees: Neural Graph Evolution's graph mutation "with
 uncertainty", as GLSO's paper describes its GA baseline (population 50, not grammar-constrained).
 
-No code exists for this baseline (reference glso.md §7, §8.16); every choice below that the sources do
-not fix is marked *(choice)* and listed in docs/baselines.md.
+No code exists for this baseline (GLSO's paper describes it in words only); every choice below that
+the sources do not fix is marked *(choice)* and listed in docs/baselines.md.
 
 Genome
 ------
@@ -66,8 +66,10 @@ from glso.design.encoding import (
 from glso.design.robot import Robot, build_robot
 from glso.grammar.derive import MAX_DEPTH, random_derivation
 from glso.grammar.graph import Graph, JointType
+from glso.records.record import Record
+from glso.sim.model import presimulate
 
-from .base import Candidate, Record, SearchContext, SearchError
+from .base import Candidate, SearchContext, SearchError
 from .mcts import ReplaySearcher, record_result
 
 MUTATIONS = ("add_leaf", "remove_leaf", "change_link", "change_joint", "duplicate_limb")
@@ -298,8 +300,6 @@ class GASearcher(ReplaySearcher):
 
     # -- helpers ----------------------------------------------------------------------------------
     def _self_collides(self, robot: Robot, digest: str) -> bool:
-        from glso.sim.presim import presimulate
-
         hit = self._presim_cache.get(digest)
         if hit is None:
             hit = presimulate(robot).self_collision

@@ -1,4 +1,4 @@
-"""RoboGrammar's Graph Heuristic Search (reference §8): a learned value function over partial designs
+"""RoboGrammar's Graph Heuristic Search (docs/baselines.md): a learned value function over partial designs
 guides derivations; one design is evaluated per epoch.
 
 Epoch e (``e`` = the number of records told so far):
@@ -51,13 +51,16 @@ from glso.design.robot import build_robot
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
+from glso.records.record import Record
+from glso.sim.model import presimulate
 
-from .base import Candidate, Record, SearchContext, SearchError
+from .base import Candidate, SearchContext, SearchError
 from .baselines import GHS_DEFAULTS
 from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
 from .mcts import ReplaySearcher, layout_key, record_result
 
-#: Options of the ``ghs`` method and their defaults (the original's ``args_list``, reference §8.1).
+#: Options of the ``ghs`` method and their defaults (``args_list`` of RoboGrammar's
+#: ``heuristic_search_algo_mpc.py``).
 
 _FEATURE_CACHE = 50_000
 
@@ -161,8 +164,6 @@ class GHSSearcher(ReplaySearcher):
     def _self_collides(self, graph: Graph, key: str) -> bool:
         hit = self._collides.get(key)
         if hit is None:
-            from glso.sim.presim import presimulate
-
             hit = presimulate(build_robot(graph)).self_collision
             self._collides[key] = hit
         return hit

@@ -1,4 +1,5 @@
-"""Graph Heuristic Search's value network and state featuriser (reference §8.3-§8.4), in plain torch.
+"""Graph Heuristic Search's value network and state featuriser (RoboGrammar's ``Net.py`` and
+``Preprocessor.py``), in plain torch.
 
 Featuriser (``StateFeaturizer``)
 --------------------------------

@@ -1,4 +1,4 @@
-"""GLSO's Bayesian optimisation in a VAE's latent space (reference §5), on BoTorch/GPyTorch.
+"""GLSO's Bayesian optimisation in a VAE's latent space (GLSO's ``run_bo.py``), on BoTorch/GPyTorch.
 
 As in GLSO's ``run_bo.py`` (bayes_opt + scikit-learn), per run:
 
@@ -56,6 +56,7 @@ stored history continues exactly as it would have.
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import math
 import random
@@ -65,10 +66,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.optimize
+import torch
+from botorch.models import SingleTaskGP
+from gpytorch.constraints import Positive
+from gpytorch.kernels import MaternKernel
+from gpytorch.means import ZeroMean
+from scipy.stats import norm
 
+from glso.design.design_file import record_key
+from glso.design.encoding import decode_tree
 from glso.errors import GlsoError
+from glso.grammar.derive import random_derivation
+from glso.grammar.grammar import Grammar
+from glso.grammar.graph import Graph
+from glso.model import checkpoint
+from glso.model.checkpoint import load_model
+from glso.records.record import Record
 
-from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
+from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
 from .domain_reduction import SequentialDomainReduction
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
@@ -93,8 +109,6 @@ def torch_threads(n: int = 1) -> Iterator[None]:
     """Run torch on ``n`` intra-op threads. The GP uses one: small matrices are much faster without
     thread synchronisation (especially next to MPPI's threads), and results do not depend on the
     machine's core count."""
-    import torch
-
     before = torch.get_num_threads()
     torch.set_num_threads(n)
     try:
@@ -125,8 +139,6 @@ class FittedGP:
 
     def predict_standardised(self, x: Any) -> tuple[Any, Any]:
         """Posterior mean and variance of f on the standardised scale at ``x`` (n x d torch)."""
-        import torch
-
         cross = self.kernel.forward(x, self.train_x)  # n x N
         mean = cross @ self.alpha
         v = torch.linalg.solve_triangular(self.chol, cross.transpose(-1, -2), upper=False)
@@ -140,12 +152,6 @@ class FittedGP:
 
     def botorch_model(self) -> Any:
         """The same GP as a BoTorch ``SingleTaskGP`` (standardised targets), in eval mode."""
-        import copy
-
-        import torch
-        from botorch.models import SingleTaskGP
-        from gpytorch.means import ZeroMean
-
         train_y = self.train_y.unsqueeze(-1)
         model = SingleTaskGP(
             self.train_x,
@@ -169,10 +175,6 @@ def _standardise(y: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 def matern_kernel(lengthscale: float = 1.0) -> Any:
     """A gpytorch Matern-5/2 kernel with one length scale whose raw parameter is log(length scale)."""
-    import torch
-    from gpytorch.constraints import Positive
-    from gpytorch.kernels import MaternKernel
-
     kernel = MaternKernel(
         nu=2.5, lengthscale_constraint=Positive(transform=torch.exp, inv_transform=torch.log)
     )
@@ -185,8 +187,6 @@ def matern_kernel(lengthscale: float = 1.0) -> Any:
 
 def matern52(r: Any) -> Any:
     """The Matern-5/2 correlation of scaled distance r: (1 + sqrt5 r + 5/3 r^2) exp(-sqrt5 r)."""
-    import torch
-
     s5r = math.sqrt(5.0) * r
     return (1.0 + s5r + s5r * s5r / 3.0) * torch.exp(-s5r)
 
@@ -221,9 +221,6 @@ def fit_gp(
     done directly in torch, which is what BoTorch's ``SingleTaskGP`` computes for this model
     (``FittedGP.botorch_model``; tested equal) without its per-call overhead.
     """
-    import torch
-    from scipy.optimize import minimize
-
     ys, y_mean, y_std = _standardise(np.asarray(y, dtype=float))
     train_x = torch.as_tensor(np.asarray(x, dtype=float), dtype=torch.float64)
     train_y = torch.as_tensor(ys, dtype=torch.float64)
@@ -287,7 +284,9 @@ def fit_gp(
     moved = False
     for start in starts:
         try:
-            res = minimize(objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[search_bounds])
+            res = scipy.optimize.minimize(
+                objective, np.array([start]), jac=True, method="L-BFGS-B", bounds=[search_bounds]
+            )
         except RuntimeError:  # a Cholesky failure at an extreme length scale
             continue
         moved = moved or res.nit > 0
@@ -323,14 +322,11 @@ def fit_gp(
 def expected_improvement(mu: Any, sigma: Any, y_max: float, xi: float = 0.01) -> Any:
     """EI = (mu - y_max - xi) Phi(Z) + sigma phi(Z) with Z = (mu - y_max - xi) / sigma (torch or numpy)."""
     if isinstance(mu, np.ndarray | float | int):
-        from scipy.stats import norm
-
         mu = np.asarray(mu, dtype=float)
         sigma = np.maximum(np.asarray(sigma, dtype=float), 1e-12)
         a = mu - y_max - xi
         z = a / sigma
         return a * norm.cdf(z) + sigma * norm.pdf(z)
-    import torch
 
     sigma = sigma.clamp_min(1e-12)
     a = mu - y_max - xi
@@ -355,9 +351,6 @@ def maximize_acquisition(
     the local optima), best first, the returned maximum at its head; nothing else changes. With
     ``rank_limit`` K, only the first K of them (the same K, ties included, without sorting all
     the tries)."""
-    import torch
-    from scipy.optimize import minimize
-
     lo, hi = bounds[:, 0], bounds[:, 1]
     d = bounds.shape[0]
     tries = rng.uniform(lo, hi, size=(int(n_warmup), d))
@@ -381,7 +374,9 @@ def maximize_acquisition(
 
     optima = []
     for seed in seeds:
-        res = minimize(negative, seed, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)))
+        res = scipy.optimize.minimize(
+            negative, seed, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))
+        )
         if not res.success:
             continue
         value = -float(np.squeeze(res.fun))
@@ -436,7 +431,7 @@ class LatentBO(Searcher):
         if self.novel_tries < 0:
             raise SearchError("glso options: novel_tries must be non-negative (0: the EI maximum, as GLSO)")
         self.seen: set[str] = set()  # the design hashes of this run's records (novel_tries)
-        self._decoded: tuple[np.ndarray, Any] | None = None  # (z, graph) that suggest decoded already
+        self._decoded: tuple[np.ndarray, Graph] | None = None  # (z, graph) that suggest decoded already
         bound = float(o.get("bound", 3.0))
         if not bound > 0:
             raise SearchError(f"glso options: bound must be positive, got {bound}")
@@ -529,8 +524,6 @@ class LatentBO(Searcher):
         """``novel_tries`` (glso's addition): of the ``novel_tries`` best points by EI, the first
         whose design decodes and is not among this run's records yet, with its rank; the EI maximum
         and rank -1 when none is."""
-        from glso.design.design_file import record_key
-
         for rank, (z, value) in enumerate(ranked[: self.novel_tries]):
             graph = self._decode(z)
             if graph is None:  # a failed decode is not a new design
@@ -541,7 +534,7 @@ class LatentBO(Searcher):
         self._decoded = None
         return ranked[0][0], ranked[0][1], -1
 
-    def _decode(self, z: np.ndarray) -> Any:
+    def _decode(self, z: np.ndarray) -> Graph | None:
         try:
             return self.decoder.decode(z)
         except GlsoError:
@@ -591,7 +584,7 @@ class ToyDecoder:
 
     def __init__(
         self,
-        grammar: Any,
+        grammar: Grammar,
         latent_dim: int = 4,
         k: int = 3,
         cell: float = 0.25,
@@ -605,7 +598,7 @@ class ToyDecoder:
         self.seed = int(seed)
         rng = np.random.default_rng(seed)
         self.projection = rng.standard_normal((int(k), self._dim)) / math.sqrt(self._dim)
-        self._cache: dict[tuple[int, ...], Any] = {}
+        self._cache: dict[tuple[int, ...], Graph] = {}
 
     @property
     def latent_dim(self) -> int:
@@ -615,9 +608,7 @@ class ToyDecoder:
         p = self.projection @ np.asarray(z, dtype=float) / self.cell_width
         return tuple(int(c) for c in np.clip(np.floor(p), -self.cells, self.cells - 1))
 
-    def decode(self, z: np.ndarray) -> Any:
-        from glso.grammar.derive import random_derivation
-
+    def decode(self, z: np.ndarray) -> Graph:
         key = self.cell(z)
         if key not in self._cache:
             rng = random.Random(f"toy-decoder:{self.seed}:{key}")
@@ -636,10 +627,6 @@ def model_digest(path: Path) -> str:
 def shipped_model_path(name: str | None = None) -> Path | None:
     """A shipped model file (``glso/model/data``): the default one, or the one called ``name``; None if
     it is not shipped."""
-    try:
-        from glso.model import checkpoint
-    except ImportError:
-        return None
     if name is None:
         return checkpoint.shipped_model_path()
     default = checkpoint.shipped_model_path()
@@ -660,7 +647,7 @@ class VAEDecoder:
     """``LatentDecoder`` adapter for a glso VAE (``glso.model``): greedy decoding of one latent point
     into (parents, labels), then ``glso.design.encoding.decode_tree`` with the model's vocabulary."""
 
-    def __init__(self, loaded: Any) -> None:
+    def __init__(self, loaded: checkpoint.LoadedModel) -> None:
         if loaded.vocabulary is None:
             raise SearchError(f"{loaded.path}: the model has no vocabulary; it cannot decode designs")
         self.loaded = loaded
@@ -669,9 +656,7 @@ class VAEDecoder:
     def latent_dim(self) -> int:
         return int(self.loaded.config.latent)
 
-    def decode(self, z: np.ndarray) -> Any:
-        from glso.design.encoding import decode_tree
-
+    def decode(self, z: np.ndarray) -> Graph:
         ((parents, labels),) = self.loaded.model.decode(np.asarray(z, dtype=np.float32).reshape(1, -1))
         try:
             return decode_tree(parents, labels, self.loaded.vocabulary)
@@ -680,16 +665,12 @@ class VAEDecoder:
             raise DecodeError(str(exc), key) from None
 
 
-def load_vae_decoder(path: Path, grammar: Any = None) -> LatentDecoder:
+def load_vae_decoder(path: Path, grammar: Grammar | None = None) -> LatentDecoder:
     """Load a VAE model file (``glso.model.checkpoint.load_model``) as a ``LatentDecoder``."""
-    try:
-        from glso.model.checkpoint import load_model
-    except ImportError as exc:  # pragma: no cover - glso.model ships with glso
-        raise SearchError(f"{path}: glso.model is unavailable ({exc})") from None
     return VAEDecoder(load_model(path))
 
 
-def resolve_decoder(model: str | None, grammar: Any) -> tuple[LatentDecoder, str, str | None]:
+def resolve_decoder(model: str | None, grammar: Grammar) -> tuple[LatentDecoder, str, str | None]:
     """``--model`` -> (decoder, label stored in the run's identity, model path or None).
 
     ``None``/``default``: the shipped model; ``toy`` or ``toy:D``: a ``ToyDecoder`` of dimension D (4);

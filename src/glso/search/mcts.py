@@ -1,4 +1,4 @@
-"""RoboGrammar's Monte Carlo tree search over rule applications (reference §7.3).
+"""RoboGrammar's Monte Carlo tree search over rule applications (RoboGrammar's ``mcts.py``).
 
 A state is a (partial) design graph with the rule sequence that derived it; states are keyed by the
 order-independent ``state_hash``, so transpositions (one graph reached by different sequences) share a
@@ -43,13 +43,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from glso.design.canonical import design_hash
 from glso.grammar.derive import MAX_DEPTH
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
+from glso.records.record import Record
 
-from .base import Candidate, Record, SearchContext, Searcher, SearchError
+from .base import Candidate, SearchContext, Searcher, SearchError
 
 #: RoboGrammar's rollout budget per iteration (``TreeSearch.max_tries``).
 MAX_TRIES = 1000
@@ -70,8 +72,6 @@ class ReplaySearcher(Searcher):
     """
 
     def restore(self, records: Sequence[Record]) -> None:
-        from glso.design.canonical import design_hash
-
         for record in records:
             candidate = self.ask()
             digest = design_hash(candidate.graph)

@@ -1,4 +1,4 @@
-"""Random search: random grammar derivations (RoboGrammar's ``RandomSearch``, reference §7.4).
+"""Random search: random grammar derivations (RoboGrammar's ``RandomSearch``, ``design_search.py``).
 
 Each candidate is a fresh random derivation: from the start graph, pick a rule uniformly among the
 applicable ones, apply it at its first match, until the graph is terminal (restarting a walk that

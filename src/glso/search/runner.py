@@ -29,17 +29,26 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from glso.errors import GlsoError
+from glso.control.evaluate import SCORE_INVALID, EvalResult, evaluate
+from glso.control.fidelity import get_fidelity
+from glso.control.mppi import default_threads
+from glso.control.task import Task, get_task
+from glso.design.design_file import Design, design_record, design_to_dict
+from glso.grammar.grammar import Grammar
+from glso.grammar.graph import Graph
+from glso.grammar.loader import load_grammar
 from glso.limits import check_seed, check_threads
+from glso.records.record import Record, best_record
+from glso.records.store import LockWaitStopped, RunInfo, RunSpec, Store, canonical_json
+from glso.sim.version import sim_version_of, use_sim_version
 
-from .base import Candidate, MethodSpec, Record, SearchContext, Searcher, SearchError, get_method
+from .base import Candidate, LatentDecoder, MethodSpec, SearchContext, Searcher, SearchError, get_method
 
-#: Reward given under the ``glso`` policy to a decoded graph that cannot be built into a robot.
+#: Reward given under the ``SCORE_INVALID`` policy to a decoded graph that cannot be built into a robot.
 BUILD_ERROR_REWARD = 3.8
 
 #: A run stops ("stalled") after this many consecutive records that do not count.
@@ -47,7 +56,7 @@ BUILD_ERROR_REWARD = 3.8
 DEFAULT_MAX_STALL = 1000
 
 #: Evaluator signature: (graph, task, fidelity, seed, threads, invalid_policy) -> EvalResult.
-Evaluator = Callable[..., Any]
+Evaluator = Callable[[Graph, Task, str, int, int | None, str], EvalResult]
 
 
 def mppi_seed(seed: int, step: int) -> int:
@@ -60,9 +69,9 @@ class RunStopped(Exception):
     """``Runner.run`` ended by its ``should_stop`` before it evaluated anything."""
 
 
-def default_evaluator(graph: Any, task: Any, fidelity: str, seed: int, threads: int | None, policy: str):
-    from glso.control.evaluate import evaluate
-
+def default_evaluator(
+    graph: Graph, task: Task, fidelity: str, seed: int, threads: int | None, policy: str
+) -> EvalResult:
     return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy)
 
 
@@ -71,7 +80,7 @@ class RunConfig:
     """A run to start or resume. ``model`` is the ``--model`` argument (methods that use one)."""
 
     method: str
-    task: Any  # a task name, a task file's path or a glso.control.task.Task
+    task: str | Task  # a task name, a task file's path or a Task
     budget: int
     seed: int = 0
     fidelity: str = "paper"
@@ -82,7 +91,7 @@ class RunConfig:
 
 @dataclass
 class RunResult:
-    run: Any  # glso.results.store.RunInfo
+    run: RunInfo
     records: list[Record]
     status: str
     resumed_from: int  # records that were already stored when this call started
@@ -93,27 +102,11 @@ class RunResult:
         return sum(r.counted for r in self.records)
 
 
-def best_record(records: list[Record]) -> Record | None:
-    """The counted record with the highest reward (valid designs first; earliest on ties)."""
-    best = None
-    for valid_only in (True, False):
-        for r in records:
-            if not r.counted or r.reward is None or (valid_only and not r.valid):
-                continue
-            if best is None or r.reward > best.reward:
-                best = r
-        if best is not None:
-            return best
-    return best
-
-
 class _Unbuildable:
     """Design-file helpers for a graph that does not build into a robot."""
 
     @staticmethod
-    def to_json(graph: Any, rules: Any, grammar: Any, digest: str) -> str:
-        from glso.design.design_file import Design, design_to_dict
-
+    def to_json(graph: Graph, rules: tuple[int, ...] | None, digest: str) -> str:
         class _Fixed(Design):
             @property
             def hash(self) -> str:  # type: ignore[override]
@@ -123,10 +116,8 @@ class _Unbuildable:
         return json.dumps(design_to_dict(design), separators=(",", ":"))
 
 
-def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, str | None]:
+def describe_candidate(candidate: Candidate, grammar: Grammar) -> tuple[str, str, str | None]:
     """(compact design JSON, canonical hash, build error or None) of a candidate."""
-    from glso.design.design_file import design_record
-
     if candidate.graph is None:  # the searcher could not produce a graph (e.g. a failed decode)
         message = str(candidate.info.get("error") or "no design graph")
         key = str(candidate.info.get("decoded") or message)
@@ -143,7 +134,7 @@ def describe_candidate(candidate: Candidate, grammar: Any) -> tuple[str, str, st
     data, digest, error = design_record(candidate.graph, grammar, candidate.rules)
     if data is not None:
         return json.dumps(data, separators=(",", ":")), digest, None
-    return _Unbuildable.to_json(candidate.graph, candidate.rules, grammar, digest), digest, error
+    return _Unbuildable.to_json(candidate.graph, candidate.rules, digest), digest, error
 
 
 class Runner:
@@ -152,20 +143,16 @@ class Runner:
 
     def __init__(
         self,
-        store: Any,
+        store: Store | None,
         config: RunConfig,
         *,
-        decoder: Any = None,
+        decoder: LatentDecoder | None = None,
         model_label: str | None = None,
         evaluator: Evaluator | None = None,
         on_record: Callable[[Record, int, Record | None], None] | None = None,
         max_stall: int = DEFAULT_MAX_STALL,
-        grammar: Any = None,
+        grammar: Grammar | None = None,
     ) -> None:
-        from glso.control.fidelity import get_fidelity
-        from glso.control.task import get_task
-        from glso.grammar.loader import load_grammar
-
         if config.budget < 1:
             raise SearchError("--budget must be at least 1")
         check_seed(config.seed)  # before anything (the run's row) is made
@@ -190,13 +177,11 @@ class Runner:
         self.model_label = model_label or ""
         self.model_path: str | None = None
         if self.spec.uses_model and decoder is None:
-            from .latent_bo import resolve_decoder
+            from .latent_bo import resolve_decoder  # loads torch: only the latent methods need it
 
             self.decoder, self.model_label, self.model_path = resolve_decoder(config.model, self.grammar)
         elif not self.spec.uses_model and config.model:
             raise SearchError(f"method {self.spec.name!r} does not use a model; drop --model")
-        from glso.results.store import RunSpec
-
         self.run_spec = RunSpec(
             method=self.spec.name,
             task=self.task.key,  # a built-in task's name; name@digest for any other task
@@ -220,11 +205,15 @@ class Runner:
             decoder=self.decoder,
         )
 
-    def open(self):
-        """The run's store row (created if new) and its stored records."""
-        from glso.results.store import canonical_json
+    def _store(self) -> Store:
+        if self.store is None:
+            raise SearchError(f"{self.label}: this runner has no results store (it only checks its settings)")
+        return self.store
 
-        run, created = self.store.open_run(
+    def open(self) -> tuple[RunInfo, list[Record]]:
+        """The run's store row (created if new) and its stored records."""
+        store = self._store()
+        run, created = store.open_run(
             self.run_spec,
             resolved_options=self.options,
             invalid_policy=self.spec.invalid_policy,
@@ -246,14 +235,12 @@ class Runner:
                 f"defaults ({changed}) and cannot resume exactly; delete it (glso runs delete "
                 f"{run.id} --yes) to start it again"
             )
-        return run, self.store.records(run.id)
+        return run, store.records(run.id)
 
     def _evaluate(self, candidate: Candidate, step: int, n_counted: int, cache: dict[str, Record]) -> Record:
         design_json, digest, build_error = describe_candidate(candidate, self.grammar)
         seed = mppi_seed(self.config.seed, step)
         threads = self.config.threads
-        from glso.control.mppi import default_threads
-
         nthreads = default_threads() if threads is None else int(threads)
         latent = None if candidate.latent is None else np.asarray(candidate.latent, dtype=float)
         info = dict(candidate.info)
@@ -282,7 +269,7 @@ class Runner:
         start = time.perf_counter()
         inputs = None
         if build_error is not None:
-            reward = BUILD_ERROR_REWARD if self.spec.invalid_policy == "glso" else None
+            reward = BUILD_ERROR_REWARD if self.spec.invalid_policy == SCORE_INVALID else None
             valid, reason, steps = False, "build_error", 0
             info["error"] = build_error
         else:
@@ -319,10 +306,9 @@ class Runner:
         waited for (``on_wait`` is called, by default a note on stderr), and this one then resumes
         from where that one stopped. ``should_stop``, when set, is asked while waiting and once more
         when the lock is taken; a true answer raises ``RunStopped`` before anything is evaluated."""
-        from glso.results.store import LockWaitStopped
-
+        store = self._store()
         try:
-            with self.store.run_lock(self.run_spec.key, on_wait=self.on_wait, should_stop=self.should_stop):
+            with store.run_lock(self.run_spec.key, on_wait=self.on_wait, should_stop=self.should_stop):
                 if self.should_stop is not None and self.should_stop():
                     raise RunStopped(f"{self.label}: stopped before it began")
                 return self._run(max_new)
@@ -336,17 +322,17 @@ class Runner:
         return f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget})"
 
     def _note_waiting(self) -> None:
-        print(f"note: {self.store.path}: waiting for another process running {self.label}", file=sys.stderr)
+        waiting = f"waiting for another process running {self.label}"
+        print(f"note: {self._store().path}: {waiting}", file=sys.stderr)
 
     def _run(self, max_new: int | None) -> RunResult:
-        from glso.sim.version import sim_version_of, use_sim_version
-
         run, records = self.open()
         # A run keeps the simulator version it started with (recorded in glso_version).
         with use_sim_version(sim_version_of(run.glso_version)):
             return self._run_records(run, records, max_new)
 
-    def _run_records(self, run: Any, records: list[Record], max_new: int | None) -> RunResult:
+    def _run_records(self, run: RunInfo, records: list[Record], max_new: int | None) -> RunResult:
+        store = self._store()
         resumed_from = len(records)
         searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
         self._fresh = None
@@ -370,7 +356,7 @@ class Runner:
             step = len(records)
             candidate = searcher.ask()
             record = self._evaluate(candidate, step, n_counted, cache)
-            self.store.append(run, record)
+            store.append(run, record)
             written += 1
             record.inputs = None  # kept in the store only
             records.append(record)
@@ -395,89 +381,9 @@ class Runner:
                 stacklevel=2,
             )
         if status != run.status:
-            self.store.set_status(run.id, status)
-        run = self.store.get_run(run.id)
+            store.set_status(run.id, status)
+        run = store.get_run(run.id)
         return RunResult(run, records, status, resumed_from, best)
-
-
-# -- the best design's files -----------------------------------------------------------------
-
-
-def best_design_files(
-    store: Any,
-    run: Any,
-    out_dir: str | Path,
-    *,
-    video: bool = True,
-    image: bool = False,
-    record: Record | None = None,
-) -> dict[str, Any]:
-    """Write the run's best design as ``best.json`` and ``best.xml`` (MJCF) under ``out_dir``, plus a
-    video of its gait (``best.mp4``, replaying the stored MPPI inputs) and optionally ``best.png``.
-
-    Returns the paths written and, under ``"warnings"``, why a video or image was skipped.
-    """
-    from glso.design.design_file import loads_design, save_design
-    from glso.design.mjcf import robot_to_mjcf
-    from glso.design.robot import build_robot
-
-    out = Path(out_dir)
-    records = store.records(run.id)
-    best = record or best_record(records)
-    result: dict[str, Any] = {"warnings": []}
-    if best is None:
-        result["warnings"].append("no evaluated design to write")
-        return result
-    out.mkdir(parents=True, exist_ok=True)
-    result["record"] = best
-    try:
-        design = loads_design(best.design_json, f"<run {run.id} step {best.step}>")
-    except GlsoError as exc:
-        result["warnings"].append(f"the best record is not a loadable design ({exc})")
-        return result
-    result["json"] = save_design(design, out / "best.json")
-    try:
-        robot = build_robot(design.graph)
-    except (GlsoError, ValueError, KeyError, IndexError) as exc:
-        result["warnings"].append(f"best design cannot be built ({exc}); no MJCF or video")
-        return result
-    mjcf = out / "best.xml"
-    from glso.sim.version import motor_for, sim_version_of
-
-    motor = motor_for(sim_version_of(run.glso_version))  # the physics the run was scored with
-    mjcf.write_text(robot_to_mjcf(robot, name=f"run{run.id}_step{best.step}", motor=motor))
-    result["mjcf"] = mjcf
-    if not (video or image):
-        return result
-    from glso.sim import render
-
-    if not render.rendering_available():
-        result["warnings"].append("rendering is unavailable here (no headless OpenGL); video skipped")
-        return result
-    from glso.control.evaluate import prepare
-    from glso.control.task import get_task
-
-    try:
-        task = get_task(run.task)
-        prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
-        if image:
-            result["image"] = render.render_still(prepared.sim, None, out / "best.png")
-        source = best if not best.repeat else records[best.repeat_of]
-        inputs = store.inputs(run.id, source.step)
-        if video:
-            if inputs is None:
-                result["warnings"].append("the best design has no stored gait (not simulated); video skipped")
-            elif inputs.size == 0:
-                result["warnings"].append("the best design has no actuated joints; video skipped")
-            else:
-                prepared = prepare(robot, task, motor=motor, build_self_colliding=True)
-                video_result = render.record_controls(
-                    prepared.sim, inputs.T, out / "best.mp4", steps_per_control=task.interval
-                )
-                result["video"] = video_result.path
-    except GlsoError as exc:
-        result["warnings"].append(f"rendering failed ({exc}); video skipped")
-    return result
 
 
 __all__ = [
@@ -486,8 +392,6 @@ __all__ = [
     "RunResult",
     "RunStopped",
     "Runner",
-    "best_design_files",
-    "best_record",
     "default_evaluator",
     "describe_candidate",
     "mppi_seed",

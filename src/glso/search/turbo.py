@@ -67,9 +67,11 @@ from typing import Any
 
 import numpy as np
 
+from glso.design.design_file import record_key
 from glso.errors import GlsoError
+from glso.records.record import Record
 
-from .base import Candidate, LatentDecoder, Record, SearchContext, Searcher, SearchError, decode_candidate
+from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
 
 #: Score assumed for a record without one (never happens under the ``glso`` invalid policy).
 MISSING_REWARD = 3.8
@@ -194,6 +196,7 @@ class TrustRegion:
 
 
 def _lognormal_logpdf(value: Any, loc: float, scale: float) -> Any:
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
 
     log_v = torch.log(value)
@@ -202,6 +205,7 @@ def _lognormal_logpdf(value: Any, loc: float, scale: float) -> Any:
 
 def _matern(sq: Any) -> Any:
     """Matern-5/2 of squared scaled distances (exact zeros stay differentiable)."""
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
 
     s5r = torch.sqrt(5.0 * sq.clamp_min(1e-30))
@@ -241,6 +245,7 @@ class NoisyGP:
     alpha: Any = None
 
     def __post_init__(self) -> None:
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         if self.chol is None:
@@ -254,6 +259,7 @@ class NoisyGP:
 
     def posterior(self, xq: Any) -> tuple[Any, Any, Any]:
         """Standardised posterior mean and variance of f at ``xq`` (m x d), and L^-1 k(X, xq)."""
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         kx = self.cross(xq)
@@ -277,6 +283,7 @@ class NoisyGP:
 
 
 def _cholesky(k: Any) -> Any:
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
 
     jitter = 0.0
@@ -301,6 +308,7 @@ def map_loss(values: np.ndarray, x: Any, y: Any, learn_noise: bool = True) -> tu
     and its exact gradient: with W = (K^-1 - alpha alpha') / 2 and M = W o dk/d(sq), the length
     scale terms are -2 / l_j^2 (2 (x_j^2)' M 1 - 2 x_j' M x_j), the noise term noise tr(W) and the
     mean's -sum(alpha), plus the log-normal priors' (tested against autograd)."""
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
 
     d = x.shape[1]
@@ -347,7 +355,10 @@ def fit_noisy_gp(
     """MAP-fit the GP (module docstring) to unit-cube points ``x`` and raw scores ``y`` by L-BFGS-B
     from each of ``starts`` (raw states; the priors' modes when empty), on the rows ``fit_rows`` only
     when given; the best optimum wins and the GP conditions on every point."""
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
+
+    # scipy, botorch: seconds to load (see torch above)
     from scipy.optimize import minimize
 
     ys, y_mean, y_std = standardise(np.asarray(y, dtype=float))
@@ -400,7 +411,10 @@ def fit_noisy_gp(
 
 def qmc_normal(n: int, dim: int, seed: int) -> Any:
     """``n`` scrambled-Sobol standard normal vectors (n x dim), as BoTorch's ``NormalQMCEngine``."""
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
+
+    # scipy, botorch: seconds to load (see torch above)
     from botorch.sampling.qmc import NormalQMCEngine
 
     return NormalQMCEngine(dim, seed=int(seed)).draw(int(n), dtype=torch.float64)
@@ -424,6 +438,7 @@ class LogNEI:
         noisy: bool = True,
         best_f: float | None = None,
     ) -> None:
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         self.gp = gp
@@ -443,7 +458,10 @@ class LogNEI:
         self.pending_best = f[:, self.n_base :].max(-1).values if len(joint) > self.n_base else None
 
     def __call__(self, xq: Any) -> Any:
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
+
+        # scipy, botorch: seconds to load (see torch above)
         from botorch.acquisition.analytic import _log_ei_helper
 
         mean, var, v = self.gp.posterior(xq)
@@ -479,7 +497,10 @@ def maximise(
     """Maximise ``acq`` over ``box``: L-BFGS-B from the ``n_starts`` best of ``raw`` (all at once, as
     BoTorch's ``gen_candidates_scipy``). Returns the optima then the raw points, each (x, value), best
     first within each group."""
+    # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
     import torch
+
+    # scipy, botorch: seconds to load (see torch above)
     from scipy.optimize import minimize
 
     with torch.no_grad():
@@ -601,6 +622,7 @@ class TurboBO(Searcher):
     def incumbent(self, gp: NoisyGP) -> Incumbent:
         """The valid design with the highest posterior mean (any design when none is valid); with
         ``noise_model`` false the one with the best score."""
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         pool = [i for i, p in enumerate(self.points) if p.valid] or list(range(len(self.points)))
@@ -627,6 +649,7 @@ class TurboBO(Searcher):
         return math.floor(share * (self.n_post + 1)) > math.floor(share * self.n_post)
 
     def ask(self) -> Candidate:
+        # glso.search.latent_bo loads torch and scipy at import
         from .latent_bo import torch_threads
 
         with torch_threads(1):
@@ -636,6 +659,7 @@ class TurboBO(Searcher):
         return candidate
 
     def _ask(self, step: int) -> Candidate:
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         rng = self.context.rng(step, 0)
@@ -645,7 +669,6 @@ class TurboBO(Searcher):
         gp, inc, info = self.model_step()
         if self.replicate_due() and self.evaluations.get(inc.design_hash, 0) < self.opts.replicate_max:
             graph = self._decode(self.to_latent(inc.point))
-            from glso.design.design_file import record_key
 
             if graph is not None and record_key(graph, self.context.grammar) == inc.design_hash:
                 info["phase"] = "replicate"
@@ -705,6 +728,7 @@ class TurboBO(Searcher):
         return acq, maximise(acq, box, raw, self.opts.n_starts)
 
     def acquisition(self, gp: NoisyGP, step: int) -> LogNEI:
+        # torch: seconds to load, and glso.search imports this module (TURBO_DEFAULTS)
         import torch
 
         if not self.opts.noise_model:
@@ -731,8 +755,6 @@ class TurboBO(Searcher):
             return None
 
     def _novel(self, z: np.ndarray) -> bool:
-        from glso.design.design_file import record_key
-
         graph = self._decode(z)
         if graph is None or record_key(graph, self.context.grammar) in self.seen:
             return False
@@ -797,6 +819,7 @@ def make_searcher(context: SearchContext) -> TurboBO:
 def final_incumbent(context: SearchContext, records: Sequence[Record]) -> Incumbent | None:
     """The incumbent by posterior mean after ``records`` (a run's stored records), from a full GP fit;
     None before two points. What a report shows beside the run's best score."""
+    # glso.search.latent_bo loads torch and scipy at import
     from .latent_bo import torch_threads
 
     searcher = TurboBO(context)

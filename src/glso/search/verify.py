@@ -17,9 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from glso.design.design_file import loads_design
 from glso.limits import check_seed
+from glso.records.record import Record
+from glso.sim.version import sim_version_of, use_sim_version
 
-from .base import Record, SearchError
+from .base import SearchError
+from .runner import default_evaluator
 
 
 @dataclass
@@ -70,11 +74,6 @@ def pick_records(records: list[Record], n: int, seed: int, steps: list[int] | No
 
 def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any = None) -> list[Check]:
     """Evaluate ``records`` of ``run`` again and compare them with what ``store`` holds."""
-    from glso.design.design_file import loads_design
-    from glso.sim.version import sim_version_of, use_sim_version
-
-    from .runner import default_evaluator
-
     evaluate = evaluator or default_evaluator
     version = sim_version_of(getattr(run, "glso_version", ""))  # the physics the run was scored with
     checks = []

@@ -25,8 +25,7 @@ import mujoco
 import numpy as np
 
 from glso.errors import SimulationError
-from glso.sim.model import SimModel, dot_product_reward
-from glso.sim.presim import geom_aabb
+from glso.sim.model import SimModel, dot_product_reward, geom_aabb
 
 HEADLESS_BACKENDS = ("egl", "osmesa")
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -78,6 +77,7 @@ def rendering_available() -> bool:
 def make_renderer(model: mujoco.MjModel, width: int = 640, height: int = 480) -> mujoco.Renderer:
     """A ``mujoco.Renderer`` on a working headless backend."""
     context_class = headless_context_class()
+    # needs a working OpenGL backend, which not every machine has
     from mujoco.rendering.classic import gl_context
 
     if getattr(gl_context, "GLContext", None) is not context_class:
@@ -165,6 +165,7 @@ def render_still(
     view: CameraView | None = None,
 ) -> Path:
     """Write a PNG of ``data``'s state (None: the model's initial state, i.e. the design at rest)."""
+    # imageio: only image and video files need it
     import imageio.v2 as imageio
 
     model, _ = _model_of(sim)
@@ -183,6 +184,7 @@ class VideoWriter:
     """Streams frames to an ``.mp4`` or ``.gif`` file; use as a context manager or ``close()``."""
 
     def __init__(self, path: str | Path, fps: float = 30.0) -> None:
+        # imageio: only image and video files need it
         import imageio.v2 as imageio
 
         self.path = Path(path)

@@ -16,11 +16,13 @@ area.
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from glso.design.mjcf import RG_TO_MJ, rg_extents_to_mj, rg_to_mj
@@ -422,8 +424,6 @@ class HeightfieldSpec:
 
     def identity(self) -> dict[str, object]:
         """Everything that decides the surface, JSON-ready (the grid as its SHA-256)."""
-        import hashlib
-
         grid = None
         if self.heights is not None:
             arr = np.ascontiguousarray(self.heights, dtype=np.float64)
@@ -489,8 +489,6 @@ class TerrainSpec:
 
 def _box_axes(box: Box) -> np.ndarray:
     """The box's axes (rows) in MuJoCo's world frame."""
-    import mujoco
-
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(box.quat, dtype=float))
     return mat.reshape(3, 3).T

@@ -24,6 +24,7 @@ import re
 from collections.abc import Iterator
 from contextvars import ContextVar
 
+from glso import __version__
 from glso.design.mjcf import DEFAULT_TIMESTEP, MotorModel
 from glso.errors import SimulationError
 
@@ -81,8 +82,6 @@ def motor_for(version: int | None = None, timestep: float = DEFAULT_TIMESTEP) ->
 
 def version_label(version: int | None = None) -> str:
     """What a run records as ``glso_version``: the release, plus ``+simN`` off the default version."""
-    from glso import __version__
-
     version = sim_version() if version is None else check_sim_version(version)
     return __version__ if version == SIM_VERSION else f"{__version__}+sim{version}"
 

@@ -3,8 +3,10 @@
 A study is the layer above ``glso.search``: its plan (``glso.study.plan``) lists the runs, each an
 ordinary resumable run of ``glso.search.runner``; ``glso.study.execute`` runs them, several at once in
 worker processes, and stops them gracefully; ``glso.study.progress`` says how far they have come and
-how long the rest will take. ``glso study`` is the command line over these pieces, and
-``glso report`` (``glso.results.report``) draws the study's figures from the same database.
+how long the rest will take; ``glso.study.merge`` joins the databases of a study's shards and
+``glso.study.archive`` keeps its runs as one file each (both through ``glso.study.runcopy``).
+``glso study`` is the command line over these pieces, and ``glso report`` (``glso.report.report``)
+draws the study's figures from the same database.
 
     from glso.study import build_jobs, run_study
 

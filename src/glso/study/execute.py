@@ -15,15 +15,24 @@ process is gone exits after its next record (``ORPHAN_EXIT``), and a worker that
 from __future__ import annotations
 
 import contextlib
+import json
+import multiprocessing as mp
 import os
+import queue as queue_mod
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
 from typing import Any
 
 from glso.errors import GlsoError
+from glso.grammar.loader import load_grammar
+from glso.records.record import Record
+from glso.records.store import Store
+from glso.search.runner import RunConfig, Runner, RunStopped
 
 from .plan import Job
 
@@ -44,11 +53,6 @@ class _Stopped(Exception):
 def check_jobs(jobs: list[Job]) -> None:
     """Set up each distinct series of ``jobs`` once (its model loaded, its searcher built, nothing
     stored), so that a bad option value fails, naming the run, before any run starts."""
-    import json
-
-    from glso.grammar.loader import load_grammar
-    from glso.search.runner import RunConfig, Runner
-
     grammar = load_grammar(None)
     decoders: dict[str | None, dict[str, Any]] = {}
     checked: set[tuple[Any, ...]] = set()
@@ -76,10 +80,8 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
     record, once its parent is no longer that process: a killed study leaves no worker running on
     (a rerun of the study resumes the run where the worker stopped). With ``stop`` (an event), the
     job ends right after the record during which it was set, with status ``stopped``."""
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner, RunStopped
-
     if job.threads is not None:
+        # torch: seconds to load; only a job that sets threads needs it here
         import torch
 
         torch.set_num_threads(job.threads)
@@ -115,7 +117,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
             def orphaned() -> bool:  # the study process that started this worker is gone
                 return parent_pid is not None and os.getppid() != parent_pid
 
-            def on_record(record: Any, n_counted: int, best: Any) -> None:
+            def on_record(record: Record, n_counted: int, best: Record | None) -> None:
                 if orphaned():
                     os._exit(ORPHAN_EXIT)  # the record is committed; nobody is waiting for the result
                 latest[:] = [n_counted, None if best is None else best.reward]
@@ -248,15 +250,10 @@ def run_study(
             if outcomes[job.index]["status"] == NOT_STARTED:
                 del outcomes[job.index]
     else:
-        import multiprocessing as mp
-        import queue as queue_mod
-        from concurrent.futures import ProcessPoolExecutor
-
         ctx = mp.get_context("spawn")
         # The event queue reaches the workers when they start (pool initializer), not through a
         # Manager: a Manager is a server process of its own, which outlived a killed study.
         events = ctx.Queue()
-        from concurrent.futures.process import BrokenProcessPool
 
         worker_stop = stop.shared(ctx)
         cancelled = False

@@ -23,8 +23,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from glso.control.fidelity import get_fidelity
+from glso.control.task import task_argument
 from glso.errors import GlsoError
 from glso.limits import check_seed, check_threads
+from glso.search import get_method
 
 
 @dataclass
@@ -168,8 +171,6 @@ def build_jobs(
     ``db`` the results database, ``model`` the VAE for ``glso`` (a token ``glso:MODEL`` names its
     own), ``threads`` the MPPI threads per run, ``sets`` each method's options ({method: {key:
     value}}, ``parse_method_sets``), ``max_stall`` the runner's limit of uncounted records in a row."""
-    from glso.search import get_method
-
     sets = sets or {}
     for seed in seeds:
         check_seed(seed, "--seeds: seed")
@@ -241,9 +242,6 @@ def load_plan(path: Path, db: Path, threads: int | None) -> list[Job]:
     """The jobs of a study plan (module docstring), ordered by seed, then grid, task and method (or,
     with ``order = "grid"``, grid by grid, each seed-major); a run that two grids (or one grid twice)
     name is run once, where it is named first."""
-    from glso.control.fidelity import get_fidelity
-    from glso.control.task import task_argument
-
     try:
         plan = tomllib.loads(path.read_text())
     except FileNotFoundError:

@@ -3,11 +3,16 @@ from the time runs of the same kind took per evaluation there (``glso study --st
 
 from __future__ import annotations
 
+import calendar
 import itertools
 import json
 import time
 from pathlib import Path
 from typing import Any
+
+from glso.grammar.loader import load_grammar
+from glso.records.store import RunInfo, Store
+from glso.search.runner import RunConfig, Runner
 
 from .plan import Job
 
@@ -15,14 +20,12 @@ from .plan import Job
 PAUSE_S = 900.0
 
 
-def _working_seconds(store: Any, run_id: int, since_counted: int = 0) -> float:
+def _working_seconds(store: Store, run_id: int, since_counted: int = 0) -> float:
     """The time a run has been working: between consecutive records (one-second stamps) the gap, unless
     it is longer than the later record's evaluation plus ``PAUSE_S`` (the study stopped in between),
     then only that evaluation; plus the first record's evaluation. Never less than the evaluator's
     own time (whole-second stamps can make quick runs look instant). With ``since_counted`` N > 0,
     only the time since the run's N-th counted evaluation was recorded."""
-    import calendar
-
     rows, counted = [], 0
     for stamp, seconds, is_counted in store.conn.execute(
         "SELECT created_at, seconds, counted FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)
@@ -46,7 +49,7 @@ def _working_seconds(store: Any, run_id: int, since_counted: int = 0) -> float:
 RECENT_EVALUATIONS = 20
 
 
-def recent_seconds_per_evaluation(store: Any, run: Any, last: int = RECENT_EVALUATIONS) -> float | None:
+def recent_seconds_per_evaluation(store: Store, run: RunInfo, last: int = RECENT_EVALUATIONS) -> float | None:
     """Working seconds per counted evaluation over ``run``'s latest ``last`` counted evaluations (and
     the uncounted records among them); None while it has fewer than ``2 * last``."""
     if last < 1:
@@ -61,7 +64,7 @@ def _cost_key(method: str, model: str, options: dict[str, Any], task: str, fidel
     return (method, model.split("@")[0], json.dumps(options, sort_keys=True), task, fidelity)
 
 
-def seconds_per_evaluation(store: Any) -> dict[tuple, float]:
+def seconds_per_evaluation(store: Store) -> dict[tuple, float]:
     """Measured wall seconds per counted evaluation of each kind of run (series, task, fidelity) in
     ``store``, from runs with at least 5 evaluations: what ``--status`` estimates the rest from."""
     totals: dict[tuple, list[float]] = {}
@@ -87,10 +90,6 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
     """Each job's run in ``db`` as it stands: status (``not started`` when absent), evaluations, best,
     and the estimated seconds left (``seconds_per_evaluation`` of its kind; a kind not timed on its
     task yet is guessed from its other tasks, with ``"guessed": true``; None when unmeasured)."""
-    from glso.grammar.loader import load_grammar
-    from glso.results.store import Store
-    from glso.search.runner import RunConfig, Runner
-
     grammar = load_grammar(None)
     decoders: dict[str | None, Any] = {}
     rows = []

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glso.results.statistics import (
+from glso.report.statistics import (
     bootstrap_interval,
     paired,
     permutation_test,

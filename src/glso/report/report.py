@@ -20,7 +20,7 @@
 * a head-to-head table: a reference series (by default glso with the shipped model) against every
   other series, seed by seed at equal evaluation counts (wins, ties, losses, mean difference), on
   the best reward and on the anytime score;
-* statistics (``statistics_rows``, ``glso.results.statistics``) at the same evaluation counts, under
+* statistics (``statistics_rows``, ``glso.report.statistics``) at the same evaluation counts, under
   both accountings (``ACCOUNTINGS``): each series' mean best with a bootstrap 95% interval over
   seeds, and the reference against each series paired by seed (mean difference, its interval,
   exact one-sided sign and permutation p), in ``statistics.csv``, ``paired.csv`` and
@@ -29,7 +29,7 @@
   (MJCF), ``best.png`` (a still at rest) and ``best.mp4`` (its gait, replaying the stored inputs);
 * ``best/<task>-<fidelity>/series/<series>/`` -- the best design each series found (JSON, MJCF and a
   still), shown side by side in a table, to see what each method ends up building;
-* with re-scoring (``glso.results.rescore``): ``rescore.csv`` (each run's best design),
+* with re-scoring (``glso.report.rescore``): ``rescore.csv`` (each run's best design),
   ``rescore-episodes.csv`` (every episode of every re-scored design), ``rescore-summary.csv`` and
   their tables;
 
@@ -45,13 +45,36 @@ from __future__ import annotations
 import csv
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from glso.control.fidelity import get_fidelity
+from glso.errors import GlsoError
+from glso.records.record import Record, best_record
+from glso.records.store import RunInfo, Store
+from glso.search.runner import Evaluator
+
+from .best import best_design_files
 from .plots import best_so_far, plot_best_so_far, series_colors
+from .rescore import (
+    CACHE_NAME,
+    EPISODE_COLUMNS,
+    TopSpec,
+    cached_rewards,
+    episode_rows,
+    load_episodes,
+    mujoco_version,
+    parse_run_ids,
+    parse_top,
+    rescore_designs,
+    run_sim_version,
+    top_records,
+)
+from .statistics import EXACT_LIMIT, RESAMPLES, paired, rng_for, summarise
 
 DEFAULT_BUDGETS = (50, 100, 250, 500)
 #: Columns of ``rescore.csv`` (``--rescore``): each run's best design, recorded and scored again.
@@ -85,13 +108,13 @@ EVALUATION_COLUMNS = (
 
 @dataclass
 class RunCurve:
-    run: Any  # RunInfo
+    run: RunInfo
     curve: np.ndarray  # best-so-far after each counted evaluation
-    best: Any  # Record or None
-    counted: list[Any] = field(default_factory=list)  # the counted records, in order
+    best: Record | None
+    counted: list[Record] = field(default_factory=list)  # the counted records, in order
     #: best-so-far after each proposal under the originals' accounting (``uses_original_budget``)
     proposals: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    records: list[Any] = field(default_factory=list)  # every record, in step order
+    records: list[Record] = field(default_factory=list)  # every record, in step order
 
 
 @dataclass
@@ -122,10 +145,8 @@ def _fmt(x: float | None, digits: int = 4) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def collect(store: Any) -> list[Group]:
+def collect(store: Store) -> list[Group]:
     """Runs with at least one evaluation, grouped by (task, fidelity) and series."""
-    from glso.search.runner import best_record
-
     groups: dict[tuple[str, str], Group] = {}
     for run in store.list_runs():
         if run.n_counted == 0:
@@ -141,7 +162,7 @@ def collect(store: Any) -> list[Group]:
     return [groups[k] for k in sorted(groups)]
 
 
-def uses_original_budget(record: Any, counts_invalid: bool) -> bool:
+def uses_original_budget(record: Record, counts_invalid: bool) -> bool:
     """Whether a record uses budget under the originals' accounting, where every proposal counts:
     a counted record, or a repeat that would have counted had it been new (a valid design, or any
     design for a method that counts invalid ones). Resampled invalid designs count in neither."""
@@ -176,12 +197,10 @@ def value_at(curve: np.ndarray, n: int) -> float | None:
 def statistics_rows(
     group: Group, checkpoints: tuple[int, ...], reference: str | None, seed: int = 0
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The group's statistics (``glso.results.statistics``) under each accounting (``ACCOUNTINGS``):
+    """The group's statistics (``glso.report.statistics``) under each accounting (``ACCOUNTINGS``):
     per series and checkpoint the mean best over the seeds that reached it with its bootstrap 95%
     interval, and, against ``reference``, the paired comparison by seed (one run per seed,
     ``per_seed``; a pair needs both runs to have reached the checkpoint)."""
-    from .statistics import paired, rng_for, summarise
-
     means, pairs = [], []
     for accounting, attr, _ in ACCOUNTINGS:
         values: dict[str, dict[int, dict[int, float]]] = {}
@@ -343,7 +362,7 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
 
 def rescore_rows(group: Group, rescored: list[Any], reference: str | None) -> list[dict[str, Any]]:
     """One row per series of ``group``: its runs' recorded best rewards and the means of their best
-    designs scored again (``glso.results.rescore``; runs none of whose new episodes was valid are
+    designs scored again (``glso.report.rescore``; runs none of whose new episodes was valid are
     counted apart, in ``no_valid``); against ``reference``, the differences (reference - other) of
     the re-scored means of runs paired by seed at the same evaluation count."""
     by_run = {r.run.id: r for r in rescored}
@@ -396,7 +415,7 @@ def series_slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "._-" else "_" for c in name)
 
 
-def series_kind(run: Any, default_model: str | None, plain: bool = True) -> str:
+def series_kind(run: RunInfo, default_model: str | None, plain: bool = True) -> str:
     """Which figure a run's series is drawn in: ``ablation`` (a model other than ``default_model``,
     e.g. glso with the nopred or nogram VAE: the paper's Fig. 5), ``variant`` (changed options, when
     ``plain``: its method also has a series without changed options) or ``main`` (the method as it
@@ -425,6 +444,7 @@ def _default_model(groups: list[Group], reference: str | None) -> str | None:
         for rc in group.series.get(ref or "", []):
             if rc.run.model:
                 return rc.run.model.split("@")[0]
+    # glso.search.latent_bo loads torch: only to name the shipped model
     from glso.search.latent_bo import shipped_model_path
 
     path = shipped_model_path()
@@ -438,11 +458,11 @@ EXTRA_FIGURES = (
 )
 
 
-def incumbent_hashes(records: list[Any]) -> list[str | None]:
+def incumbent_hashes(records: list[Record]) -> list[str | None]:
     """After each counted record, the design hash of the run's best valid design so far (highest
     recorded reward, earliest on ties; None before the first valid one)."""
     out: list[str | None] = []
-    best: Any = None
+    best: Record | None = None
     for r in records:
         if not r.counted:
             continue
@@ -453,18 +473,14 @@ def incumbent_hashes(records: list[Any]) -> list[str | None]:
 
 
 def _check_rescore_options(
-    store: Any,
+    store: Store,
     rescore: list[int] | None,
     fidelity: str | None,
     top: Any,
     runs: Any,
     workers: int,
-) -> tuple[str | None, Any, frozenset[int] | None]:
+) -> tuple[str | None, TopSpec, frozenset[int] | None]:
     """The re-scoring options checked before anything is written: (fidelity, TopSpec, run ids)."""
-    from glso.errors import GlsoError
-
-    from .rescore import TopSpec, parse_run_ids, parse_top
-
     if not rescore:
         named = [
             flag
@@ -482,8 +498,6 @@ def _check_rescore_options(
     if workers < 1:
         raise GlsoError(f"--workers {workers}: expected at least 1")
     if fidelity is not None:
-        from glso.control.fidelity import get_fidelity
-
         try:
             fidelity = get_fidelity(fidelity).name
         except GlsoError as exc:
@@ -502,7 +516,7 @@ def _check_rescore_options(
 
 
 def build_report(
-    store: Any,
+    store: Store,
     out_dir: str | Path,
     *,
     video: bool = True,
@@ -512,8 +526,8 @@ def build_report(
     series_designs: bool = True,
     rescore: list[int] | None = None,
     threads: int | None = None,
-    evaluator: Any = None,
-    progress: Any = None,
+    evaluator: Evaluator | None = None,
+    progress: Callable[[str], None] | None = None,
     rescore_fidelity: str | None = None,
     rescore_top: Any = None,
     rescore_runs: Any = None,
@@ -524,21 +538,17 @@ def build_report(
     head-to-head tables and paired statistics (default: ``default_reference``); ``budgets`` None
     chooses each task's table columns and statistics checkpoints from its runs' budgets
     (``auto_budgets``); ``seed`` seeds the bootstrap. ``rescore`` (MPPI seeds) scores finished runs'
-    best designs again with those seeds (``glso.results.rescore``): ``rescore_top`` (K, or a
+    best designs again with those seeds (``glso.report.rescore``): ``rescore_top`` (K, or a
     ``TopSpec`` / ``METHOD=K,...,default=K`` text) best distinct designs per run, at
     ``rescore_fidelity`` (None: each run's own), only the runs ``rescore_runs`` names (ids or a text
     like ``3,5-9``; None: all), ``workers`` episodes at a time with ``threads`` MPPI threads each
     (default 1), ``evaluator`` for tests, ``progress`` called with a line per new episode; adds its
     tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure."""
-    from glso.search.runner import best_design_files
-
     out = Path(out_dir)
     groups = collect(store)
     if reference is not None:
         known = sorted({name for g in groups for name in g.series})
         if reference not in known:
-            from glso.errors import GlsoError
-
             raise GlsoError(
                 f"--reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})"
             )
@@ -585,8 +595,6 @@ def build_report(
         stats[group.name] = statistics_rows(group, columns[group.name], ref, seed)
         dashed: dict[str, list[np.ndarray]] = {}
         if rescore:
-            from .rescore import CACHE_NAME, rescore_designs, top_records
-
             # finished runs only: a running run's best design is still moving
             items = [
                 (rc.run, rank, record)
@@ -714,8 +722,6 @@ def build_report(
             )
     _write_statistics(out, stats, seed)
     if rescore:
-        from .rescore import EPISODE_COLUMNS, episode_rows
-
         with (out / "rescore.csv").open("w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(RESCORE_COLUMNS)
@@ -795,9 +801,7 @@ def rescore_summary(
     re-scored mean among each run's re-scored designs (``best_of_top``; the same as ``again`` when
     one design per run was scored), each with its bootstrap 95% interval over the runs; the series'
     order (1 = highest mean) on the recorded bests and on ``again``; and, against ``reference``,
-    ``again`` paired by seed (``glso.results.statistics.paired``)."""
-    from .statistics import paired, rng_for, summarise
-
+    ``again`` paired by seed (``glso.report.statistics.paired``)."""
     by_run: dict[int, list[Any]] = {}
     for r in rescored:
         by_run.setdefault(r.run.id, []).append(r)
@@ -859,8 +863,6 @@ def rescored_curves(
     the cached episodes (``seeds``, at ``fidelity`` or the run's) of the run's best valid design so
     far (``incumbent_hashes``); NaN where that design has not been scored with every seed (or none
     of its episodes was valid). Series without any value are left out."""
-    from .rescore import cached_rewards, load_episodes, mujoco_version, run_sim_version
-
     cache = load_episodes(cache_path)
     out: dict[str, list[np.ndarray]] = {}
     for name, runs in group.series.items():
@@ -944,8 +946,6 @@ def _write_statistics(
     out: Path, stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]], seed: int
 ) -> None:
     """``statistics.csv``, ``paired.csv`` and both in ``statistics.json``."""
-    from .statistics import EXACT_LIMIT, RESAMPLES
-
     means = [row for rows, _ in stats.values() for row in rows]
     pairs = [row for _, rows in stats.values() for row in rows]
     _write_csv(
@@ -1035,8 +1035,6 @@ def statistics_markdown(
     group: Group, means: list[dict[str, Any]], pairs: list[dict[str, Any]], seed: int
 ) -> list[str]:
     """The lines of a group's statistics section (``statistics_rows``' rows)."""
-    from .statistics import RESAMPLES
-
     if not means:
         return []
     checkpoints = sorted({r["at"] for r in means})

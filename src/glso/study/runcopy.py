@@ -1,6 +1,6 @@
 """One run between two results databases: is it the same run, and copy it (or its missing records).
 
-``glso runs merge`` (``glso.results.merge``) and ``glso runs archive`` (``glso.results.archive``) both
+``glso runs merge`` (``glso.study.merge``) and ``glso runs archive`` (``glso.study.archive``) both
 decide whether two databases hold the same run, and both copy a run's rows from one into the other;
 this module is what they share. Two copies of a run are the same run when they were started under the
 same settings (``run_settings``) and their records agree, step by step, on what the search saw
@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from .store import RunInfo, Store, StoreError, canonical_json
+from glso.records.store import RunInfo, Store, StoreError, canonical_json
+from glso.search.base import SearchError, get_method
 
 #: Columns of a record that must agree for two databases to hold the same run.
 COMPARED_COLUMNS = (
@@ -44,8 +45,6 @@ def compared_records(store: Store, run_id: int) -> list[tuple[Any, ...]]:
 
 def run_settings(store: Store, run: RunInfo) -> tuple[Any, ...]:
     """What the run was started under; options it predates count at their compatible values."""
-    from glso.search.base import SearchError, get_method
-
     try:
         options = get_method(run.method).stored_options(run.resolved_options)
     except SearchError:  # a method of a plugin that is not installed here: compare as stored

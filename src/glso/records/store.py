@@ -6,7 +6,7 @@ Schema version 1 (``PRAGMA user_version`` and ``meta.schema_version``), document
 * ``runs`` -- one row per run, unique on its identity ``key``: the canonical JSON of (method, task,
   seed, fidelity, model, budget, options), where ``options`` holds only the options changed from the
   method's defaults. ``status`` is ``running``, ``done`` or ``stalled``.
-* ``evaluations`` -- one row per record (``glso.search.base.Record``), primary key (run_id, step):
+* ``evaluations`` -- one row per record (``glso.records.record.Record``), primary key (run_id, step):
   designs sent to the evaluator and repeats answered from the run's cache.
 
 The database runs in WAL mode; every record is written in its own transaction together with the
@@ -38,6 +38,9 @@ from typing import Any
 import numpy as np
 
 from glso.errors import GlsoError
+from glso.sim.version import sim_version, sim_version_of, version_label
+
+from .record import Record
 
 SCHEMA_VERSION = 1
 DEFAULT_DB = Path("runs") / "glso.sqlite"
@@ -452,7 +455,7 @@ class Store:
         file cannot be made (a read-only folder), there is none (with a warning in the latter case);
         two processes running one run then fail at the second one's first write instead."""
         try:
-            import fcntl
+            import fcntl  # POSIX only
         except ImportError:  # pragma: no cover - not POSIX
             yield
             return
@@ -555,8 +558,6 @@ class Store:
         model_path: str | None = None,
     ) -> tuple[RunInfo, bool]:
         """The run with this identity, created if new; returns (run, created)."""
-        from glso.sim.version import sim_version, sim_version_of, version_label
-
         existing = self.find_run(spec)
         if existing is not None:
             return existing, False
@@ -634,8 +635,8 @@ class Store:
 
     # -- evaluations -------------------------------------------------------------------------
 
-    def append(self, run: RunInfo, record: Any) -> None:
-        """Write one record (a ``glso.search.base.Record``) in its own transaction."""
+    def append(self, run: RunInfo, record: Record) -> None:
+        """Write one record (a ``Record``) in its own transaction."""
         latent = None if record.latent is None else json.dumps([float(x) for x in record.latent])
         now = _now()
         try:
@@ -684,10 +685,8 @@ class Store:
                 "is another process running it?"
             ) from None
 
-    def records(self, run_id: int, *, with_inputs: bool = False) -> list[Any]:
-        """The run's records in step order, as ``glso.search.base.Record`` objects."""
-        from glso.search.base import Record
-
+    def records(self, run_id: int, *, with_inputs: bool = False) -> list[Record]:
+        """The run's records in step order, as ``Record`` objects."""
         cols = _RECORD_COLUMNS + (", inputs" if with_inputs else "")
         rows = self.conn.execute(
             f"SELECT {cols} FROM evaluations WHERE run_id = ? ORDER BY step", (run_id,)

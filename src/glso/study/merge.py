@@ -30,8 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from glso.records.store import RunInfo, Store, StoreError, open_readonly
+
 from .runcopy import compared_records, copy_run, first_difference, run_settings
-from .store import RunInfo, Store, StoreError, open_readonly
 
 
 @dataclass

@@ -25,16 +25,25 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import os
 import re
 from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
+from glso.design.design_file import loads_design
 from glso.errors import GlsoError
+from glso.records.record import Record
+from glso.records.store import RunInfo
+from glso.search import method_names
+from glso.search.runner import Evaluator, default_evaluator
+from glso.sim.version import sim_version_of, use_sim_version
 
 #: The cache file of a report directory.
 CACHE_NAME = "rescore.jsonl"
@@ -46,7 +55,7 @@ DEFAULT_TOP_KEY = "default"
 class Rescored:
     """One of a run's best designs (``rank`` 1: the best), recorded and scored again."""
 
-    run: Any  # RunInfo
+    run: RunInfo
     design_hash: str
     recorded: float
     rewards: list[float | None]  # one per seed; None where the episode was invalid
@@ -79,15 +88,11 @@ KEY_FIELDS = ("task", "fidelity", "policy", "design_hash", "seed", "threads", "m
 
 def mujoco_version(sim: int = 1) -> str:
     """The cache's version field for simulator version ``sim``."""
-    import mujoco
-
     return str(mujoco.__version__) if sim == 1 else f"{mujoco.__version__}+sim{sim}"
 
 
-def run_sim_version(run: Any) -> int:
+def run_sim_version(run: RunInfo) -> int:
     """The simulator version a stored run used (``glso.sim.version``)."""
-    from glso.sim.version import sim_version_of
-
     return sim_version_of(getattr(run, "glso_version", ""))
 
 
@@ -169,8 +174,6 @@ def parse_top(text: str | int | None, methods: Iterable[str] | None = None) -> T
     if re.fullmatch(r"\d+", raw):
         return parse_top(int(raw))
     if methods is None:
-        from glso.search import method_names
-
         methods = method_names()
     known = set(methods)
     default, per, seen = 1, {}, set()
@@ -214,7 +217,7 @@ def parse_run_ids(text: str | None) -> frozenset[int] | None:
     return frozenset(ids)
 
 
-def top_records(records: list[Any], k: int) -> list[Any]:
+def top_records(records: list[Record], k: int) -> list[Record]:
     """A run's ``k`` best distinct valid designs: its counted valid records by reward (earliest on
     ties), each design (canonical hash) once, best first; the first is ``best_record``'s pick when
     the run has a valid design."""
@@ -234,7 +237,9 @@ def top_records(records: list[Any], k: int) -> list[Any]:
 # -- episodes -------------------------------------------------------------------------------------
 
 
-def episode_key(run: Any, design_hash: str, seed: int, fidelity: str, threads: int, version: str) -> tuple:
+def episode_key(
+    run: RunInfo, design_hash: str, seed: int, fidelity: str, threads: int, version: str
+) -> tuple:
     return (run.task, fidelity, run.invalid_policy, design_hash, int(seed), int(threads), version)
 
 
@@ -243,10 +248,6 @@ def _episode(
 ):
     """One episode of a stored design with simulator version ``sim``: (reward or None when invalid,
     reason or None); runs in a worker process with ``workers`` > 1."""
-    from glso.design.design_file import loads_design
-    from glso.search.runner import default_evaluator
-    from glso.sim.version import use_sim_version
-
     graph = loads_design(design_json, label).graph
     with use_sim_version(sim):
         return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy))
@@ -259,14 +260,14 @@ def _outcome(result: Any) -> tuple[float | None, str | None]:
 
 
 def rescore_designs(
-    items: list[tuple[Any, int, Any]],
+    items: list[tuple[RunInfo, int, Record | None]],
     seeds: list[int],
     cache_path: Path,
     *,
     fidelity: str | None = None,
     threads: int = 1,
     workers: int = 1,
-    evaluator: Callable[..., Any] | None = None,
+    evaluator: Evaluator | None = None,
     progress: Callable[[str], None] | None = None,
     warnings: list[str] | None = None,
 ) -> list[Rescored]:
@@ -275,11 +276,8 @@ def rescore_designs(
     (module docstring; ``evaluator``, for tests, runs in this process). Records without a valid
     reward are left out, and so is a design that does not load or whose evaluation fails, with a
     line in ``warnings``. A design shared by several items is evaluated once per seed."""
-    from glso.design.design_file import loads_design
-
     if workers < 1:
         raise GlsoError(f"--workers {workers}: expected at least 1")
-    from glso.sim.version import use_sim_version
 
     cache = load_episodes(cache_path)
     todo: dict[tuple, tuple[Any, Any, int, str]] = {}  # key -> (run, record, seed, fidelity)
@@ -333,9 +331,6 @@ def rescore_designs(
                 continue
             done(key, outcome)
     elif todo:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
         try:
             futures = {
@@ -382,12 +377,12 @@ def rescore_designs(
 
 
 def rescore_runs(
-    runs: list[tuple[Any, Any]],
+    runs: list[tuple[RunInfo, Record | None]],
     seeds: list[int],
     cache_path: Path,
     *,
     threads: int = 1,
-    evaluator: Callable[..., Any] | None = None,
+    evaluator: Evaluator | None = None,
     progress: Callable[[str], None] | None = None,
     warnings: list[str] | None = None,
 ) -> list[Rescored]:
@@ -400,7 +395,7 @@ def rescore_runs(
 
 
 def cached_rewards(
-    cache: dict[tuple, Any], run: Any, design_hash: str, seeds: list[int], fidelity: str, threads: int,
+    cache: dict[tuple, Any], run: RunInfo, design_hash: str, seeds: list[int], fidelity: str, threads: int,
     version: str,
 ) -> list[float | None] | None:  # fmt: skip
     """The cached episodes of a design for every seed of ``seeds`` (``load_cache``'s dict, or

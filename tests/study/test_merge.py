@@ -12,10 +12,10 @@ from hypothesis import strategies as st
 from glso.cli import main
 from glso.design.canonical import design_hash
 from glso.errors import GlsoError
-from glso.results.merge import merge_databases
-from glso.results.store import Store, StoreError
+from glso.records.store import Store, StoreError
 from glso.search.runner import RunConfig, Runner
 from glso.study import build_jobs, parse_shard, select_shard
+from glso.study.merge import merge_databases
 
 
 def fake_evaluator(graph, task, fidelity, seed, threads, policy):

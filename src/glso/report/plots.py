@@ -98,6 +98,7 @@ def draw_best_so_far(
     reference: float | None = STANDING_STILL,
 ) -> None:
     """Draw ``plot_best_so_far``'s curves on a matplotlib axis ``ax`` (its docstring)."""
+    # matplotlib: seconds to load, and only figures need it
     import matplotlib.pyplot as plt
 
     cycle = plt.rcParams["axes.prop_cycle"].by_key().get("color", ["C0", "C1", "C2", "C3"])
@@ -144,9 +145,11 @@ def plot_best_so_far(
     in order); ``dashed`` adds, per series, dashed curves in the same colour (re-scored values, a
     NaN where a seed has none: the mean is over the seeds with a value); ``reference`` draws a
     dashed grey line at that reward (standing still), None for none."""
+    # matplotlib: seconds to load, and only figures need it
     import matplotlib
 
     matplotlib.use("Agg", force=False)
+    # matplotlib: seconds to load, and only figures need it
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.8, 4.4), dpi=120)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from glso.design.canonical import design_hash
-from glso.results.plots import band, best_so_far
-from glso.results.report import build_report
-from glso.results.store import Store
+from glso.records.store import Store
+from glso.report.plots import band, best_so_far
+from glso.report.report import build_report
 from glso.search.runner import RunConfig, Runner
 
 
@@ -92,7 +92,7 @@ def test_report_cli_columns(tmp_path, capsys):
 
 
 def test_head_to_head_pairs_seeds_at_equal_evaluation_counts():
-    from glso.results.report import Group, RunCurve, default_reference, head_to_head
+    from glso.report.report import Group, RunCurve, default_reference, head_to_head
 
     def rc(seed, curve):
         return RunCurve(SimpleNamespace(seed=seed), np.asarray(curve, dtype=float), None)
@@ -122,7 +122,7 @@ def test_head_to_head_pairs_seeds_at_equal_evaluation_counts():
 
 
 def test_anytime_score_and_budget():
-    from glso.results.report import Group, RunCurve, anytime_budget, anytime_score, table_rows
+    from glso.report.report import Group, RunCurve, anytime_budget, anytime_score, table_rows
 
     curve = np.array([4.0, 4.0, 4.6, 4.6, 5.0])
     assert anytime_score(curve, 5) == pytest.approx((4.0 + 4.0 + 4.6 + 4.6 + 5.0) / 5)
@@ -140,7 +140,7 @@ def test_anytime_score_and_budget():
 
 
 def test_evaluations_to_reach_random_search():
-    from glso.results.report import Group, RunCurve, evaluations_to_reach, random_level, table_rows
+    from glso.report.report import Group, RunCurve, evaluations_to_reach, random_level, table_rows
 
     assert evaluations_to_reach(np.array([4.0, 4.1, 4.3, 4.3]), 4.2) == 3
     assert evaluations_to_reach(np.array([4.0, 4.1]), 4.2) is None
@@ -224,7 +224,7 @@ def seeded_evaluator(calls):
 
 
 def test_rescore_scores_each_runs_best_design_again_and_caches_it(tmp_path):
-    from glso.results.rescore import load_cache
+    from glso.report.rescore import load_cache
 
     db, out, seeds = tmp_path / "g.sqlite", tmp_path / "r", [0, 1, 2, 3]
     with Store(db) as store:
@@ -379,8 +379,8 @@ class Calls(list):
 
 
 def test_rescore_top_designs_per_method_write_one_row_per_episode(tmp_path):
-    from glso.results.report import RESCORE_COLUMNS
-    from glso.results.rescore import EPISODE_COLUMNS
+    from glso.report.report import RESCORE_COLUMNS
+    from glso.report.rescore import EPISODE_COLUMNS
 
     db, out = tmp_path / "g.sqlite", tmp_path / "r"
     runs = _study(db)
@@ -423,7 +423,7 @@ def test_rescore_top_designs_per_method_write_one_row_per_episode(tmp_path):
 def test_rescore_fidelity_is_part_of_the_cache_key_and_old_cache_lines_still_count(tmp_path):
     import json
 
-    from glso.results.rescore import KEY_FIELDS, load_cache, mujoco_version, run_sim_version
+    from glso.report.rescore import KEY_FIELDS, load_cache, mujoco_version, run_sim_version
 
     db, out = tmp_path / "g.sqlite", tmp_path / "r"
     runs = _study(db, methods=("random",), seeds=(0,))
@@ -538,7 +538,7 @@ def test_rescore_workers_give_the_same_episodes_as_one_process(tmp_path, capsys)
 
 
 def test_statistics_under_both_accountings(tmp_path):
-    from glso.results.report import Group, RunCurve, statistics_rows, uses_original_budget
+    from glso.report.report import Group, RunCurve, statistics_rows, uses_original_budget
 
     rec = SimpleNamespace
     assert uses_original_budget(rec(counted=True, repeat=False, valid=False), False)
@@ -630,7 +630,7 @@ def test_curves_run_over_each_series_longest_seed_with_fixed_colours():
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from glso.results.plots import METHOD_COLORS, draw_best_so_far, series_colors
+    from glso.report.plots import METHOD_COLORS, draw_best_so_far, series_colors
 
     colors = series_colors([("glso[v.pt]", "glso"), ("random", "random"), ("glso[nopred.pt]", None)])
     assert colors["glso[v.pt]"] == METHOD_COLORS["glso"] and colors["random"] == METHOD_COLORS["random"]
@@ -652,7 +652,7 @@ def test_curves_run_over_each_series_longest_seed_with_fixed_colours():
 
 
 def test_series_kinds_pick_each_figure():
-    from glso.results.report import Group, RunCurve, series_kinds
+    from glso.report.report import Group, RunCurve, series_kinds
 
     def series(method, model="", options=None):
         run = SimpleNamespace(method=method, model=model, options=options or {}, seed=0, id=0)

@@ -17,7 +17,7 @@ of floats per simulated record) are kept only for the run's best simulated recor
 best-design files film; every other record's inputs are left out, since evaluating its design again
 with the record's MPPI seed and thread count regenerates them exactly (``glso runs verify``).
 ``keep_inputs=True`` (``glso runs archive --with-inputs``) keeps them all. Which records hold inputs
-is not part of what makes two copies of a run the same run (``glso.results.runcopy``), so compact and
+is not part of what makes two copies of a run the same run (``glso.study.runcopy``), so compact and
 full archives of a run restore and merge alike.
 """
 
@@ -35,8 +35,9 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from glso.records.store import RunInfo, Store, StoreError, open_readonly
+
 from .runcopy import compared_records, copy_run, first_difference, run_settings
-from .store import RunInfo, Store, StoreError, open_readonly
 
 #: Suffix of an archived run's file.
 SUFFIX = ".sqlite.gz"

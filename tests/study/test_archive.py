@@ -8,11 +8,11 @@ import hashlib
 import pytest
 
 from glso.cli import main
-from glso.results.archive import archive_name, archive_runs
-from glso.results.merge import merge_databases
-from glso.results.store import Store, StoreError, open_readonly
+from glso.records.store import Store, StoreError, open_readonly
 from glso.search.runner import RunConfig, Runner
-from tests.results.test_merge import contents, fake_evaluator, run_into
+from glso.study.archive import archive_name, archive_runs
+from glso.study.merge import merge_databases
+from tests.study.test_merge import contents, fake_evaluator, run_into
 
 
 def digests(directory):
@@ -141,7 +141,7 @@ def test_a_study_keeps_its_runs_in_an_archive(tmp_path, capsys):
 def test_periodic_archive_passes_while_a_run_writes(tmp_path):
     import time
 
-    from glso.results.archive import PeriodicArchive
+    from glso.study.archive import PeriodicArchive
 
     db, out = tmp_path / "study.sqlite", tmp_path / "records"
     run_into(db, seeds=(0,), budget=2)
@@ -164,7 +164,7 @@ def test_periodic_archive_passes_while_a_run_writes(tmp_path):
 def test_a_pass_is_one_snapshot_and_its_files_are_ordinary(tmp_path, monkeypatch):
     import os
 
-    import glso.results.archive as archive
+    import glso.study.archive as archive
 
     db, out = tmp_path / "study.sqlite", tmp_path / "records"
     config = RunConfig("random", "flat", 9, seed=0, fidelity="smoke", threads=1)

@@ -10,8 +10,8 @@ import sqlite3
 import numpy as np
 import pytest
 
-from glso.results.store import EXPORT_COLUMNS, SCHEMA_VERSION, RunSpec, Store, StoreError
-from glso.search.base import Record
+from glso.records.record import Record
+from glso.records.store import EXPORT_COLUMNS, SCHEMA_VERSION, RunSpec, Store, StoreError
 
 
 def spec(**kw):
