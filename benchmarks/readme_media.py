@@ -39,7 +39,7 @@ def film(store, run, path: Path, width: int, height: int, every: int) -> tuple[f
     import imageio.v2 as imageio
 
     import glso  # registers glso/Locomotion-v0
-    from glso.search.runner import best_record
+    from glso.records.record import best_record
     from glso.sim.version import sim_version_of, use_sim_version
 
     assert glso.__version__
@@ -78,7 +78,7 @@ def film(store, run, path: Path, width: int, height: int, every: int) -> tuple[f
 
 
 def curve(store, run, path: Path) -> Path:
-    from glso.results.plots import best_so_far, plot_best_so_far
+    from glso.report.plots import best_so_far, plot_best_so_far
 
     rewards = [r.reward for r in store.records(run.id) if r.counted]
     return plot_best_so_far(
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--every", type=int, default=2, help="a frame every N control steps")
     args = parser.parse_args(argv)
     from glso.errors import GlsoError
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     try:
         with Store(args.db, readonly=True) as store:

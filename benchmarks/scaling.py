@@ -35,7 +35,7 @@ def efficiency(workers: list[int], sleep: float, per_worker: int) -> list[dict]:
     from glso.exec import ExecutorConfig, make_executor
     from glso.exec.ray_backend import start_local_ray
     from glso.exec.standin import StandInEvaluator
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     start_local_ray(max(workers))  # localhost only, no dashboard
@@ -140,7 +140,7 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
 
 
 def sample_efficiency(seeds: int, budget: int, qs: list[int], db: Path) -> list[dict]:
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     out = []

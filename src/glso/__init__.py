@@ -54,8 +54,8 @@ _EXPORTS = {
     "Runner": "glso.search.runner",
     "get_method": "glso.search.registry",
     "method_names": "glso.search.registry",
-    "Store": "glso.results.store",
-    "build_report": "glso.results.report",
+    "Store": "glso.records.store",
+    "build_report": "glso.report.report",
     # the VAE
     "load_model": "glso.model.checkpoint",
     # errors

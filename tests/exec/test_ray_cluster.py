@@ -45,7 +45,7 @@ def test_a_removed_node_s_evaluations_run_again_and_a_lost_head_is_an_error(
                 cluster.remove_node(worker)
                 removed.append(n_counted)
 
-        from glso.results.store import Store
+        from glso.records.store import Store
         from glso.search.runner import RunConfig, Runner
         from tests.search.test_parallel import GLSO_OPTIONS
 

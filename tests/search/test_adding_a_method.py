@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from glso.cli import main
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search import registry
 from glso.search.runner import RunConfig, Runner
 

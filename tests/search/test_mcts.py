@@ -11,7 +11,7 @@ import pytest
 
 from glso.control.task import get_task
 from glso.design.robot import build_robot
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import SearchContext, SearchError
 from glso.search.mcts import MCTSSearcher, Node, Step, TreeSearch
 from glso.search.registry import get_method

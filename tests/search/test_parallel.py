@@ -20,7 +20,7 @@ import pytest
 from glso.exec import ExecutorConfig
 from glso.exec.local import LocalExecutor
 from glso.exec.standin import StandInEvaluator
-from glso.results.store import Store
+from glso.records.store import Store
 from glso.search.base import SearchContext, ask_index
 from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner, SearchError
@@ -199,7 +199,7 @@ KILL_SCRIPT = textwrap.dedent(
     """
     import os, signal, sys
     from glso.exec.standin import StandInEvaluator
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     db, kill_after, synchronous = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "sync"

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from glso.cli import main
-from glso.results.store import Store, canonical_json
+from glso.records.store import Store, canonical_json
 from glso.search.runner import RunConfig, Runner
 from glso.study.plan import load_plan, parse_method_sets
 

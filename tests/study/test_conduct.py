@@ -7,8 +7,8 @@ from dataclasses import replace
 import pytest
 
 from glso.errors import GlsoError
-from glso.results.archive import PeriodicArchive
 from glso.study import StudyConfig, conduct_study, study_jobs
+from glso.study.archive import PeriodicArchive
 
 
 def small(tmp_path, **changes) -> StudyConfig:

@@ -11,7 +11,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from glso.cli import main  # noqa: E402
-from glso.results.store import Store  # noqa: E402
+from glso.records.store import Store  # noqa: E402
 from glso.study import build_jobs  # noqa: E402
 from glso.study.execute import StudyStop, run_study  # noqa: E402
 

@@ -355,7 +355,7 @@ def plot_latent_cmd(
 def _run_latents(db: Path, ref: str, model: Path | None) -> tuple[Any, Any, str]:
     """(latent points, rewards, run label) of run ``ref`` in ``db``, checked against the model."""
     from glso.model.checkpoint import resolve_model_path
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.latent_bo import model_digest
 
     if not (ref.isdigit() or ref.startswith("run")):
@@ -404,7 +404,7 @@ def _evaluated_designs(
     ``methods`` (None: all) at one fidelity, up to run id ``max_run``."""
     import numpy as np
 
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, readonly=True) as store:
         runs = [

@@ -320,7 +320,7 @@ def runs_list_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
 ) -> None:
     """List the runs in a database with their progress and best reward."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, create=False) as store:
         runs = store.list_runs()
@@ -367,7 +367,7 @@ def runs_export_cmd(
     output: Annotated[Path | None, typer.Option("--output", "-o", help="File (default: stdout).")] = None,
 ) -> None:
     """Export a run's evaluations (every record, in order) as CSV or JSON."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     if fmt not in ("csv", "json"):
         raise GlsoError(f"--format {fmt!r}: expected csv or json")
@@ -388,7 +388,7 @@ def runs_delete_cmd(
     yes: Annotated[bool, typer.Option("--yes", help="Really delete (required).")] = False,
 ) -> None:
     """Delete a run and every record of it (e.g. one started with the wrong model)."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     with Store(db, create=False) as store:
         info = store.get_run(run)
@@ -408,8 +408,8 @@ def runs_merge_cmd(
     ] = DEFAULT_DB,
 ) -> None:
     """Copy the runs of other databases (e.g. the shards of a study) into one; rerun to update."""
-    from glso.results.merge import merge_databases
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.study.merge import merge_databases
 
     for path in sources:
         if path.is_dir():
@@ -445,8 +445,8 @@ def runs_archive_cmd(
 ) -> None:
     """Write each run into a compressed file of its own (DIR/*.sqlite.gz), to commit or copy; only
     runs that moved are rewritten. `glso runs merge DIR/*.sqlite.gz --db DB` restores them."""
-    from glso.results.archive import archive_runs, orphans
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.study.archive import archive_runs, orphans
 
     if output.exists() and not output.is_dir():
         raise GlsoError(f"--output {output}: not a directory")
@@ -481,7 +481,7 @@ def runs_verify_cmd(
     task_files: TaskFilesOpt = None,
 ) -> None:
     """Evaluate stored records of a run again and check that reward and MPPI inputs reproduce exactly."""
-    from glso.results.store import Store
+    from glso.records.store import Store
     from glso.search.verify import pick_records, verify_records
 
     _load_task_files(task_files)
@@ -572,8 +572,8 @@ def report_cmd(
     task_files: TaskFilesOpt = None,
 ) -> None:
     """Curves, tables, statistics, head-to-head comparisons and the best design per task, in report.md."""
-    from glso.results.report import build_report
-    from glso.results.store import Store
+    from glso.records.store import Store
+    from glso.report.report import build_report
 
     _load_task_files(task_files)
     budgets = None if at.strip() == "auto" else _evaluation_counts(at)
@@ -653,7 +653,7 @@ def demo_cmd(
     """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes).
 
     fast, not paper as glso optimize: a quarter of the cost, so that the demo ends in minutes."""
-    from glso.results.plots import best_so_far, plot_best_so_far
+    from glso.report.plots import best_so_far, plot_best_so_far
     from glso.search.latent_bo import shipped_model_path
 
     options: dict[str, Any] = {}

@@ -94,7 +94,7 @@ def _check_number(cfg: Any, name: str, low: float, high: float | None = None, in
 
 @dataclass
 class TrainConfig:
-    """Optimisation settings; defaults are the original's (reference §6)."""
+    """Optimisation settings; defaults are GLSO's ``vae_train.py`` (docs/model.md)."""
 
     batch: int = 32
     lr: float = 1e-3

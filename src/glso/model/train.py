@@ -1,6 +1,6 @@
 """Training the graph VAE: data, schedules, the loop, checkpoints and resume.
 
-Schedules are pure functions of the step, as the original computes them (reference §2.6):
+Schedules are pure functions of the step, as GLSO's ``vae_train.py`` computes them:
 
 * learning rate ``lr * lr_decay ** (1 + step // lr_every)``: the original steps ``ExponentialLR(0.9)`` once
   before training (so it starts at 0.9 lr) and then every 40,000 steps;
@@ -27,9 +27,13 @@ from typing import Any
 
 import numpy as np
 import torch
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from glso.data import store
+from glso.design.robot import BODY_RADIUS
 from glso.errors import GlsoError
 from glso.limits import check_threads
+from glso.model.batches import STAT_KEYS, batch_indices
 from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, read_model_file, save_atomic
 from glso.model.config import ModelError, TrainConfig
@@ -80,7 +84,6 @@ def body_labels(vocab: Any) -> tuple[int, ...]:
     """Labels whose link is a body segment (radius 0.045), from the vocabulary."""
     if vocab is None:
         return ()
-    from glso.design.robot import BODY_RADIUS
 
     body = [k for k, a in enumerate(vocab.links) if math.isclose(a.radius, BODY_RADIUS, rel_tol=1e-6)]
     return tuple(k * vocab.n_joints + j for k in body for j in range(vocab.n_joints))
@@ -101,8 +104,6 @@ def data_from_arrays(
 
 def load_training_data(path: str | os.PathLike[str]) -> TrainingData:
     """Read a dataset file written by ``glso collect`` (see ``glso.data.store``)."""
-    from glso.data import store
-
     ds = store.load_dataset(path)
     vocab = ds.vocabulary
     kind = "random" if getattr(ds, "kind", "grammar") == "random" else "grammar"
@@ -140,13 +141,6 @@ def split_holdout(n: int, cfg: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     return train, held
 
 
-def batch_indices(train: np.ndarray, step: int, cfg: TrainConfig) -> np.ndarray:
-    per_epoch = math.ceil(len(train) / cfg.batch)
-    epoch, k = divmod(step, per_epoch)
-    perm = np.random.default_rng([cfg.seed, 0xE90C, epoch]).permutation(train)
-    return perm[k * cfg.batch : (k + 1) * cfg.batch]
-
-
 @dataclass
 class Meter:
     sums: dict[str, float] = field(default_factory=dict)
@@ -159,9 +153,6 @@ class Meter:
 
     def mean(self) -> dict[str, float]:
         return {k: v / max(1, self.n) for k, v in self.sums.items()}
-
-
-STAT_KEYS = ("loss", "label_loss", "stop_loss", "kl", "ppn", "label_acc", "stop_acc")
 
 
 def new_checkpoint(data: TrainingData, model: GraphVAE, cfg: TrainConfig, held: np.ndarray) -> dict[str, Any]:
@@ -483,7 +474,6 @@ class _NoBar:
 def _progress(enabled: bool, steps: int | None, minutes: float | None) -> Any:
     if not enabled:
         return _NoBar()
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     columns = [TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn()]
     if steps is not None:

@@ -31,7 +31,6 @@ on it. A record's ask index is ``ask_index(record)`` (``info["ask"]`` in a paral
 
 from __future__ import annotations
 
-import json
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from glso.errors import GlsoError, SearchError
+from glso.records.record import Record
 
 if TYPE_CHECKING:
     from glso.control.task import Task
@@ -53,7 +53,6 @@ class LatentDecoder(Protocol):
 
     @property
     def latent_dim(self) -> int: ...
-
     def decode(self, z: np.ndarray) -> Graph: ...
 
 
@@ -71,56 +70,6 @@ class Candidate:
     rules: tuple[int, ...] | None = None
     info: dict[str, Any] = field(default_factory=dict)
     replicate: bool = False
-
-
-@dataclass
-class Record:
-    """One design sent to the evaluator, or one repeat answered from the run's cache.
-
-    ``step`` numbers every record of a run from 0. ``counted`` records use up the budget;
-    ``eval_index`` numbers them from 1 (None for records that do not count: repeats, and invalid
-    designs that the method resamples). ``reward`` follows the method's invalid policy: the GLSO
-    scores (3.8 self-collision, 4.0 blow-up) for ``glso``, None for rejected designs. A *replicate*
-    (a design the run had evaluated, simulated again on the searcher's request with this step's MPPI
-    seed) is an ordinary evaluation (``repeat`` false, counted like any other) whose ``info`` holds
-    ``replicate_of``, the step of the design's first evaluation.
-    """
-
-    step: int
-    eval_index: int | None
-    latent: np.ndarray | None
-    design_json: str
-    design_hash: str
-    reward: float | None
-    valid: bool
-    reason: str | None
-    seconds: float
-    physics_steps: int
-    repeat: bool
-    repeat_of: int | None
-    counted: bool
-    mppi_seed: int
-    threads: int
-    info: dict[str, Any] = field(default_factory=dict)
-    inputs: np.ndarray | None = None  # executed MPPI inputs, dof x control steps
-
-    @property
-    def replicate_of(self) -> int | None:
-        """The step of the design's first evaluation when this record is a replicate, else None."""
-        value = self.info.get("replicate_of")
-        return None if value is None else int(value)
-
-    def design(self):
-        """The stored design as a ``glso.design.design_file.Design``."""
-        from glso.design.design_file import loads_design
-
-        return loads_design(self.design_json, f"<step {self.step}>")
-
-    @property
-    def rules(self) -> tuple[int, ...] | None:
-        data = json.loads(self.design_json)
-        rules = data.get("rules")
-        return None if rules is None else tuple(rules)
 
 
 @dataclass
@@ -202,7 +151,7 @@ class Searcher:
             self.add_pending(item.candidate, item.design_hash, ask=item.ask)
 
 
-def decode_candidate(decoder: Any, z: np.ndarray, info: dict[str, Any]) -> Candidate:
+def decode_candidate(decoder: LatentDecoder, z: np.ndarray, info: dict[str, Any]) -> Candidate:
     """The candidate of latent point ``z``: its decoded design, or, where decoding fails, no design and
     the error in ``info`` (the runner records it as a build error, GLSO's score 3.8)."""
     try:

@@ -1,4 +1,4 @@
-"""RoboGrammar's Monte Carlo tree search over rule applications (reference §7.3).
+"""RoboGrammar's Monte Carlo tree search over rule applications (RoboGrammar's ``mcts.py``).
 
 A state is a (partial) design graph with the rule sequence that derived it; states are keyed by the
 order-independent ``state_hash``, so transpositions (one graph reached by different sequences) share a
@@ -43,13 +43,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from glso.design.canonical import design_hash
 from glso.grammar.derive import MAX_DEPTH
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
 from glso.grammar.hashing import state_hash
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, rule_set
+from glso.records.record import Record
 
-from .base import Candidate, Pending, Record, SearchContext, Searcher, SearchError, ask_index
+from .base import Candidate, Pending, SearchContext, Searcher, SearchError, ask_index
 from .methods import MCTSOptions
 
 #: RoboGrammar's rollout budget per iteration (``MCTSOptions.max_tries``).
@@ -77,7 +79,6 @@ class ReplaySearcher(Searcher):
     def restore(self, records: Sequence[Record], pending: Sequence[Pending] = ()) -> None:
         """A parallel run's records (``info["told"]``) and its re-issued ``pending`` evaluations are
         replayed in the order things happened: every ask after the tells that preceded it."""
-        from glso.design.canonical import design_hash
 
         def replay(step: int, stored: str) -> Candidate:
             candidate = self.ask()

@@ -10,9 +10,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from glso.results.store import Store
+from glso.records.store import Store
 
-from .runner import DEFAULT_MAX_STALL, RunConfig, Runner, RunResult, best_design_files
+from .best import best_design_files
+from .runner import DEFAULT_MAX_STALL, RunConfig, Runner, RunResult
 
 
 @dataclass(frozen=True)
@@ -21,7 +22,7 @@ class SearchOutcome:
     (``best_design_files``) and the folder they are in."""
 
     result: RunResult
-    run: Any  # glso.results.store.RunInfo
+    run: Any  # glso.records.store.RunInfo
     files: dict[str, Any]
     out_dir: Path
 

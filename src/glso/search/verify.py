@@ -17,9 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from glso.design.design_file import loads_design
 from glso.limits import check_seed, check_threads
+from glso.records.record import Record
+from glso.sim.version import sim_version_of, use_sim_version
 
-from .base import Record, SearchError
+from .base import SearchError
 
 
 @dataclass
@@ -77,9 +80,6 @@ def _reproduce(graph: Any, task: Any, fidelity: str, seed: int, threads: int, po
 
 def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any = None) -> list[Check]:
     """Evaluate ``records`` of ``run`` again and compare them with what ``store`` holds."""
-    from glso.design.design_file import loads_design
-    from glso.sim.version import sim_version_of, use_sim_version
-
     evaluate = evaluator or _reproduce
     version = sim_version_of(getattr(run, "glso_version", ""))  # the physics the run was scored with
     checks = []

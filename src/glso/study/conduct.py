@@ -8,7 +8,7 @@ command line over ``conduct_study``).
 * ``archive``: the study's runs are kept in that folder too, one compressed file per run
   (``glso runs archive``): once before the first run (a conflict stops the study there), every
   ``archive_every`` minutes while it runs, and when it ends. The archiver is handed in
-  (``glso.results.archive.PeriodicArchive``), as the archive files are a results-layer format;
+  (``glso.study.archive.PeriodicArchive``), as the archive files are a results-layer format;
 * SIGTERM to the process, or ``stop_after`` minutes, stops the study gracefully: each running run
   stops right after its next record, runs not started are not, the last archive pass is written, and
   ``StudyResult.unfinished`` lists the runs a rerun resumes.
@@ -42,7 +42,7 @@ GRID_SETTINGS = ("tasks", "methods", "seeds", "budget", "fidelity", "model", "se
 
 
 class Archiver(Protocol):
-    """Keeps a database's runs in a folder (``glso.results.archive.PeriodicArchive``)."""
+    """Keeps a database's runs in a folder (``glso.study.archive.PeriodicArchive``)."""
 
     def archive(self) -> list[Any]: ...
 
@@ -163,7 +163,7 @@ def conduct_study(
     ``archiver(db, folder, every_s)`` makes the archiver of ``config.archive`` (required with it);
     ``on_start()`` is called once every job is checked and the first archive pass is written, before
     the first run; ``on_event`` receives the runs' progress events (``run_study``)."""
-    from glso.results.store import Store
+    from glso.records.store import Store
 
     check_jobs(jobs)  # bad option values and models fail here, before any run starts
     config.db.parent.mkdir(parents=True, exist_ok=True)

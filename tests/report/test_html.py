@@ -8,12 +8,12 @@ from types import SimpleNamespace
 
 import pytest
 
-from glso.results.html import markdown_tables_html, unescape_md, view_command
-from glso.results.report import build_report, md
-from glso.results.store import Store
+from glso.records.store import Store
+from glso.report.html import markdown_tables_html, unescape_md, view_command
+from glso.report.report import build_report, md
 from glso.search.runner import RunConfig, Runner
 from tests.browser import browser
-from tests.results.test_report import fake_evaluator
+from tests.report.test_report import fake_evaluator
 
 
 def test_markdown_tables_become_html_tables_with_series_names_intact():

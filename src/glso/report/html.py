@@ -48,7 +48,7 @@ _ESCAPE = re.compile(r"\\(.)")
 
 
 def unescape_md(text: str) -> str:
-    """Undo ``glso.results.report.md``: the backslash escapes it puts before Markdown characters."""
+    """Undo ``glso.report.report.md``: the backslash escapes it puts before Markdown characters."""
     return _ESCAPE.sub(r"\1", text)
 
 
