@@ -173,3 +173,21 @@ def test_bad_input_is_one_line_error(capsys, design_path, tmp_path, argv, messag
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0]
     assert not list(tmp_path.glob("*.txt.npy")) and not list(tmp_path.glob("*.png"))
+
+
+def test_evaluate_engine_refusals(capsys, design_path):
+    from tests.cli.test_search import _warp_runs_here
+
+    argv = ["evaluate", str(design_path), "--task", "flat", "--fidelity", "smoke", "--threads", "1"]
+    code, out, err = run(capsys, *argv, "--engine", "bullet")
+    assert code == 2 and not out and err.startswith("error: unknown engine 'bullet'") and err.count("\n") == 1
+    if not _warp_runs_here():  # no warp-lang here, or no CUDA GPU: refused, never a CPU crawl
+        code, out, err = run(capsys, *argv, "--engine", "warp", "--seeds", "2")
+        assert code == 2 and not out and err.startswith("error: engine 'warp' needs") and err.count("\n") == 1
+
+
+def test_evaluate_reports_its_engine(capsys, design_path):
+    code, out, _ = run(capsys, "evaluate", str(design_path), "--task", "flat", "--fidelity", "smoke",
+                       "--threads", "1", "--json")  # fmt: skip
+    result = json.loads(out)
+    assert code == 0 and result["engine"] == "mujoco" and result["device"] == "cpu"

@@ -198,3 +198,33 @@ def test_report_and_verify_reject_bad_lists_and_outputs(tmp_path, capsys):
     for argv, needle in cases:
         err = fails(capsys, *argv)
         assert err.startswith("error: ") and needle in err and err.count("\n") == 1, (argv, err)
+
+
+def _warp_runs_here() -> bool:
+    from glso.errors import GlsoError
+    from glso.sim.engines import engine_device
+
+    try:
+        engine_device("warp")
+    except GlsoError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(_warp_runs_here(), reason="Warp and a CUDA GPU are present")
+def test_engine_refusals_leave_nothing_behind(tmp_path, capsys):
+    """An unknown engine, or one without its packages or GPU: one error line, exit 2, no database,
+    no report directory (optimize, study, report --rescore)."""
+    db = tmp_path / "g.sqlite"
+    for engine, says in (("bullet", "unknown engine 'bullet'"), ("warp", "engine 'warp' needs")):
+        err = fails(capsys, "optimize", "--method", "random", *BASE, "--budget", "1", "--db", str(db),
+                    "--engine", engine)  # fmt: skip
+        assert err.startswith(f"error: {says}") and err.count("\n") == 1, err
+        assert not db.exists()
+        err = fails(capsys, "study", "--tasks", "flat", "--methods", "random", "--seeds", "1",
+                    "--budget", "1", "--fidelity", "smoke", "--db", str(db), "--engine", engine)  # fmt: skip
+        assert says in err and err.count("\n") == 1 and not db.exists(), err
+    cli(capsys, "optimize", "--method", "random", *BASE, "--budget", "1", "--db", str(db), "--no-video")
+    out = tmp_path / "report"
+    err = fails(capsys, "report", "--db", str(db), "-o", str(out), "--rescore", "1", "--engine", "warp")
+    assert "engine 'warp' needs" in err and err.count("\n") == 1 and not out.exists(), err

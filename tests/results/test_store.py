@@ -158,3 +158,20 @@ def test_list_and_export(tmp_path):
             store.export(run.id, "xml")
         x, y = store.latent_rewards(run.id)
         assert x.shape == (2, 3) and y.shape == (2,)
+
+
+def test_the_default_engine_keeps_every_run_key(tmp_path):
+    """Runs on the default rollout engine keep the keys glso wrote before engines existed; another
+    engine is a run of its own, and its name comes back from the key."""
+    before = (
+        '{"budget":5,"fidelity":"smoke","method":"random","model":"","options":{},"seed":0,"task":"flat"}'
+    )
+    assert spec().key == spec(engine="mujoco").key == before
+    assert json.loads(spec(engine="warp").key) == {**json.loads(before), "engine": "warp"}
+    with Store(tmp_path / "g.sqlite") as store:
+        c_run, _ = open_run(store, spec())
+        w_run, created = open_run(store, spec(engine="warp"))
+        assert created and w_run.id != c_run.id
+        assert c_run.engine == "mujoco" and w_run.engine == "warp"
+        assert w_run.spec == spec(engine="warp") and store.find_run(spec(engine="warp")).id == w_run.id
+        assert "engine" not in c_run.to_dict() and w_run.to_dict()["engine"] == "warp"

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.sim.test_engines import needs_warp
+
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="needs POSIX signals")
 
 # Everything that must match between a resumed and an uninterrupted run (not timings).
@@ -248,3 +250,29 @@ def test_a_run_waiting_for_its_lock_stops_when_asked(tmp_path):
         with pytest.raises(RunStopped, match="before it began"):
             runner.run()
         assert store.list_runs() == []
+
+
+def test_the_default_engine_keeps_the_run_key():
+    import json
+
+    from glso.search.runner import RunConfig, Runner
+
+    config = dict(method="random", task="flat", budget=2, seed=1, fidelity="smoke")
+    plain = Runner(None, RunConfig(**config)).run_spec
+    assert "engine" not in json.loads(plain.key)
+    assert Runner(None, RunConfig(**config, engine="mujoco")).run_spec.key == plain.key
+
+
+@pytest.mark.engine
+@needs_warp
+def test_a_run_on_warp_records_its_engine_and_device(tmp_path):
+    from glso.results.store import Store
+    from glso.search.runner import RunConfig, Runner
+
+    with Store(tmp_path / "w.sqlite") as store:
+        config = RunConfig("random", "flat", 1, seed=0, fidelity="smoke", threads=1, engine="warp:cpu")
+        result = Runner(store, config).run()
+        assert result.run.engine == "warp" and '"engine":"warp"' in result.run.key
+        stored = store.records(result.run.id)
+    assert [r.info.get("engine") for r in stored] == ["warp:cpu"]
+    assert stored[0].info["device"] == "cpu" and stored[0].reward is not None

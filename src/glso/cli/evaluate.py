@@ -12,6 +12,7 @@ from glso.errors import GlsoError, SimulationError
 from glso.limits import check_threads
 
 from .app import app
+from .engine_option import EngineOpt
 
 DesignArg = Annotated[Path, typer.Argument(help="Design file (JSON, see `glso derive`).")]
 TASK_HELP = "flat, frozen, ridged, wall, gap, stepped, hill, a registered task or a task file (.toml)."
@@ -124,14 +125,17 @@ def evaluate_cmd(
             "--seeds", help="Several MPPI seeds (count 5, list 0,4,7 or range 1-4): the score's spread."
         ),
     ] = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Optimise a design's gait with MPPI on a task and report its score."""
     import numpy as np
 
     from glso.control.evaluate import evaluate
     from glso.control.fidelity import get_fidelity
+    from glso.sim.engines import engine_device
 
     fid = get_fidelity(fidelity)
+    engine_device(engine)  # an unknown, missing or device-less engine: refused before anything runs
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
     _check_save_inputs(save_inputs)
@@ -146,11 +150,11 @@ def evaluate_cmd(
         if len(set(seed_list)) != len(seed_list):
             raise GlsoError(f"--seeds {seeds!r}: a seed twice gives the same episode twice; name each once")
         robot = _load(design)
-        _evaluate_seeds(design, robot, the_task, fid, seed_list, threads, invalid_policy, as_json)
+        _evaluate_seeds(design, robot, the_task, fid, seed_list, threads, invalid_policy, as_json, engine)
         return
     robot = _load(design)
     if as_json:
-        result = evaluate(robot, the_task, fid, seed, threads, invalid_policy)
+        result = evaluate(robot, the_task, fid, seed, threads, invalid_policy, engine=engine)
     else:
         from rich.console import Console
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -168,7 +172,9 @@ def evaluate_cmd(
             def progress(done: int, total: int) -> None:
                 bar.update(job, completed=done, total=total)
 
-            result = evaluate(robot, the_task, fid, seed, threads, invalid_policy, progress=progress)
+            result = evaluate(
+                robot, the_task, fid, seed, threads, invalid_policy, progress=progress, engine=engine
+            )
     if save_inputs is not None and result.inputs is not None:
         save_inputs.parent.mkdir(parents=True, exist_ok=True)
         np.save(save_inputs, result.inputs)
@@ -192,6 +198,7 @@ def evaluate_cmd(
         f"{design.name} on {result.task} [{result.fidelity}, seed {result.seed}]: {verdict}; "
         f"{result.seconds:.1f} s, {result.physics_steps:,} physics steps, "
         f"{result.threads} thread(s)"
+        + ("" if result.engine == "mujoco" else f", {result.engine} rollouts on {result.device}")
     )
     if save_inputs is not None and result.inputs is not None:
         print(f"inputs ({result.inputs.shape[0]} x {result.inputs.shape[1]}) saved to {save_inputs}")
@@ -224,18 +231,26 @@ def _evaluate_seeds(
     threads: int | None,
     invalid_policy: str,
     as_json: bool,
+    engine: str = "mujoco",
 ) -> None:
     """``glso evaluate --seeds``: one MPPI episode per seed, then the spread of the scores."""
-    from glso.control.evaluate import evaluate
+    from glso.control.evaluate import evaluate, evaluate_seeds
 
-    results = []
-    for seed in seeds:
-        result = evaluate(robot, task, fid, seed, threads, invalid_policy)
-        results.append(result)
+    def say(result: Any) -> None:
         if not as_json:
             shown = "invalid" if not result.valid else f"reward {result.reward:.4f}"
-            print(f"{design.name} on {result.task} [{result.fidelity}, seed {seed}]: {shown}; "
+            print(f"{design.name} on {result.task} [{result.fidelity}, seed {result.seed}]: {shown}; "
                   f"{result.seconds:.1f} s")  # fmt: skip
+
+    if engine == "mujoco":
+        results = []
+        for seed in seeds:
+            results.append(evaluate(robot, task, fid, seed, threads, invalid_policy))
+            say(results[-1])
+    else:  # an accelerator engine: every seed's samples as one batch of worlds
+        results = evaluate_seeds(robot, task, fid, seeds, threads, invalid_policy, engine=engine)
+        for result in results:
+            say(result)
     spread = seed_spread([r.reward if r.valid else None for r in results])
     if as_json:
         out = {"design": str(design), "task": task.name, "fidelity": fid.name, "seeds": seeds, **spread}

@@ -15,6 +15,7 @@ from glso.errors import GlsoError
 from glso.limits import check_threads
 
 from .app import app
+from .engine_option import EngineOpt
 
 DEFAULT_DB = Path("runs") / "glso.sqlite"
 
@@ -108,6 +109,7 @@ def run_search(
     video: bool = True,
     quiet: bool = False,
     max_stall: int | None = None,
+    engine: str = "mujoco",
 ) -> dict[str, Any]:
     """Run or resume a search and write its best design; the shared body of optimize and demo."""
     from glso.results.store import Store
@@ -122,6 +124,7 @@ def run_search(
         model=model,
         options=options,
         threads=threads,
+        engine=engine,
     )
     # the settings are checked (and a model loaded) before the database is created or touched
     runner = Runner(None, config) if max_stall is None else Runner(None, config, max_stall=max_stall)
@@ -232,6 +235,7 @@ def optimize_cmd(
         int,
         typer.Option("--max-stall", help="Stop after this many consecutive records that do not count."),
     ] = 1000,  # glso.search.runner.DEFAULT_MAX_STALL (not imported: it loads numpy at startup)
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method, method_names
@@ -259,6 +263,7 @@ def optimize_cmd(
         options=options,
         video=video,
         max_stall=max_stall,
+        engine=engine,
     )
     _print_outcome(outcome)
 
@@ -519,6 +524,7 @@ def report_cmd(
     ] = 1,
     seed: Annotated[int, typer.Option("--seed", "-s", help="Seed of the bootstrap intervals.")] = 0,
     task_files: TaskFilesOpt = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Curves, tables, statistics, head-to-head comparisons and the best design per task, in report.md."""
     from glso.results.report import build_report
@@ -552,6 +558,7 @@ def report_cmd(
                 rescore_runs=rescore_runs,
                 workers=workers,
                 seed=seed,
+                engine=engine,
             )
     except GlsoError:
         # a refusal leaves no half-written report behind, but never episodes it already paid for

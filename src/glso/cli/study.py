@@ -32,6 +32,7 @@ the study exits with status 143; a rerun resumes every stopped run where it stop
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -64,6 +65,7 @@ from glso.study import (
 )
 
 from .app import app
+from .engine_option import EngineOpt
 
 #: The same default database as ``glso optimize``, ``glso runs`` and ``glso report`` read.
 DEFAULT_STUDY_DB = Path("runs") / "glso.sqlite"
@@ -262,6 +264,7 @@ def study_cmd(
             help="Stop gracefully after this many minutes, as SIGTERM does (runs resume on a rerun).",
         ),
     ] = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.control.fidelity import get_fidelity
@@ -307,6 +310,8 @@ def study_cmd(
         jobs = build_jobs(
             task_list, method_list, seed_list, budget, fidelity, db, model, threads, method_sets, max_stall
         )
+    if engine != "mujoco":  # every run of the study on this rollout engine (part of each run's key)
+        jobs = [dataclasses.replace(job, engine=engine) for job in jobs]
     grid = len(jobs)
     if part is not None:
         jobs = select_shard(jobs, *part)

@@ -16,6 +16,9 @@ Invalid designs never raise. Two policies decide their reported reward:
 * ``"glso"`` (GLSO's Bayesian optimisation): ``reward`` is 3.8 for self-collision and 4.0 for a
   blow-up, still marked ``valid = False`` with the reason.
 
+``engine`` picks where MPPI's sample rollouts run (``glso.sim.engines``: ``mujoco``, the default, or
+``warp``/``mjx`` on a GPU); the result states the engine and the device it ran on.
+
 ``replay`` re-runs a saved ``dof x n`` input sequence open-loop on the same model and returns its
 mean per-step reward; for the inputs an evaluation saved it equals that evaluation's score exactly.
 """
@@ -39,6 +42,7 @@ from glso.design.mjcf import MotorModel, install_mujoco_warning_handler
 from glso.design.robot import Robot, build_robot
 from glso.errors import SimulationError
 from glso.limits import check_seed, check_threads
+from glso.sim.engines import EngineSpec, engine_device, parse_engine
 
 from .fidelity import Fidelity, get_fidelity
 from .mppi import (
@@ -48,6 +52,7 @@ from .mppi import (
     linear_sensor_reward,
     replay_episode,
     run_episode,
+    run_episodes,
 )
 from .task import Task, get_task
 
@@ -107,6 +112,8 @@ class EvalResult:
     n_dofs: int = 0
     control_steps: int = 0
     mujoco_warnings: int = 0  # MuJoCo instability warnings seen (rollouts included)
+    engine: str = "mujoco"  # the rollout engine (glso.sim.engines)
+    device: str = "cpu"  # where the rollouts ran
     rewards: np.ndarray | None = field(default=None, repr=False)  # per physics step
 
     def to_dict(self) -> dict[str, Any]:
@@ -131,6 +138,8 @@ class EvalResult:
             "n_dofs": self.n_dofs,
             "control_steps": self.control_steps,
             "mujoco_warnings": self.mujoco_warnings,
+            "engine": self.engine,
+            "device": self.device,
         }
 
 
@@ -254,12 +263,15 @@ def evaluate(
     options: Any = None,
     model_hook: ModelHook | None = None,
     progress: Callable[[int, int], None] | None = None,
+    engine: str | EngineSpec = "mujoco",
 ) -> EvalResult:
     """Evaluate a design (``Robot``, ``Design``, graph or design path) on a task with MPPI.
 
     ``seed`` seeds the optimiser (RoboGrammar's ``opt_seed``); the same seed and thread count give
     bit-identical results. ``threads`` defaults to the CPUs available. ``progress(done, total)`` is
-    called after every control step.
+    called after every control step. ``engine`` runs the MPPI sample rollouts (``mujoco``, ``warp``,
+    ``mjx``, ``warp:cpu``, ``mjx:cpu``; see ``glso.sim.engines``); a missing engine or device raises
+    ``EngineError`` before anything is simulated.
     """
     if invalid_policy not in INVALID_POLICIES:
         raise SimulationError(
@@ -269,10 +281,13 @@ def evaluate(
     threads = None if threads is None else check_threads(threads, "threads")
     task = get_task(task, terrain_seed)
     fid = get_fidelity(fidelity)
+    spec = parse_engine(engine)
+    engine_device(spec)  # refuses a missing engine or device before anything is simulated
     with quiet_mujoco_warnings() as warnings:
         result = _evaluate(
-            design, task, fid, seed, threads, invalid_policy, motor, options, model_hook, progress
+            design, task, fid, seed, threads, invalid_policy, motor, options, model_hook, progress, spec
         )
+    result.engine = spec.name  # result.device: the episode's (cpu where no rollout ran)
     result.mujoco_warnings = warnings.count
     return result
 
@@ -288,6 +303,7 @@ def _evaluate(
     options: Any,
     model_hook: ModelHook | None,
     progress: Callable[[int, int], None] | None,
+    engine: EngineSpec,
 ) -> EvalResult:
     start = time.perf_counter()
     params = fid.params(task)
@@ -329,8 +345,77 @@ def _evaluate(
             seed=int(seed),
             nthread=nthread,
             progress=progress,
+            engine=engine,
         )
     return _result(episode, task, invalid_policy, time.perf_counter() - start, common)
+
+
+def evaluate_seeds(
+    design: Any,
+    task: Task | str,
+    fidelity: str | Fidelity = "paper",
+    seeds: list[int] | tuple[int, ...] = (0,),
+    threads: int | None = None,
+    invalid_policy: str = "reject",
+    *,
+    terrain_seed: int | None = None,
+    engine: str | EngineSpec = "mujoco",
+    progress: Callable[[int, int], None] | None = None,
+) -> list[EvalResult]:
+    """``evaluate`` of one design with several MPPI seeds, the episodes in lockstep: each update's
+    samples of every seed as one batch of rollouts (``glso.control.mppi.run_episodes``), so a GPU
+    engine gets ``len(seeds)`` times the worlds. Each result equals ``evaluate`` with its seed on the
+    same engine (rollouts are independent); ``seconds`` is the batch's time divided by the seeds."""
+    if invalid_policy not in INVALID_POLICIES:
+        raise SimulationError(
+            f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
+        )
+    seeds = [check_seed(s, "seed") for s in seeds]
+    if not seeds:
+        raise SimulationError("evaluate_seeds needs at least one seed")
+    threads = None if threads is None else check_threads(threads, "threads")
+    task = get_task(task, terrain_seed)
+    fid = get_fidelity(fidelity)
+    spec = parse_engine(engine)
+    engine_device(spec)
+    start = time.perf_counter()
+    with quiet_mujoco_warnings() as warnings:
+        params = fid.params(task)
+        nthread = default_threads() if threads is None else max(1, int(threads))
+        prepared = prepare(design, task)
+        if prepared.self_collision or prepared.model.nu == 0:
+            results = [
+                _evaluate(design, task, fid, s, threads, invalid_policy, None, None, None, None, spec)
+                for s in seeds
+            ]
+        else:
+            datas = [prepared.make_data() for _ in seeds]
+            episodes = run_episodes(
+                prepared.model, datas, prepared.reward_fn, params, seeds, nthread, spec, progress
+            )
+            seconds = (time.perf_counter() - start) / len(seeds)
+            results = [
+                _result(
+                    episode,
+                    task,
+                    invalid_policy,
+                    seconds,
+                    dict(
+                        task=task.name,
+                        fidelity=fid.name,
+                        seed=int(seed),
+                        threads=nthread,
+                        terrain_seed=task.terrain_seed,
+                        invalid_policy=invalid_policy,
+                        n_dofs=prepared.robot.n_dofs,
+                    ),
+                )
+                for seed, episode in zip(seeds, episodes, strict=True)
+            ]
+    for result in results:
+        result.engine = spec.name
+        result.mujoco_warnings = warnings.count
+    return results
 
 
 def _result(episode: Episode, task: Task, policy: str, seconds: float, common: dict[str, Any]) -> EvalResult:
@@ -347,6 +432,7 @@ def _result(episode: Episode, task: Task, policy: str, seconds: float, common: d
         score=score if math.isfinite(score) else None,
         control_steps=episode.inputs.shape[1],
         rewards=episode.rewards,
+        device=episode.device,
         **common,
     )
 
@@ -421,6 +507,7 @@ __all__ = [
     "as_robot",
     "check_inputs",
     "evaluate",
+    "evaluate_seeds",
     "prepare",
     "quiet_mujoco_warnings",
     "replay",

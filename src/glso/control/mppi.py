@@ -1,4 +1,4 @@
-"""RoboGrammar's MPPI trajectory optimiser (reference §5) on MuJoCo's threaded rollouts.
+"""RoboGrammar's MPPI trajectory optimiser (reference §5) on a batch rollout engine.
 
 One ``update`` draws ``n`` input sequences (``dof x H``) from the :class:`DefaultInputSampler`,
 rolls each one out from the main simulation's full physics state for ``H`` control steps of
@@ -10,8 +10,11 @@ the exposed column with zeros).
 
 Implementation notes.
 
-* Rollouts run in C threads through a persistent ``mujoco.rollout.Rollout`` pool with preallocated
-  initial-state, warm-start, control and sensor buffers; no Python runs per physics step.
+* Rollouts run on a rollout engine (``glso.sim.engines``) with preallocated initial-state,
+  warm-start, control and sensor buffers: by default (``engine="mujoco"``) in C threads through a
+  persistent ``mujoco.rollout.Rollout`` pool, no Python per physics step; with ``warp`` or ``mjx``
+  all samples of an update as one batch of worlds on an accelerator. The algorithm is the same for
+  every engine; the main simulation always runs on C MuJoCo (``step_main``).
 * Rewards are a vectorised function of the recorded sensor data. MuJoCo evaluates sensors inside
   ``mj_step`` *before* integrating, so the sensor row recorded after step ``i`` describes the state
   before it. Every rollout therefore runs one extra physics step (its control is irrelevant: the
@@ -31,8 +34,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
-import mujoco.rollout
 import numpy as np
+
+from glso.sim.engines import EngineSpec, Rollouts, open_rollouts
 
 from .sampler import DefaultInputSampler
 
@@ -40,7 +44,6 @@ from .sampler import DefaultInputSampler
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
-CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 _BAD_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS.value,
     mujoco.mjtWarning.mjWARN_BADQVEL.value,
@@ -110,6 +113,8 @@ class MPPI:
         seed: int = 0,
         nthread: int | None = None,
         sampler: DefaultInputSampler | None = None,
+        engine: str | EngineSpec = "mujoco",
+        rollouts: Rollouts | None = None,
     ) -> None:
         self.model = model
         self.reward_fn = reward_fn
@@ -120,13 +125,14 @@ class MPPI:
         self.plan = np.zeros((self.dof, p.horizon))
         self.history = np.zeros((self.dof, p.horizon))
         self.nthread = default_threads() if nthread is None else max(1, int(nthread))
-        # With one thread the rollouts run on the calling thread (no pool hand-off).
-        self._pool = mujoco.rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
-        self._datas = [mujoco.MjData(model) for _ in range(self.nthread)]
         cap = max(p.first_samples, p.samples)
+        # A shared engine (``rollouts``, see ``run_episodes``) belongs to the caller, who closes it.
+        self._owns_pool = rollouts is None
+        self._pool: Rollouts | None = rollouts or open_rollouts(engine, model, self.nthread, cap)
+        #: Where the rollouts run (``cpu`` for C MuJoCo, e.g. ``cuda:0`` for Warp on a GPU).
+        self.device = self._pool.device
         steps = p.rollout_steps
         nstate = mujoco.mj_stateSize(model, FULLPHYSICS)
-        self._models = [model] * cap
         self._state0 = np.empty((cap, nstate))
         self._warm0 = np.empty((cap, model.nv))
         self._ctrl = np.empty((cap, steps, model.nu))
@@ -138,9 +144,9 @@ class MPPI:
 
     # -- context management ---------------------------------------------------------------------
     def close(self) -> None:
-        if self._pool is not None:
+        if self._pool is not None and self._owns_pool:
             self._pool.close()
-            self._pool = None
+        self._pool = None
 
     def __enter__(self) -> MPPI:
         return self
@@ -151,48 +157,53 @@ class MPPI:
     # -- the algorithm ----------------------------------------------------------------------------
     def rollout_returns(self, state: np.ndarray, warmstart: np.ndarray, seqs: np.ndarray) -> np.ndarray:
         """Discounted returns ``R_k`` of input sequences ``(n, dof, H)`` rolled out from ``state``."""
-        p = self.params
         n = seqs.shape[0]
         if n > self._ctrl.shape[0]:
             raise ValueError(f"at most {self._ctrl.shape[0]} samples per update")
         if self._pool is None:
             raise RuntimeError("the MPPI optimiser is closed")
-        ctrl = self._ctrl[:n]
-        nmain = p.horizon * p.interval
-        # Hold every plan column for ``interval`` physics steps; the extra step repeats the last.
-        cols = seqs.transpose(0, 2, 1)  # (n, H, dof)
-        ctrl[:, :nmain].reshape(n, p.horizon, p.interval, self.dof)[:] = cols[:, :, None, :]
-        ctrl[:, nmain] = cols[:, -1]
+        ctrl = self.controls(seqs, self._ctrl[:n])
         self._state0[:n] = state
         self._warm0[:n] = warmstart
         sensor = self._sensor[:n]
-        self._pool.rollout(
-            self._models[:n],
-            self._datas,
-            self._state0[:n],
-            ctrl,
-            control_spec=CTRL_SPEC,
-            skip_checks=True,
-            nstep=p.rollout_steps,
-            initial_warmstart=self._warm0[:n],
-            state=None,
-            sensordata=sensor,
-        )
+        self._pool.rollout(self._state0[:n], self._warm0[:n], ctrl, sensor)
+        return self.returns(sensor)
+
+    def controls(self, seqs: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+        """Fill ``ctrl (n, rollout_steps, dof)`` from sequences ``(n, dof, H)``: every plan column is
+        held for ``interval`` physics steps; the extra sensor step repeats the last."""
+        p = self.params
+        n = seqs.shape[0]
+        nmain = p.horizon * p.interval
+        cols = seqs.transpose(0, 2, 1)  # (n, H, dof)
+        ctrl[:, :nmain].reshape(n, p.horizon, p.interval, self.dof)[:] = cols[:, :, None, :]
+        ctrl[:, nmain] = cols[:, -1]
+        return ctrl
+
+    def returns(self, sensor: np.ndarray) -> np.ndarray:
+        """Discounted returns of ``n`` rollouts from their recorded sensors ``(n, rollout_steps, .)``."""
+        p = self.params
+        n = sensor.shape[0]
         self.rollouts += n
         rewards = self.reward_fn(sensor[:, 1:])  # (n, H * interval): reward after each step
         per_control = rewards.reshape(n, p.horizon, p.interval).sum(axis=2)
-        returns = per_control @ self._gammas
+        return per_control @ self._gammas
+
+    def draw(self, nsamples: int) -> np.ndarray:
+        """The update's ``nsamples`` input sequences ``(n, dof, H)`` from the current seed."""
+        return self.sampler.sample(self.seed, nsamples, self.plan, self.history, out=self._seqs[:nsamples])
+
+    def accept(self, seqs: np.ndarray, returns: np.ndarray) -> np.ndarray:
+        """Finish an update: the weighted-mean plan, the seed advanced by the samples drawn."""
+        self.plan = weighted_mean(seqs, returns, self.params.kappa, fallback=self.plan)
+        self.seed += seqs.shape[0]
+        self.last_returns = returns
         return returns
 
     def update(self, state: np.ndarray, warmstart: np.ndarray, nsamples: int) -> np.ndarray:
         """One MPPI update from the given full physics state; returns the sample returns."""
-        p = self.params
-        seqs = self.sampler.sample(self.seed, nsamples, self.plan, self.history, out=self._seqs[:nsamples])
-        returns = self.rollout_returns(state, warmstart, seqs)
-        self.plan = weighted_mean(seqs, returns, p.kappa, fallback=self.plan)
-        self.seed += nsamples
-        self.last_returns = returns
-        return returns
+        seqs = self.draw(nsamples)
+        return self.accept(seqs, self.rollout_returns(state, warmstart, seqs))
 
     def advance(self) -> np.ndarray:
         """Apply plan column 0: shift history and plan left; returns the applied column."""
@@ -286,6 +297,7 @@ class Episode:
     physics_steps: int
     rollouts: int
     returns_first: np.ndarray = field(repr=False, default_factory=lambda: np.empty(0))
+    device: str = "cpu"  # where the sample rollouts ran
 
     @property
     def score(self) -> float:
@@ -301,12 +313,14 @@ def run_episode(
     seed: int = 0,
     nthread: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    engine: str | EngineSpec = "mujoco",
 ) -> Episode:
     """RoboGrammar's ``simulate`` episode (reference §5.5) from the current state of ``data``.
 
     First update with ``first_samples`` samples, then per control step: update with ``samples``,
     take plan column 0, advance, and step the main simulation ``interval`` times, recording the
     reward after every step. Stops early (``stable=False``) if the main simulation blows up.
+    ``engine`` runs the sample rollouts (``glso.sim.engines``); the main simulation is C MuJoCo's.
     """
     p = params or MPPIParams()
     dof = model.nu
@@ -316,7 +330,7 @@ def run_episode(
     bad_before = bad_state_count(data)
     stable = True
     done = 0
-    with MPPI(model, reward_fn, p, seed=seed, nthread=nthread) as opt:
+    with MPPI(model, reward_fn, p, seed=seed, nthread=nthread, engine=engine) as opt:
         first = opt.update(full_state(model, data), data.qacc_warmstart, p.first_samples)
         for j in range(p.episode_len):
             opt.update(full_state(model, data), data.qacc_warmstart, p.samples)
@@ -331,6 +345,7 @@ def run_episode(
                 stable = False
                 break
         rollouts = opt.rollouts
+        device = opt.device
     steps = rollouts * p.rollout_steps + done * p.interval
     return Episode(
         inputs=inputs[:, :done],
@@ -339,7 +354,98 @@ def run_episode(
         physics_steps=steps,
         rollouts=rollouts,
         returns_first=first,
+        device=device,
     )
+
+
+def run_episodes(
+    model: mujoco.MjModel,
+    datas: list[mujoco.MjData],
+    reward_fn: RewardFn,
+    params: MPPIParams | None = None,
+    seeds: list[int] | tuple[int, ...] = (0,),
+    nthread: int | None = None,
+    engine: str | EngineSpec = "mujoco",
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Episode]:
+    """Several ``run_episode`` episodes of one model in lockstep, one per seed (from ``datas[k]``).
+
+    Each episode keeps its own optimiser (plan, history, seed) and its own main simulation; every
+    update's samples of all the episodes still running go to the engine as one batch of rollouts
+    (``len(seeds) x samples`` worlds), which is what fills a GPU. Rollouts are independent of one
+    another, so each episode is the one ``run_episode`` gives for its seed. An episode whose main
+    simulation blows up leaves the batch; the others go on.
+    """
+    p = params or MPPIParams()
+    k = len(seeds)
+    if k < 1 or len(datas) != k:
+        raise ValueError("run_episodes needs one MjData per seed")
+    cap = max(p.first_samples, p.samples)
+    nthread = default_threads() if nthread is None else max(1, int(nthread))
+    pool = open_rollouts(engine, model, nthread, k * cap)
+    steps = p.rollout_steps
+    state0 = np.empty((k * cap, mujoco.mj_stateSize(model, FULLPHYSICS)))
+    warm0 = np.empty((k * cap, model.nv))
+    ctrl = np.empty((k * cap, steps, model.nu))
+    sensor = np.empty((k * cap, steps, model.nsensordata))
+    opts = [MPPI(model, reward_fn, p, seed=s, nthread=nthread, rollouts=pool) for s in seeds]
+
+    def update(active: list[int], n: int) -> list[np.ndarray]:
+        drawn = []
+        for row, j in enumerate(active):
+            rows = slice(row * n, (row + 1) * n)
+            seqs = opts[j].draw(n)
+            opts[j].controls(seqs, ctrl[rows])
+            state0[rows] = full_state(model, datas[j])
+            warm0[rows] = datas[j].qacc_warmstart
+            drawn.append(seqs)
+        total = len(active) * n
+        pool.rollout(state0[:total], warm0[:total], ctrl[:total], sensor[:total])
+        return [
+            opts[j].accept(drawn[row], opts[j].returns(sensor[row * n : (row + 1) * n]))
+            for row, j in enumerate(active)
+        ]
+
+    inputs = np.zeros((k, model.nu, p.episode_len))
+    rewards = np.zeros((k, p.episode_len * p.interval))
+    sensor_buffer = np.empty((p.interval, model.nsensordata))
+    bad_before = [bad_state_count(d) for d in datas]
+    stable = [True] * k
+    done = [0] * k
+    active = list(range(k))
+    try:
+        first = update(active, p.first_samples)
+        for step in range(p.episode_len):
+            update(active, p.samples)
+            for j in list(active):
+                column = opts[j].advance()
+                inputs[j, :, step] = column
+                r = step_main(model, datas[j], column, p.interval, reward_fn, sensor_buffer)
+                rewards[j, step * p.interval : (step + 1) * p.interval] = r
+                done[j] = step + 1
+                if not main_state_ok(datas[j], bad_before[j]) or not np.isfinite(r).all():
+                    stable[j] = False
+                    active.remove(j)
+            if progress is not None:
+                progress(step + 1, p.episode_len)
+            if not active:
+                break
+    finally:
+        for opt in opts:
+            opt.close()
+        pool.close()
+    return [
+        Episode(
+            inputs=inputs[j, :, : done[j]],
+            rewards=rewards[j, : done[j] * p.interval],
+            stable=stable[j],
+            physics_steps=opts[j].rollouts * p.rollout_steps + done[j] * p.interval,
+            rollouts=opts[j].rollouts,
+            returns_first=first[j],
+            device=pool.device,
+        )
+        for j in range(k)
+    ]
 
 
 def replay_episode(
@@ -384,6 +490,7 @@ __all__ = [
     "linear_sensor_reward",
     "replay_episode",
     "run_episode",
+    "run_episodes",
     "shift_left",
     "step_main",
     "weighted_mean",

@@ -519,6 +519,7 @@ def build_report(
     rescore_runs: Any = None,
     workers: int = 1,
     seed: int = 0,
+    engine: str = "mujoco",
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
     head-to-head tables and paired statistics (default: ``default_reference``); ``budgets`` None
@@ -528,7 +529,9 @@ def build_report(
     ``TopSpec`` / ``METHOD=K,...,default=K`` text) best distinct designs per run, at
     ``rescore_fidelity`` (None: each run's own), only the runs ``rescore_runs`` names (ids or a text
     like ``3,5-9``; None: all), ``workers`` episodes at a time with ``threads`` MPPI threads each
-    (default 1), ``evaluator`` for tests, ``progress`` called with a line per new episode; adds its
+    (default 1) on the rollout engine ``engine`` (``glso.sim.engines``; part of the episodes' cache
+    key unless it is the default ``mujoco``), ``evaluator`` for tests, ``progress`` called with a
+    line per new episode; adds its
     tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure."""
     from glso.search.runner import best_design_files
 
@@ -545,6 +548,11 @@ def build_report(
     rescore_fidelity, top_spec, run_ids = _check_rescore_options(
         store, rescore, rescore_fidelity, rescore_top, rescore_runs, workers
     )
+    from glso.sim.engines import engine_device, parse_engine
+
+    engine = parse_engine(engine).label
+    if rescore and engine != "mujoco":
+        engine_device(engine)  # a missing engine or device: refused before the report directory exists
     out.mkdir(parents=True, exist_ok=True)
     nthreads = 1 if threads is None else int(threads)
     figures: dict[str, Path] = {}
@@ -605,11 +613,14 @@ def build_report(
                 evaluator=evaluator,
                 progress=progress,
                 warnings=warnings,
+                engine=engine,
             )
             rescored[group.name] = done
             again_rows[group.name] = rescore_rows(group, [r for r in done if r.rank == 1], ref)
             again_summary[group.name] = rescore_summary(group, done, ref, seed)
-            dashed = rescored_curves(group, out / CACHE_NAME, rescore, rescore_fidelity, nthreads, run_ids)
+            dashed = rescored_curves(
+                group, out / CACHE_NAME, rescore, rescore_fidelity, nthreads, run_ids, engine
+            )
         title = f"{group.task} ({group.fidelity} fidelity)"
         main = {n: [rc.curve for rc in runs] for n, runs in group.series.items() if kinds[n] == "main"}
         if not main:  # only variants or ablations: draw them all
@@ -854,6 +865,7 @@ def rescored_curves(
     fidelity: str | None,
     threads: int,
     run_ids: frozenset[int] | None = None,
+    engine: str = "mujoco",
 ) -> dict[str, list[np.ndarray]]:
     """Per series, each finished run's re-scored curve: after each counted evaluation, the mean of
     the cached episodes (``seeds``, at ``fidelity`` or the run's) of the run's best valid design so
@@ -875,7 +887,7 @@ def rescored_curves(
                     continue
                 if digest not in means:
                     fid = fidelity or rc.run.fidelity
-                    version = mujoco_version(run_sim_version(rc.run))
+                    version = mujoco_version(run_sim_version(rc.run), engine)
                     got = cached_rewards(cache, rc.run, digest, seeds, fid, threads, version)
                     valid = [v for v in (got or []) if v is not None]
                     means[digest] = float(np.mean(valid)) if got is not None and valid else float("nan")

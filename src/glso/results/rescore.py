@@ -17,8 +17,11 @@ the lines written before ``--rescore-fidelity`` existed were at their run's fide
 same key), each line appended in one write as soon as its episode is known, so a report drawn again,
 after more runs finished or after it was killed, evaluates only what is new (a killed report loses
 at most the episodes under way), and cache files of reports drawn elsewhere can be concatenated.
-One MPPI thread per episode by default, as the study's runs use; ``workers`` > 1 runs that many
-episodes at once in worker processes (``spawn``), their results the same as in one process.
+The rollout engine (``--engine``, ``glso.sim.engines``) is part of the key through the version
+field: ``4.1.0+sim2+warp`` for a Warp episode, while the default ``mujoco`` engine keeps the plain
+field, so every existing cache line stays valid. One MPPI thread per episode by default, as the
+study's runs use; ``workers`` > 1 runs that many episodes at once in worker processes (``spawn``),
+their results the same as in one process.
 """
 
 from __future__ import annotations
@@ -77,11 +80,13 @@ class Rescored:
 KEY_FIELDS = ("task", "fidelity", "policy", "design_hash", "seed", "threads", "mujoco")
 
 
-def mujoco_version(sim: int = 1) -> str:
-    """The cache's version field for simulator version ``sim``."""
+def mujoco_version(sim: int = 1, engine: str = "mujoco") -> str:
+    """The cache's version field for simulator version ``sim`` and rollout engine ``engine``."""
     import mujoco
 
-    return str(mujoco.__version__) if sim == 1 else f"{mujoco.__version__}+sim{sim}"
+    version = str(mujoco.__version__) if sim == 1 else f"{mujoco.__version__}+sim{sim}"
+    name = str(engine).partition(":")[0]
+    return version if name == "mujoco" else f"{version}+{name}"
 
 
 def run_sim_version(run: Any) -> int:
@@ -239,8 +244,9 @@ def episode_key(run: Any, design_hash: str, seed: int, fidelity: str, threads: i
 
 
 def _episode(
-    design_json: str, label: str, task: str, fidelity: str, seed: int, threads: int, policy: str, sim: int = 1
-):
+    design_json: str, label: str, task: str, fidelity: str, seed: int, threads: int, policy: str,
+    sim: int = 1, engine: str = "mujoco",
+):  # fmt: skip
     """One episode of a stored design with simulator version ``sim``: (reward or None when invalid,
     reason or None); runs in a worker process with ``workers`` > 1."""
     from glso.design.design_file import loads_design
@@ -249,7 +255,7 @@ def _episode(
 
     graph = loads_design(design_json, label).graph
     with use_sim_version(sim):
-        return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy))
+        return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy, engine))
 
 
 def _outcome(result: Any) -> tuple[float | None, str | None]:
@@ -269,6 +275,7 @@ def rescore_designs(
     evaluator: Callable[..., Any] | None = None,
     progress: Callable[[str], None] | None = None,
     warnings: list[str] | None = None,
+    engine: str = "mujoco",
 ) -> list[Rescored]:
     """Score each (run, rank, record) of ``items`` again with every seed of ``seeds``, ``threads``
     MPPI threads per episode, at ``fidelity`` (None: each run's own), ``workers`` episodes at a time
@@ -289,7 +296,7 @@ def rescore_designs(
             continue
         fid = fidelity or run.fidelity
         keep.append((run, rank, record, fid))
-        version = mujoco_version(run_sim_version(run))  # a run is scored again with its own physics
+        version = mujoco_version(run_sim_version(run), engine)  # a run is scored again with its own physics
         for seed in seeds:
             key = episode_key(run, record.design_hash, seed, fid, threads, version)
             if key not in cache and key not in todo:
@@ -318,7 +325,7 @@ def rescore_designs(
                 if evaluator is None:
                     outcome = _episode(
                         record.design_json, f"<run {run.id} step {record.step}>", run.task, fid, seed,
-                        threads, run.invalid_policy, sim,
+                        threads, run.invalid_policy, sim, engine,
                     )  # fmt: skip
                 else:
                     if record.design_hash not in graphs:
@@ -341,7 +348,7 @@ def rescore_designs(
             futures = {
                 pool.submit(
                     _episode, record.design_json, f"<run {run.id} step {record.step}>", run.task, fid, seed,
-                    threads, run.invalid_policy, run_sim_version(run),
+                    threads, run.invalid_policy, run_sim_version(run), engine,
                 ): key
                 for key, (run, record, seed, fid) in todo.items()
             }  # fmt: skip
@@ -362,7 +369,7 @@ def rescore_designs(
                 what = "best design" if rank == 1 else f"design of rank {rank}"
                 warnings.append(f"rescore: {run.label}: {what} left out ({failed[record.design_hash]})")
             continue
-        version = mujoco_version(run_sim_version(run))
+        version = mujoco_version(run_sim_version(run), engine)
         outcomes = [cache[episode_key(run, record.design_hash, s, fid, threads, version)] for s in seeds]
         out.append(
             Rescored(

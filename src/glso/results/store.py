@@ -254,20 +254,22 @@ class RunSpec:
     model: str
     budget: int
     options: dict[str, Any]
+    engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines)
 
     @property
     def key(self) -> str:
-        return canonical_json(
-            {
-                "method": self.method,
-                "task": self.task,
-                "seed": int(self.seed),
-                "fidelity": self.fidelity,
-                "model": self.model,
-                "budget": int(self.budget),
-                "options": self.options,
-            }
-        )
+        fields = {
+            "method": self.method,
+            "task": self.task,
+            "seed": int(self.seed),
+            "fidelity": self.fidelity,
+            "model": self.model,
+            "budget": int(self.budget),
+            "options": self.options,
+        }
+        if self.engine != "mujoco":  # the default engine keeps every key made before engines existed
+            fields["engine"] = self.engine
+        return canonical_json(fields)
 
 
 @dataclass
@@ -297,9 +299,25 @@ class RunInfo:
     best_reward: float | None = None
 
     @property
+    def engine(self) -> str:
+        """The run's rollout engine: part of its key where it is not the default ``mujoco``."""
+        try:
+            value = json.loads(self.key).get("engine", "mujoco")
+        except (ValueError, AttributeError):
+            return "mujoco"
+        return value if isinstance(value, str) else "mujoco"
+
+    @property
     def spec(self) -> RunSpec:
         return RunSpec(
-            self.method, self.task, self.seed, self.fidelity, self.model, self.budget, self.options
+            self.method,
+            self.task,
+            self.seed,
+            self.fidelity,
+            self.model,
+            self.budget,
+            self.options,
+            self.engine,
         )
 
     @property
@@ -346,7 +364,7 @@ class RunInfo:
             "records": self.n_records,
             "repeats": self.n_repeats,
             "best_reward": self.best_reward,
-        }
+        } | ({} if self.engine == "mujoco" else {"engine": self.engine})
 
 
 def _inputs_blob(inputs: np.ndarray | None) -> bytes | None:

@@ -14,7 +14,8 @@ Accounting (issue 6):
   consecutive records were not counted (status ``stalled``: a searcher that only proposes repeats or
   invalid designs).
 
-Resume: the run's identity (method, task, seed, fidelity, model, budget, changed options) finds its
+Resume: the run's identity (method, task, seed, fidelity, model, budget, changed options, and the
+rollout engine where it is not the default ``mujoco``) finds its
 row in the store; its records are loaded, a fresh searcher is rebuilt from them (``restore``) and the
 loop continues at the next step. The MPPI seed of step k is a function of (run seed, k), so a resumed
 run evaluates exactly what an uninterrupted run would have.
@@ -22,6 +23,7 @@ run evaluates exactly what an uninterrupted run would have.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sys
@@ -60,10 +62,18 @@ class RunStopped(Exception):
     """``Runner.run`` ended by its ``should_stop`` before it evaluated anything."""
 
 
-def default_evaluator(graph: Any, task: Any, fidelity: str, seed: int, threads: int | None, policy: str):
+def default_evaluator(
+    graph: Any,
+    task: Any,
+    fidelity: str,
+    seed: int,
+    threads: int | None,
+    policy: str,
+    engine: str = "mujoco",
+):
     from glso.control.evaluate import evaluate
 
-    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy)
+    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy, engine=engine)
 
 
 @dataclass
@@ -78,6 +88,7 @@ class RunConfig:
     model: str | None = None
     options: dict[str, Any] = field(default_factory=dict)
     threads: int | None = None
+    engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines): mujoco, warp, mjx, warp:cpu, ...
 
 
 @dataclass
@@ -165,6 +176,7 @@ class Runner:
         from glso.control.fidelity import get_fidelity
         from glso.control.task import get_task
         from glso.grammar.loader import load_grammar
+        from glso.sim.engines import engine_device, parse_engine
 
         if config.budget < 1:
             raise SearchError("--budget must be at least 1")
@@ -173,6 +185,9 @@ class Runner:
             check_threads(config.threads)
         if max_stall < 1:
             raise SearchError("--max-stall must be at least 1")
+        self.engine = parse_engine(config.engine)
+        if not self.engine.is_default:
+            engine_device(self.engine)  # a missing engine or device: refused before the run's row exists
         self.store = store
         self.config = config
         self.spec: MethodSpec = get_method(config.method)
@@ -180,6 +195,8 @@ class Runner:
         self.fidelity = get_fidelity(config.fidelity).name
         self.grammar = grammar if grammar is not None else load_grammar(None)
         self.options = self.spec.resolve_options(config.options)
+        if evaluator is None and not self.engine.is_default:
+            evaluator = functools.partial(default_evaluator, engine=self.engine.label)
         self.evaluator = evaluator or default_evaluator
         self.on_record = on_record
         #: Called once when the run's lock is held by another process (``run``); asked while waiting.
@@ -205,6 +222,7 @@ class Runner:
             model=self.model_label if self.spec.uses_model else "",
             budget=int(config.budget),
             options=self.spec.changed_options(self.options),
+            engine=self.engine.name,
         )
         # Built now so that bad option values fail before the run's row exists; the first run() uses it.
         self._fresh: Searcher | None = self.spec.build(self.context())
@@ -291,6 +309,9 @@ class Runner:
             )
             reward, valid, reason, steps = result.reward, result.valid, result.reason, result.physics_steps
             inputs = result.inputs
+            if not self.engine.is_default:  # where the rollouts ran (the default engine: C MuJoCo's CPU)
+                info["engine"] = self.engine.label
+                info["device"] = getattr(result, "device", "")
         seconds = time.perf_counter() - start
         counted = bool(valid) or self.spec.counts_invalid
         return Record(
@@ -333,7 +354,10 @@ class Runner:
     def label(self) -> str:
         spec = self.run_spec
         model = f"[{spec.model.split('@')[0]}]" if spec.model else ""
-        return f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget})"
+        engine = "" if spec.engine == "mujoco" else f", engine {spec.engine}"
+        return (
+            f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget}{engine})"
+        )
 
     def _note_waiting(self) -> None:
         print(f"note: {self.store.path}: waiting for another process running {self.label}", file=sys.stderr)

@@ -53,13 +53,21 @@ def check_jobs(jobs: list[Job]) -> None:
     decoders: dict[str | None, dict[str, Any]] = {}
     checked: set[tuple[Any, ...]] = set()
     for job in jobs:
-        key = (job.method, job.model, json.dumps(job.options, sort_keys=True), job.budget, job.max_stall)
+        key = (
+            job.method,
+            job.model,
+            json.dumps(job.options, sort_keys=True),
+            job.budget,
+            job.max_stall,
+            job.engine,
+        )
         if key in checked:
             continue
         checked.add(key)
         config = RunConfig(
-            job.method, job.task, job.budget, job.seed, job.fidelity, job.model, dict(job.options)
-        )
+            job.method, job.task, job.budget, job.seed, job.fidelity, job.model, dict(job.options),
+            engine=job.engine,
+        )  # fmt: skip
         loaded = decoders.get(job.model, {})
         try:
             runner = Runner(None, config, grammar=grammar, max_stall=job.max_stall, **loaded)
@@ -97,6 +105,7 @@ def run_job(job: Job, events: Any = None, parent_pid: int | None = None, stop: A
         model=job.model,
         options=dict(job.options),
         threads=job.threads,
+        engine=job.engine,
     )
     start = time.perf_counter()
     if stop is not None and stop.is_set():  # a job a worker took up after the study was stopped

@@ -42,6 +42,7 @@ class Job:
     threads: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
     max_stall: int = 1000
+    engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines)
 
     @property
     def label(self) -> str:

@@ -102,8 +102,9 @@ def job_progress(jobs: list[Job], db: Path) -> list[dict[str, Any]]:
             run, rate, guessed = None, None, False
             if store is not None:
                 config = RunConfig(
-                    job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options
-                )
+                    job.method, job.task, job.budget, job.seed, job.fidelity, job.model, job.options,
+                    engine=job.engine,
+                )  # fmt: skip
                 runner = Runner(store, config, grammar=grammar, **decoders.get(job.model, {}))
                 if runner.decoder is not None:  # load each VAE once
                     decoders[job.model] = {"decoder": runner.decoder, "model_label": runner.model_label}
