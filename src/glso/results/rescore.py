@@ -258,6 +258,22 @@ def _episode(
         return _outcome(default_evaluator(graph, task, fidelity, seed, threads, policy, engine))
 
 
+def _episodes(
+    design_json: str, label: str, task: str, fidelity: str, seeds: list[int], threads: int, policy: str,
+    sim: int, engine: str,
+) -> list[tuple[float | None, str | None]]:  # fmt: skip
+    """A stored design's episodes for several seeds at once: on an accelerator engine, every seed's
+    samples as one batch of worlds (``glso.control.evaluate.evaluate_seeds``)."""
+    from glso.control.evaluate import evaluate_seeds
+    from glso.design.design_file import loads_design
+    from glso.sim.version import use_sim_version
+
+    graph = loads_design(design_json, label).graph
+    with use_sim_version(sim):
+        results = evaluate_seeds(graph, task, fidelity, seeds, threads, policy, engine=engine)
+    return [_outcome(result) for result in results]
+
+
 def _outcome(result: Any) -> tuple[float | None, str | None]:
     if result.valid and result.reward is not None and math.isfinite(float(result.reward)):
         return float(result.reward), None
@@ -315,7 +331,26 @@ def rescore_designs(
     def fail(key: tuple, exc: BaseException) -> None:
         failed.setdefault(todo[key][1].design_hash, f"{type(exc).__name__}: {exc}")
 
-    if evaluator is not None or workers == 1:
+    if evaluator is None and workers == 1 and str(engine).partition(":")[0] != "mujoco":
+        # an accelerator engine: a design's seeds as one batch (same task, fidelity, policy, physics)
+        batches: dict[tuple, list[tuple]] = {}
+        for key, (run, record, _seed, fid) in todo.items():
+            what = (record.design_hash, run.task, fid, run.invalid_policy, run_sim_version(run))
+            batches.setdefault(what, []).append(key)
+        for (_, task, fid, policy, sim), keys in batches.items():
+            run, record = todo[keys[0]][0], todo[keys[0]][1]
+            try:
+                outcomes = _episodes(
+                    record.design_json, f"<run {run.id} step {record.step}>", task, fid,
+                    [todo[k][2] for k in keys], threads, policy, sim, engine,
+                )  # fmt: skip
+            except Exception as exc:  # one bad design must not cost the whole report
+                for key in keys:
+                    fail(key, exc)
+                continue
+            for key, outcome in zip(keys, outcomes, strict=True):
+                done(key, outcome)
+    elif evaluator is not None or workers == 1:
         graphs: dict[str, Any] = {}
         for key, (run, record, seed, fid) in todo.items():
             if record.design_hash in failed:
