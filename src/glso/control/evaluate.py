@@ -309,15 +309,7 @@ def _evaluate(
     params = fid.params(task)
     nthread = default_threads() if threads is None else max(1, int(threads))
     prepared = prepare(design, task, motor=motor, options=options, model_hook=model_hook)
-    common = dict(
-        task=task.name,
-        fidelity=fid.name,
-        seed=int(seed),
-        threads=nthread,
-        terrain_seed=task.terrain_seed,
-        invalid_policy=invalid_policy,
-        n_dofs=prepared.robot.n_dofs,
-    )
+    common = _common(task, fid, seed, nthread, invalid_policy, prepared.robot.n_dofs)
     if prepared.self_collision:
         return EvalResult(
             reward=_invalid("self_collision", invalid_policy),
@@ -348,6 +340,19 @@ def _evaluate(
             engine=engine,
         )
     return _result(episode, task, invalid_policy, time.perf_counter() - start, common)
+
+
+def _common(task: Task, fid: Fidelity, seed: int, nthread: int, policy: str, n_dofs: int) -> dict[str, Any]:
+    """The fields every ``EvalResult`` of one evaluation setting shares."""
+    return dict(
+        task=task.name,
+        fidelity=fid.name,
+        seed=int(seed),
+        threads=nthread,
+        terrain_seed=task.terrain_seed,
+        invalid_policy=policy,
+        n_dofs=n_dofs,
+    )
 
 
 def evaluate_seeds(
@@ -400,15 +405,7 @@ def evaluate_seeds(
                     task,
                     invalid_policy,
                     seconds,
-                    dict(
-                        task=task.name,
-                        fidelity=fid.name,
-                        seed=int(seed),
-                        threads=nthread,
-                        terrain_seed=task.terrain_seed,
-                        invalid_policy=invalid_policy,
-                        n_dofs=prepared.robot.n_dofs,
-                    ),
+                    _common(task, fid, seed, nthread, invalid_policy, prepared.robot.n_dofs),
                 )
                 for seed, episode in zip(seeds, episodes, strict=True)
             ]

@@ -80,8 +80,10 @@ def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any =
     checks = []
     for rec in records:
         graph = loads_design(rec.design_json, f"<run {run.id} step {rec.step}>").graph
+        args = (graph, run.task, run.fidelity, rec.mppi_seed, rec.threads, run.invalid_policy)
+        engine = (rec.info or {}).get("engine") or getattr(run, "engine", "mujoco")  # the engine it ran on
         with use_sim_version(version):
-            result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, rec.threads, run.invalid_policy)
+            result = evaluate(*args) if engine == "mujoco" else evaluate(*args, engine=engine)
         stored = store.inputs(run.id, rec.step)
         diff = None
         if stored is not None:

@@ -99,8 +99,11 @@ def _world(mx, base, qpos, qvel, act, time, warm, ctrls):
     d = base.replace(qpos=qpos, qvel=qvel, act=act, time=time, qacc_warmstart=warm)
 
     def body(d, u):
-        d = mjx.step(mx, d.replace(ctrl=u))
-        return d, d.sensordata
+        new = mjx.step(mx, d.replace(ctrl=u))
+        # The carry keeps its dtypes (with jax_enable_x64, MJX 4.1 returns int64 contact indices
+        # for int32 ones, which lax.scan refuses).
+        new = jax.tree.map(lambda x, old: x.astype(old.dtype), new, d)
+        return new, new.sensordata
 
     _, sensors = jax.lax.scan(body, d, ctrls)
     return sensors
