@@ -15,17 +15,50 @@ Warp computes in float32; C MuJoCo in float64.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
-import mujoco_warp as mjw
 import numpy as np
-import warp as wp
 
 from . import EngineError, EngineSpec, ModelCache, model_digest, split_states
 
-wp.config.quiet = True  # Warp prints every module it loads otherwise
+#: Warp's native start-up note on a machine without a CUDA driver; glso says it once, in its error.
+_NO_DRIVER_NOTE = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+
+
+@contextlib.contextmanager
+def _without_no_driver_note():
+    """Run Warp's initialisation with the C-level stderr captured, passing on all but the no-driver
+    note (``warp_device`` refuses a GPU engine without a GPU in one line of its own)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as capture:
+        os.dup2(capture.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            for line in capture.read().decode(errors="replace").splitlines(keepends=True):
+                if not line.startswith(_NO_DRIVER_NOTE):
+                    sys.stderr.write(line)
+
+
+with _without_no_driver_note():
+    import warp as wp
+
+    # No banner and no line per module Warp loads (log_level from Warp 1.20, quiet before it).
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    wp.config.quiet = True
+    wp.init()
+    import mujoco_warp as mjw
 
 #: Overflow flags that mean a world's contacts or constraints did not fit its buffers.
 _CAPACITY = int(
@@ -59,7 +92,7 @@ def warp_device(spec: EngineSpec) -> str:
     if wp.get_cuda_device_count() < 1:
         raise EngineError(
             "engine 'warp' needs a CUDA GPU and Warp finds none here (--engine warp:cpu runs Warp on "
-            "the CPU, for correctness checks only: ~40x slower than --engine mujoco)"
+            "the CPU, for correctness checks only: ~50x slower than --engine mujoco)"
         )
     return str(wp.get_cuda_device())
 
