@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from glso.control.recording import control_rate, load_inputs
-from glso.control.spread import evaluate_seeds, seed_spread
+from glso.control.spread import seed_results, seed_spread
 from glso.control.task import get_task
 from glso.errors import GlsoError
 
@@ -35,5 +35,5 @@ def test_seed_spread_and_repeated_seeds():
     assert spread == {"n": 3, "n_valid": 2, "mean": 2.0, "std": pytest.approx(2**0.5), "min": 1.0, "max": 3.0}
     assert seed_spread([None]) == {"n": 1, "n_valid": 0}
     with pytest.raises(GlsoError, match=r"^seeds: a seed twice") as exc:
-        evaluate_seeds(None, "flat", "smoke", [1, 1])
+        seed_results(None, "flat", "smoke", [1, 1])
     assert exc.value.fields == ("seeds",)

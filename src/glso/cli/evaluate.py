@@ -11,6 +11,7 @@ import typer
 from glso.errors import GlsoError, SimulationError
 
 from .app import app
+from .engine_option import EngineOpt
 
 DesignArg = Annotated[Path, typer.Argument(help="Design file (JSON, see `glso derive`).")]
 TASK_HELP = "flat, frozen, ridged, wall, gap, stepped, hill, a registered task or a task file (.toml)."
@@ -105,6 +106,7 @@ def evaluate_cmd(
             "--seeds", help="Several MPPI seeds (count 5, list 0,4,7 or range 1-4): the score's spread."
         ),
     ] = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Optimise a design's gait with MPPI on a task and report its score."""
     import numpy as np
@@ -112,8 +114,10 @@ def evaluate_cmd(
     from glso.control.evaluate import evaluate
     from glso.control.fidelity import get_fidelity
     from glso.control.recording import film_inputs
+    from glso.sim.engines import engine_device
 
     fid = get_fidelity(fidelity)
+    engine_device(engine)  # an unknown, missing or device-less engine: refused before anything runs
     the_task = _check_task(task, terrain_seed)
     _check_video(video)
     _check_save_inputs(save_inputs)
@@ -123,11 +127,13 @@ def evaluate_cmd(
         if video is not None or save_inputs is not None or seed != 0:
             raise GlsoError("--seeds runs several episodes; --seed, --video and --save-inputs are for one")
         seed_list = parse_seeds(seeds.strip())
-        _evaluate_seeds(design, _load(design), the_task, fid, seed_list, threads, invalid_policy, as_json)
+        _evaluate_seeds(
+            design, _load(design), the_task, fid, seed_list, threads, invalid_policy, as_json, engine
+        )
         return
     robot = _load(design)
     if as_json:
-        result = evaluate(robot, the_task, fid, seed, threads, invalid_policy)
+        result = evaluate(robot, the_task, fid, seed, threads, invalid_policy, engine=engine)
     else:
         from rich.console import Console
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -145,7 +151,9 @@ def evaluate_cmd(
             def progress(done: int, total: int) -> None:
                 bar.update(job, completed=done, total=total)
 
-            result = evaluate(robot, the_task, fid, seed, threads, invalid_policy, progress=progress)
+            result = evaluate(
+                robot, the_task, fid, seed, threads, invalid_policy, progress=progress, engine=engine
+            )
     if save_inputs is not None and result.inputs is not None:
         save_inputs.parent.mkdir(parents=True, exist_ok=True)
         np.save(save_inputs, result.inputs)
@@ -169,6 +177,7 @@ def evaluate_cmd(
         f"{design.name} on {result.task} [{result.fidelity}, seed {result.seed}]: {verdict}; "
         f"{result.seconds:.1f} s, {result.physics_steps:,} physics steps, "
         f"{result.threads} thread(s)"
+        + ("" if result.engine == "mujoco" else f", {result.engine} rollouts on {result.device}")
     )
     if save_inputs is not None and result.inputs is not None:
         print(f"inputs ({result.inputs.shape[0]} x {result.inputs.shape[1]}) saved to {save_inputs}")
@@ -185,9 +194,10 @@ def _evaluate_seeds(
     threads: int | None,
     invalid_policy: str,
     as_json: bool,
+    engine: str = "mujoco",
 ) -> None:
     """``glso evaluate --seeds``: one MPPI episode per seed, then the spread of the scores."""
-    from glso.control.spread import evaluate_seeds
+    from glso.control.spread import seed_results
 
     def shown(seed: int, result: Any) -> None:
         if not as_json:
@@ -195,7 +205,9 @@ def _evaluate_seeds(
             print(f"{design.name} on {result.task} [{result.fidelity}, seed {seed}]: {verdict}; "
                   f"{result.seconds:.1f} s")  # fmt: skip
 
-    results, spread = evaluate_seeds(robot, task, fid, seeds, threads, invalid_policy, on_result=shown)
+    results, spread = seed_results(
+        robot, task, fid, seeds, threads, invalid_policy, on_result=shown, engine=engine
+    )
     if as_json:
         out = {"design": str(design), "task": task.name, "fidelity": fid.name, "seeds": seeds, **spread}
         out["results"] = [r.to_dict() for r in results]

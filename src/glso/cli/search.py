@@ -14,6 +14,7 @@ from glso.errors import GlsoError
 from glso.search.options import DEFAULT_MAX_STALL, parse_value
 
 from .app import app
+from .engine_option import EngineOpt
 from .evaluate import FIDELITY_REASON
 
 DEFAULT_DB = Path("runs") / "glso.sqlite"
@@ -114,6 +115,7 @@ def run_search(
     synchronous: bool = False,
     backend: str = "local",
     address: str | None = None,
+    engine: str = "mujoco",
 ) -> Any:
     """Run or resume a search with progress lines (``glso.search.session``); optimize's and demo's."""
     from glso.search.runner import RunConfig
@@ -121,7 +123,7 @@ def run_search(
 
     config = RunConfig(
         method, task, budget, seed, fidelity, model, options, threads,
-        parallel=parallel, synchronous=synchronous, backend=backend, address=address,
+        parallel=parallel, synchronous=synchronous, backend=backend, address=address, engine=engine,
     )  # fmt: skip
     shown: list[_Progress] = []
 
@@ -279,6 +281,7 @@ def optimize_cmd(
             "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
         ),
     ] = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""
     from glso.search import get_method, method_names
@@ -310,6 +313,7 @@ def optimize_cmd(
         synchronous=synchronous,
         backend=backend,
         address=address,
+        engine=engine,
     )
     _print_outcome(outcome)
 
@@ -570,6 +574,7 @@ def report_cmd(
     ] = 1,
     seed: Annotated[int, typer.Option("--seed", "-s", help="Seed of the bootstrap intervals.")] = 0,
     task_files: TaskFilesOpt = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Curves, tables, statistics, head-to-head comparisons and the best design per task, in report.md."""
     from glso.records.store import Store
@@ -601,6 +606,7 @@ def report_cmd(
                 rescore_runs=rescore_runs,
                 workers=workers,
                 seed=seed,
+                engine=engine,
             )
     except GlsoError:
         # a refusal leaves no half-written report behind, but never episodes it already paid for

@@ -60,6 +60,7 @@ from glso.study.conduct import (
 )
 
 from .app import app
+from .engine_option import EngineOpt
 from .evaluate import FIDELITY_REASON
 from .flags import flag
 
@@ -274,6 +275,7 @@ def study_cmd(
             "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
         ),
     ] = None,
+    engine: EngineOpt = "mujoco",
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
     from glso.study.archive import PeriodicArchive
@@ -287,6 +289,7 @@ def study_cmd(
         sets=tuple(sets or ()), max_stall=max_stall, plan=plan, db=db, workers=workers, threads=threads,
         shard=parse_shard(shard) if shard is not None else None, archive=archive,
         archive_every=archive_every, stop_after=stop_after, backend=backend, address=address,
+        engine=engine,
     )  # fmt: skip
     jobs, grid = study_jobs(config)
     if status:

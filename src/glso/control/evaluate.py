@@ -17,6 +17,9 @@ Invalid designs never raise. Two policies decide their reported reward:
   a blow-up, still marked ``valid = False`` with the reason. Its value is ``"glso"``, the paper's
   name, kept because stored runs record it and ``--invalid-policy`` takes it.
 
+``engine`` picks where MPPI's sample rollouts run (``glso.sim.engines``: ``mujoco``, the default, or
+``warp``/``mjx`` on a GPU); the result states the engine and the device it ran on.
+
 ``replay`` re-runs a saved ``dof x n`` input sequence open-loop on the same model and returns its
 mean per-step reward; for the inputs an evaluation saved it equals that evaluation's score exactly.
 """
@@ -41,6 +44,7 @@ from glso.design.mjcf import MotorModel, install_mujoco_warning_handler
 from glso.design.robot import Robot, build_robot
 from glso.errors import SimulationError
 from glso.limits import check_seed, check_threads
+from glso.sim.engines import EngineSpec, engine_device, parse_engine
 from glso.sim.model import N_BASE_SENSORDATA, build_model, presimulate, reward_weights
 
 from .fidelity import Fidelity, get_fidelity
@@ -51,6 +55,7 @@ from .mppi import (
     linear_sensor_reward,
     replay_episode,
     run_episode,
+    run_episodes,
 )
 from .task import Task, get_task
 
@@ -115,6 +120,8 @@ class EvalResult:
     n_dofs: int = 0
     control_steps: int = 0
     mujoco_warnings: int = 0  # MuJoCo instability warnings seen (rollouts included)
+    engine: str = "mujoco"  # the rollout engine (glso.sim.engines)
+    device: str = "cpu"  # where the rollouts ran
     rewards: np.ndarray | None = field(default=None, repr=False)  # per physics step
 
     def to_dict(self) -> dict[str, Any]:
@@ -139,6 +146,8 @@ class EvalResult:
             "n_dofs": self.n_dofs,
             "control_steps": self.control_steps,
             "mujoco_warnings": self.mujoco_warnings,
+            "engine": self.engine,
+            "device": self.device,
         }
 
 
@@ -256,6 +265,7 @@ def evaluate(
     model_hook: ModelHook | None = None,
     progress: Callable[[int, int], None] | None = None,
     reproduce: bool = False,
+    engine: str | EngineSpec = "mujoco",
 ) -> EvalResult:
     """Evaluate a design (``Robot``, ``Design``, graph or design path) on a task with MPPI.
 
@@ -263,6 +273,9 @@ def evaluate(
     bit-identical results. ``threads`` defaults to the CPUs available; ``reproduce``: the evaluation
     repeats a stored one with its thread count, which may then exceed this machine's CPUs (a warning,
     ``glso.limits.check_threads``). ``progress(done, total)`` is called after every control step.
+    ``engine`` runs the MPPI sample rollouts (``mujoco``, ``warp``, ``mjx``, ``warp:cpu``,
+    ``mjx:cpu``; see ``glso.sim.engines``); a missing engine or device raises ``EngineError`` before
+    anything is simulated.
     """
     if invalid_policy not in INVALID_POLICIES:
         raise SimulationError(
@@ -272,10 +285,13 @@ def evaluate(
     threads = None if threads is None else check_threads(threads, "threads", reproduce=reproduce)
     task = get_task(task, terrain_seed)
     fid = get_fidelity(fidelity)
+    spec = parse_engine(engine)
+    engine_device(spec)  # refuses a missing engine or device before anything is simulated
     with quiet_mujoco_warnings() as warnings:
         result = _evaluate(
-            design, task, fid, seed, threads, invalid_policy, motor, options, model_hook, progress
+            design, task, fid, seed, threads, invalid_policy, motor, options, model_hook, progress, spec
         )
+    result.engine = spec.name  # result.device: the episode's (cpu where no rollout ran)
     result.mujoco_warnings = warnings.count
     return result
 
@@ -291,20 +307,13 @@ def _evaluate(
     options: Any,
     model_hook: ModelHook | None,
     progress: Callable[[int, int], None] | None,
+    engine: EngineSpec,
 ) -> EvalResult:
     start = time.perf_counter()
     params = fid.params(task)
     nthread = default_threads() if threads is None else max(1, int(threads))
     prepared = prepare(design, task, motor=motor, options=options, model_hook=model_hook)
-    common = dict(
-        task=task.name,
-        fidelity=fid.name,
-        seed=int(seed),
-        threads=nthread,
-        terrain_seed=task.terrain_seed,
-        invalid_policy=invalid_policy,
-        n_dofs=prepared.robot.n_dofs,
-    )
+    common = _common(task, fid, seed, nthread, invalid_policy, prepared.robot.n_dofs)
     if prepared.self_collision:
         return EvalResult(
             reward=_invalid("self_collision", invalid_policy),
@@ -332,8 +341,82 @@ def _evaluate(
             seed=int(seed),
             nthread=nthread,
             progress=progress,
+            engine=engine,
         )
     return _result(episode, task, invalid_policy, time.perf_counter() - start, common)
+
+
+def _common(task: Task, fid: Fidelity, seed: int, nthread: int, policy: str, n_dofs: int) -> dict[str, Any]:
+    """The fields every ``EvalResult`` of one evaluation setting shares."""
+    return dict(
+        task=task.name,
+        fidelity=fid.name,
+        seed=int(seed),
+        threads=nthread,
+        terrain_seed=task.terrain_seed,
+        invalid_policy=policy,
+        n_dofs=n_dofs,
+    )
+
+
+def evaluate_seeds(
+    design: Any,
+    task: Task | str,
+    fidelity: str | Fidelity = "paper",
+    seeds: list[int] | tuple[int, ...] = (0,),
+    threads: int | None = None,
+    invalid_policy: str = "reject",
+    *,
+    terrain_seed: int | None = None,
+    engine: str | EngineSpec = "mujoco",
+    progress: Callable[[int, int], None] | None = None,
+) -> list[EvalResult]:
+    """``evaluate`` of one design with several MPPI seeds, the episodes in lockstep: each update's
+    samples of every seed as one batch of rollouts (``glso.control.mppi.run_episodes``), so a GPU
+    engine gets ``len(seeds)`` times the worlds. Each result equals ``evaluate`` with its seed on the
+    same engine (rollouts are independent); ``seconds`` is the batch's time divided by the seeds."""
+    if invalid_policy not in INVALID_POLICIES:
+        raise SimulationError(
+            f"unknown invalid policy {invalid_policy!r}; valid: {', '.join(INVALID_POLICIES)}"
+        )
+    seeds = [check_seed(s, "seed") for s in seeds]
+    if not seeds:
+        raise SimulationError("evaluate_seeds needs at least one seed")
+    threads = None if threads is None else check_threads(threads, "threads")
+    task = get_task(task, terrain_seed)
+    fid = get_fidelity(fidelity)
+    spec = parse_engine(engine)
+    engine_device(spec)
+    start = time.perf_counter()
+    with quiet_mujoco_warnings() as warnings:
+        params = fid.params(task)
+        nthread = default_threads() if threads is None else max(1, int(threads))
+        prepared = prepare(design, task)
+        if prepared.self_collision or prepared.model.nu == 0:
+            results = [
+                _evaluate(design, task, fid, s, threads, invalid_policy, None, None, None, None, spec)
+                for s in seeds
+            ]
+        else:
+            datas = [prepared.make_data() for _ in seeds]
+            episodes = run_episodes(
+                prepared.model, datas, prepared.reward_fn, params, seeds, nthread, spec, progress
+            )
+            seconds = (time.perf_counter() - start) / len(seeds)
+            results = [
+                _result(
+                    episode,
+                    task,
+                    invalid_policy,
+                    seconds,
+                    _common(task, fid, seed, nthread, invalid_policy, prepared.robot.n_dofs),
+                )
+                for seed, episode in zip(seeds, episodes, strict=True)
+            ]
+    for result in results:
+        result.engine = spec.name
+        result.mujoco_warnings = warnings.count
+    return results
 
 
 def _result(episode: Episode, task: Task, policy: str, seconds: float, common: dict[str, Any]) -> EvalResult:
@@ -350,6 +433,7 @@ def _result(episode: Episode, task: Task, policy: str, seconds: float, common: d
         score=score if math.isfinite(score) else None,
         control_steps=episode.inputs.shape[1],
         rewards=episode.rewards,
+        device=episode.device,
         **common,
     )
 
@@ -426,6 +510,7 @@ __all__ = [
     "as_robot",
     "check_inputs",
     "evaluate",
+    "evaluate_seeds",
     "prepare",
     "quiet_mujoco_warnings",
     "replay",

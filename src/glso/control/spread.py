@@ -1,5 +1,6 @@
 """The spread of a design's score over several MPPI seeds (``glso evaluate --seeds``): one episode
-per seed, then the mean, standard deviation, minimum and maximum of the valid scores."""
+per seed (on an accelerator engine, every seed's samples as one batch, ``evaluate.evaluate_seeds``),
+then the mean, standard deviation, minimum and maximum of the valid scores."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from .evaluate import EvalResult, evaluate
+from .evaluate import evaluate_seeds as evaluate_lockstep
 
 
 def seed_spread(rewards: Sequence[float | None]) -> dict[str, Any]:
@@ -25,7 +27,7 @@ def seed_spread(rewards: Sequence[float | None]) -> dict[str, Any]:
     return out
 
 
-def evaluate_seeds(
+def seed_results(
     design: Any,
     task: Any,
     fidelity: Any,
@@ -33,6 +35,7 @@ def evaluate_seeds(
     threads: int | None = None,
     invalid_policy: str = "reject",
     on_result: Callable[[int, EvalResult], None] | None = None,
+    engine: str = "mujoco",
 ) -> tuple[list[EvalResult], dict[str, Any]]:
     """One episode per seed (``on_result(seed, result)`` after each) and their ``seed_spread``. A
     seed named twice would give the same episode twice, and is refused."""
@@ -40,6 +43,14 @@ def evaluate_seeds(
 
     if len(set(seeds)) != len(seeds):
         raise GlsoError("seeds: a seed twice gives the same episode twice; name each once", field="seeds")
+    if engine != "mujoco":  # an accelerator engine: every seed's samples as one batch of worlds
+        results = evaluate_lockstep(
+            design, task, fidelity, list(seeds), threads, invalid_policy, engine=engine
+        )
+        for seed, result in zip(seeds, results, strict=True):
+            if on_result is not None:
+                on_result(seed, result)
+        return results, seed_spread([r.reward if r.valid else None for r in results])
     results = []
     for seed in seeds:
         result = evaluate(design, task, fidelity, seed, threads, invalid_policy)
@@ -49,4 +60,4 @@ def evaluate_seeds(
     return results, seed_spread([r.reward if r.valid else None for r in results])
 
 
-__all__ = ["evaluate_seeds", "seed_spread"]
+__all__ = ["seed_results", "seed_spread"]

@@ -14,7 +14,8 @@ Accounting (issue 6):
   consecutive records were not counted (status ``stalled``: a searcher that only proposes repeats or
   invalid designs).
 
-Resume: the run's identity (method, task, seed, fidelity, model, budget, changed options) finds its
+Resume: the run's identity (method, task, seed, fidelity, model, budget, changed options, and the
+rollout engine where it is not the default ``mujoco``) finds its
 row in the store; its records are loaded, a fresh searcher is rebuilt from them (``restore``) and the
 loop continues at the next step. The MPPI seed of step k is a function of (run seed, k), so a resumed
 run evaluates exactly what an uninterrupted run would have.
@@ -22,6 +23,7 @@ run evaluates exactly what an uninterrupted run would have.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sys
@@ -44,6 +46,7 @@ from glso.grammar.loader import load_grammar
 from glso.limits import check_seed, check_threads
 from glso.records.record import Record, best_record
 from glso.records.store import LockWaitStopped, RunInfo, RunSpec, Store, canonical_json
+from glso.sim.engines import engine_device, parse_engine
 from glso.sim.version import sim_version_of, use_sim_version
 
 from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError
@@ -68,9 +71,15 @@ class RunStopped(Exception):
 
 
 def default_evaluator(
-    graph: Graph, task: Task, fidelity: str, seed: int, threads: int | None, policy: str
+    graph: Graph,
+    task: Task,
+    fidelity: str,
+    seed: int,
+    threads: int | None,
+    policy: str,
+    engine: str = "mujoco",
 ) -> EvalResult:
-    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy)
+    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy, engine=engine)
 
 
 @dataclass
@@ -92,6 +101,7 @@ class RunConfig:
     #: Where evaluations run when ``parallel`` > 1 or ``backend`` is ``ray`` (``glso.exec``).
     backend: str = "local"
     address: str | None = None  # a Ray cluster's address (``backend`` ray only)
+    engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines): mujoco, warp, mjx, warp:cpu, ...
 
 
 @dataclass
@@ -181,6 +191,9 @@ class Runner:
         #: An executor to run evaluations on (None: one is made for each parallel run and shut down).
         self.executor = executor
         self.wall_seconds: float | None = None  # of the latest parallel run() call
+        self.engine = parse_engine(config.engine)
+        if not self.engine.is_default:
+            engine_device(self.engine)  # a missing engine or device: refused before the run's row exists
         self.store = store
         self.config = config
         self.spec: MethodSpec = get_method(config.method)
@@ -188,6 +201,8 @@ class Runner:
         self.fidelity = get_fidelity(config.fidelity).name
         self.grammar = grammar if grammar is not None else load_grammar(None)
         self.options = self.spec.resolve_options(config.options)  # checked (glso.search.options)
+        if evaluator is None and not self.engine.is_default:
+            evaluator = functools.partial(default_evaluator, engine=self.engine.label)
         self.evaluator = evaluator or default_evaluator
         self.on_record = on_record
         #: Called once when the run's lock is held by another process (``run``); asked while waiting.
@@ -213,6 +228,7 @@ class Runner:
             model=self.model_label if self.spec.uses_model else "",
             budget=int(config.budget),
             options=self.spec.changed_options(self.options) | self.parallel_identity(),
+            engine=self.engine.name,
         )
         # Built now so that bad option values fail before the run's row exists; the first run() uses it.
         self._fresh: Searcher | None = self.spec.build(self.context())
@@ -317,6 +333,9 @@ class Runner:
             )
             reward, valid, reason, steps = result.reward, result.valid, result.reason, result.physics_steps
             inputs = result.inputs
+            if not self.engine.is_default:  # where the rollouts ran (the default engine: C MuJoCo's CPU)
+                info["engine"] = self.engine.label
+                info["device"] = getattr(result, "device", "")
         seconds = time.perf_counter() - start
         counted = bool(valid) or self.spec.counts_invalid
         return Record(
@@ -358,7 +377,10 @@ class Runner:
     def label(self) -> str:
         spec = self.run_spec
         model = f"[{spec.model.split('@')[0]}]" if spec.model else ""
-        return f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget})"
+        engine = "" if spec.engine == "mujoco" else f", engine {spec.engine}"
+        return (
+            f"{spec.method}{model}/{spec.task}/s{spec.seed} ({spec.fidelity}, budget {spec.budget}{engine})"
+        )
 
     def _note_waiting(self) -> None:
         waiting = f"waiting for another process running {self.label}"

@@ -87,8 +87,10 @@ def verify_records(store: Any, run: Any, records: list[Record], evaluator: Any =
         graph = loads_design(rec.design_json, f"<run {run.id} step {rec.step}>").graph
         # The record's own thread count (the result depends on it), even above this machine's CPUs.
         threads = check_threads(rec.threads, f"step {rec.step}: threads", reproduce=True)
+        args = (graph, run.task, run.fidelity, rec.mppi_seed, threads, run.invalid_policy)
+        engine = (rec.info or {}).get("engine") or getattr(run, "engine", "mujoco")  # the engine it ran on
         with use_sim_version(version):
-            result = evaluate(graph, run.task, run.fidelity, rec.mppi_seed, threads, run.invalid_policy)
+            result = evaluate(*args) if engine == "mujoco" else evaluate(*args, engine=engine)
         stored = store.inputs(run.id, rec.step)
         diff = None
         if stored is not None:

@@ -16,6 +16,7 @@ command line over ``conduct_study``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
@@ -78,6 +79,7 @@ class StudyConfig:
     stop_after: float | None = None
     backend: str = "local"
     address: str | None = None
+    engine: str = "mujoco"  # the MPPI rollout engine of every run (glso.sim.engines; part of run keys)
 
     def __post_init__(self) -> None:
         check_backend(self.backend, self.address)
@@ -129,6 +131,8 @@ def study_jobs(config: StudyConfig) -> tuple[list[Job], int]:
             tasks, methods, list(config.seeds), config.budget, config.fidelity, config.db,
             config.model, config.run_threads, sets, config.max_stall,
         )  # fmt: skip
+    if config.engine != "mujoco":  # every run of the study on this rollout engine (part of each run's key)
+        jobs = [dataclasses.replace(job, engine=config.engine) for job in jobs]
     grid = len(jobs)
     if config.shard is not None:
         jobs = select_shard(jobs, *config.shard)

@@ -46,6 +46,7 @@ class Job:
     threads: int | None = None
     options: dict[str, Any] = field(default_factory=dict)
     max_stall: int = DEFAULT_MAX_STALL
+    engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines)
 
     @property
     def label(self) -> str:
