@@ -51,7 +51,11 @@ LAYERS = [
 #: Modules that may be imported inside a function: slow to load (seconds: torch and what builds on
 #: it, scipy, matplotlib, imageio's video writer), or not available everywhere (an OpenGL context,
 #: POSIX file locks).
-LAZY = ("torch", "botorch", "gpytorch", "scipy", "matplotlib", "imageio", "mujoco.rendering", "fcntl")
+LAZY = (
+    "torch", "botorch", "gpytorch", "scipy", "matplotlib", "imageio", "mujoco.rendering", "fcntl",
+    # optional extras (glso[ray], glso[gpu], glso[view]) and the browser viewer
+    "ray", "jax", "warp", "mujoco_warp", "mujoco.mjx", "mujoco.studio", "gymnasium",
+)  # fmt: skip
 
 
 def layer(module: str) -> int:
@@ -232,7 +236,8 @@ def test_no_module_imports_a_higher_layer():
 
 
 def test_no_import_cycles():
-    assert [" -> ".join(c) for c in cycles(graph(("module", "typing", "function")))] == []
+    # runtime imports only: a ``TYPE_CHECKING`` import is for types (and is how a type crosses back)
+    assert [" -> ".join(c) for c in cycles(graph(("module", "function")))] == []
 
 
 def test_imports_inside_functions_are_of_slow_or_optional_modules_and_say_why():

@@ -45,6 +45,7 @@ from gymnasium import spaces
 
 from glso.errors import SimulationError
 from glso.gymnasium_registration import ENV_ID
+from glso.sim.render import Frames
 
 from .evaluate import Prepared, prepare, quiet_mujoco_warnings
 from .mppi import bad_state_count, main_state_ok, step_main
@@ -165,8 +166,6 @@ class LocomotionEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             return None
         if self._frames is None:
-            from glso.sim.render import Frames
-
             self._frames = Frames(self.sim, *self._size)
         return self._frames.render(self.data)
 

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from glso.errors import GlsoError
+from glso.sim import render
 
 from .evaluate import quiet_mujoco_warnings, replay_episode_of
 from .mppi import Episode
@@ -48,7 +49,6 @@ def load_inputs(path: str | Path) -> np.ndarray:
 
 def film_inputs(robot: Any, task: Any, inputs: Any, path: str | Path) -> Episode:
     """Replay ``inputs`` while filming them into ``path`` (``.mp4`` or ``.gif``); the replayed episode."""
-    from glso.sim import render
 
     frames: list[Any] = []
 

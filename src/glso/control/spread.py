@@ -7,13 +7,16 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
+from glso.errors import GlsoError
+
 from .evaluate import EvalResult, evaluate
 from .evaluate import evaluate_seeds as evaluate_lockstep
 
 
 def seed_spread(rewards: Sequence[float | None]) -> dict[str, Any]:
     """Mean, standard deviation (n - 1), min and max of the valid rewards (None: invalid)."""
-    import numpy as np
 
     valid = np.array([r for r in rewards if r is not None], dtype=float)
     out: dict[str, Any] = {"n": len(rewards), "n_valid": int(valid.size)}
@@ -39,7 +42,6 @@ def seed_results(
 ) -> tuple[list[EvalResult], dict[str, Any]]:
     """One episode per seed (``on_result(seed, result)`` after each) and their ``seed_spread``. A
     seed named twice would give the same episode twice, and is refused."""
-    from glso.errors import GlsoError
 
     if len(set(seeds)) != len(seeds):
         raise GlsoError("seeds: a seed twice gives the same episode twice; name each once", field="seeds")

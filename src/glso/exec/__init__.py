@@ -23,9 +23,18 @@ from .base import (
     ExecutorError,
     Submission,
     check_backend,
-    make_executor,
     run_request,
 )
+from .local import LocalExecutor
+from .ray_backend import RayExecutor
+
+
+def make_executor(config: ExecutorConfig) -> Executor:
+    """The executor ``config`` describes (a Ray one connects to, or starts, its cluster now)."""
+    if config.backend == "ray":
+        return RayExecutor(config)
+    return LocalExecutor(config)
+
 
 __all__ = [
     "BACKENDS",

@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from glso.control.evaluate import evaluate
 from glso.errors import GlsoError
+from glso.sim.version import use_sim_version
 
 #: The executor backends (``--backend``).
 BACKENDS = ("local", "ray")
@@ -67,7 +69,6 @@ class EvalOutcome:
 
 def run_request(request: EvalRequest) -> EvalOutcome:
     """Evaluate one request in this process (what every worker runs)."""
-    from glso.sim.version import use_sim_version
 
     evaluator = request.evaluator or _mppi_evaluator
     start = time.perf_counter()
@@ -93,7 +94,6 @@ def run_request(request: EvalRequest) -> EvalOutcome:
 
 
 def _mppi_evaluator(graph: Any, task: Any, fidelity: str, seed: int, threads: int, policy: str) -> Any:
-    from glso.control.evaluate import evaluate
 
     return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy)
 
@@ -176,17 +176,6 @@ def check_backend(backend: str, address: str | None = None) -> str:
     return backend
 
 
-def make_executor(config: ExecutorConfig) -> Executor:
-    """The executor ``config`` describes (a Ray one connects to, or starts, its cluster now)."""
-    if config.backend == "ray":
-        from .ray_backend import RayExecutor
-
-        return RayExecutor(config)
-    from .local import LocalExecutor
-
-    return LocalExecutor(config)
-
-
 __all__ = [
     "BACKENDS",
     "DEFAULT_MAX_RETRIES",
@@ -197,6 +186,5 @@ __all__ = [
     "ExecutorError",
     "Submission",
     "check_backend",
-    "make_executor",
     "run_request",
 ]

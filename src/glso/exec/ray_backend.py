@@ -39,7 +39,7 @@ def start_local_ray(num_cpus: int) -> None:
     what ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` does (it is the default on macOS and Windows); it is
     set here while Ray starts, for this process and the ones Ray starts (its GCS, raylet, workers)."""
     ray = _ray()
-    from ray._private import ray_constants
+    from ray._private import ray_constants  # optional: glso[ray]
 
     before_env = os.environ.get(LOCAL_ONLY_ENV)
     before = ray_constants.ENABLE_RAY_CLUSTER
@@ -57,7 +57,7 @@ def start_local_ray(num_cpus: int) -> None:
 
 def _ray() -> Any:
     try:
-        import ray
+        import ray  # optional: glso[ray]
     except ImportError:
         raise ExecutorError('--backend ray needs Ray: pip install "glso[ray]"') from None
     return ray
@@ -137,7 +137,7 @@ class RayExecutor(Executor):
 
     def outcome(self, submission: Submission) -> EvalOutcome:
         ray = _ray()
-        from ray import exceptions as rex
+        from ray import exceptions as rex  # optional: glso[ray]
 
         try:
             return ray.get(submission.handle)

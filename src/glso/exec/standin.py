@@ -12,6 +12,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from glso.control.evaluate import EvalResult
+from glso.design.canonical import design_hash
+
 
 @dataclass(frozen=True)
 class StandInEvaluator:
@@ -20,8 +23,6 @@ class StandInEvaluator:
     seconds: float = 0.0
 
     def __call__(self, graph: Any, task: Any, fidelity: str, seed: int, threads: int, policy: str) -> Any:
-        from glso.control.evaluate import EvalResult
-        from glso.design.canonical import design_hash
 
         start = time.perf_counter()
         if self.seconds > 0:

@@ -55,6 +55,7 @@ from glso.grammar.graph import (
     attr_value_error,
     axis_angle_to_quat,
 )
+from glso.grammar.native import _axis_angle_for, _degrees_for, _rule_nodes, _same
 from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
 
 __all__ = ["GrammarWarning", "parse_dot", "read_dot", "write_dot"]
@@ -690,7 +691,6 @@ def write_dot(grammar: Grammar) -> str:
     string with a double quote that is not preceded by a backslash or ending in one (the format keeps
     backslashes and has no other escape).
     """
-    from glso.grammar.native import _rule_nodes  # one merge of a rule's L and R node lists
 
     if grammar.start_label != DEFAULT_START:
         raise GrammarError(
@@ -751,7 +751,6 @@ def _dot_floats(xs: Any) -> str:
 
 
 def _dot_node_items(attrs: NodeAttrs, where: str) -> list[tuple[str, str]]:
-    from glso.grammar.native import _same
 
     d = NodeAttrs()
     items: list[tuple[str, str]] = []
@@ -773,7 +772,6 @@ def _dot_node_items(attrs: NodeAttrs, where: str) -> list[tuple[str, str]]:
 
 
 def _dot_edge_items(attrs: EdgeAttrs, where: str) -> list[tuple[str, str]]:
-    from glso.grammar.native import _axis_angle_for, _degrees_for, _same
 
     d = EdgeAttrs()
     items: list[tuple[str, str]] = []

@@ -23,6 +23,7 @@ from glso.design.canonical import robot_hash
 from glso.design.encoding import decode_tree
 from glso.design.robot import build_robot
 from glso.errors import GlsoError
+from glso.limits import check_seed
 from glso.model.batching import TreeInfo, make_batch
 from glso.model.checkpoint import LoadedModel
 from glso.sim.model import presimulate
@@ -169,9 +170,7 @@ def evaluate_on_data(
     own training file (same fingerprint) its recorded held-out split by default, or ``split``
     ``train`` or ``all``; another file whole. At most ``n`` designs (a subset drawn with ``seed``)
     and ``n`` prior samples."""
-    from glso.errors import GlsoError
-    from glso.limits import check_seed
-    from glso.model.checkpoint import check_vocabulary
+    from glso.model.checkpoint import check_vocabulary  # loads torch (seconds); only this path needs it
 
     check_seed(seed)
     if n < 1:

@@ -7,7 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import mujoco
+import numpy as np
+
+from glso.control.evaluate import prepare
+from glso.design.robot import build_robot
 from glso.errors import GlsoError
+from glso.sim import render
 
 #: The properties ``plot_latent`` colours the designs by.
 PROPERTY_COLORS = ("legs", "links", "contacts")
@@ -15,7 +21,6 @@ PROPERTY_COLORS = ("legs", "links", "contacts")
 
 def latent_projection(mu: Any) -> tuple[Any, Any, Any, Any]:
     """(2-D points, mean, principal axes, explained variance of the two) of latent means ``mu``."""
-    import numpy as np
 
     mean = mu.mean(0)
     centred = mu - mean
@@ -38,9 +43,8 @@ def plot_latent(
     ``color``: one of ``PROPERTY_COLORS`` (``contacts`` reads rows ``index`` of ``contacts``); with
     ``overlay`` (latent points, values, label), the designs are grey and the points are projected on
     the same components, coloured by their values."""
-    import numpy as np
 
-    from glso.model.metrics import encode_means
+    from glso.model.metrics import encode_means  # loads torch (seconds); only this path needs it
 
     xy, mean, axes, explained = latent_projection(encode_means(loaded, trees))
     if overlay is not None:
@@ -63,7 +67,6 @@ def plot_latent(
 def interpolation_strip(loaded: Any, a: Any, b: Any, k: int, output: Path, schematic: bool = False) -> Path:
     """Decode ``k`` evenly spaced points from latent ``a`` to ``b`` into one image strip: rendered
     designs, or (``schematic``, or no rendering here) trees drawn top-down."""
-    import numpy as np
 
     ts = np.linspace(0.0, 1.0, k, dtype=np.float32)
     z = (1 - ts)[:, None] * a + ts[:, None] * b
@@ -72,7 +75,7 @@ def interpolation_strip(loaded: Any, a: Any, b: Any, k: int, output: Path, schem
     if images is None:
         _draw_schematic(loaded, trees, ts, output)
     else:
-        import imageio.v2 as imageio
+        import imageio.v2 as imageio  # imageio: only videos need it
 
         output.parent.mkdir(parents=True, exist_ok=True)
         imageio.imwrite(output, np.concatenate(images, axis=1))
@@ -91,11 +94,10 @@ def _contact_count(row: Any) -> int:
 
 
 def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path, overlay: Any = None) -> None:
-    import matplotlib
-    import numpy as np
+    import matplotlib  # matplotlib: slow to load; only figures need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: slow to load; only figures need it
 
     fig, ax = plt.subplots(figsize=(6.4, 5.2), dpi=120)
     if overlay is None:
@@ -118,12 +120,7 @@ def _scatter(xy: Any, values: Any, label: str, explained: Any, output: Path, ove
 
 def _render_trees(loaded: Any, trees: Any) -> list | None:
     try:
-        import mujoco
-
-        from glso.control.evaluate import prepare
-        from glso.design.robot import build_robot
-        from glso.model.metrics import tree_graph
-        from glso.sim import render
+        from glso.model.metrics import tree_graph  # loads torch (seconds); only this path needs it
 
         if not render.rendering_available():
             return None
@@ -143,11 +140,10 @@ def _render_trees(loaded: Any, trees: Any) -> list | None:
 
 def _draw_schematic(loaded: Any, trees: Any, ts: Any, output: Path) -> None:
     """Each tree drawn top-down from the root; body links thick, limbs thin, colour = link type."""
-    import matplotlib
-    import numpy as np
+    import matplotlib  # matplotlib: slow to load; only figures need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: slow to load; only figures need it
 
     body = set(loaded.config.body_labels)
     n_j = loaded.vocabulary.n_joints if loaded.vocabulary is not None else 1

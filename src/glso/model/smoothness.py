@@ -25,6 +25,12 @@ import numpy as np
 from scipy.spatial.distance import cdist
 from scipy.stats import rankdata
 
+from glso.design.design_file import loads_design
+from glso.design.encoding import encode_robot
+from glso.design.robot import build_robot
+from glso.errors import GlsoError
+from glso.limits import check_seed
+
 
 def neighbour_weights(z: np.ndarray, k: int) -> np.ndarray:
     """Row-stochastic (n, n) weights of each point's ``k`` nearest other points (Euclidean).
@@ -170,13 +176,8 @@ def compare_models(
         designs every model encodes). Designs outside a model's vocabulary are left out for all of them;
         the bootstrap resamples are shared, so the differences are paired. ``source`` names the designs
     in an error."""
-    from glso.design.design_file import loads_design
-    from glso.design.encoding import encode_robot
-    from glso.design.robot import build_robot
-    from glso.errors import GlsoError
-    from glso.limits import check_seed
-    from glso.model.batching import tree_info
-    from glso.model.metrics import encode_means
+    from glso.model.batching import tree_info  # loads torch (seconds); only this path needs it
+    from glso.model.metrics import encode_means  # loads torch (seconds); only this path needs it
 
     check_seed(seed)
     if k < 1:

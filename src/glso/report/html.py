@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from glso.sim.version import SIM_VERSION, sim_version_of
+
 #: Style of the page (inline: the page loads nothing from elsewhere).
 STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
@@ -117,7 +119,6 @@ def view_command(files: dict[str, Any], run: Any, base: Path) -> str | None:
     its stored inputs replayed on its task, under the simulator version it was scored with."""
     if "json" not in files:
         return None
-    from glso.sim.version import SIM_VERSION, sim_version_of
 
     words = ["glso", "view", _rel(files["json"], base), "--task", str(run.task)]
     if "inputs" in files:
@@ -209,16 +210,15 @@ def write_index(
     store: Any,
     out: Path,
     groups: list[Any],
-    rows: list[dict[str, Any]],
+    tables: dict[str, list[str]],
     figures: dict[str, Path],
     best_files: dict[str, dict[str, Any]],
-    columns: dict[str, tuple[int, ...]],
     warnings: list[str],
-    duels: dict[str, list[dict[str, Any]]],
     series_best: dict[str, dict[str, dict[str, Any]]],
 ) -> Path:
-    """Write ``out/index.html`` (module docstring) from ``build_report``'s data; returns its path."""
-    from .report import curve_table_markdown, head_to_head_markdown
+    """Write ``out/index.html`` (module docstring) from ``build_report``'s data (``tables``: each
+    group's best-reward and head-to-head tables, the Markdown lines ``report.md`` has); returns its
+    path."""
 
     stamp = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
     body = [
@@ -257,9 +257,7 @@ def write_index(
                     f'<img class="figure" src="{_src(figures[group.name + suffix], out)}" '
                     f'alt="{what} on {html.escape(group.task)}">'
                 )
-        mine = [r for r in rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
-        body.append(markdown_tables_html(curve_table_markdown(mine, columns[group.name])))
-        body.append(markdown_tables_html(head_to_head_markdown(duels.get(group.name, []))))
+        body.append(markdown_tables_html(tables.get(group.name, [])))
         files = best_files.get(group.name)
         if files and files.get("record") is not None:
             body += _best_html(group, files, out)

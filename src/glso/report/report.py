@@ -56,11 +56,14 @@ import numpy as np
 
 from glso.control.fidelity import get_fidelity
 from glso.errors import GlsoError
+from glso.limits import check_threads
 from glso.records.record import Record, best_record
 from glso.records.store import RunInfo, Store
 from glso.search.best import best_design_files
 from glso.search.runner import Evaluator
+from glso.sim.engines import engine_device, parse_engine
 
+from .html import write_index
 from .plots import best_so_far, plot_best_so_far, series_colors
 from .rescore import (
     CACHE_NAME,
@@ -563,13 +566,10 @@ def build_report(
                 field="reference",
             )
     if threads is not None:
-        from glso.limits import check_threads
-
         check_threads(threads)
     rescore_fidelity, top_spec, run_ids = _check_rescore_options(
         store, rescore, rescore_fidelity, rescore_top, rescore_runs, workers
     )
-    from glso.sim.engines import engine_device, parse_engine
 
     engine = parse_engine(engine).label
     if rescore and engine != "mujoco":
@@ -780,11 +780,13 @@ def build_report(
     if rescore:
         text = _with_rescore(text, groups, again_rows, rescore, rescore_fidelity, again_summary, top_spec)
     markdown.write_text(text)
-    from .html import write_index
-
-    index = write_index(
-        store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best
-    )
+    tables = {}
+    for group in groups:
+        mine = [r for r in all_rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
+        tables[group.name] = curve_table_markdown(mine, columns[group.name]) + head_to_head_markdown(
+            duels.get(group.name, [])
+        )
+    index = write_index(store, out, groups, tables, figures, best_files, warnings, series_best)
     return ReportResult(
         out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best, index
     )

@@ -40,6 +40,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from glso.control.evaluate import evaluate_seeds
 from glso.design.design_file import loads_design
 from glso.errors import GlsoError
 from glso.records.record import Record
@@ -268,9 +269,6 @@ def _episodes(
 ) -> list[tuple[float | None, str | None]]:  # fmt: skip
     """A stored design's episodes for several seeds at once: on an accelerator engine, every seed's
     samples as one batch of worlds (``glso.control.evaluate.evaluate_seeds``)."""
-    from glso.control.evaluate import evaluate_seeds
-    from glso.design.design_file import loads_design
-    from glso.sim.version import use_sim_version
 
     graph = loads_design(design_json, label).graph
     with use_sim_version(sim):
@@ -304,7 +302,6 @@ def rescore_designs(
     line in ``warnings``. A design shared by several items is evaluated once per seed."""
     if workers < 1:
         raise GlsoError(f"workers {workers}: expected at least 1", field="workers")
-    from glso.sim.version import use_sim_version
 
     cache = load_episodes(cache_path)
     todo: dict[tuple, tuple[Any, Any, int, str]] = {}  # key -> (run, record, seed, fidelity)

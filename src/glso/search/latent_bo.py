@@ -167,7 +167,7 @@ class FittedGP:
         fantasy of batch BO; Ginsbourger et al. 2010), with the fitted length scale and the target
         scaling unchanged: the posterior variance at and near a pending point collapses, so expected
         improvement there drops to almost nothing, while the mean elsewhere is the same."""
-        import torch
+        import torch  # torch: seconds to load; only this path needs it
 
         xp = torch.as_tensor(np.asarray(x_pending, dtype=float), dtype=torch.float64).reshape(
             -1, self.train_x.shape[-1]

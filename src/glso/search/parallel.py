@@ -33,7 +33,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .base import Candidate, Pending, Record, Searcher
+from glso.control.mppi import default_threads
+from glso.design.design_file import loads_design
+from glso.exec import EvalRequest, ExecutorConfig, make_executor
+from glso.records.record import best_record
+from glso.sim.version import sim_version
+
+from .base import Candidate, Pending, Record, Searcher, ask_index
+from .step import BUILD_ERROR_REWARD, RunResult, default_evaluator, describe_candidate, mppi_seed
 
 if TYPE_CHECKING:
     from glso.exec import Executor, Submission
@@ -69,7 +76,6 @@ class _Out:
 
 def candidate_of(payload: dict[str, Any], grammar: Any) -> Candidate:
     """A stored pending candidate, rebuilt (its graph from the stored design)."""
-    from glso.design.design_file import loads_design
 
     info = {k: v for k, v in payload["info"].items() if k not in ("ask", "told")}
     latent = None if payload["latent"] is None else np.asarray(payload["latent"], dtype=float)
@@ -84,7 +90,6 @@ class ParallelLoop:
     """One call of ``Runner.run`` with ``parallel`` > 1 or an executor (module docstring)."""
 
     def __init__(self, runner: Runner, run: Any, records: list[Record], executor: Executor) -> None:
-        from .runner import mppi_seed
 
         self.runner = runner
         self.run = run
@@ -106,7 +111,6 @@ class ParallelLoop:
             self.stall += 1
         self.out: dict[int, _Out] = {}
         self.written = 0
-        from glso.control.mppi import default_threads
 
         threads = runner.config.threads
         self.nthreads = default_threads() if threads is None else int(threads)
@@ -114,7 +118,6 @@ class ParallelLoop:
     # -- asking ----------------------------------------------------------------------------------
 
     def _describe(self, searcher: Searcher, candidate: Candidate, ask: int, told: int) -> _Out:
-        from .runner import describe_candidate
 
         design_json, digest, build_error = describe_candidate(candidate, self.runner.grammar)
         info = dict(candidate.info)
@@ -145,14 +148,11 @@ class ParallelLoop:
 
     def _launch(self, item: _Out) -> None:
         """Send ``item`` out (or not: a repeat of a pending design waits for that one)."""
-        from glso.exec import EvalRequest
-        from glso.sim.version import sim_version
 
         self.out[item.ask] = item
         if not self._evaluates(item) or self._waits_for(item) is not None:
             return
         evaluator = self.runner.evaluator
-        from .runner import default_evaluator
 
         request = EvalRequest(
             key=item.ask,
@@ -223,8 +223,6 @@ class ParallelLoop:
         if item.digest in self.cache and item.candidate.replicate and item.build_error is None:
             info["replicate_of"] = self.cache[item.digest].step
         if outcome is None:  # a build error
-            from .runner import BUILD_ERROR_REWARD
-
             reward = BUILD_ERROR_REWARD if policy == "glso" else None
             valid, reason, steps, inputs, seconds = False, "build_error", 0, None, 0.0
             info["error"] = item.build_error
@@ -268,8 +266,6 @@ class ParallelLoop:
         else:
             self.stall += 1
         if self.runner.on_record is not None:
-            from .runner import best_record
-
             self.runner.on_record(record, self.n_counted, best_record(self.records))
 
     def _write_ready(self, searcher: Searcher) -> None:
@@ -292,7 +288,6 @@ class ParallelLoop:
 
     def restore(self, searcher: Searcher) -> None:
         """Rebuild ``searcher`` from the records and re-issue the candidates that were out."""
-        from .base import ask_index
 
         stored = self.runner.store.pending(self.run.id)
         recorded = {ask_index(r) for r in self.records} if self.tag else set(range(len(self.records)))
@@ -359,9 +354,6 @@ class ParallelLoop:
 
 def run_parallel(runner: Runner, run: Any, records: list[Record], max_new: int | None) -> Any:
     """``Runner._run_records`` for a parallel run (module docstring): the ``RunResult``."""
-    from glso.exec import ExecutorConfig, make_executor
-
-    from .runner import RunResult, best_record
 
     resumed_from = len(records)
     searcher = runner._fresh if runner._fresh is not None else runner.spec.build(runner.context())

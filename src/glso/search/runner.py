@@ -24,8 +24,6 @@ run evaluates exactly what an uninterrupted run would have.
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
 import sys
 import time
 import warnings
@@ -35,13 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from glso.control.evaluate import SCORE_INVALID, EvalResult, evaluate
+from glso.control.evaluate import SCORE_INVALID
 from glso.control.fidelity import get_fidelity
 from glso.control.mppi import default_threads
 from glso.control.task import Task, get_task
-from glso.design.design_file import Design, design_record, design_to_dict
+from glso.exec import check_backend
 from glso.grammar.grammar import Grammar
-from glso.grammar.graph import Graph
 from glso.grammar.loader import load_grammar
 from glso.limits import check_seed, check_threads
 from glso.records.record import Record, best_record
@@ -51,35 +48,20 @@ from glso.sim.version import sim_version_of, use_sim_version
 
 from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError
 from .options import DEFAULT_MAX_STALL
+from .parallel import run_parallel
 from .registry import MethodSpec, get_method
-
-#: Reward given under the ``SCORE_INVALID`` policy to a decoded graph that cannot be built into a robot.
-BUILD_ERROR_REWARD = 3.8
-
-#: Evaluator signature: (graph, task, fidelity, seed, threads, invalid_policy) -> EvalResult.
-Evaluator = Callable[[Graph, Task, str, int, int | None, str], EvalResult]
-
-
-def mppi_seed(seed: int, step: int) -> int:
-    """The MPPI seed of a run's step k: 31 bits from (run seed, k)."""
-    state = np.random.SeedSequence([int(seed), int(step), 0x0E7A1]).generate_state(1)[0]
-    return int(state) & 0x7FFFFFFF
+from .step import (
+    BUILD_ERROR_REWARD,
+    Evaluator,
+    RunResult,
+    default_evaluator,
+    describe_candidate,
+    mppi_seed,
+)
 
 
 class RunStopped(Exception):
     """``Runner.run`` ended by its ``should_stop`` before it evaluated anything."""
-
-
-def default_evaluator(
-    graph: Graph,
-    task: Task,
-    fidelity: str,
-    seed: int,
-    threads: int | None,
-    policy: str,
-    engine: str = "mujoco",
-) -> EvalResult:
-    return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy, engine=engine)
 
 
 @dataclass
@@ -102,54 +84,6 @@ class RunConfig:
     backend: str = "local"
     address: str | None = None  # a Ray cluster's address (``backend`` ray only)
     engine: str = "mujoco"  # the MPPI rollout engine (glso.sim.engines): mujoco, warp, mjx, warp:cpu, ...
-
-
-@dataclass
-class RunResult:
-    run: RunInfo
-    records: list[Record]
-    status: str
-    resumed_from: int  # records that were already stored when this call started
-    best: Record | None
-
-    @property
-    def n_counted(self) -> int:
-        return sum(r.counted for r in self.records)
-
-
-class _Unbuildable:
-    """Design-file helpers for a graph that does not build into a robot."""
-
-    @staticmethod
-    def to_json(graph: Graph, rules: tuple[int, ...] | None, digest: str) -> str:
-        class _Fixed(Design):
-            @property
-            def hash(self) -> str:  # type: ignore[override]
-                return digest
-
-        design = _Fixed(graph, tuple(rules) if rules is not None else None)
-        return json.dumps(design_to_dict(design), separators=(",", ":"))
-
-
-def describe_candidate(candidate: Candidate, grammar: Grammar) -> tuple[str, str, str | None]:
-    """(compact design JSON, canonical hash, build error or None) of a candidate."""
-    if candidate.graph is None:  # the searcher could not produce a graph (e.g. a failed decode)
-        message = str(candidate.info.get("error") or "no design graph")
-        key = str(candidate.info.get("decoded") or message)
-        digest = "x" + hashlib.sha256(key.encode()).hexdigest()[:15]
-        data = {
-            "format": "glso-design",
-            "version": 1,
-            "hash": digest,
-            "error": message,
-            "nodes": [],
-            "edges": [],
-        }
-        return json.dumps(data, separators=(",", ":")), digest, message
-    data, digest, error = design_record(candidate.graph, grammar, candidate.rules)
-    if data is not None:
-        return json.dumps(data, separators=(",", ":")), digest, None
-    return _Unbuildable.to_json(candidate.graph, candidate.rules, digest), digest, error
 
 
 class Runner:
@@ -176,7 +110,6 @@ class Runner:
             check_threads(config.threads)
         if max_stall < 1:
             raise SearchError("max_stall must be at least 1", field="max_stall")
-        from glso.exec import check_backend
 
         check_backend(config.backend, config.address)
         if isinstance(config.parallel, bool) or not isinstance(config.parallel, int) or config.parallel < 1:
@@ -394,8 +327,6 @@ class Runner:
 
     def _run_records(self, run: RunInfo, records: list[Record], max_new: int | None) -> RunResult:
         if self.uses_executor:
-            from .parallel import run_parallel
-
             return run_parallel(self, run, records, max_new)
         store = self._store()
         resumed_from = len(records)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from glso.control.evaluate import evaluate
 from glso.design.design_file import loads_design
 from glso.limits import check_seed, check_threads
 from glso.records.record import Record
@@ -73,7 +74,6 @@ def pick_records(records: list[Record], n: int, seed: int, steps: list[int] | No
 
 def _reproduce(graph: Any, task: Any, fidelity: str, seed: int, threads: int, policy: str) -> Any:
     """``runner.default_evaluator`` for a stored record: its thread count may exceed this machine's."""
-    from glso.control.evaluate import evaluate
 
     return evaluate(graph, task, fidelity, seed=seed, threads=threads, invalid_policy=policy, reproduce=True)
 

@@ -25,9 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from glso.control.fidelity import get_fidelity
+from glso.control.task import task_argument
 from glso.errors import GlsoError
 from glso.exec import check_backend
 from glso.limits import check_threads
+from glso.records.store import Store
 from glso.search.options import DEFAULT_MAX_STALL
 
 from .execute import StudyStop, check_jobs, run_study
@@ -117,8 +120,6 @@ def check_plan_alone(plan: Path, given: list[str]) -> None:
 
 def study_jobs(config: StudyConfig) -> tuple[list[Job], int]:
     """(the runs of this shard of the study, the size of the whole grid), every value checked."""
-    from glso.control.fidelity import get_fidelity
-    from glso.control.task import task_argument
 
     if config.plan is not None:
         jobs = load_plan(config.plan, config.db, config.run_threads)
@@ -167,7 +168,6 @@ def conduct_study(
     ``archiver(db, folder, every_s)`` makes the archiver of ``config.archive`` (required with it);
     ``on_start()`` is called once every job is checked and the first archive pass is written, before
     the first run; ``on_event`` receives the runs' progress events (``run_study``)."""
-    from glso.records.store import Store
 
     check_jobs(jobs)  # bad option values and models fail here, before any run starts
     config.db.parent.mkdir(parents=True, exist_ok=True)

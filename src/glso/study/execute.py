@@ -25,12 +25,13 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
 from typing import Any
 
 from glso.errors import GlsoError
+from glso.exec import ExecutorConfig, check_backend, make_executor
 from glso.grammar.loader import load_grammar
 from glso.records.record import Record
 from glso.records.store import Store
@@ -93,10 +94,9 @@ def run_job(
     record, once its parent is no longer that process: a killed study leaves no worker running on
     (a rerun of the study resumes the run where the worker stopped). With ``stop`` (an event), the
     job ends right after the record during which it was set, with status ``stopped``."""
-    from glso.search.runner import RunConfig, Runner
 
     if job.threads is not None and executor is None:  # (on Ray, MPPI's threads are the tasks')
-        import torch
+        import torch  # torch: seconds to load; only this path needs it
 
         torch.set_num_threads(job.threads)
 
@@ -244,12 +244,8 @@ def _run_on_ray(
     """``run_study`` with ``backend="ray"``: ``workers`` runs at once, each a thread of this process
     (the driver, the only writer of the database) whose evaluations are Ray tasks of ``threads``
     CPUs, placed by Ray wherever they are free on the cluster."""
-    import queue as queue_mod
-    from concurrent.futures import ThreadPoolExecutor
 
-    import torch
-
-    from glso.exec import ExecutorConfig, make_executor
+    import torch  # torch: seconds to load; only this path needs it
 
     torch.set_num_threads(1)  # the driver only proposes; the GP runs on one thread (latent_bo)
     threads = next((j.threads for j in jobs if j.threads is not None), None) or 1
@@ -295,7 +291,6 @@ def run_study(
     left out of the outcomes. A worker process that dies gives its job an ``error`` outcome.
     ``backend="ray"`` (``address``: a cluster to join): the runs are threads of this process and
     their evaluations Ray tasks (``_run_on_ray``); the records are those of a local study."""
-    from glso.exec import check_backend
 
     check_backend(backend, address)
     notify = on_event if on_event is not None else (lambda *event: None)

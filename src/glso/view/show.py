@@ -13,8 +13,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from glso.control.evaluate import as_robot, check_inputs
+from glso.control.fidelity import get_fidelity
+from glso.control.task import get_task
+from glso.design.mjcf import check_simulable
 from glso.errors import GlsoError, SimulationError
 from glso.limits import check_seed, check_threads
+
+from .gait import gait_of
+from .web import require_studio, serve
 
 #: MPPI fidelity of a computed gait: about a quarter of ``paper``'s cost, for looking, not scoring.
 DEFAULT_FIDELITY = "fast"
@@ -39,7 +48,6 @@ class ViewConfig:
 
 def load_inputs(path: Path) -> Any:
     """A ``dof x steps`` input array from a ``.npy`` file, with one-line errors naming the file."""
-    import numpy as np
 
     if not path.exists():
         raise GlsoError(f"{path}: no such file")
@@ -57,7 +65,6 @@ def load_inputs(path: Path) -> Any:
 
 def check_config(config: ViewConfig) -> ViewConfig:
     """Raise ``GlsoError`` for a bad option (before any work); returns ``config``."""
-    from glso.control.fidelity import get_fidelity
 
     if not 0 <= int(config.port) <= 65535:
         raise GlsoError(f"--port {config.port}: expected 0 (the first free port from 8080) to 65535")
@@ -83,12 +90,6 @@ def show(
     ready and ``on_ready(url)`` once the viewer listens. Everything is checked, and MuJoCo's web
     viewer found, before the gait is computed.
     """
-    from glso.control.evaluate import as_robot, check_inputs
-    from glso.control.task import get_task
-    from glso.design.mjcf import check_simulable
-
-    from .gait import gait_of
-    from .web import require_studio, serve
 
     check_config(config)
     require_studio()

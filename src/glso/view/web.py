@@ -48,7 +48,7 @@ MISSING = (
 def require_studio() -> Any:
     """The ``mujoco.studio`` modules ``serve`` uses; ``GlsoError`` (one line) when they are missing."""
     try:
-        from mujoco.studio import launch_web, messages, plugin, viewer_protocol
+        from mujoco.studio import launch_web, messages, plugin, viewer_protocol  # optional: glso[view]
     except ImportError as exc:
         raise GlsoError(f"{MISSING} ({exc})") from None
     return launch_web, messages, plugin, viewer_protocol
@@ -90,7 +90,7 @@ def _patient_handshake() -> None:
     machine takes longer, and the page then logs an error and reconnects. The constant is private to
     MuJoCo, so it is raised only where it exists, for this process's viewer alone.
     """
-    from mujoco.studio.web import web_server
+    from mujoco.studio.web import web_server  # optional: glso[view]
 
     if isinstance(getattr(web_server, "_HANDSHAKE_TIMEOUT_SEC", None), int | float):
         web_server._HANDSHAKE_TIMEOUT_SEC = max(web_server._HANDSHAKE_TIMEOUT_SEC, HANDSHAKE_SECONDS)
@@ -141,7 +141,7 @@ def serve(
 
         @messages.handler
         def on_gui(self, event: messages.BuildGuiEvent) -> None:
-            from mujoco.studio.dear_imgui import dear_imgui as imgui
+            from mujoco.studio.dear_imgui import dear_imgui as imgui  # the viewer's GUI: a served page only
 
             imgui.SetNextWindowPos(imgui.Vec2(10, 10), imgui.Cond.FirstUseEver)
             imgui.Begin(title)

@@ -35,6 +35,8 @@ import numpy as np
 
 from glso.errors import SimulationError
 
+from .c_engine import CRollouts
+
 #: The engines, the default first.
 ENGINES = ("mujoco", "mjx", "warp")
 DEFAULT_ENGINE = "mujoco"
@@ -123,15 +125,13 @@ def open_rollouts(spec: EngineSpec | str, model: mujoco.MjModel, nthread: int, c
     """The engine's rollouts for ``model``, at most ``capacity`` samples per call."""
     spec = parse_engine(spec)
     if spec.name == "mujoco":
-        from .c_engine import CRollouts
-
         return CRollouts(model, nthread)
     check_installed(spec)
     if spec.name == "warp":
-        from .warp_engine import WarpRollouts
+        from .warp_engine import WarpRollouts  # imports warp: optional, glso[gpu]
 
         return WarpRollouts(model, spec, capacity)
-    from .mjx_engine import MjxRollouts
+    from .mjx_engine import MjxRollouts  # imports jax: optional, glso[gpu]
 
     return MjxRollouts(model, spec, capacity)
 
@@ -143,10 +143,10 @@ def engine_device(spec: EngineSpec | str) -> str:
         return "cpu"
     check_installed(spec)
     if spec.name == "warp":
-        from .warp_engine import warp_device
+        from .warp_engine import warp_device  # imports warp: optional, glso[gpu]
 
         return warp_device(spec)
-    from .mjx_engine import jax_device
+    from .mjx_engine import jax_device  # imports jax: optional, glso[gpu]
 
     return str(jax_device(spec))
 

@@ -38,7 +38,12 @@ def _c_actuator_derivative(original: Any) -> Any:
     ~0.1 within 48 steps where C MuJoCo itself moves by 1e-7 (tests/sim/test_engines.py). This
     wrapper subtracts the clamped actuators' terms again: the same expression MJX added, masked.
     """
-    from mujoco.mjx._src.types import BiasType, DisableBit, DynType, GainType
+    from mujoco.mjx._src.types import (  # optional: glso[gpu] (MJX, JAX)
+        BiasType,
+        DisableBit,
+        DynType,
+        GainType,
+    )
 
     def deriv_smooth_vel(m: Any, d: Any) -> Any:
         qderiv = original(m, d)
@@ -59,7 +64,7 @@ def _c_actuator_derivative(original: Any) -> Any:
 
 
 def _install_c_actuator_derivative() -> None:
-    from mujoco.mjx._src import derivative
+    from mujoco.mjx._src import derivative  # optional: glso[gpu] (MJX, JAX)
 
     if not getattr(derivative.deriv_smooth_vel, "glso_c_rule", False):
         derivative.deriv_smooth_vel = _c_actuator_derivative(derivative.deriv_smooth_vel)
