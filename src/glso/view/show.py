@@ -13,10 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from glso.control.evaluate import as_robot, check_inputs
 from glso.control.fidelity import get_fidelity
+from glso.control.recording import load_inputs
 from glso.control.task import get_task
 from glso.design.mjcf import check_simulable
 from glso.errors import GlsoError, SimulationError
@@ -28,7 +27,6 @@ from .web import require_studio, serve
 #: MPPI fidelity of a computed gait: about a quarter of ``paper``'s cost, for looking, not scoring.
 DEFAULT_FIDELITY = "fast"
 #: The first bytes of every .npy file.
-NPY_MAGIC = b"\x93NUMPY"
 
 
 @dataclass(frozen=True)
@@ -44,23 +42,6 @@ class ViewConfig:
     terrain_seed: int | None = None
     port: int = 0
     stop_after: float | None = None  # minutes; None: until Ctrl+C
-
-
-def load_inputs(path: Path) -> Any:
-    """A ``dof x steps`` input array from a ``.npy`` file, with one-line errors naming the file."""
-
-    if not path.exists():
-        raise GlsoError(f"{path}: no such file")
-    if path.is_dir():
-        raise GlsoError(f"{path}: is a directory, expected a .npy input array")
-    with path.open("rb") as fh:
-        magic = fh.read(len(NPY_MAGIC))
-    if magic != NPY_MAGIC:
-        raise GlsoError(f"{path}: not a .npy input array (saved by `glso evaluate --save-inputs`)")
-    try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise GlsoError(f"{path}: not a .npy input array ({exc})") from None
 
 
 def check_config(config: ViewConfig) -> ViewConfig:
@@ -124,4 +105,4 @@ def show(
     return serve(gait, port=config.port, label=label, stop_after=stop, on_ready=on_ready)
 
 
-__all__ = ["DEFAULT_FIDELITY", "ViewConfig", "check_config", "load_inputs", "show"]
+__all__ = ["DEFAULT_FIDELITY", "ViewConfig", "check_config", "show"]
