@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from glso.errors import SearchError
 from glso.records.store import RunInfo, Store, StoreError, canonical_json
-from glso.search.base import SearchError, get_method
+from glso.search.registry import get_method
 
 #: Columns of a record that must agree for two databases to hold the same run.
 COMPARED_COLUMNS = (
