@@ -37,7 +37,9 @@ def start_local_ray(num_cpus: int) -> None:
     Ray on Linux replaces a loopback node address by the machine's network address
     (``ray._private.services.resolve_ip_for_localhost``) unless its cluster mode is off, which is
     what ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` does (it is the default on macOS and Windows); it is
-    set here while Ray starts, for this process and the ones Ray starts (its GCS, raylet, workers)."""
+    set here while Ray starts, for this process and the ones Ray starts (its GCS, raylet, workers).
+    ``address="local"``: a new instance even where a cluster was started (or left behind by a killed
+    one) on this machine, which a bare ``ray.init()`` would try to join."""
     ray = _ray()
     from ray._private import ray_constants  # optional: glso[ray]
 
@@ -46,7 +48,7 @@ def start_local_ray(num_cpus: int) -> None:
     os.environ[LOCAL_ONLY_ENV] = "0"
     ray_constants.ENABLE_RAY_CLUSTER = False
     try:
-        ray.init(num_cpus=int(num_cpus), include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=int(num_cpus), include_dashboard=False, log_to_driver=False)
     finally:
         ray_constants.ENABLE_RAY_CLUSTER = before
         if before_env is None:
