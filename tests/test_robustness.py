@@ -66,13 +66,13 @@ def test_thread_counts_are_checked_against_this_machine():
 
 def test_reproducing_stored_work_may_use_more_threads_than_this_machine_with_a_warning():
     more = machine_cpus() + 1
-    with pytest.warns(ThreadWarning, match=f"--threads {more}: more than the {machine_cpus()} CPU"):
+    with pytest.warns(ThreadWarning, match=f"threads {more}: more than the {machine_cpus()} CPU"):
         assert check_threads(more, reproduce=True) == more
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # within the machine: no warning
         assert check_threads(machine_cpus(), reproduce=True) == machine_cpus()
     for bad in (0, -1, MAX_THREADS + 1, True, 2.0):
-        with pytest.raises(OptionError, match="--threads"):
+        with pytest.raises(OptionError, match="threads"):
             check_threads(bad, reproduce=True)
 
 

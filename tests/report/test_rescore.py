@@ -20,10 +20,10 @@ def test_an_accelerator_engine_scores_a_designs_seeds_as_one_batch(tmp_path, mon
     episodes are cached under the engine's key, apart from the default engine's."""
     from types import SimpleNamespace
 
-    import glso.control.evaluate as evaluation
+    import glso.report.rescore as evaluation  # where rescore_designs looks evaluate_seeds up
     from glso.records.store import Store
     from glso.report.rescore import load_cache, rescore_designs
-    from tests.results.test_report import _study, design_hash, luck
+    from tests.report.test_report import _study, design_hash, luck
 
     runs = _study(tmp_path / "g.sqlite", methods=("random",), seeds=(0, 1))
     with Store(tmp_path / "g.sqlite") as store:

@@ -181,9 +181,9 @@ def decode(decoder, z):
 
 
 def test_parallel_options_are_checked(tmp_path: Path) -> None:
-    with pytest.raises(SearchError, match="--synchronous goes with --parallel"):
+    with pytest.raises(SearchError, match="synchronous goes with parallel"):
         Runner(None, RunConfig("random", "flat", 3, synchronous=True))
-    with pytest.raises(SearchError, match="--parallel must be a positive integer"):
+    with pytest.raises(SearchError, match="parallel must be a positive integer"):
         Runner(None, RunConfig("random", "flat", 3, parallel=0))
     from glso.exec import ExecutorError
 

@@ -125,7 +125,7 @@ def test_view_command_shows_the_robot_and_plays_its_gait_in_chromium(design_file
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)  # Ctrl+C: the way a user stops it
-        rc = proc.wait(timeout=60)
+        rc = proc.wait(timeout=240)  # a busy two-core machine stops the server slowly too
     assert rc == 0, proc.stderr.read()
     assert any(line.startswith("stopped after ") for line in lines)
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -99,7 +99,7 @@ class SearchContext:
 def ask_index(record: Record) -> int:
     """The index of the ``ask`` that proposed ``record``: ``info["ask"]`` in a parallel run (whose
     records are stored in completion order), else its step."""
-    value = record.info.get("ask")
+    value = (getattr(record, "info", None) or {}).get("ask")
     return record.step if value is None else int(value)
 
 

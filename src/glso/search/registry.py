@@ -26,9 +26,9 @@ for tasks (``glso.control.task``). A built-in method's name cannot be taken.
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any
 
 from glso.errors import SearchError
@@ -197,7 +197,7 @@ def _load_plugins() -> None:
         return
     _plugins_loaded = True
 
-    for entry in entry_points(group=ENTRY_POINT_GROUP):
+    for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         target = entry.load()
         if callable(target) and not isinstance(target, MethodSpec):
             target = target()
