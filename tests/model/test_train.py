@@ -17,8 +17,6 @@ from glso.model.config import TrainConfig
 from glso.model.train import TrainingData, split_holdout, train
 from glso.model.vae import VAEConfig
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
-
 
 def make_data(n: int = 48, seed: int = 0, min_links: int = 3) -> TrainingData:
     """Encoded random grammar designs with synthetic contact vectors (a stand-in for a collected file)."""

@@ -17,9 +17,6 @@ VOCAB = 42
 BODY = tuple(range(14, 28))
 
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
-
-
 def random_tree(rng: random.Random, n_max: int = 20) -> tuple[list[int], list[int]]:
     """A random labelled tree in topological order (GLSO's nogram recipe: <= 4 root / 3 other children)."""
     n = rng.randint(1, n_max)

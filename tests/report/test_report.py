@@ -578,7 +578,7 @@ def test_report_statistics_files_figures_and_escaped_series(tmp_path):
     import json
 
     from glso.grammar.loader import load_grammar
-    from tests.search.test_latent_bo import FAST, FakeEvaluator, ProjectionDecoder
+    from tests.search.conftest import FAST, FakeEvaluator, ProjectionDecoder
 
     grammar = load_grammar(None)
     db = tmp_path / "g.sqlite"

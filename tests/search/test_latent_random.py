@@ -11,7 +11,7 @@ from glso.search import get_method
 from glso.search.base import SearchContext
 from glso.search.latent_random import LatentRandom
 from glso.search.runner import RunConfig, Runner
-from tests.search.test_latent_bo import FAST, FakeEvaluator, ProjectionDecoder
+from tests.search.conftest import FAST, FakeEvaluator, ProjectionDecoder
 
 
 def run(db, grammar, method, budget, options=None, seed=4, **kw):
