@@ -29,9 +29,11 @@ def local_ray():
 
 
 def records_of(db: Path) -> dict[str, list[tuple]]:
+    # Keyed by the label without its "run<id>-" prefix: run ids are given in the order runs start,
+    # which on two workers is the order the scheduler happens to pick, not the job order.
     with Store(db) as store:
         return {
-            run.label: [
+            run.label.split("-", 1)[1]: [
                 (r.step, r.design_hash, r.reward, r.mppi_seed, r.threads, r.repeat, r.counted)
                 for r in store.records(run.id)
             ]
