@@ -139,20 +139,30 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
     return out
 
 
-def sample_efficiency(seeds: int, budget: int, qs: list[int], db: Path) -> list[dict]:
+def sample_efficiency(seeds: list[int], budget: int, qs: list[int], db: Path) -> list[dict]:
+    """Each (Q, seed) run to its budget (resumable: a rerun continues the run of the same key), then
+    the best recorded reward at ``budget`` counted evaluations. Several processes may share ``db``
+    (one per Q, say), as a study's workers do."""
     from glso.records.store import Store
     from glso.search.runner import RunConfig, Runner
 
     out = []
     with Store(db) as store:
         for q in qs:
-            for seed in range(seeds):
+            for seed in seeds:
                 config = RunConfig("glso", "flat", budget, seed, "fast", None, threads=1, parallel=q)
                 result = Runner(store, config).run()
                 best = max(r.reward for r in result.records if r.counted and r.reward is not None)
                 row = {"parallel": q, "seed": seed, "best": round(best, 4)}
                 print(json.dumps(row), flush=True)
                 out.append(row)
+    for q in qs:
+        bests = [r["best"] for r in out if r["parallel"] == q]
+        mean = sum(bests) / len(bests)
+        sd = (sum((b - mean) ** 2 for b in bests) / max(1, len(bests) - 1)) ** 0.5
+        print(
+            json.dumps({"parallel": q, "seeds": len(bests), "mean_best": round(mean, 4), "sd": round(sd, 4)})
+        )
     return out
 
 
@@ -165,6 +175,9 @@ def main() -> None:
     parser.add_argument("--pending", default="0,4,8,16")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--sample-efficiency", action="store_true")
+    parser.add_argument("--parallel", default="1,4,8", help="(b)'s values of --parallel")
+    parser.add_argument("--seeds", default="0,1,2", help="(b)'s run seeds")
+    parser.add_argument("--budget", type=int, default=100, help="(b)'s evaluations per run")
     parser.add_argument("--proposals-only", action="store_true", help="(c) only")
     parser.add_argument("--db", default="scaling.sqlite", help="(b)'s database (resumable)")
     args = parser.parse_args()
@@ -175,7 +188,12 @@ def main() -> None:
         f"Python {sys.version.split()[0]}, Ray {ray.__version__}"
     )
     if args.sample_efficiency:
-        sample_efficiency(3, 100, [1, 4, 8], Path(args.db))
+        sample_efficiency(
+            [int(s) for s in args.seeds.split(",")],
+            args.budget,
+            [int(q) for q in args.parallel.split(",")],
+            Path(args.db),
+        )
         return
     if not args.proposals_only:
         efficiency([int(w) for w in args.workers.split(",")], args.sleep, args.per_worker)
