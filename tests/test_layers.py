@@ -29,6 +29,7 @@ PACKAGE = Path(glso.__file__).parent
 #: Lowest first; a module may import its own layer and those below it.
 LAYERS = [
     "glso.errors",
+    "glso.plugins",
     "glso.limits",
     "glso.output",
     "glso.gymnasium_registration",

@@ -271,7 +271,7 @@ def test_entry_point_tasks_are_registered(monkeypatch, registry):
     monkeypatch.setattr(
         "importlib.metadata.entry_points", lambda group: [Entry()] if group == "glso.tasks" else []
     )
-    monkeypatch.setattr(task_module, "_plugins_loaded", False)
+    monkeypatch.setattr(task_module._PLUGINS, "loaded", False)
     assert "plugged" in task_module.task_names()
     assert get_task("plugged").terrain.boxes[0].friction == 0.3
 

@@ -14,12 +14,13 @@ FAST = {"n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
 
 
 class ProjectionDecoder:
-    """A fake VAE decoder: a fixed random projection of z picks one of a few rule-choice streams."""
+    """A fake VAE decoder: a fixed random projection of z (``rows`` rows, seed 7) picks one of
+    ``levels ** rows`` rule-choice streams."""
 
-    def __init__(self, grammar, dim: int = 3, levels: int = 24) -> None:
+    def __init__(self, grammar, dim: int = 3, levels: int = 24, rows: int = 4) -> None:
         self.grammar = grammar
         self.levels = levels
-        self.w = np.random.default_rng(7).standard_normal((4, dim))
+        self.w = np.random.default_rng(7).standard_normal((rows, dim))
         self._dim = dim
         self.cache: dict = {}
 

@@ -83,7 +83,7 @@ def test_a_package_registers_the_example_through_its_entry_point(tmp_path, monke
         return [point] if group == registry.ENTRY_POINT_GROUP else []
 
     monkeypatch.setattr(importlib.metadata, "entry_points", entry_points)
-    monkeypatch.setattr(registry, "_plugins_loaded", False)
+    monkeypatch.setattr(registry._PLUGINS, "loaded", False)
     try:
         assert "longest-of" not in registry._METHODS
         spec = registry.get_method("longest-of")  # the first lookup loads the entry points

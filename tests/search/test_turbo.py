@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import random
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,7 +14,6 @@ from hypothesis import strategies as st
 from glso.cli import main
 from glso.control.task import get_task
 from glso.design.canonical import design_hash
-from glso.grammar.derive import random_derivation
 from glso.records.store import Store
 from glso.search import get_method
 from glso.search.base import SearchContext, SearchError
@@ -28,29 +26,15 @@ from glso.search.turbo import (
     final_incumbent,
     fit_noisy_gp,
 )
+from tests.search.conftest import ProjectionDecoder
 
 #: Small settings for fast tests (everything else at its default).
 FAST = {"init": 4, "raw_samples": 48, "n_starts": 2, "mc_samples": 32, "novel_tries": 16}
 
 
-class ProjectionDecoder:
-    """A stand-in VAE decoder: a fixed projection of z picks one of a few rule-choice streams."""
-
-    def __init__(self, grammar, dim: int = 3, levels: int = 6) -> None:
-        self.grammar, self.levels, self._dim = grammar, levels, dim
-        self.w = np.random.default_rng(7).standard_normal((3, dim))
-        self.cache: dict = {}
-
-    @property
-    def latent_dim(self) -> int:
-        return self._dim
-
-    def decode(self, z):
-        u = (np.tanh(self.w @ np.asarray(z) / 2) + 1) / 2
-        choice = tuple(int(c) for c in np.clip(np.floor(u * self.levels), 0, self.levels - 1))
-        if choice not in self.cache:
-            self.cache[choice] = random_derivation(self.grammar, random.Random(str(choice))).graph
-        return self.cache[choice]
+def turbo_decoder(grammar, levels: int = 6) -> ProjectionDecoder:
+    """The turbo tests' stand-in decoder (3 projection rows, 6 levels): their expected values depend on it."""
+    return ProjectionDecoder(grammar, levels=levels, rows=3)
 
 
 class NoisyEvaluator:
@@ -383,7 +367,7 @@ def test_the_incumbent_by_posterior_mean_beats_the_best_noisy_score():
 
 
 def test_same_initial_design_as_glso(tmp_path, grammar):
-    decoder = ProjectionDecoder(grammar)
+    decoder = turbo_decoder(grammar)
     glso = run(
         tmp_path / "g.sqlite",
         grammar,
@@ -403,7 +387,7 @@ def test_same_initial_design_as_glso(tmp_path, grammar):
 
 
 def test_accounting_replicates_and_resume(tmp_path, grammar):
-    decoder = ProjectionDecoder(grammar)
+    decoder = turbo_decoder(grammar)
     options = {**FAST, "replicate_share": 0.25}
     fake = NoisyEvaluator()
     result = run(tmp_path / "t.sqlite", grammar, "glso-turbo", 14, options, decoder, fake)
@@ -455,7 +439,7 @@ def test_accounting_replicates_and_resume(tmp_path, grammar):
 
 
 def test_dedup_off_registers_repeats_as_gp_points(tmp_path, grammar):
-    decoder = ProjectionDecoder(grammar, levels=3)
+    decoder = turbo_decoder(grammar, levels=3)
     options = {**FAST, "novel_tries": 0, "replicate_share": 0.0}
     result = run(tmp_path / "t.sqlite", grammar, "glso-turbo", 6, options, decoder, max_stall=8)
     assert result.run.options == {
@@ -481,7 +465,7 @@ def test_dedup_off_registers_repeats_as_gp_points(tmp_path, grammar):
 
 
 def test_ablations_run_and_are_their_own_runs(tmp_path, grammar):
-    decoder = ProjectionDecoder(grammar)
+    decoder = turbo_decoder(grammar)
     for flag in ("noise_model", "trust_region"):
         result = run(tmp_path / f"{flag}.sqlite", grammar, "glso-turbo", 7, {**FAST, flag: False}, decoder)
         assert result.status == "done" and result.run.options[flag] is False
@@ -496,7 +480,7 @@ def test_the_runner_replicates_only_on_request_and_only_designs_that_build(tmp_p
     from glso.search.base import Candidate, Searcher
     from glso.search.registry import MethodSpec
 
-    graph = ProjectionDecoder(grammar).decode(np.zeros(3))
+    graph = turbo_decoder(grammar).decode(np.zeros(3))
     plan = [(graph, False), (graph, False), (None, False), (None, True), (graph, True)]
 
     class Scripted(Searcher):

@@ -23,7 +23,6 @@ content hash (``digest``), so two different tasks with one name never share runs
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata
 import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
@@ -35,6 +34,7 @@ import numpy as np
 
 from glso.design.mjcf import rg_to_mj
 from glso.errors import SimulationError
+from glso.plugins import EntryPointGroup
 from glso.sim.terrain import Terrain, TerrainSpec, box_extent, start_area_overlaps
 
 from .task_file import parse_task_fields, read_task_fields
@@ -157,7 +157,6 @@ _REGISTERED: dict[str, Task] = {}
 #: Every task file read in this process and every registered task, by key (so that a stored run's
 #: task, ``name@digest``, resolves once its file has been read).
 _BY_KEY: dict[str, Task] = {}
-_plugins_loaded = False
 
 
 def _builtins() -> dict[str, Task]:
@@ -211,23 +210,13 @@ def register_task(task: Task) -> Task:
     return task
 
 
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if _plugins_loaded:
-        return
-    _plugins_loaded = True
-
-    for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        target = entry.load()
-        if callable(target) and not isinstance(target, Task):
-            target = target()
-        if isinstance(target, Task):
-            register_task(target)
+#: The ``ENTRY_POINT_GROUP`` entry points, loaded on the first lookup.
+_PLUGINS = EntryPointGroup(ENTRY_POINT_GROUP, Task, register_task)
 
 
 def task_names() -> list[str]:
     """The built-in tasks, then the registered ones."""
-    _load_plugins()
+    _PLUGINS.load()
     return [*BUILTIN_TASKS, *(n for n in _REGISTERED if n not in BUILTIN_TASKS)]
 
 
@@ -257,7 +246,7 @@ def get_task(name: str | Path | Task, terrain_seed: int | None = None) -> Task:
         if key in builtin:
             task = builtin[key]
         else:
-            _load_plugins()
+            _PLUGINS.load()
             if key in _REGISTERED:
                 task = _REGISTERED[key]
             elif str(name).strip() in _BY_KEY:

@@ -26,12 +26,12 @@ for tasks (``glso.control.task``). A built-in method's name cannot be taken.
 from __future__ import annotations
 
 import importlib
-import importlib.metadata
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from glso.errors import SearchError
+from glso.plugins import EntryPointGroup
 
 from .methods import (
     GAOptions,
@@ -177,7 +177,6 @@ ENTRY_POINT_GROUP = "glso.methods"
 
 _METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in BUILTIN_METHODS}
 _BUILTIN = frozenset(_METHODS)
-_plugins_loaded = False
 
 
 def register_method(spec: MethodSpec) -> MethodSpec:
@@ -191,28 +190,18 @@ def register_method(spec: MethodSpec) -> MethodSpec:
     return spec
 
 
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if _plugins_loaded:
-        return
-    _plugins_loaded = True
-
-    for entry in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        target = entry.load()
-        if callable(target) and not isinstance(target, MethodSpec):
-            target = target()
-        if isinstance(target, MethodSpec):
-            register_method(target)
+#: The ``ENTRY_POINT_GROUP`` entry points, loaded on the first lookup.
+_PLUGINS = EntryPointGroup(ENTRY_POINT_GROUP, MethodSpec, register_method)
 
 
 def method_names() -> list[str]:
     """The built-in methods, then the registered ones."""
-    _load_plugins()
+    _PLUGINS.load()
     return list(_METHODS)
 
 
 def get_method(name: str) -> MethodSpec:
-    _load_plugins()
+    _PLUGINS.load()
     key = str(name).strip().lower()
     if key not in _METHODS:
         raise SearchError(f"unknown search method {name!r}; valid methods: {', '.join(_METHODS)}")
