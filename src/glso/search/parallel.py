@@ -26,6 +26,7 @@ by the executor.
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from dataclasses import dataclass
@@ -40,7 +41,7 @@ from glso.records.record import best_record
 from glso.sim.version import sim_version
 
 from .base import Candidate, Pending, Record, Searcher, ask_index
-from .step import BUILD_ERROR_REWARD, RunResult, default_evaluator, describe_candidate, mppi_seed
+from .step import RunResult, default_evaluator, describe_candidate, mppi_seed, step_record
 
 if TYPE_CHECKING:
     from glso.exec import Executor, Submission
@@ -196,59 +197,25 @@ class ParallelLoop:
 
     def _record(self, item: _Out, outcome: Any) -> Record:
         """``item``'s record: from its evaluation's ``outcome``, a build error, or the cache."""
-        latent = None if item.candidate.latent is None else np.asarray(item.candidate.latent, dtype=float)
-        step = len(self.records)
         info = dict(item.info)
-        policy = self.runner.spec.invalid_policy
+        record = functools.partial(
+            step_record,
+            len(self.records),
+            item.candidate,
+            (item.design_json, item.digest, item.build_error),
+            seed=item.seed,
+            threads=self.nthreads,
+            info=info,
+            spec=self.runner.spec,
+            n_counted=self.n_counted,
+        )
         if outcome is None and item.build_error is None:  # a repeat, answered from the cache
-            first = self.cache[item.digest]
-            return Record(
-                step=step,
-                eval_index=None,
-                latent=latent,
-                design_json=item.design_json,
-                design_hash=item.digest,
-                reward=first.reward,
-                valid=first.valid,
-                reason=first.reason,
-                seconds=0.0,
-                physics_steps=0,
-                repeat=True,
-                repeat_of=first.step,
-                counted=False,
-                mppi_seed=item.seed,
-                threads=self.nthreads,
-                info=info,
-            )
+            return record(first=self.cache[item.digest])
         if item.digest in self.cache and item.candidate.replicate and item.build_error is None:
             info["replicate_of"] = self.cache[item.digest].step
         if outcome is None:  # a build error
-            reward = BUILD_ERROR_REWARD if policy == "glso" else None
-            valid, reason, steps, inputs, seconds = False, "build_error", 0, None, 0.0
-            info["error"] = item.build_error
-        else:
-            reward, valid, reason = outcome.reward, outcome.valid, outcome.reason
-            steps, inputs, seconds = outcome.physics_steps, outcome.inputs, outcome.seconds
-        counted = bool(valid) or self.runner.spec.counts_invalid
-        return Record(
-            step=step,
-            eval_index=self.n_counted + 1 if counted else None,
-            latent=latent,
-            design_json=item.design_json,
-            design_hash=item.digest,
-            reward=None if reward is None else float(reward),
-            valid=bool(valid),
-            reason=reason,
-            seconds=float(seconds),
-            physics_steps=int(steps),
-            repeat=False,
-            repeat_of=None,
-            counted=counted,
-            mppi_seed=item.seed,
-            threads=self.nthreads,
-            info=info,
-            inputs=inputs,
-        )
+            return record()
+        return record(outcome=outcome, seconds=outcome.seconds)
 
     def _write(self, searcher: Searcher, item: _Out, outcome: Any) -> None:
         record = self._record(item, outcome)

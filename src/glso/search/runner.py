@@ -31,9 +31,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from glso.control.evaluate import SCORE_INVALID
 from glso.control.fidelity import get_fidelity
 from glso.control.mppi import default_threads
 from glso.control.task import Task, get_task
@@ -57,6 +54,7 @@ from .step import (
     default_evaluator,
     describe_candidate,
     mppi_seed,
+    step_record,
 )
 
 
@@ -226,70 +224,27 @@ class Runner:
         return run, store.records(run.id)
 
     def _evaluate(self, candidate: Candidate, step: int, n_counted: int, cache: dict[str, Record]) -> Record:
-        design_json, digest, build_error = describe_candidate(candidate, self.grammar)
+        described = describe_candidate(candidate, self.grammar)
+        _, digest, build_error = described
         seed = mppi_seed(self.config.seed, step)
         threads = self.config.threads
         nthreads = default_threads() if threads is None else int(threads)
-        latent = None if candidate.latent is None else np.asarray(candidate.latent, dtype=float)
         info = dict(candidate.info)
+        where = {"seed": seed, "threads": nthreads, "info": info, "spec": self.spec, "n_counted": n_counted}
         if digest in cache and candidate.replicate and build_error is None:
             info["replicate_of"] = cache[digest].step  # evaluated again, below: a replicate
         elif digest in cache:
-            first = cache[digest]
-            return Record(
-                step=step,
-                eval_index=None,
-                latent=latent,
-                design_json=design_json,
-                design_hash=digest,
-                reward=first.reward,
-                valid=first.valid,
-                reason=first.reason,
-                seconds=0.0,
-                physics_steps=0,
-                repeat=True,
-                repeat_of=first.step,
-                counted=False,
-                mppi_seed=seed,
-                threads=nthreads,
-                info=info,
-            )
+            return step_record(step, candidate, described, **where, first=cache[digest])
         start = time.perf_counter()
-        inputs = None
-        if build_error is not None:
-            reward = BUILD_ERROR_REWARD if self.spec.invalid_policy == SCORE_INVALID else None
-            valid, reason, steps = False, "build_error", 0
-            info["error"] = build_error
-        else:
-            result = self.evaluator(
-                candidate.graph, self.task, self.fidelity, seed, nthreads, self.spec.invalid_policy
-            )
-            reward, valid, reason, steps = result.reward, result.valid, result.reason, result.physics_steps
-            inputs = result.inputs
+        result = None
+        if build_error is None:
+            policy = self.spec.invalid_policy
+            result = self.evaluator(candidate.graph, self.task, self.fidelity, seed, nthreads, policy)
             if not self.engine.is_default:  # where the rollouts ran (the default engine: C MuJoCo's CPU)
                 info["engine"] = self.engine.label
                 info["device"] = getattr(result, "device", "")
         seconds = time.perf_counter() - start
-        counted = bool(valid) or self.spec.counts_invalid
-        return Record(
-            step=step,
-            eval_index=n_counted + 1 if counted else None,
-            latent=latent,
-            design_json=design_json,
-            design_hash=digest,
-            reward=None if reward is None else float(reward),
-            valid=bool(valid),
-            reason=reason,
-            seconds=seconds,
-            physics_steps=int(steps),
-            repeat=False,
-            repeat_of=None,
-            counted=counted,
-            mppi_seed=seed,
-            threads=nthreads,
-            info=info,
-            inputs=inputs,
-        )
+        return step_record(step, candidate, described, **where, outcome=result, seconds=seconds)
 
     def run(self, max_new: int | None = None) -> RunResult:
         """Run until the budget is used (or ``max_new`` new records were written). The run's lock in

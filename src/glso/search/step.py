@@ -1,6 +1,7 @@
 """One step of a run: the MPPI seed of step k, the default evaluator, a candidate described as a
-design record (compact JSON, canonical hash, build error), and what a run returns. Shared by the
-sequential runner (``glso.search.runner``) and the parallel one (``glso.search.parallel``).
+design record (compact JSON, canonical hash, build error), the step's record, and what a run
+returns. Shared by the sequential runner (``glso.search.runner``) and the parallel one
+(``glso.search.parallel``), so that the two write the same records.
 """
 
 from __future__ import annotations
@@ -9,10 +10,11 @@ import hashlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from glso.control.evaluate import EvalResult, evaluate
+from glso.control.evaluate import SCORE_INVALID, EvalResult, evaluate
 from glso.control.task import Task
 from glso.design.design_file import Design, design_record, design_to_dict
 from glso.grammar.grammar import Grammar
@@ -21,6 +23,7 @@ from glso.records.record import Record
 from glso.records.store import RunInfo
 
 from .base import Candidate
+from .registry import MethodSpec
 
 #: Reward given under the ``SCORE_INVALID`` policy to a decoded graph that cannot be built into a robot.
 BUILD_ERROR_REWARD = 3.8
@@ -95,6 +98,66 @@ def describe_candidate(candidate: Candidate, grammar: Grammar) -> tuple[str, str
     return _Unbuildable.to_json(candidate.graph, candidate.rules, digest), digest, error
 
 
+def step_record(
+    step: int,
+    candidate: Candidate,
+    described: tuple[str, str, str | None],
+    *,
+    seed: int,
+    threads: int,
+    info: dict[str, Any],
+    spec: MethodSpec,
+    n_counted: int,
+    first: Record | None = None,
+    outcome: Any = None,
+    seconds: float = 0.0,
+) -> Record:
+    """The record of a run's step ``step``: ``candidate`` as ``describe_candidate`` ``described`` it,
+    the MPPI ``seed`` and ``threads`` of its step, its ``info``, and one of
+
+    * ``first``, the run's record of the same design: a repeat, answered from the cache (not
+      evaluated, never counted);
+    * the described build error: GLSO's 3.8 under the ``glso`` invalid policy, else no reward (the
+      error goes into ``info``);
+    * ``outcome``, the evaluator's result (reward, valid, reason, physics_steps, inputs), which took
+      ``seconds``.
+
+    A record that counts (valid, or invalid under a method whose invalid designs use budget) is the
+    run's counted record ``n_counted + 1``."""
+    design_json, digest, build_error = described
+    latent = None if candidate.latent is None else np.asarray(candidate.latent, dtype=float)
+    inputs = None
+    if first is not None:
+        reward, valid, reason, steps, seconds = first.reward, first.valid, first.reason, 0, 0.0
+    elif build_error is not None:
+        reward = BUILD_ERROR_REWARD if spec.invalid_policy == SCORE_INVALID else None
+        valid, reason, steps = False, "build_error", 0
+        info["error"] = build_error
+    else:
+        reward, valid, reason, steps = outcome.reward, outcome.valid, outcome.reason, outcome.physics_steps
+        inputs = outcome.inputs
+    counted = first is None and (bool(valid) or spec.counts_invalid)
+    return Record(
+        step=step,
+        eval_index=n_counted + 1 if counted else None,
+        latent=latent,
+        design_json=design_json,
+        design_hash=digest,
+        reward=None if reward is None else float(reward),
+        valid=bool(valid),
+        reason=reason,
+        seconds=float(seconds),
+        physics_steps=int(steps),
+        repeat=first is not None,
+        repeat_of=None if first is None else first.step,
+        counted=counted,
+        mppi_seed=seed,
+        threads=threads,
+        info=info,
+        inputs=inputs,
+    )
+
+
 __all__ = [
     "BUILD_ERROR_REWARD",
     "Evaluator",
@@ -102,4 +165,5 @@ __all__ = [
     "default_evaluator",
     "describe_candidate",
     "mppi_seed",
+    "step_record",
 ]
