@@ -32,12 +32,13 @@ on it. A record's ask index is ``ask_index(record)`` (``info["ask"]`` in a paral
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Container, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from glso.design.design_file import record_key
 from glso.errors import GlsoError, SearchError
 from glso.records.record import Record
 
@@ -151,9 +152,17 @@ class Searcher:
             self.add_pending(item.candidate, item.design_hash, ask=item.ask)
 
 
-def decode_candidate(decoder: LatentDecoder, z: np.ndarray, info: dict[str, Any]) -> Candidate:
+def decode_candidate(
+    decoder: LatentDecoder,
+    z: np.ndarray,
+    info: dict[str, Any],
+    decoded: tuple[np.ndarray, Graph] | None = None,
+) -> Candidate:
     """The candidate of latent point ``z``: its decoded design, or, where decoding fails, no design and
-    the error in ``info`` (the runner records it as a build error, GLSO's score 3.8)."""
+    the error in ``info`` (the runner records it as a build error, GLSO's score 3.8). ``decoded``, a
+    (point, graph) pair decoded already (``decode_new``), gives the graph when its point is ``z``."""
+    if decoded is not None and decoded[0] is z:
+        return Candidate(decoded[1], latent=z, info=info)
     try:
         graph = decoder.decode(z)
     except GlsoError as exc:
@@ -161,6 +170,29 @@ def decode_candidate(decoder: LatentDecoder, z: np.ndarray, info: dict[str, Any]
         info["decoded"] = getattr(exc, "key", None)
         graph = None
     return Candidate(graph, latent=z, info=info)
+
+
+def decode_or_none(decoder: LatentDecoder, z: np.ndarray) -> Graph | None:
+    """The design ``z`` decodes to, or None where decoding fails."""
+    try:
+        return decoder.decode(z)
+    except GlsoError:
+        return None
+
+
+def decode_new(
+    searcher: Searcher, decoder: LatentDecoder, z: np.ndarray, seen: Container[str]
+) -> Graph | None:
+    """The design ``z`` decodes to where it is new to ``searcher``'s run: it decodes (a failed
+    decode is no new design) and its record key is neither in ``seen`` (the designs told) nor that
+    of an evaluation out (a parallel run); else None. Draws no random numbers."""
+    graph = decode_or_none(decoder, z)
+    if graph is None:
+        return None
+    key = record_key(graph, searcher.context.grammar)
+    if key in seen or any(p.design_hash == key for p in searcher.in_flight.values()):
+        return None
+    return graph
 
 
 __all__ = [
@@ -173,4 +205,6 @@ __all__ = [
     "Searcher",
     "ask_index",
     "decode_candidate",
+    "decode_new",
+    "decode_or_none",
 ]

@@ -74,7 +74,6 @@ from gpytorch.kernels import MaternKernel
 from gpytorch.means import ZeroMean
 from scipy.stats import norm
 
-from glso.design.design_file import record_key
 from glso.design.encoding import decode_tree
 from glso.errors import GlsoError
 from glso.grammar.derive import random_derivation
@@ -92,6 +91,7 @@ from .base import (
     SearchError,
     ask_index,
     decode_candidate,
+    decode_new,
 )
 from .domain_reduction import SequentialDomainReduction
 from .methods import GlsoOptions
@@ -562,31 +562,19 @@ class LatentBO(Searcher):
         whose design decodes and is not among this run's records yet, with its rank; the EI maximum
         and rank -1 when none is."""
 
-        pending = {p.design_hash for p in self.in_flight.values()}  # empty in a sequential run
         for rank, (z, value) in enumerate(ranked[: self.novel_limit]):
-            graph = self._decode(z)
-            if graph is None:  # a failed decode is not a new design
-                continue
-            key = record_key(graph, self.context.grammar)
-            if key not in self.seen and key not in pending:
+            graph = decode_new(self, self.decoder, z, self.seen)
+            if graph is not None:
                 self._decoded = (z, graph)
                 return z, value, rank
         self._decoded = None
         return ranked[0][0], ranked[0][1], -1
 
-    def _decode(self, z: np.ndarray) -> Graph | None:
-        try:
-            return self.decoder.decode(z)
-        except GlsoError:
-            return None
-
     def ask(self) -> Candidate:
         with torch_threads(1):
             self._decoded = None
             z, info = self.suggest(self.n_asked)
-            if self._decoded is not None and self._decoded[0] is z:  # novel_tries decoded it
-                return Candidate(self._decoded[1], latent=z, info=info)
-            return decode_candidate(self.decoder, z, info)
+            return decode_candidate(self.decoder, z, info, decoded=self._decoded)  # novel_tries decoded it?
 
     def tell(self, record: Record) -> None:
         if record.latent is None:

@@ -71,7 +71,16 @@ from glso.design.design_file import record_key
 from glso.errors import GlsoError
 from glso.records.record import Record
 
-from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
+from .base import (
+    Candidate,
+    LatentDecoder,
+    SearchContext,
+    Searcher,
+    SearchError,
+    decode_candidate,
+    decode_new,
+    decode_or_none,
+)
 from .methods import TurboOptions
 
 #: Score assumed for a record without one (never happens under the ``glso`` invalid policy).
@@ -605,7 +614,7 @@ class TurboBO(Searcher):
             return self._candidate(z, {"phase": "init" if self.phase(step) == "init" else "random"})
         gp, inc, info = self.model_step()
         if self.replicate_due() and self.evaluations.get(inc.design_hash, 0) < self.opts.replicate_max:
-            graph = self._decode(self.to_latent(inc.point))
+            graph = decode_or_none(self.decoder, self.to_latent(inc.point))
 
             if graph is not None and record_key(graph, self.context.grammar) == inc.design_hash:
                 info["phase"] = "replicate"
@@ -685,27 +694,16 @@ class TurboBO(Searcher):
         seed = int(self.context.rng(step, 3).integers(2**31))
         return LogNEI(gp, baseline, pending, samples=self.opts.mc_samples, seed=seed)
 
-    def _decode(self, z: np.ndarray) -> Any:
-        try:
-            return self.decoder.decode(z)
-        except GlsoError:
-            return None
-
     def _novel(self, z: np.ndarray) -> bool:
-        graph = self._decode(z)
-        if graph is None:
-            return False
-        key = record_key(graph, self.context.grammar)
-        if key in self.seen or any(p.design_hash == key for p in self.in_flight.values()):
-            return False  # evaluated, or out for evaluation (a parallel run)
-        self._decoded = (z, graph)
-        return True
+        """Whether ``z`` decodes to a design neither evaluated nor out (kept for ``_candidate``)."""
+        graph = decode_new(self, self.decoder, z, self.seen)
+        if graph is not None:
+            self._decoded = (z, graph)
+        return graph is not None
 
     def _candidate(self, z: np.ndarray, info: dict[str, Any]) -> Candidate:
         decoded, self._decoded = self._decoded, None
-        if decoded is not None and decoded[0] is z:
-            return Candidate(decoded[1], latent=z, info=info)
-        return decode_candidate(self.decoder, z, info)
+        return decode_candidate(self.decoder, z, info, decoded=decoded)
 
     # -- telling ------------------------------------------------------------------------------
 
