@@ -524,6 +524,256 @@ def _check_rescore_options(
     return fidelity, spec, ids
 
 
+@dataclass(frozen=True)
+class _Rescoring:
+    """A report's re-scoring settings, checked (``build_report``): the MPPI ``seeds`` (empty: no
+    re-scoring), the episodes' fidelity (None: each run's own), how many designs per run, which runs
+    (None: all), threads and workers, the rollout engine's label, the test evaluator and progress."""
+
+    seeds: list[int]
+    fidelity: str | None
+    top: TopSpec
+    run_ids: frozenset[int] | None
+    threads: int
+    workers: int
+    engine: str
+    evaluator: Evaluator | None
+    progress: Callable[[str], None] | None
+
+
+def _check_report_options(
+    store: Store,
+    groups: list[Group],
+    reference: str | None,
+    threads: int | None,
+    rescore: list[int] | None,
+    fidelity: str | None,
+    top: Any,
+    runs: Any,
+    workers: int,
+    engine: str,
+) -> tuple[str, str | None, TopSpec, frozenset[int] | None]:
+    """Every option checked before the report directory exists: (engine label, re-scoring
+    fidelity, TopSpec, run ids)."""
+    if reference is not None:
+        known = sorted({name for g in groups for name in g.series})
+        if reference not in known:
+            raise GlsoError(
+                f"reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})",
+                field="reference",
+            )
+    if threads is not None:
+        check_threads(threads)
+    fidelity, top_spec, run_ids = _check_rescore_options(store, rescore, fidelity, top, runs, workers)
+    label = parse_engine(engine).label
+    if rescore and label != "mujoco":
+        engine_device(label)  # a missing engine or device: refused before the report directory exists
+    return label, fidelity, top_spec, run_ids
+
+
+def _still_running(groups: list[Group], run_ids: frozenset[int]) -> list[str]:
+    """The warning that runs named for re-scoring are still running (and are not re-scored)."""
+    running = sorted(
+        rc.run.id
+        for g in groups
+        for runs in g.series.values()
+        for rc in runs
+        if rc.run.id in run_ids and rc.run.status == "running"
+    )
+    if not running:
+        return []
+    return [f"rescore: run(s) {', '.join(map(str, running))} still running: not re-scored"]
+
+
+def _rescore_group(
+    group: Group, out: Path, ref: str | None, how: _Rescoring, seed: int, warnings: list[str]
+) -> tuple[list[Any], list[dict[str, Any]], list[dict[str, Any]], dict[str, list[np.ndarray]]]:
+    """Re-score ``group``'s finished runs' best designs (a running run's best design is still
+    moving): (the re-scored designs, their table rows, the summary rows, the re-scored curves)."""
+    items = [
+        (rc.run, rank, record)
+        for runs in group.series.values()
+        for rc in runs
+        if rc.run.status != "running" and (how.run_ids is None or rc.run.id in how.run_ids)
+        for rank, record in enumerate(top_records(rc.records, how.top.of(rc.run.method)), 1)
+    ]
+    done = rescore_designs(
+        items,
+        how.seeds,
+        out / CACHE_NAME,
+        fidelity=how.fidelity,
+        threads=how.threads,
+        workers=how.workers,
+        evaluator=how.evaluator,
+        progress=how.progress,
+        warnings=warnings,
+        engine=how.engine,
+    )
+    rows = rescore_rows(group, [r for r in done if r.rank == 1], ref)
+    summary = rescore_summary(group, done, ref, seed)
+    dashed = rescored_curves(
+        group, out / CACHE_NAME, how.seeds, how.fidelity, how.threads, how.run_ids, how.engine
+    )
+    return done, rows, summary, dashed
+
+
+def _group_figures(
+    group: Group,
+    out: Path,
+    kinds: dict[str, str],
+    ref: str | None,
+    colors: Any,
+    dashed: dict[str, list[np.ndarray]],
+    how: _Rescoring,
+) -> dict[str, Path]:
+    """``group``'s figures (module docstring), by name: the main one, ablations and variants, every
+    proposal counted and, with re-scored curves (``dashed``), recorded against re-scored."""
+    figures: dict[str, Path] = {}
+    title = f"{group.task} ({group.fidelity} fidelity)"
+    main = {n: [rc.curve for rc in runs] for n, runs in group.series.items() if kinds[n] == "main"}
+    if not main:  # only variants or ablations: draw them all
+        main = {n: [rc.curve for rc in runs] for n, runs in group.series.items()}
+    figures[group.name] = plot_best_so_far(main, out / f"{group.name}.png", title=title, colors=colors)
+    for kind, suffix, what in EXTRA_FIGURES:
+        names = [n for n in sorted(group.series) if kinds[n] == kind]
+        if not names or len(names) == len(group.series):
+            continue
+        shown = ([ref] if ref in group.series and ref not in names else []) + names
+        figures[group.name + suffix] = plot_best_so_far(
+            {n: [rc.curve for rc in group.series[n]] for n in shown},
+            out / f"{group.name}{suffix}.png",
+            title=f"{title}: {what}",
+            colors=colors,
+        )
+    figures[group.name + "-proposals"] = plot_best_so_far(
+        {n: [rc.proposals for rc in group.series[n]] for n in main},
+        out / f"{group.name}-proposals.png",
+        title=f"{title}: every proposal counted",
+        xlabel="proposals (repeats included, the originals' accounting)",
+        colors=colors,
+    )
+    if any(np.isfinite(c).any() for curves in dashed.values() for c in curves):
+        shown = [n for n in sorted(group.series) if n in dashed]
+        fid = how.fidelity or group.fidelity
+        figures[group.name + "-rescore"] = plot_best_so_far(
+            {n: [rc.curve for rc in group.series[n]] for n in shown},
+            out / f"{group.name}-rescore.png",
+            title=f"{title}: recorded and re-scored at {fid}",
+            colors=colors,
+            dashed={n: dashed[n] for n in shown},
+            dashed_label=f"re-scored ({fid}, {len(how.seeds)} seeds)",
+        )
+    return figures
+
+
+def _best_of(runs: list[RunCurve]) -> RunCurve | None:
+    """The run whose best design is the best of ``runs`` (valid first, then reward; the first on ties)."""
+    found = [rc for rc in runs if rc.best is not None]
+    return max(found, key=lambda rc: (rc.best.valid, rc.best.reward)) if found else None
+
+
+def _best_files(store: Store, group: Group, out: Path, video: bool, image: bool) -> dict[str, Any] | None:
+    """The files of ``group``'s best design over all its runs (``best/<group>/``), or None."""
+    top = _best_of([rc for runs in group.series.values() for rc in runs])
+    if top is None:
+        return None
+    folder = out / "best" / group.name
+    files = best_design_files(store, top.run, folder, video=video, image=image, record=top.best)
+    files["run"] = top.run
+    return files
+
+
+def _series_best_files(store: Store, group: Group, out: Path, image: bool) -> dict[str, dict[str, Any]]:
+    """The files of each series' best design (``best/<group>/series/<slug>/``), by series."""
+    found: dict[str, dict[str, Any]] = {}
+    slugs: set[str] = set()
+    for name, runs in sorted(group.series.items()):
+        pick = _best_of(runs)
+        if pick is None:
+            continue
+        slug = series_slug(name)
+        while slug in slugs:  # two names that differ only in replaced characters
+            slug += "_"
+        slugs.add(slug)
+        folder = out / "best" / group.name / "series" / slug
+        files = best_design_files(store, pick.run, folder, video=False, image=image, record=pick.best)
+        files["run"] = pick.run
+        found[name] = files
+    return found
+
+
+def _write_evaluations(path: Path, groups: list[Group]) -> None:
+    """``evaluations.csv`` (``EVALUATION_COLUMNS``): every counted evaluation behind the curves."""
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(EVALUATION_COLUMNS)
+        for group in groups:
+            for name, runs in sorted(group.series.items()):
+                for rc in runs:
+                    for i, rec in enumerate(rc.counted):
+                        where = (group.task, group.fidelity, name, rc.run.seed, rc.run.id, i + 1)
+                        what = (_csv(rec.reward), int(bool(rec.valid)), _csv(float(rc.curve[i])))
+                        writer.writerow([*where, *what, rec.design_hash])
+
+
+def _write_summary(path: Path, all_rows: list[dict[str, Any]], every: tuple[int, ...]) -> None:
+    """``summary.csv``: the table of every series' best at the evaluation counts ``every``."""
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        at_columns = [f"best_at_{b}_mean" for b in every]
+        writer.writerow(
+            [
+                "task",
+                "fidelity",
+                "series",
+                "seeds",
+                *at_columns,
+                "final_mean",
+                "anytime_evals",
+                "anytime_mean",
+                "evals_to_random_median",
+                "seeds_reaching_random",
+            ]
+        )
+        for row in all_rows:
+            writer.writerow(
+                [row["task"], row["fidelity"], row["series"], row["seeds"]]
+                + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row.get(f"at_{b}") else "" for b in every]
+                + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
+                + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
+                + _reach_csv(row)
+            )
+
+
+def _write_rescore_files(
+    out: Path,
+    groups: list[Group],
+    rescored: dict[str, list[Any]],
+    again_summary: dict[str, list[dict[str, Any]]],
+    threads: int,
+) -> None:
+    """``rescore.csv`` (each run's best design), ``rescore-episodes.csv`` and ``rescore-summary.csv``."""
+    with (out / "rescore.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(RESCORE_COLUMNS)
+        for group in groups:
+            for r in rescored.get(group.name, []):
+                if r.rank != 1:
+                    continue
+                cells = [_csv(r.recorded), _csv(r.mean), _csv(r.std), len(r.valid), len(r.rewards)]
+                where = [group.task, group.fidelity, r.run.series, r.run.seed, r.run.id, r.design_hash]
+                writer.writerow([*where, *cells])
+    every_item = [r for g in groups for r in rescored.get(g.name, [])]
+    every_item.sort(key=lambda r: (r.run.task, r.run.fidelity, r.run.series, r.run.seed, r.run.id, r.rank))
+    _write_csv(out / "rescore-episodes.csv", EPISODE_COLUMNS, episode_rows(every_item, threads))
+    summary_rows = [row for g in groups for row in again_summary.get(g.name, [])]
+    _write_csv(
+        out / "rescore-summary.csv",
+        RESCORE_SUMMARY_COLUMNS,
+        [[_csv_cell(row.get(c)) for c in RESCORE_SUMMARY_COLUMNS] for row in summary_rows],
+    )
+
+
 def build_report(
     store: Store,
     out_dir: str | Path,
@@ -558,27 +808,25 @@ def build_report(
     tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure."""
     out = Path(out_dir)
     groups = collect(store)
-    if reference is not None:
-        known = sorted({name for g in groups for name in g.series})
-        if reference not in known:
-            raise GlsoError(
-                f"reference {reference!r}: no such series in {store.path} (known: {', '.join(known)})",
-                field="reference",
-            )
-    if threads is not None:
-        check_threads(threads)
-    rescore_fidelity, top_spec, run_ids = _check_rescore_options(
-        store, rescore, rescore_fidelity, rescore_top, rescore_runs, workers
-    )
-
-    engine = parse_engine(engine).label
-    if rescore and engine != "mujoco":
-        engine_device(engine)  # a missing engine or device: refused before the report directory exists
+    engine, rescore_fidelity, top_spec, run_ids = _check_report_options(
+        store, groups, reference, threads, rescore, rescore_fidelity, rescore_top, rescore_runs, workers,
+        engine,
+    )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    nthreads = 1 if threads is None else int(threads)
+    how = _Rescoring(
+        list(rescore or []),
+        rescore_fidelity,
+        top_spec,
+        run_ids,
+        1 if threads is None else int(threads),
+        workers,
+        engine,
+        evaluator,
+        progress,
+    )
     figures: dict[str, Path] = {}
     best_files: dict[str, dict[str, Any]] = {}
-    warnings: list[str] = []
+    warnings: list[str] = [] if run_ids is None else _still_running(groups, run_ids)
     all_rows: list[dict[str, Any]] = []
     duels: dict[str, list[dict[str, Any]]] = {}
     series_best: dict[str, dict[str, dict[str, Any]]] = {}
@@ -588,8 +836,7 @@ def build_report(
     stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]] = {}
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
-    default_model = _default_model(groups, reference)
-    kinds = series_kinds(groups, default_model)
+    kinds = series_kinds(groups, _default_model(groups, reference))
     colors = series_colors(
         [
             (name, runs[0].run.method if kinds[name] == "main" else None)
@@ -597,16 +844,6 @@ def build_report(
             for name, runs in g.series.items()
         ]
     )
-    if run_ids is not None:
-        running = sorted(
-            rc.run.id
-            for g in groups
-            for runs in g.series.values()
-            for rc in runs
-            if rc.run.id in run_ids and rc.run.status == "running"
-        )
-        if running:
-            warnings.append(f"rescore: run(s) {', '.join(map(str, running))} still running: not re-scored")
     for group in groups:
         ref = reference if reference is not None else default_reference(group)
         if ref is not None:
@@ -614,166 +851,23 @@ def build_report(
         stats[group.name] = statistics_rows(group, columns[group.name], ref, seed)
         dashed: dict[str, list[np.ndarray]] = {}
         if rescore:
-            # finished runs only: a running run's best design is still moving
-            items = [
-                (rc.run, rank, record)
-                for runs in group.series.values()
-                for rc in runs
-                if rc.run.status != "running" and (run_ids is None or rc.run.id in run_ids)
-                for rank, record in enumerate(top_records(rc.records, top_spec.of(rc.run.method)), 1)
-            ]
-            done = rescore_designs(
-                items,
-                rescore,
-                out / CACHE_NAME,
-                fidelity=rescore_fidelity,
-                threads=nthreads,
-                workers=workers,
-                evaluator=evaluator,
-                progress=progress,
-                warnings=warnings,
-                engine=engine,
-            )
-            rescored[group.name] = done
-            again_rows[group.name] = rescore_rows(group, [r for r in done if r.rank == 1], ref)
-            again_summary[group.name] = rescore_summary(group, done, ref, seed)
-            dashed = rescored_curves(
-                group, out / CACHE_NAME, rescore, rescore_fidelity, nthreads, run_ids, engine
-            )
-        title = f"{group.task} ({group.fidelity} fidelity)"
-        main = {n: [rc.curve for rc in runs] for n, runs in group.series.items() if kinds[n] == "main"}
-        if not main:  # only variants or ablations: draw them all
-            main = {n: [rc.curve for rc in runs] for n, runs in group.series.items()}
-        figures[group.name] = plot_best_so_far(main, out / f"{group.name}.png", title=title, colors=colors)
-        for kind, suffix, what in EXTRA_FIGURES:
-            names = [n for n in sorted(group.series) if kinds[n] == kind]
-            if not names or len(names) == len(group.series):
-                continue
-            shown = ([ref] if ref in group.series and ref not in names else []) + names
-            figures[group.name + suffix] = plot_best_so_far(
-                {n: [rc.curve for rc in group.series[n]] for n in shown},
-                out / f"{group.name}{suffix}.png",
-                title=f"{title}: {what}",
-                colors=colors,
-            )
-        figures[group.name + "-proposals"] = plot_best_so_far(
-            {n: [rc.proposals for rc in group.series[n]] for n in main},
-            out / f"{group.name}-proposals.png",
-            title=f"{title}: every proposal counted",
-            xlabel="proposals (repeats included, the originals' accounting)",
-            colors=colors,
-        )
-        if any(np.isfinite(c).any() for curves in dashed.values() for c in curves):
-            shown = [n for n in sorted(group.series) if n in dashed]
-            fid = rescore_fidelity or group.fidelity
-            figures[group.name + "-rescore"] = plot_best_so_far(
-                {n: [rc.curve for rc in group.series[n]] for n in shown},
-                out / f"{group.name}-rescore.png",
-                title=f"{title}: recorded and re-scored at {fid}",
-                colors=colors,
-                dashed={n: dashed[n] for n in shown},
-                dashed_label=f"re-scored ({fid}, {len(rescore or [])} seeds)",
-            )
+            done, rows, summary, dashed = _rescore_group(group, out, ref, how, seed, warnings)
+            rescored[group.name], again_rows[group.name], again_summary[group.name] = done, rows, summary
+        figures.update(_group_figures(group, out, kinds, ref, colors, dashed, how))
         all_rows.extend(table_rows(group, every))
-        candidates = [rc for runs in group.series.values() for rc in runs if rc.best is not None]
-        if candidates:
-            top = max(candidates, key=lambda rc: (rc.best.valid, rc.best.reward))
-            files = best_design_files(
-                store, top.run, out / "best" / group.name, video=video, image=image, record=top.best
-            )
-            files["run"] = top.run
+        files = _best_files(store, group, out, video, image)
+        if files is not None:
             best_files[group.name] = files
             warnings.extend(f"{group.name}: {w}" for w in files.get("warnings", []))
-        if series_designs:
-            slugs: set[str] = set()
-            for name, runs in sorted(group.series.items()):
-                found = [rc for rc in runs if rc.best is not None]
-                if not found:
-                    continue
-                pick = max(found, key=lambda rc: (rc.best.valid, rc.best.reward))
-                slug = series_slug(name)
-                while slug in slugs:  # two names that differ only in replaced characters
-                    slug += "_"
-                slugs.add(slug)
-                files = best_design_files(
-                    store,
-                    pick.run,
-                    out / "best" / group.name / "series" / slug,
-                    video=False,
-                    image=image,
-                    record=pick.best,
-                )
-                files["run"] = pick.run
-                series_best.setdefault(group.name, {})[name] = files
-    evaluations_csv = out / "evaluations.csv"
-    with evaluations_csv.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(EVALUATION_COLUMNS)
-        for group in groups:
-            for name, runs in sorted(group.series.items()):
-                for rc in runs:
-                    for i, rec in enumerate(rc.counted):
-                        where = (group.task, group.fidelity, name, rc.run.seed, rc.run.id, i + 1)
-                        what = (_csv(rec.reward), int(bool(rec.valid)), _csv(float(rc.curve[i])))
-                        writer.writerow([*where, *what, rec.design_hash])
+        mine = _series_best_files(store, group, out, image) if series_designs else {}
+        if mine:
+            series_best[group.name] = mine
+    _write_evaluations(out / "evaluations.csv", groups)
     summary_csv = out / "summary.csv"
-    with summary_csv.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        at_columns = [f"best_at_{b}_mean" for b in every]
-        writer.writerow(
-            [
-                "task",
-                "fidelity",
-                "series",
-                "seeds",
-                *at_columns,
-                "final_mean",
-                "anytime_evals",
-                "anytime_mean",
-                "evals_to_random_median",
-                "seeds_reaching_random",
-            ]
-        )
-        for row in all_rows:
-            writer.writerow(
-                [row["task"], row["fidelity"], row["series"], row["seeds"]]
-                + [_fmt(float(np.mean(row[f"at_{b}"])), 6) if row.get(f"at_{b}") else "" for b in every]
-                + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
-                + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
-                + _reach_csv(row)
-            )
+    _write_summary(summary_csv, all_rows, every)
     _write_statistics(out, stats, seed)
     if rescore:
-        with (out / "rescore.csv").open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(RESCORE_COLUMNS)
-            for group in groups:
-                for r in rescored.get(group.name, []):
-                    if r.rank != 1:
-                        continue
-                    cells = [_csv(r.recorded), _csv(r.mean), _csv(r.std), len(r.valid), len(r.rewards)]
-                    writer.writerow(
-                        [
-                            group.task,
-                            group.fidelity,
-                            r.run.series,
-                            r.run.seed,
-                            r.run.id,
-                            r.design_hash,
-                            *cells,
-                        ]
-                    )
-        every_item = [r for g in groups for r in rescored.get(g.name, [])]
-        every_item.sort(
-            key=lambda r: (r.run.task, r.run.fidelity, r.run.series, r.run.seed, r.run.id, r.rank)
-        )
-        _write_csv(out / "rescore-episodes.csv", EPISODE_COLUMNS, episode_rows(every_item, nthreads))
-        summary_rows = [row for g in groups for row in again_summary.get(g.name, [])]
-        _write_csv(
-            out / "rescore-summary.csv",
-            RESCORE_SUMMARY_COLUMNS,
-            [[_csv_cell(row.get(c)) for c in RESCORE_SUMMARY_COLUMNS] for row in summary_rows],
-        )
+        _write_rescore_files(out, groups, rescored, again_summary, how.threads)
     markdown = out / "report.md"
     text = _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
     text = _with_statistics(text, groups, stats, seed)
@@ -782,8 +876,8 @@ def build_report(
     markdown.write_text(text)
     tables = {}
     for group in groups:
-        mine = [r for r in all_rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
-        tables[group.name] = curve_table_markdown(mine, columns[group.name]) + head_to_head_markdown(
+        mine_rows = [r for r in all_rows if r["task"] == group.task and r["fidelity"] == group.fidelity]
+        tables[group.name] = curve_table_markdown(mine_rows, columns[group.name]) + head_to_head_markdown(
             duels.get(group.name, [])
         )
     index = write_index(store, out, groups, tables, figures, best_files, warnings, series_best)
