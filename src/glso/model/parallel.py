@@ -32,10 +32,10 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from glso.model.batches import STAT_KEYS, TrainConfig, batch_indices
-from glso.model.batching import TreeInfo, make_batch
+from glso.model.batches import STAT_KEYS, TrainConfig, batch_indices, batch_losses
+from glso.model.batching import TreeInfo
 from glso.model.checkpoint import ModelError
-from glso.model.vae import GraphVAE, VAEConfig, autocast
+from glso.model.vae import GraphVAE, VAEConfig
 
 #: How long a worker waits for rank 0 in a collective before it gives up (a killed trainer).
 TIMEOUT_S = 120.0
@@ -84,16 +84,7 @@ def share_gradient(
     stats = torch.zeros(len(STAT_KEYS))
     if hi > lo:
         eps = step_noise(train_cfg.seed, step, len(idx), model.config.latent)[lo:hi]
-        share = idx[lo:hi]
-        batch = make_batch([trees[i] for i in share])
-        with autocast(train_cfg.bf16):
-            res = model(
-                batch,
-                contacts[torch.from_numpy(share)] if contacts is not None else None,
-                beta=train_cfg.beta_at(step),
-                gamma=train_cfg.gamma,
-                eps=eps,
-            )
+        res = batch_losses(model, trees, contacts, idx[lo:hi], step, train_cfg, eps=eps)
         weight = (hi - lo) / len(idx)
         (res["loss"] * weight).backward()
         stats = torch.tensor([float(res[k].detach()) * weight for k in STAT_KEYS])

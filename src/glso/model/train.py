@@ -33,12 +33,12 @@ from glso.data import store
 from glso.design.robot import BODY_RADIUS
 from glso.errors import GlsoError
 from glso.limits import check_threads
-from glso.model.batches import STAT_KEYS, batch_indices
-from glso.model.batching import TreeInfo, canonical_sibling_order, make_batch, tree_info
+from glso.model.batches import STAT_KEYS, batch_indices, batch_losses
+from glso.model.batching import TreeInfo, canonical_sibling_order, tree_info
 from glso.model.checkpoint import FORMAT, VERSION, read_model_file, save_atomic
 from glso.model.config import ModelError, TrainConfig
 from glso.model.parallel import GradientGroup, step_generator
-from glso.model.vae import GraphVAE, VAEConfig, autocast
+from glso.model.vae import GraphVAE, VAEConfig
 from glso.output import atomic_write
 
 
@@ -183,6 +183,91 @@ def _train_hashes(data: TrainingData, held: np.ndarray) -> torch.Tensor | None:
     return torch.from_numpy(values.view(np.int64))
 
 
+def _check_train_call(
+    data: TrainingData, steps: int | None, minutes: float | None, workers: int, threads: int | None
+) -> None:
+    """Refuse a bad call before anything is read or written; sets torch's threads (``threads``)."""
+    if steps is None and minutes is None:
+        raise ModelError("give steps or minutes (or both)", field=("steps", "minutes"))
+    if steps is not None and steps < 1:
+        raise ModelError(f"steps {steps}: must be at least 1", field="steps")
+    if minutes is not None and not (math.isfinite(minutes) and minutes >= 0):
+        raise ModelError(f"minutes {minutes}: must be a finite number >= 0", field="minutes")
+    if workers < 1:
+        raise ModelError(f"workers: expected at least 1, got {workers}", field="workers")
+    if threads is not None:
+        torch.set_num_threads(check_threads(threads))
+    if data.vocabulary is None:
+        # the model file must carry the vocabulary: load_model refuses one without it (no decoding)
+        raise ModelError(f"{data.path or 'training data'}: no vocabulary (the labels cannot be decoded)")
+
+
+@dataclass
+class _Start:
+    """Where a call of ``train`` starts: its settings, model, checkpoint dictionary and the indices
+    of the training designs (the others are held out)."""
+
+    cfg: TrainConfig
+    model: GraphVAE
+    ckpt: dict[str, Any]
+    train_idx: np.ndarray
+
+
+def _resumed(
+    data: TrainingData, out: Path, ckpt: dict[str, Any], cfg: TrainConfig, mc: VAEConfig, log_path: Path
+) -> _Start:
+    """The run of checkpoint ``ckpt`` (trained with ``cfg`` and ``mc``), continued on ``data``: its
+    weights, its held-out designs, its log cut back to its step."""
+    if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
+        raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
+    model = GraphVAE(mc)
+    model.load_state_dict(ckpt["model"])
+    held = np.asarray(ckpt["holdout"], dtype=np.int64)
+    keep = np.ones(len(data), dtype=bool)
+    keep[held] = False
+    _truncate_log(log_path, int(ckpt["step"]))
+    return _Start(cfg, model, ckpt, np.flatnonzero(keep))
+
+
+def _fresh(data: TrainingData, cfg: TrainConfig, mc: VAEConfig, log_path: Path) -> _Start:
+    """A new run: the architecture fitted to ``data`` (its vocabulary and body labels; no property
+    predictor without contacts or with ``gamma`` 0), weights drawn from ``cfg.seed``, the held-out
+    split, and no log yet."""
+    mc = VAEConfig.from_dict({**mc.to_dict(), "vocab_size": data.vocabulary.size})
+    if not mc.body_labels:
+        mc = VAEConfig.from_dict({**mc.to_dict(), "body_labels": list(data.body_labels)})
+    if data.contacts is None or cfg.gamma == 0.0:
+        mc = VAEConfig.from_dict({**mc.to_dict(), "ppn": False})
+    torch.manual_seed(cfg.seed)
+    model = GraphVAE(mc)
+    train_idx, held = split_holdout(len(data), cfg)
+    ckpt = new_checkpoint(data, model, cfg, held)
+    if log_path.exists():
+        log_path.unlink()
+    return _Start(cfg, model, ckpt, train_idx)
+
+
+def _update(
+    model: GraphVAE,
+    optimizer: torch.optim.Optimizer,
+    trees: list[TreeInfo],
+    contacts: torch.Tensor | None,
+    idx: np.ndarray,
+    step: int,
+    cfg: TrainConfig,
+) -> dict[str, float]:
+    """One update of the batch ``idx`` in this process (``contacts`` None: no property predictor);
+    the batch's losses (``STAT_KEYS``)."""
+    for g in optimizer.param_groups:
+        g["lr"] = cfg.lr_at(step)
+    res = batch_losses(model, trees, contacts, idx, step, cfg, generator=step_generator(cfg.seed, step))
+    optimizer.zero_grad(set_to_none=True)
+    res["loss"].backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
+    optimizer.step()
+    return {k: float(res[k].detach()) for k in STAT_KEYS}
+
+
 def train(
     data: TrainingData,
     out: str | os.PathLike[str],
@@ -212,19 +297,7 @@ def train(
     the caller chose: one that differs from the checkpoint's is refused (``ModelError``). A resumed
     run that is already at ``steps`` is left as it is (``updates`` 0).
     """
-    if steps is None and minutes is None:
-        raise ModelError("give steps or minutes (or both)", field=("steps", "minutes"))
-    if steps is not None and steps < 1:
-        raise ModelError(f"steps {steps}: must be at least 1", field="steps")
-    if minutes is not None and not (math.isfinite(minutes) and minutes >= 0):
-        raise ModelError(f"minutes {minutes}: must be a finite number >= 0", field="minutes")
-    if workers < 1:
-        raise ModelError(f"workers: expected at least 1, got {workers}", field="workers")
-    if threads is not None:
-        torch.set_num_threads(check_threads(threads))
-    if data.vocabulary is None:
-        # the model file must carry the vocabulary: load_model refuses one without it (no decoding)
-        raise ModelError(f"{data.path or 'training data'}: no vocabulary (the labels cannot be decoded)")
+    _check_train_call(data, steps, minutes, workers, threads)
     out = Path(out)
     log_path = Path(log_path) if log_path is not None else out.with_name(out.name + ".metrics.jsonl")
     if resume and not out.exists():
@@ -237,30 +310,10 @@ def train(
         _check_resumable(out, trained_cfg, trained_mc, cfg, model_config, given)
         if steps is not None and int(ckpt.get("step", 0)) >= steps:
             return {**ckpt, "updates": 0}
-        if ckpt.get("data", {}).get("fingerprint") != data.fingerprint:
-            raise ModelError(f"{out}: cannot resume: the checkpoint was trained on other data")
-        cfg = trained_cfg
-        model = GraphVAE(trained_mc)
-        model.load_state_dict(ckpt["model"])
-        held = np.asarray(ckpt["holdout"], dtype=np.int64)
-        keep = np.ones(len(data), dtype=bool)
-        keep[held] = False
-        train_idx = np.flatnonzero(keep)
-        _truncate_log(log_path, int(ckpt["step"]))
+        start = _resumed(data, out, ckpt, trained_cfg, trained_mc, log_path)
     else:
-        cfg = cfg or TrainConfig()
-        mc = model_config or VAEConfig()
-        mc = VAEConfig.from_dict({**mc.to_dict(), "vocab_size": data.vocabulary.size})
-        if not mc.body_labels:
-            mc = VAEConfig.from_dict({**mc.to_dict(), "body_labels": list(data.body_labels)})
-        if data.contacts is None or cfg.gamma == 0.0:
-            mc = VAEConfig.from_dict({**mc.to_dict(), "ppn": False})
-        torch.manual_seed(cfg.seed)
-        model = GraphVAE(mc)
-        train_idx, held = split_holdout(len(data), cfg)
-        ckpt = new_checkpoint(data, model, cfg, held)
-        if log_path.exists():
-            log_path.unlink()
+        start = _fresh(data, cfg or TrainConfig(), model_config or VAEConfig(), log_path)
+    cfg, model, ckpt, train_idx = start.cfg, start.model, start.ckpt, start.train_idx
     if len(train_idx) == 0:
         raise ModelError("no training designs (the data set is empty)")
     trees = training_trees(data, cfg.sibling_order)
@@ -274,7 +327,8 @@ def train(
     first_step = step
     elapsed0 = float(ckpt["elapsed_s"])
     contacts = torch.from_numpy(data.contacts) if data.contacts is not None else None
-    use_ppn = model.predictor is not None and contacts is not None
+    if model.predictor is None:
+        contacts = None  # no property predictor: the contacts are not trained on
 
     def save() -> None:
         if not all(bool(torch.isfinite(p).all()) for p in model.parameters()):
@@ -302,9 +356,7 @@ def train(
     more = another(step)
     try:
         if more and workers > 1:
-            group = GradientGroup(
-                workers, model, optimizer, step, trees, contacts if use_ppn else None, train_idx, cfg
-            )
+            group = GradientGroup(workers, model, optimizer, step, trees, contacts, train_idx, cfg)
         with bar as pb:
             task = pb.add_task("training", total=None if steps is None else steps, completed=step)
             while more:
@@ -314,23 +366,7 @@ def train(
                 if group is not None:
                     stats = group.update(step, idx, more)
                 else:
-                    for g in optimizer.param_groups:
-                        g["lr"] = cfg.lr_at(step)
-                    batch = make_batch([trees[i] for i in idx])
-                    gen = step_generator(cfg.seed, step)
-                    with autocast(cfg.bf16):
-                        res = model(
-                            batch,
-                            contacts[torch.from_numpy(idx)] if use_ppn else None,
-                            beta=beta,
-                            gamma=cfg.gamma,
-                            generator=gen,
-                        )
-                    optimizer.zero_grad(set_to_none=True)
-                    res["loss"].backward()
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.clip)
-                    optimizer.step()
-                    stats = {k: float(res[k].detach()) for k in STAT_KEYS}
+                    stats = _update(model, optimizer, trees, contacts, idx, step, cfg)
                 if not math.isfinite(stats["loss"]):
                     # The update is done and the weights may now be NaN: stop without writing them.
                     # The checkpoint at ``out`` (if any) stays the last one written, finite.
@@ -349,10 +385,7 @@ def train(
                         "lr": cfg.lr_at(step - 1),
                         "designs_per_s": round(designs / max(1e-9, now - t_log), 2),
                     }
-                    with log_path.open("a") as f:
-                        f.write(json.dumps(row) + "\n")
-                    if on_log is not None:
-                        on_log(row)
+                    _write_log_row(log_path, row, on_log)
                     ckpt["last"] = row
                     meter = Meter()
                     designs = 0
@@ -372,6 +405,16 @@ def train(
             group.close(graceful=finished)
     save()
     return {**ckpt, "updates": step - first_step}
+
+
+def _write_log_row(
+    log_path: Path, row: dict[str, Any], on_log: Callable[[dict[str, Any]], None] | None
+) -> None:
+    """Append a metrics row to the training log (JSON lines) and hand it to ``on_log``."""
+    with log_path.open("a") as f:
+        f.write(json.dumps(row) + "\n")
+    if on_log is not None:
+        on_log(row)
 
 
 #: The settings a resumed run keeps from its checkpoint (TrainConfig fields; VAEConfig's below).
