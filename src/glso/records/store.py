@@ -169,41 +169,30 @@ class _Cursor(sqlite3.Cursor):
         damaged = isinstance(exc, UnicodeDecodeError) or _is_damage(exc)  # type: ignore[arg-type]
         return _damaged(self.connection.glso_path, exc) if damaged else exc
 
-    def execute(self, *args: Any) -> _Cursor:
+    def _guarded(self, call: Callable[..., Any], *args: Any) -> Any:
+        """``call(*args)``, a damaged file's error raised as ``StoreError`` (``_fail``)."""
         try:
-            return super().execute(*args)
+            return call(*args)
         except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise self._fail(exc) from None
+
+    def execute(self, *args: Any) -> _Cursor:
+        return self._guarded(super().execute, *args)
 
     def executemany(self, *args: Any) -> _Cursor:
-        try:
-            return super().executemany(*args)
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            raise self._fail(exc) from None
+        return self._guarded(super().executemany, *args)
 
     def fetchone(self) -> Any:
-        try:
-            return super().fetchone()
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            raise self._fail(exc) from None
+        return self._guarded(super().fetchone)
 
     def fetchmany(self, *args: Any) -> list[Any]:
-        try:
-            return super().fetchmany(*args)
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            raise self._fail(exc) from None
+        return self._guarded(super().fetchmany, *args)
 
     def fetchall(self) -> list[Any]:
-        try:
-            return super().fetchall()
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            raise self._fail(exc) from None
+        return self._guarded(super().fetchall)
 
     def __next__(self) -> Any:
-        try:
-            return super().__next__()
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            raise self._fail(exc) from None
+        return self._guarded(super().__next__)
 
 
 class _Connection(sqlite3.Connection):
