@@ -1,4 +1,4 @@
-"""Shared helpers of the search tests: a projection decoder and a cheap evaluator, and fast GP settings."""
+"""Shared helpers of the search tests: a projection decoder, cheap evaluators, and fast GP settings."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from glso.design.canonical import design_hash
+from glso.design.robot import build_robot
 from glso.grammar.derive import random_derivation
 
 FAST = {"n_warmup": 300, "n_starts": 2, "gp_restarts": 1}
@@ -50,3 +51,13 @@ class FakeEvaluator:
         return SimpleNamespace(
             reward=4.0 + (v % 101) / 101, valid=True, reason=None, physics_steps=5, inputs=None
         )
+
+
+def size_evaluator(graph, task, fidelity, seed, threads, policy):
+    """A cheap deterministic stand-in for MPPI: bigger designs score more; every 7th size blows up."""
+    robot = build_robot(graph)
+    valid = len(robot.links) % 7 != 0
+    reward = robot.n_dofs * 0.1 + len(robot.links) * 0.01 if valid else None
+    return SimpleNamespace(
+        reward=reward, valid=valid, reason=None if valid else "unstable", physics_steps=1, inputs=None
+    )

@@ -4,7 +4,6 @@ surrogate ensemble, and end-to-end runs at smoke fidelity with exact resume."""
 from __future__ import annotations
 
 import random
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -29,18 +28,10 @@ from glso.search.ga import (
 )
 from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
+from tests.search.conftest import size_evaluator
 
 GRAMMAR = load_grammar(None)
 VOCAB = vocabulary_for_grammar(GRAMMAR)
-
-
-def fake_evaluator(graph, task, fidelity, seed, threads, policy):
-    robot = build_robot(graph)
-    valid = len(robot.links) % 7 != 0
-    reward = robot.n_dofs * 0.1 + len(robot.links) * 0.01 if valid else None
-    return SimpleNamespace(
-        reward=reward, valid=valid, reason=None if valid else "unstable", physics_steps=1, inputs=None
-    )
 
 
 def grammar_tree(seed: int) -> Tree:
@@ -127,10 +118,10 @@ def test_ga_end_to_end_smoke(tmp_path):
 def test_ga_resume_replays_the_same_run(tmp_path):
     options = {"pop_size": 8, "n_children": 4, "n_candidates": 40}
     config = RunConfig("ga", "flat", 30, seed=2, fidelity="smoke", threads=1, options=options)
-    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=fake_evaluator).run()
+    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=size_evaluator).run()
     store = Store(tmp_path / "b.sqlite")
-    Runner(store, config, evaluator=fake_evaluator).run(max_new=13)
-    resumed = Runner(store, config, evaluator=fake_evaluator).run()
+    Runner(store, config, evaluator=size_evaluator).run(max_new=13)
+    resumed = Runner(store, config, evaluator=size_evaluator).run()
     assert [r.design_hash for r in resumed.records] == [r.design_hash for r in whole.records]
     last = whole.records[-1].info
     assert last["generation"] >= 3 and "discarded_self_collision" in last

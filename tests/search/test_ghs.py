@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import random
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -27,17 +26,9 @@ from glso.search.ghs_net import (
 )
 from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
+from tests.search.conftest import size_evaluator
 
 GRAMMAR = load_grammar(None)
-
-
-def fake_evaluator(graph, task, fidelity, seed, threads, policy):
-    robot = build_robot(graph)
-    valid = len(robot.links) % 7 != 0
-    reward = robot.n_dofs * 0.1 + len(robot.links) * 0.01 if valid else None
-    return SimpleNamespace(
-        reward=reward, valid=valid, reason=None if valid else "unstable", physics_steps=1, inputs=None
-    )
 
 
 def test_41_features_for_the_default_grammar():
@@ -138,9 +129,9 @@ def test_ghs_end_to_end_smoke(tmp_path):
 def test_ghs_resume_replays_the_same_run(tmp_path):
     options = {"num_iterations": 40, "num_samples": 4, "opt_iter": 5}
     config = RunConfig("ghs", "flat", 10, seed=1, fidelity="smoke", threads=1, options=options)
-    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=fake_evaluator).run()
+    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=size_evaluator).run()
     store = Store(tmp_path / "b.sqlite")
-    Runner(store, config, evaluator=fake_evaluator).run(max_new=5)
-    resumed = Runner(store, config, evaluator=fake_evaluator).run()
+    Runner(store, config, evaluator=size_evaluator).run(max_new=5)
+    resumed = Runner(store, config, evaluator=size_evaluator).run()
     assert [r.design_hash for r in resumed.records] == [r.design_hash for r in whole.records]
     assert [r.info["predicted"] for r in resumed.records] == [r.info["predicted"] for r in whole.records]

@@ -10,22 +10,12 @@ from types import SimpleNamespace
 import pytest
 
 from glso.control.task import get_task
-from glso.design.robot import build_robot
 from glso.records.store import Store
 from glso.search.base import SearchContext, SearchError
 from glso.search.mcts import MCTSSearcher, Node, Step, TreeSearch
 from glso.search.registry import get_method
 from glso.search.runner import RunConfig, Runner
-
-
-def fake_evaluator(graph, task, fidelity, seed, threads, policy):
-    """A cheap deterministic stand-in for MPPI: bigger designs score more; every 7th size blows up."""
-    robot = build_robot(graph)
-    valid = len(robot.links) % 7 != 0
-    reward = robot.n_dofs * 0.1 + len(robot.links) * 0.01 if valid else None
-    return SimpleNamespace(
-        reward=reward, valid=valid, reason=None if valid else "unstable", physics_steps=1, inputs=None
-    )
+from tests.search.conftest import size_evaluator
 
 
 def test_backpropagation_and_amaf_on_a_hand_built_tree(grammar):
@@ -137,10 +127,10 @@ def test_mcts_end_to_end_smoke(tmp_path):
 
 def test_mcts_resume_replays_the_same_run(tmp_path):
     config = RunConfig("mcts", "flat", 40, seed=3, fidelity="smoke", threads=1)
-    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=fake_evaluator).run()
+    whole = Runner(Store(tmp_path / "a.sqlite"), config, evaluator=size_evaluator).run()
     store = Store(tmp_path / "b.sqlite")
-    Runner(store, config, evaluator=fake_evaluator).run(max_new=17)
-    resumed = Runner(store, config, evaluator=fake_evaluator).run()
+    Runner(store, config, evaluator=size_evaluator).run(max_new=17)
+    resumed = Runner(store, config, evaluator=size_evaluator).run()
     assert resumed.resumed_from == 17
     assert [r.design_hash for r in resumed.records] == [r.design_hash for r in whole.records]
     assert any(not r.valid for r in whole.records)  # invalid designs were resampled, not counted
