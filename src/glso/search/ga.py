@@ -393,9 +393,6 @@ class GASearcher(ReplaySearcher):
 
     def tell(self, record: Record) -> None:
         pending = self._recall(record)
-        super().tell(record)
-        if pending is None:
-            raise SearchError("ga: tell() without a matching ask()")
         self.seen.add(record.design_hash)
         result = record_result(record)
         if result is None:

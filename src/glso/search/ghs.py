@@ -256,9 +256,6 @@ class GHSSearcher(ReplaySearcher):
     def tell(self, record: Record) -> None:
         step = self.n_told
         drawn = self._recall(record)
-        super().tell(record)
-        if drawn is None:
-            raise SearchError("ghs: tell() without a matching ask()")
         self._evaluated.add(record.design_hash)
         result = record_result(record)
         reward = self.o.invalid_reward if result is None else result

@@ -112,8 +112,13 @@ class ReplaySearcher(Searcher):
         self._proposals[self.n_asked] = proposal
 
     def _recall(self, record: Record) -> Any:
-        """The bookkeeping of the ask that proposed ``record`` (None when there was none)."""
-        return self._proposals.pop(ask_index(record), None)
+        """The bookkeeping of the ask that proposed ``record``, which is then told to ``Searcher``; a
+        record that no ask proposed is refused."""
+        proposal = self._proposals.pop(ask_index(record), None)
+        super().tell(record)
+        if proposal is None:
+            raise SearchError(f"{self.context.method}: tell() without a matching ask()")
+        return proposal
 
 
 def record_result(record: Record) -> float | None:
@@ -385,9 +390,6 @@ class MCTSSearcher(ReplaySearcher):
 
     def tell(self, record: Record) -> None:
         proposed = self._recall(record)
-        super().tell(record)
-        if proposed is None:
-            raise SearchError("mcts: tell() without a matching ask()")
         keys, rules = proposed
         result = record_result(record)
         if result is None:
