@@ -96,6 +96,15 @@ def test_selection_expands_one_node_per_iteration(grammar):
     assert root.visit_count == 6 and root.result_max == 5.0
 
 
+@pytest.mark.parametrize("method", ["mcts", "ga", "ghs"])
+def test_a_record_without_its_ask_is_refused(grammar, method):
+    searcher = get_method(method).build(SearchContext(method, get_task("flat"), 0, 10, grammar, {}))
+    record = SimpleNamespace(valid=True, reward=1.0, reason=None, design_hash="h", step=0, info={})
+    with pytest.raises(SearchError, match=f"^{method}: tell\\(\\) without a matching ask\\(\\)$"):
+        searcher.tell(record)  # type: ignore[arg-type]
+    assert searcher.n_told == 1  # told to the base searcher before it was refused, as before
+
+
 def test_blocked_leaf_after_max_tries(grammar):
     ctx = SearchContext("mcts", get_task("flat"), 0, 10, grammar, {"max_tries": 3})
     searcher = MCTSSearcher(ctx)
