@@ -1,6 +1,7 @@
 """The compact random walk equals the reference walk: same rules, same graph, same random numbers.
 
-And a collection made with it is byte-identical to one made with the reference walk, for RoboGrammar's
+And a collection made with it is byte-identical to one made through the reference paths (this walk, and the
+settle model built as an ElementTree), for RoboGrammar's
 grammar, with one or two workers (in process and as processes), and in random-topology mode.
 """
 
@@ -15,6 +16,7 @@ from hypothesis import strategies as st
 
 from glso.data import collect as collect_module
 from glso.data.collect import CollectSpec, collect
+from glso.data.contacts import RestSim
 from glso.grammar.derive import random_derivation, random_walk, random_walk_reference
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import EdgeAttrs, JointType, NodeAttrs, Shape
@@ -183,7 +185,12 @@ def test_grammars_with_other_patterns_use_the_reference():
 
 
 def _reference_collection(path, spec: CollectSpec) -> bytes:
-    with mock.patch.object(collect_module, "random_walk", random_walk_reference):
+    """The collection through the reference paths: the walk on ``Graph`` objects and the settle model
+    built as an ElementTree."""
+    with (
+        mock.patch.object(collect_module, "random_walk", random_walk_reference),
+        mock.patch.object(RestSim, "model_xml", RestSim.model_xml_tree),
+    ):
         collect(path, spec, chunk_size=2, in_process=True)
     return path.read_bytes()
 

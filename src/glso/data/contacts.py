@@ -34,11 +34,13 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
+from glso.data.model_text import LeanModelText
 from glso.design.mjcf import (
     PLACEMENT_QUAT,
     SECTIONS,
     MjcfDocument,
     MotorModel,
+    RobotParts,
     add_robot,
     allowed_collision_pairs,
     compile_xml,
@@ -249,17 +251,47 @@ class RestSim:
         # collected before version 2 stay reproducible; the robot starts at rest with zero targets.
         self.motor = MotorModel.v1(timestep=self.config.timestep)
         self.presim_timestep = SimOptions().timestep  # presimulate's own step
+        self._terrain_names: tuple[str, ...] | None = None  # the terrain's geoms (robot-independent)
+        self._text = LeanModelText(self.motor, self._frame, _compact_xml)
 
     def model_xml(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
-        """Lean MJCF (no scenery): robot with root COM at the origin, facing +x, on the terrain."""
+        """Lean MJCF (no scenery): robot with root COM at the origin, facing +x, on the terrain.
+
+        Written by ``glso.data.model_text`` where it covers the robot (grammar designs), else through
+        the ElementTree (``model_xml_tree``); both give the same text."""
+        written = self._text.text(robot)
+        if written is None:
+            return self.model_xml_tree(robot)
+        if self._terrain_names is None:
+            self.model_xml_tree(robot)
+        return written[0], written[1], self._terrain_names  # type: ignore[return-value]
+
+    def model_xml_tree(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+        """``model_xml`` built as an ElementTree (the reference ``glso.data.model_text`` is tested
+        against)."""
+        doc = self._frame_document()
+        parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
+        terrain_geoms = self._add_terrain(doc, parts)
+        return _compact_xml(doc), parts.geoms, terrain_geoms
+
+    def _frame_document(self) -> MjcfDocument:
         doc = new_robot_document("collect", self.motor)
         self.options.apply(doc.section("option"))
         ET.SubElement(doc.section("asset"), "material", name=TERRAIN_MATERIAL)
-        parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
+        return doc
+
+    def _add_terrain(self, doc: MjcfDocument, parts: RobotParts) -> tuple[str, ...]:
         # Keep the floor a box: the presimulation step below moves the terrain out of reach through
         # geom_pos, which MuJoCo ignores for world planes at run time.
-        terrain_geoms = add_terrain(doc, self.terrain, parts, floor_planes=False)
-        return _compact_xml(doc), parts.geoms, tuple(terrain_geoms)
+        names = tuple(add_terrain(doc, self.terrain, parts, floor_planes=False))
+        self._terrain_names = names
+        return names
+
+    def _frame(self, parts: RobotParts) -> MjcfDocument:
+        """The model's document without the robot (``LeanModelText``'s frame)."""
+        doc = self._frame_document()
+        self._add_terrain(doc, parts)
+        return doc
 
     def evaluate(self, robot: Robot) -> RestResult:
         cfg = self.config
