@@ -1,15 +1,19 @@
-"""The rest-settle model's text written directly (``glso.data.model_text``) is the ElementTree path's."""
+"""The settle's shortcuts change nothing: the model text written directly (``glso.data.model_text``) is
+the ElementTree path's, and the pre-check's shared zero-pose frames are the per-design ones."""
 
 from __future__ import annotations
 
 import random
 from dataclasses import replace
+from unittest import mock
 
+import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from glso.data import contacts
 from glso.data.contacts import ContactConfig, RestSim
-from glso.design.mjcf import MotorModel
+from glso.design.mjcf import MotorModel, allowed_collision_pairs, quat_conj, quat_to_mat
 from glso.design.robot import Robot, build_robot
 from glso.grammar.derive import random_walk
 from glso.grammar.graph import ControlMode
@@ -65,3 +69,30 @@ def test_uncovered_robots_take_the_element_tree_path():
     sim._text.motor = sim.motor
     assert sim._text.text(robot) is None
     assert sim.model_xml(robot) == sim.model_xml_tree(robot)
+
+
+def _zero_pose_direct(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The zero pose computed link by link, nothing shared between designs (the oracle)."""
+    n = len(robot.links)
+    rot, pos = np.empty((n, 3, 3)), np.empty((n, 3))
+    rot[0], pos[0] = np.eye(3), 0.0
+    for i in range(1, n):
+        link, parent = robot.links[i], robot.links[robot.links[i].parent]
+        rot[i] = rot[link.parent] @ quat_to_mat(quat_conj(link.joint_rot))
+        pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
+    lengths = np.array([link.length for link in robot.links])
+    return pos, pos + rot[:, :, 0] * lengths[:, None]
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), limit=st.sampled_from([3, 200_000]))
+def test_the_shared_zero_pose_and_pairs_are_the_direct_ones(seed, limit):
+    """``zero_pose_segments`` shares link-chain frames between designs (up to a cache limit) and the
+    pre-check selects its pairs in one vectorised pass: the same bits and pairs as computed alone."""
+    with mock.patch.object(contacts, "_CHAIN_LIMIT", limit):
+        for robot in _robots(_DEFAULT, seed, 25):
+            start, end = contacts.zero_pose_segments(robot)
+            direct = _zero_pose_direct(robot)
+            assert start.tobytes() == direct[0].tobytes() and end.tobytes() == direct[1].tobytes()
+            i, j = contacts._collision_pairs(robot)
+            assert list(zip(i.tolist(), j.tolist(), strict=True)) == allowed_collision_pairs(robot)

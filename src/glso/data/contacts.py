@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 
@@ -42,11 +43,11 @@ from glso.design.mjcf import (
     MotorModel,
     RobotParts,
     add_robot,
-    allowed_collision_pairs,
     compile_xml,
     new_robot_document,
     quat_conj,
     quat_to_mat,
+    rigid_clusters,
 )
 from glso.design.robot import Robot
 from glso.grammar.graph import Shape
@@ -115,28 +116,55 @@ class RestResult:
 
 #: quat_to_mat(quat_conj(joint_rot)) by the joint rotation's repr (read-only arrays).
 _JOINT_MATS: dict[str, np.ndarray] = {}
+#: Zero-pose frames of link chains, shared between designs: a chain is its parent chain, the joint
+#: rotation and the joint's offset along the parent (the exact bits of the four rotation components,
+#: the offset and the parent's length), and its frame is (rotation, origin) in the root frame, computed
+#: once with the same arithmetic as for a single design. Chain 0 is the root.
+_CHAINS: dict[tuple[int, bytes], int] = {}
+_CHAIN_FRAMES: list[tuple[np.ndarray, np.ndarray]] = [(np.eye(3), np.zeros(3))]
+_CHAIN_LIMIT = 200_000
+_CHAIN_KEY = struct.Struct("<6d")
+
+
+def _joint_mat(rot: tuple[float, float, float, float]) -> np.ndarray:
+    key = repr(rot)  # repr keeps the sign of zeros apart
+    joint = _JOINT_MATS.get(key)
+    if joint is None:
+        joint = quat_to_mat(quat_conj(rot))
+        joint.flags.writeable = False
+        if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
+            _JOINT_MATS[key] = joint
+    return joint
 
 
 def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points (n, 3) of every link's axis in the root frame, all joints at 0."""
-    n = len(robot.links)
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    rot[0] = np.eye(3)
-    pos[0] = 0.0
+    links = robot.links
+    n = len(links)
+    chains = [0] * n
+    frames = [_CHAIN_FRAMES[0]] * n
     for i in range(1, n):
-        link = robot.links[i]
-        parent = robot.links[link.parent]
-        key = repr(link.joint_rot)  # repr keeps the sign of zeros apart
-        joint = _JOINT_MATS.get(key)
-        if joint is None:
-            joint = quat_to_mat(quat_conj(link.joint_rot))
-            joint.flags.writeable = False
-            if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
-                _JOINT_MATS[key] = joint
-        rot[i] = rot[link.parent] @ joint
-        pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
-    lengths = np.array([link.length for link in robot.links])
+        link = links[i]
+        parent = links[link.parent]
+        up = chains[link.parent]
+        key = (up, _CHAIN_KEY.pack(*link.joint_rot, link.joint_pos, parent.length))
+        chain = _CHAINS.get(key) if up >= 0 else None
+        if chain is None:
+            rot_p, pos_p = frames[link.parent]
+            offset = link.joint_pos * parent.length
+            frame = (rot_p @ _joint_mat(link.joint_rot), pos_p + rot_p[:, 0] * offset)
+            frames[i] = frame
+            if up >= 0 and len(_CHAIN_FRAMES) < _CHAIN_LIMIT:
+                chain = _CHAINS[key] = len(_CHAIN_FRAMES)
+                _CHAIN_FRAMES.append(frame)
+            else:
+                chain = -1  # not cached: its descendants are computed, not looked up
+        else:
+            frames[i] = _CHAIN_FRAMES[chain]
+        chains[i] = chain
+    rot = np.array([f[0] for f in frames])
+    pos = np.array([f[1] for f in frames])
+    lengths = np.array([link.length for link in links])
     return pos, pos + rot[:, :, 0] * lengths[:, None]
 
 
@@ -161,6 +189,26 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
 
+#: (j, i) of every link pair i < j, ordered by j then i, by link count (``np.tril_indices``).
+_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _collision_pairs(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """``glso.design.mjcf.allowed_collision_pairs`` as index arrays (i, j), the same pairs in the same
+    order, selected in one vectorised pass."""
+    n = len(robot.links)
+    lower = _LOWER.get(n)
+    if lower is None:
+        lower = np.tril_indices(n, -1)
+        if len(_LOWER) < 10_000:
+            _LOWER[n] = lower
+    jj, ii = lower
+    cluster = np.array(rigid_clusters(robot))
+    parent = np.array([link.parent for link in robot.links])
+    keep = (cluster[ii] != cluster[jj]) & (parent[jj] != ii)
+    return ii[keep], jj[keep]
+
+
 def clearly_self_colliding(robot: Robot, margin: float = PRECHECK_MARGIN) -> bool:
     """True when two links that may collide interpenetrate by more than ``margin`` in the zero pose.
 
@@ -168,12 +216,10 @@ def clearly_self_colliding(robot: Robot, margin: float = PRECHECK_MARGIN) -> boo
     """
     if any(link.shape is not Shape.CAPSULE for link in robot.links):
         return False
-    pairs = allowed_collision_pairs(robot)
-    if not pairs:
+    i, j = _collision_pairs(robot)
+    if not len(i):
         return False
     start, end = zero_pose_segments(robot)
-    idx = np.array(pairs)
-    i, j = idx[:, 0], idx[:, 1]
     radii = np.array([link.radius for link in robot.links])
     dist = segment_distances(start[i], end[i], start[j], end[j])
     return bool(np.any(dist < radii[i] + radii[j] - margin))
