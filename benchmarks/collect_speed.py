@@ -12,8 +12,9 @@ reports process CPU time per accepted design in two halves:
 
 * derivation: random walks with the terminal and size filters, then building, encoding and hashing
   the designs that reach the physics (the part the walk implementation changes);
-* physics: ``RestSim.evaluate``, split into MuJoCo itself (XML compile, ``MjData``, steps; the
-  floor no Python change removes) and its Python (closed-form pre-check, MJCF text, contact read-out).
+* physics: ``RestSim.evaluate``, split into MuJoCo itself (XML parse and compile, ``MjData``, steps
+  and name look-ups: the floor no Python change removes) and its Python (closed-form pre-check, MJCF
+  text, contact read-out).
 
 Rates are accepted designs per CPU-second of one core; two workers on two free cores give twice that
 (collections scale linearly with ``--workers``), which ``--collect`` measures as wall time. Process
@@ -78,12 +79,14 @@ class _Clock:
 
 
 class _TimedMujoco:
-    """The ``mujoco`` module as ``glso.data.contacts`` sees it, with its calls timed as MuJoCo."""
+    """The ``mujoco`` module as ``glso.data.contacts`` sees it, with its calls timed as MuJoCo
+    (``MjData`` on its own, the rest as steps)."""
 
     def __init__(self, module: Any, clock: _Clock) -> None:
         self._module = module
         for name in ("MjData", "mj_step", "mj_forward", "mj_resetData", "mj_name2id"):
-            setattr(self, name, clock.wrap("mujoco", getattr(module, name)))
+            key = "mujoco data" if name == "MjData" else "mujoco steps"
+            setattr(self, name, clock.wrap(key, getattr(module, name)))
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._module, name)
@@ -109,7 +112,7 @@ def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, li
     clock = _Clock()
     saved = contacts.mujoco, contacts.compile_xml, contacts.clearly_self_colliding
     contacts.mujoco = _TimedMujoco(mujoco, clock)  # type: ignore[assignment]
-    contacts.compile_xml = clock.wrap("mujoco", contacts.compile_xml)
+    contacts.compile_xml = clock.wrap("mujoco compile", contacts.compile_xml)
     contacts.clearly_self_colliding = clock.wrap("precheck", contacts.clearly_self_colliding)
     sim.model_xml = clock.wrap("xml", sim.model_xml)  # type: ignore[method-assign]
     rng = random.Random(seed)
@@ -142,7 +145,8 @@ def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, li
     finally:
         contacts.mujoco, contacts.compile_xml, contacts.clearly_self_colliding = saved
     s = clock.seconds
-    s["physics python"] = s["evaluate"] - s.get("mujoco", 0.0)
+    s["mujoco"] = sum(s.get(f"mujoco {k}", 0.0) for k in ("compile", "data", "steps"))
+    s["physics python"] = s["evaluate"] - s["mujoco"]
     return s, walks, accepted
 
 
@@ -164,7 +168,9 @@ def bench_split(n: int, seed: int) -> None:
             f"load {load_before:.1f}-{load():.1f}\n"
             f"    derivation {ms['derivation']:6.2f} CPU-ms/design = walks {ms['walk']:.2f} "
             f"({per_walk:.0f} us each) + build/encode/hash {ms['build']:.2f}\n"
-            f"    physics    {ms['evaluate']:6.2f} CPU-ms/design = MuJoCo {ms['mujoco']:.2f} + Python "
+            f"    physics    {ms['evaluate']:6.2f} CPU-ms/design = MuJoCo {ms['mujoco']:.2f} (XML parse + "
+            f"compile {ms.get('mujoco compile', 0.0):.2f}, MjData {ms.get('mujoco data', 0.0):.2f}, "
+            f"steps and lookups {ms.get('mujoco steps', 0.0):.2f}) + Python "
             f"{ms['physics python']:.2f} (pre-check {ms.get('precheck', 0.0):.2f}, "
             f"MJCF text {ms.get('xml', 0.0):.2f}, rest {ms['python rest']:.2f})\n"
             f"    total      {total:6.2f} CPU-ms/design = {1e3 / total:5.1f} accepted/s per core, "
@@ -174,9 +180,11 @@ def bench_split(n: int, seed: int) -> None:
         raise SystemExit("the two walks accepted different designs: the compact walk is not exact")
     new, old = rows["compact walk"], rows["reference walk"]
     print(
-        f"  floors (two cores): MuJoCo alone {2e3 / new['mujoco']:.0f}/s, the physics half with its "
-        f"Python {2e3 / new['evaluate']:.0f}/s; derivation {old['derivation'] / new['derivation']:.2f}x "
-        f"faster ({old['derivation']:.1f} -> {new['derivation']:.1f} CPU-ms/design)"
+        f"  the two halves on two cores (compact walk): derivation alone {2e3 / new['derivation']:.0f}/s, "
+        f"physics alone {2e3 / new['evaluate']:.0f}/s, against MuJoCo's floor {2e3 / new['mujoco']:.0f}/s "
+        f"(MuJoCo's calls alone); the goal, 100/s, is 20 CPU-ms per design in all. Derivation "
+        f"{old['derivation'] / new['derivation']:.2f}x faster than the reference walk "
+        f"({old['derivation']:.1f} -> {new['derivation']:.1f} CPU-ms/design)"
     )
 
 

@@ -56,6 +56,8 @@ from glso.sim.terrain import Terrain, make_terrain
 
 #: Designs penetrating by more than this (m) in the zero pose are rejected without simulation.
 PRECHECK_MARGIN = 1e-6
+#: MuJoCo's capsule geom type as a plain integer (an array compared with the enum object is ~5x slower).
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 #: How far the terrain is moved away for the presimulation step (m).
 _AWAY = 1000.0
 #: GLSO settles for 10 Bullet steps of 1/24 s.
@@ -433,7 +435,7 @@ def _front_and_bottom(
 ) -> tuple[float, float]:
     """The robot's bounding box's largest x and smallest z: ``glso.sim.model.geom_aabb`` over the
     link geoms, in one vectorised pass when they are all capsules (the same arithmetic per geom)."""
-    if np.all(model.geom_type[link_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE):
+    if np.all(model.geom_type[link_geoms] == _CAPSULE):
         centre = data.geom_xpos[link_geoms]
         axis = data.geom_xmat[link_geoms][:, 2::3]  # column 2 of each row-major 3x3 matrix
         size = model.geom_size[link_geoms]
