@@ -45,6 +45,7 @@ _ROOT_QUAT = fmt(*PLACEMENT_QUAT)
 #: collider friction, colour 3, parent length) and of a motor's (kp, kd, torque).
 _BODY_FLOATS = struct.Struct("<16d")
 _MOTOR_FLOATS = struct.Struct("<3d")
+_FRICTION = struct.Struct("<d")
 #: Bound on each fragment cache (a grammar has a handful of link kinds; this only guards memory).
 _CACHE_LIMIT = 10_000
 
@@ -66,7 +67,7 @@ class LeanModelText:
         self.motor = motor
         self._frame = frame
         self._serialise = serialise  # the ElementTree path's serialiser (``contacts._compact_xml``)
-        self._frames: dict[float, tuple[str, str]] = {}
+        self._frames: dict[bytes, tuple[str, str]] = {}  # by the friction's bits
         self._bodies: dict[tuple, tuple[str, str]] = {}
         self._motors: dict[tuple, str] = {}
 
@@ -81,7 +82,7 @@ class LeanModelText:
         for link in links:
             if link.friction != friction:
                 return None  # explicit contact pairs: left to the ElementTree path
-        head_tail = self._frames.get(friction)
+        head_tail = self._frames.get(_FRICTION.pack(friction))
         if head_tail is None:
             head_tail = self._frame_text(friction, len(links))
             if head_tail is None:
@@ -158,7 +159,7 @@ class LeanModelText:
         head, tail = text.split(f"<{_MARKER} />")
         entry = (head, tail[: -len("</mujoco>")])
         if len(self._frames) < _CACHE_LIMIT:
-            self._frames[friction] = entry
+            self._frames[_FRICTION.pack(friction)] = entry
         return entry
 
     def _body(self, link: Link, parent_length: float, ff: float) -> tuple[str, str]:
