@@ -1,8 +1,8 @@
 """The compact random walk equals the reference walk: same rules, same graph, same random numbers.
 
-And a collection made with it is byte-identical to one made through the reference paths (this walk, and the
-settle model built as an ElementTree), for RoboGrammar's
-grammar, with one or two workers (in process and as processes), and in random-topology mode.
+And a collection made with it is byte-identical to one made through the reference paths (the walk on
+``Graph`` objects and the settle model built as an ElementTree), for RoboGrammar's grammar, with one
+or two workers (in process and as processes), and in random-topology mode.
 """
 
 from __future__ import annotations
