@@ -28,23 +28,26 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
 
+from glso.data.model_text import LeanModelText
 from glso.design.mjcf import (
     PLACEMENT_QUAT,
     SECTIONS,
     MjcfDocument,
     MotorModel,
+    RobotParts,
     add_robot,
-    allowed_collision_pairs,
     compile_xml,
     new_robot_document,
     quat_conj,
     quat_to_mat,
+    rigid_clusters,
 )
 from glso.design.robot import Robot
 from glso.grammar.graph import Shape
@@ -53,6 +56,8 @@ from glso.sim.terrain import Terrain, make_terrain
 
 #: Designs penetrating by more than this (m) in the zero pose are rejected without simulation.
 PRECHECK_MARGIN = 1e-6
+#: MuJoCo's capsule geom type as a plain integer (an array compared with the enum object is ~5x slower).
+_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 #: How far the terrain is moved away for the presimulation step (m).
 _AWAY = 1000.0
 #: GLSO settles for 10 Bullet steps of 1/24 s.
@@ -113,28 +118,55 @@ class RestResult:
 
 #: quat_to_mat(quat_conj(joint_rot)) by the joint rotation's repr (read-only arrays).
 _JOINT_MATS: dict[str, np.ndarray] = {}
+#: Zero-pose frames of link chains, shared between designs: a chain is its parent chain, the joint
+#: rotation and the joint's offset along the parent (the exact bits of the four rotation components,
+#: the offset and the parent's length), and its frame is (rotation, origin) in the root frame, computed
+#: once with the same arithmetic as for a single design. Chain 0 is the root.
+_CHAINS: dict[tuple[int, bytes], int] = {}
+_CHAIN_FRAMES: list[tuple[np.ndarray, np.ndarray]] = [(np.eye(3), np.zeros(3))]
+_CHAIN_LIMIT = 200_000
+_CHAIN_KEY = struct.Struct("<6d")
+
+
+def _joint_mat(rot: tuple[float, float, float, float]) -> np.ndarray:
+    key = repr(rot)  # repr keeps the sign of zeros apart
+    joint = _JOINT_MATS.get(key)
+    if joint is None:
+        joint = quat_to_mat(quat_conj(rot))
+        joint.flags.writeable = False
+        if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
+            _JOINT_MATS[key] = joint
+    return joint
 
 
 def zero_pose_segments(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points (n, 3) of every link's axis in the root frame, all joints at 0."""
-    n = len(robot.links)
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    rot[0] = np.eye(3)
-    pos[0] = 0.0
+    links = robot.links
+    n = len(links)
+    chains = [0] * n
+    frames = [_CHAIN_FRAMES[0]] * n
     for i in range(1, n):
-        link = robot.links[i]
-        parent = robot.links[link.parent]
-        key = repr(link.joint_rot)  # repr keeps the sign of zeros apart
-        joint = _JOINT_MATS.get(key)
-        if joint is None:
-            joint = quat_to_mat(quat_conj(link.joint_rot))
-            joint.flags.writeable = False
-            if len(_JOINT_MATS) < 10_000:  # a grammar has a handful of joint rotations
-                _JOINT_MATS[key] = joint
-        rot[i] = rot[link.parent] @ joint
-        pos[i] = pos[link.parent] + rot[link.parent][:, 0] * (link.joint_pos * parent.length)
-    lengths = np.array([link.length for link in robot.links])
+        link = links[i]
+        parent = links[link.parent]
+        up = chains[link.parent]
+        key = (up, _CHAIN_KEY.pack(*link.joint_rot, link.joint_pos, parent.length))
+        chain = _CHAINS.get(key) if up >= 0 else None
+        if chain is None:
+            rot_p, pos_p = frames[link.parent]
+            offset = link.joint_pos * parent.length
+            frame = (rot_p @ _joint_mat(link.joint_rot), pos_p + rot_p[:, 0] * offset)
+            frames[i] = frame
+            if up >= 0 and len(_CHAIN_FRAMES) < _CHAIN_LIMIT:
+                chain = _CHAINS[key] = len(_CHAIN_FRAMES)
+                _CHAIN_FRAMES.append(frame)
+            else:
+                chain = -1  # not cached: its descendants are computed, not looked up
+        else:
+            frames[i] = _CHAIN_FRAMES[chain]
+        chains[i] = chain
+    rot = np.array([f[0] for f in frames])
+    pos = np.array([f[1] for f in frames])
+    lengths = np.array([link.length for link in links])
     return pos, pos + rot[:, :, 0] * lengths[:, None]
 
 
@@ -159,6 +191,26 @@ def segment_distances(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.nda
     return np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
 
+#: (j, i) of every link pair i < j, ordered by j then i, by link count (``np.tril_indices``).
+_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _collision_pairs(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """``glso.design.mjcf.allowed_collision_pairs`` as index arrays (i, j), the same pairs in the same
+    order, selected in one vectorised pass."""
+    n = len(robot.links)
+    lower = _LOWER.get(n)
+    if lower is None:
+        lower = np.tril_indices(n, -1)
+        if len(_LOWER) < 10_000:
+            _LOWER[n] = lower
+    jj, ii = lower
+    cluster = np.array(rigid_clusters(robot))
+    parent = np.array([link.parent for link in robot.links])
+    keep = (cluster[ii] != cluster[jj]) & (parent[jj] != ii)
+    return ii[keep], jj[keep]
+
+
 def clearly_self_colliding(robot: Robot, margin: float = PRECHECK_MARGIN) -> bool:
     """True when two links that may collide interpenetrate by more than ``margin`` in the zero pose.
 
@@ -166,12 +218,10 @@ def clearly_self_colliding(robot: Robot, margin: float = PRECHECK_MARGIN) -> boo
     """
     if any(link.shape is not Shape.CAPSULE for link in robot.links):
         return False
-    pairs = allowed_collision_pairs(robot)
-    if not pairs:
+    i, j = _collision_pairs(robot)
+    if not len(i):
         return False
     start, end = zero_pose_segments(robot)
-    idx = np.array(pairs)
-    i, j = idx[:, 0], idx[:, 1]
     radii = np.array([link.radius for link in robot.links])
     dist = segment_distances(start[i], end[i], start[j], end[j])
     return bool(np.any(dist < radii[i] + radii[j] - margin))
@@ -249,17 +299,47 @@ class RestSim:
         # collected before version 2 stay reproducible; the robot starts at rest with zero targets.
         self.motor = MotorModel.v1(timestep=self.config.timestep)
         self.presim_timestep = SimOptions().timestep  # presimulate's own step
+        self._terrain_names: tuple[str, ...] | None = None  # the terrain's geoms (robot-independent)
+        self._text = LeanModelText(self.motor, self._frame, _compact_xml)
 
     def model_xml(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
-        """Lean MJCF (no scenery): robot with root COM at the origin, facing +x, on the terrain."""
+        """Lean MJCF (no scenery): robot with root COM at the origin, facing +x, on the terrain.
+
+        Written by ``glso.data.model_text`` where it covers the robot (grammar designs), else through
+        the ElementTree (``model_xml_tree``); both give the same text."""
+        written = self._text.text(robot)
+        if written is None:
+            return self.model_xml_tree(robot)
+        if self._terrain_names is None:
+            self.model_xml_tree(robot)
+        return written[0], written[1], self._terrain_names  # type: ignore[return-value]
+
+    def model_xml_tree(self, robot: Robot) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+        """``model_xml`` built as an ElementTree (the reference ``glso.data.model_text`` is tested
+        against)."""
+        doc = self._frame_document()
+        parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
+        terrain_geoms = self._add_terrain(doc, parts)
+        return _compact_xml(doc), parts.geoms, terrain_geoms
+
+    def _frame_document(self) -> MjcfDocument:
         doc = new_robot_document("collect", self.motor)
         self.options.apply(doc.section("option"))
         ET.SubElement(doc.section("asset"), "material", name=TERRAIN_MATERIAL)
-        parts = add_robot(doc, robot, com=(0.0, 0.0, 0.0), quat=PLACEMENT_QUAT, motor=self.motor)
+        return doc
+
+    def _add_terrain(self, doc: MjcfDocument, parts: RobotParts) -> tuple[str, ...]:
         # Keep the floor a box: the presimulation step below moves the terrain out of reach through
         # geom_pos, which MuJoCo ignores for world planes at run time.
-        terrain_geoms = add_terrain(doc, self.terrain, parts, floor_planes=False)
-        return _compact_xml(doc), parts.geoms, tuple(terrain_geoms)
+        names = tuple(add_terrain(doc, self.terrain, parts, floor_planes=False))
+        self._terrain_names = names
+        return names
+
+    def _frame(self, parts: RobotParts) -> MjcfDocument:
+        """The model's document without the robot (``LeanModelText``'s frame)."""
+        doc = self._frame_document()
+        self._add_terrain(doc, parts)
+        return doc
 
     def evaluate(self, robot: Robot) -> RestResult:
         cfg = self.config
@@ -355,7 +435,7 @@ def _front_and_bottom(
 ) -> tuple[float, float]:
     """The robot's bounding box's largest x and smallest z: ``glso.sim.model.geom_aabb`` over the
     link geoms, in one vectorised pass when they are all capsules (the same arithmetic per geom)."""
-    if np.all(model.geom_type[link_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE):
+    if np.all(model.geom_type[link_geoms] == _CAPSULE):
         centre = data.geom_xpos[link_geoms]
         axis = data.geom_xmat[link_geoms][:, 2::3]  # column 2 of each row-major 3x3 matrix
         size = model.geom_size[link_geoms]
