@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glso.exec import ExecutorConfig
+from glso.exec import Executor, ExecutorConfig, Submission, run_request
 from glso.exec.local import LocalExecutor
 from glso.exec.standin import StandInEvaluator
 from glso.records.store import Store
@@ -107,6 +107,50 @@ def test_random_search_in_parallel_resamples_to_its_budget(tmp_path: Path) -> No
         )
     assert sum(r.counted for r in records) == 6
     assert len({r.mppi_seed for r in records}) == len(records)
+
+
+class InOrder(Executor):
+    """Evaluates each request when it is submitted, in this process; ``wait`` hands back the oldest
+    submission only, so completion is in ask order whatever the machine's speed or load. Keeps the
+    number of evaluations in flight at every ``wait``."""
+
+    backend = "in-order"
+
+    def __init__(self) -> None:
+        self.in_flight: list[int] = []
+
+    def submit(self, request) -> Submission:
+        return Submission(request, run_request(request))
+
+    def wait(self, submissions, timeout=None) -> list[Submission]:
+        self.in_flight.append(len(submissions))
+        return [min(submissions, key=lambda s: s.key)]
+
+    def outcome(self, submission):
+        return submission.handle
+
+    def cancel(self, submission) -> None:
+        pass
+
+
+def test_a_repeat_waiting_for_a_pending_evaluation_leaves_no_worker_idle(tmp_path: Path) -> None:
+    """latent-random on the toy decoder proposes one design often, so repeats of a design whose
+    evaluation is still out come up: each waits for that evaluation without taking a slot, so Q
+    evaluations stay in flight until the budget's last ones (what made benchmarks/scaling.py's
+    Q >= 4 runs take one extra round)."""
+    executor = InOrder()
+    q, budget = 4, 24
+    records = stand_in_run(
+        tmp_path / "w.sqlite", executor, method="latent-random", options={}, parallel=q, budget=budget, seed=0
+    )
+    assert sum(r.counted for r in records) == budget
+    by_step = {r.step: r for r in records}
+    waited = [r for r in records if r.repeat and by_step[r.repeat_of].step >= r.info["told"]]
+    assert waited  # asked while the evaluation of its design was out
+    assert executor.in_flight[: budget - q] == [q] * (budget - q)  # every wait but the last ones: Q out
+    assert max(executor.in_flight) == q
+    evaluated = [r.design_hash for r in records if not r.repeat]
+    assert len(evaluated) == len(set(evaluated))  # none simulated twice
 
 
 PENDING_OPTIONS = {

@@ -185,12 +185,25 @@ class ParallelLoop:
             or (item.build_error is not None and self.runner.spec.counts_invalid)
         )
 
+    def _waiting(self) -> int:
+        """Repeats out that wait for the pending evaluation of their design (no evaluation of their own)."""
+        return sum(1 for item in self.out.values() if item.submission is None)
+
     def _may_ask(self, max_new: int | None) -> bool:
-        if self.stall >= self.runner.max_stall:
+        """Whether to ask for another candidate now. A synchronous batch is Q asks; an asynchronous
+        run keeps Q *evaluations* in flight: a repeat waiting for a pending evaluation of its design
+        takes no slot (it would leave a worker idle for a whole evaluation), and at most Q of them,
+        and no more than would stall the run, are out at once."""
+        waiting = 0 if self.synchronous else self._waiting()
+        if self.stall + waiting >= self.runner.max_stall:
             return False
         if max_new is not None and self.written + len(self.out) >= max_new:
             return False
-        return len(self.out) < self.q and self.n_counted + self._countable_out() < self.run.budget
+        if self.n_counted + self._countable_out() >= self.run.budget:
+            return False
+        if self.synchronous:
+            return len(self.out) < self.q
+        return len(self.out) - waiting < self.q and waiting < self.q
 
     # -- recording -------------------------------------------------------------------------------
 
