@@ -1,21 +1,28 @@
 """MCTS (RoboGrammar's TreeSearch): score and AMAF bookkeeping on a hand-built tree, the action filter,
-end-to-end runs at smoke fidelity and exact resume."""
+end-to-end runs at smoke fidelity and exact resume, the sequential run bit for bit as stored before
+pending evaluations existed, and the virtual loss that pending evaluations put on their paths."""
 
 from __future__ import annotations
 
+import json
 import math
 import random
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
 from glso.control.task import get_task
 from glso.design.robot import build_robot
+from glso.records.record import Record
 from glso.records.store import Store
-from glso.search.base import SearchContext, SearchError
+from glso.search.base import Pending, SearchContext, SearchError
 from glso.search.mcts import MCTSSearcher, Node, Step, TreeSearch
 from glso.search.registry import get_method
-from glso.search.runner import RunConfig, Runner
+from glso.search.runner import RunConfig, Runner, describe_candidate
+
+#: A sequential MCTS run (real MPPI at smoke fidelity) stored by glso before MCTS had a virtual loss.
+REFERENCE = Path(__file__).with_name("mcts_sequential_reference.json")
 
 
 def fake_evaluator(graph, task, fidelity, seed, threads, policy):
@@ -145,3 +152,109 @@ def test_mcts_resume_replays_the_same_run(tmp_path):
     assert [r.design_hash for r in resumed.records] == [r.design_hash for r in whole.records]
     assert any(not r.valid for r in whole.records)  # invalid designs were resampled, not counted
     assert all(r.counted == (r.valid and not r.repeat) for r in whole.records)
+
+
+def test_sequential_mcts_is_the_run_stored_before_pending_evaluations(tmp_path):
+    """``--parallel 1`` (and the plain sequential runner): the same key and records, bit for bit, as
+    the run stored by glso before MCTS's virtual loss (``made_with`` in the reference); it includes
+    an invalid design, so a failed try that continues its iteration is covered."""
+    reference = json.loads(REFERENCE.read_text())
+    with Store(tmp_path / "m.sqlite") as store:
+        runner = Runner(store, RunConfig("mcts", "flat", 12, 4, "smoke", threads=1, parallel=1))
+        assert runner.run_spec.key == reference["key"]
+        runner.run()
+        exported = json.loads(store.export(1, "json"))["evaluations"]
+    keep = sorted(reference["records"][0])
+    assert [{k: e[k] for k in keep} for e in exported] == reference["records"]
+    assert any(not r["valid"] for r in reference["records"])
+
+
+def searcher_of(grammar, seed: int = 7) -> MCTSSearcher:
+    spec = get_method("mcts")
+    return spec.build(
+        SearchContext("mcts", get_task("flat"), seed, 50, grammar, spec.resolve_options({}), None, 4)
+    )
+
+
+def told(step: int, ask: int, before: int, candidate, grammar, reward: float | None) -> Record:
+    """The record of ``candidate`` as a parallel run stores it (``info`` ask and told)."""
+    design_json, digest, _ = describe_candidate(candidate, grammar)
+    valid = reward is not None
+    return Record(
+        step, step + 1 if valid else None, None, design_json, digest, reward, valid,
+        None if valid else "unstable", 0.0, 1, False, None, valid, 0, 1, {"ask": ask, "told": before},
+    )  # fmt: skip
+
+
+def ask_out(searcher: MCTSSearcher, grammar):
+    candidate = searcher.ask()
+    searcher.add_pending(candidate, describe_candidate(candidate, grammar)[1])
+    return candidate
+
+
+def tree_state(searcher: MCTSSearcher) -> dict:
+    return {
+        key: (
+            n.visit_count,
+            n.result_sum,
+            n.result_max,
+            tuple(n.action_counts),
+            tuple(n.amaf_counts),
+            n.blocked,
+        )
+        for key, n in searcher.tree.nodes.items()
+    }
+
+
+def test_a_pending_path_carries_a_virtual_loss_until_its_tell(grammar):
+    searcher = searcher_of(grammar)
+    first = ask_out(searcher, grammar)
+    root = next(iter(searcher.tree.nodes.values()))
+    assert root.visit_count == 1 and root.action_counts[first.rules[0]] == 1  # the virtual loss
+    assert root.result_max == -math.inf and root.result_sum == 0.0  # ... with no result
+    second = ask_out(searcher, grammar)
+    assert second.info["try"] == 1  # a new iteration, not a second try of the awaiting one
+    assert len(searcher.tree.nodes) == 2  # its selection went past the awaiting node and expanded one
+    assert describe_candidate(first, grammar)[1] != describe_candidate(second, grammar)[1]
+    assert root.visit_count == 2
+    searcher.tell(told(0, 1, 0, second, grammar, 4.5))
+    assert root.visit_count == 2 and root.result_sum == 4.5  # one real visit, one virtual
+    searcher.tell(told(1, 0, 0, first, grammar, 4.25))
+    assert root.visit_count == 2 and root.result_sum == 8.75 and root.result_max == 4.5
+    for node in searcher.tree.nodes.values():  # no virtual visit left anywhere
+        assert sum(node.action_counts) == node.visit_count
+
+
+def test_asks_with_evaluations_pending_spread_over_the_tree(grammar):
+    """Four asks before any tell: four different designs on three different first-level paths or
+    more (the virtual loss turns each selection away from the pending ones)."""
+    searcher = searcher_of(grammar, seed=3)
+    out = [ask_out(searcher, grammar) for _ in range(4)]
+    assert len({describe_candidate(c, grammar)[1] for c in out}) == 4
+    assert len(searcher.tree.nodes) == 4  # one new iteration, one expanded node, per ask
+    assert searcher.n_asked == 4 and len(searcher.in_flight) == 4
+
+
+def test_an_invalid_result_reopens_its_iteration_and_a_resume_replays_the_virtual_losses(grammar):
+    """A parallel history (asks and tells interleaved, one result invalid) replayed by ``restore``
+    from its records and pending asks gives the same tree and the same next proposal."""
+    live = searcher_of(grammar, seed=5)
+    a = ask_out(live, grammar)
+    b = ask_out(live, grammar)
+    records = [told(0, 0, 0, a, grammar, None)]  # invalid: its iteration goes on at a later ask
+    live.tell(records[0])
+    c = ask_out(live, grammar)
+    assert c.info["try"] == 2  # the reopened iteration's second try
+    records.append(told(1, 1, 0, b, grammar, 4.75))
+    live.tell(records[1])
+    d = ask_out(live, grammar)
+    pending = [
+        (2, c, 1),  # (ask, candidate, records told when it was asked)
+        (3, d, 2),
+    ]
+    fresh = searcher_of(grammar, seed=5)
+    fresh.restore(
+        records, [Pending(k, cand, describe_candidate(cand, grammar)[1], told=t) for k, cand, t in pending]
+    )
+    assert tree_state(fresh) == tree_state(live)
+    assert describe_candidate(fresh.ask(), grammar)[1] == describe_candidate(live.ask(), grammar)[1]

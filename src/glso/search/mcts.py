@@ -26,13 +26,24 @@ Score of an action a at a node with N visits (k = ``amaf_threshold`` = 10, w = s
 first action in rule order, so untried actions are taken in rule-index order (as Python's ``max`` does
 in the original).
 
-Ask/tell: ``ask`` runs selection/expansion (when no iteration is pending) and rollouts until one ends on
+Ask/tell: ``ask`` runs selection/expansion (when no iteration is open) and rollouts until one ends on
 a terminal graph, and proposes that design. Rollouts that end on a non-terminal graph fail without an
 evaluation (RoboGrammar's ``get_result`` returns None for them), and so does a rollout ending on a graph
 whose design already came back invalid in this run: presimulation is deterministic, and the runner
 answers a repeated design from its cache, so it would fail again. ``tell`` with an invalid result is a
 failed try: the next ``ask`` continues the same iteration. A valid result (or a valid repeat answered
 from the runner's cache) is backed up and ends the iteration.
+
+With evaluations pending (``--parallel Q``; the parallel MCTS of Chaslot, Winands and van den Herik,
+2008, "Parallel Monte-Carlo Tree Search"): an iteration whose design is out is *awaiting*, and the
+next ask starts a new iteration (or continues one whose design came back invalid) rather than
+rolling out again from the awaiting one's node. Each pending design puts a *virtual loss* on its
+path: every node of the path counts one more visit, and the action taken there one more try, with no
+result, so the exploration term of that action shrinks and an untried action's score (+inf) becomes
+finite (-inf while its only try is pending); the selection of the next ask therefore turns elsewhere.
+The virtual loss is removed when the record is told, before its result is backed up, so the tree
+after a tell is the tree of the sequential search, and ``--parallel 1`` (no ask while a design is
+pending) is RoboGrammar's MCTS unchanged.
 """
 
 from __future__ import annotations
@@ -319,12 +330,23 @@ class TreeSearch:
 # The searcher
 
 
-@dataclass
+@dataclass(eq=False)  # compared by identity: an iteration is one object from selection to its end
 class _Iteration:
     graphs: list[Graph]
     keys: list[str]
     rules: list[int]
     tries: int = 0
+
+
+@dataclass(eq=False)
+class _Proposal:
+    """An ask's bookkeeping until its record is told: the rollout's path, its iteration, and the
+    (node key, action) pairs that carry its virtual loss while it is pending."""
+
+    keys: list[str]
+    rules: list[int]
+    iteration: _Iteration
+    virtual: list[tuple[str, int]] = field(default_factory=list)
 
 
 class MCTSSearcher(ReplaySearcher):
@@ -335,7 +357,10 @@ class MCTSSearcher(ReplaySearcher):
         opts = MCTSOptions.from_dict(context.options)
         self.tree = TreeSearch(context.grammar, opts.max_depth, opts.amaf_threshold)
         self.max_tries = opts.max_tries
-        self._iteration: _Iteration | None = None
+        self._iteration: _Iteration | None = None  # the iteration this ask works on
+        # Iterations whose design came back invalid while another was asked for: the next asks
+        # continue them first (in a sequential search there is at most one, continued at once).
+        self._open: list[_Iteration] = []
         # State hashes of terminal graphs whose design came back invalid in this run: the runner answers
         # a repeated design from its cache, so proposing one again can only fail again.
         self._known_invalid: set[str] = set()
@@ -348,6 +373,8 @@ class MCTSSearcher(ReplaySearcher):
     def ask(self) -> Candidate:
         rng = self.context.pyrandom(self.n_asked)
         while True:
+            if self._iteration is None and self._open:
+                self._iteration = self._open.pop(0)
             if self._iteration is None:
                 graphs, keys, rules = self.tree.selection(rng)
                 self._iteration = _Iteration(graphs, keys, rules)
@@ -369,8 +396,31 @@ class MCTSSearcher(ReplaySearcher):
             if keys[-1] in self._known_invalid:
                 self.failed_known_invalid += 1
                 continue
-            self._remember((keys, rules))
+            self._remember(_Proposal(keys, rules, it))
+            self._iteration = None  # awaiting its result: the next ask works on another iteration
             return Candidate(final, rules=tuple(rules), info=self._info(it))
+
+    def add_pending(self, candidate: Candidate, design_hash: str, ask: int | None = None) -> None:
+        """The proposal goes out: its virtual loss on the nodes of its path (module docstring)."""
+        index = self.n_asked if ask is None else int(ask)
+        proposal = self._proposals.get(index)
+        super().add_pending(candidate, design_hash, ask)
+        if proposal is None:
+            return
+        for key, rule in zip(proposal.keys[:-1], proposal.rules, strict=False):
+            node = self.tree.nodes.get(key)
+            if node is None:
+                continue
+            node.visit_count += 1
+            node.action_counts[rule] += 1
+            proposal.virtual.append((key, rule))
+
+    def _remove_virtual_loss(self, proposal: _Proposal) -> None:
+        for key, rule in proposal.virtual:
+            node = self.tree.nodes[key]
+            node.visit_count -= 1
+            node.action_counts[rule] -= 1
+        proposal.virtual.clear()
 
     def _info(self, it: _Iteration) -> dict[str, Any]:
         return {
@@ -388,15 +438,19 @@ class MCTSSearcher(ReplaySearcher):
         super().tell(record)
         if proposed is None:
             raise SearchError("mcts: tell() without a matching ask()")
-        keys, rules = proposed
+        self._remove_virtual_loss(proposed)
+        keys, rules, iteration = proposed.keys, proposed.rules, proposed.iteration
         result = record_result(record)
         if result is None:
             self.failed_evaluated += 1
             self._known_invalid.add(keys[-1])
+            if iteration is not self._iteration and iteration not in self._open:
+                self._open.append(iteration)  # a failed try: the iteration goes on at the next ask
             return
         self.tree.backpropagate(keys, rules, result)
         self.iterations += 1
-        self._iteration = None
+        if iteration in self._open:
+            self._open.remove(iteration)
 
 
 def make_searcher(context: SearchContext) -> MCTSSearcher:
