@@ -112,6 +112,22 @@ def test_collect_checks_the_output_before_collecting(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"]  # no parts folder left behind
 
 
+def test_collect_refuses_an_address_without_the_ray_backend(tmp_path, capsys):
+    """``--address`` goes with ``--backend ray`` (as on ``optimize`` and ``study``): one line, exit 2,
+    nothing written; an unknown backend likewise."""
+    for extra, message in [
+        (
+            ["--address", "127.0.0.1:6379"],
+            "error: --address goes with --backend ray (a Ray cluster's address)",
+        ),
+        (["--backend", "slurm"], "error: --backend slurm: expected one of local, ray"),
+    ]:
+        args = ["collect", "--n", "2", "-o", str(tmp_path / "d.npz"), "--random-topology", "-q", *extra]
+        code, out, err = run(args, capsys)
+        assert code == 2 and err.strip() == message and out == ""
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_merge_datasets(grammar_file, tmp_path, capsys):
     other = tmp_path / "g2.npz"
     main(["collect", "--n", "3", "--seed", "4", "-o", str(other), "--workers", "1"])

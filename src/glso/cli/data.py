@@ -80,13 +80,34 @@ def collect(
     chunk_size: Annotated[
         int, typer.Option("--chunk-size", hidden=True, help="Designs per chunk file (resume granularity).")
     ] = 500,
+    backend: Annotated[
+        str,
+        typer.Option("--backend", help="local (worker processes) or ray (each chunk a Ray task; same file)."),
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
+        ),
+    ] = None,
 ) -> None:
     """Collect N designs (grammar-guided with contact features, or random topologies) into FILE.
 
     An interrupted run resumes when rerun with the same options (its chunks wait in FILE.parts/).
+    With --backend ray the W streams (--workers) run as Ray tasks: the same file, byte for byte.
     """
     from glso.data.collect import CollectSpec, default_workers
-    from glso.data.collect import collect as run_collect
+    from glso.data.collect import collect as collect_here
+    from glso.exec import check_backend
+
+    check_backend(backend, address)
+    if backend == "ray":
+        from glso.exec.ray_collect import collect_on_ray
+
+        def run_collect(output: Path, spec: CollectSpec, **kwargs):  # type: ignore[no-untyped-def]
+            return collect_on_ray(output, spec, address=address, **kwargs)
+    else:
+        run_collect = collect_here
 
     if chunk_size < 1:
         raise GlsoError(f"--chunk-size must be at least 1, got {chunk_size}")

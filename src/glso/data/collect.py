@@ -24,6 +24,11 @@ the worker's RNG state after its last record and its rejection counts. A restart
 same settings loads the finished chunks and continues each worker's stream from its saved state, so an
 interruption (even ``kill -9``) neither loses nor duplicates a design, and the result equals an
 uninterrupted run. The final merge writes ``OUTPUT`` atomically, then removes the folder.
+
+Elsewhere than in local processes (``glso collect --backend ray``, ``glso.exec.ray_collect``), each
+chunk is a task (``ChunkTask``: the stream, the chunk's index and size, the RNG state it starts from)
+whose result the collecting process writes (``run_chunk`` makes the same records and metadata as a
+local worker), so the chunk files, and the dataset, are the same bytes as a local collection's.
 """
 
 from __future__ import annotations
@@ -290,57 +295,126 @@ class WorkerJob:
     orphan_check: bool = False  # stop (without writing) once the collector process is gone
 
 
+@dataclass(frozen=True)
+class _Stream:
+    """What a worker's stream draws its designs with (``rng`` is the stream's state)."""
+
+    spec: CollectSpec
+    grammar: Grammar
+    vocab: Vocabulary
+    sim: RestSim | None
+    topology: TopologySpec | None
+    rng: random.Random
+
+
+def _stream(spec: CollectSpec, grammar_hash: str, worker: int, rng_state: tuple | None) -> _Stream:
+    grammar = load_grammar(spec.grammar)
+    if grammar.content_hash != grammar_hash:
+        raise GlsoError(f"grammar {spec.grammar or 'default'} changed during the collection")
+    vocab = vocabulary_for_grammar(grammar)
+    rng = random.Random(worker_seed(spec.seed, worker))
+    if rng_state is not None:
+        rng.setstate(rng_state)
+    sim = None if spec.random_topology else RestSim(spec.contact)
+    topology = TopologySpec(vocab.size) if spec.random_topology else None
+    return _Stream(spec, grammar, vocab, sim, topology, rng)
+
+
+def _chunk(
+    stream: _Stream,
+    worker: int,
+    index: int,
+    done_after: int,
+    size: int,
+    report: Callable[[int, int], None] | None,
+) -> Dataset:
+    """The next ``size`` records of ``stream`` as chunk ``index`` of ``worker`` (its file's content)."""
+    stats = ChunkStats()
+    records: list[Record] = []
+    reported_attempts = 0
+    for _ in range(size):
+        if stream.topology is not None:
+            records.append(random_record(stream.vocab, stream.topology, stream.rng, stats))
+        else:
+            records.append(
+                grammar_record(stream.grammar, stream.vocab, stream.sim, stream.rng, stream.spec, stats)
+            )  # type: ignore[arg-type]
+        if report is not None and len(records) % _PROGRESS_EVERY == 0:
+            report(_PROGRESS_EVERY, stats.attempts - reported_attempts)
+            reported_attempts = stats.attempts
+    meta = {
+        "kind": stream.spec.kind,
+        "vocabulary": stream.vocab.to_dict(),
+        "chunk": {
+            "worker": worker,
+            "index": index,
+            "done_after": done_after,
+            "attempts": stats.attempts,
+            "rejections": stats.rejections,
+            "rng_state": _state_to_json(stream.rng.getstate()),
+        },
+    }
+    if report is not None:
+        report(len(records) % _PROGRESS_EVERY, stats.attempts - reported_attempts)
+    return records_to_dataset(records, meta)
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """Chunk ``index`` (``size`` records, the stream's ``done_after`` then) of worker ``worker``'s
+    stream, from the RNG state a chunk file stores (``rng_state``, JSON form; None: the stream's
+    start). ``key``: the worker, the task's name for an executor."""
+
+    spec: CollectSpec
+    grammar_hash: str
+    worker: int
+    index: int
+    done_after: int
+    size: int
+    rng_state: list | None
+
+    @property
+    def key(self) -> int:
+        return self.worker
+
+
+def run_chunk(task: ChunkTask) -> Dataset:
+    """A chunk made where ``task`` runs, returned instead of written (its file is the caller's)."""
+    state = None if task.rng_state is None else _state_from_json(task.rng_state)
+    stream = _stream(task.spec, task.grammar_hash, task.worker, state)
+    return _chunk(stream, task.worker, task.index, task.done_after, task.size, None)
+
+
+def next_chunk(folder: Path, job: WorkerJob) -> ChunkTask | None:
+    """The chunk task that continues ``job``'s stream from its finished chunks (None: it is done)."""
+    progress = scan_worker(folder, job.worker)
+    if progress.done >= job.quota:
+        return None
+    state = None if progress.rng_state is None else _state_to_json(progress.rng_state)
+    size = min(job.chunk_size, job.quota - progress.done)
+    return ChunkTask(
+        job.spec, job.grammar_hash, job.worker, progress.chunks, progress.done + size, size, state
+    )
+
+
 def run_worker(job: WorkerJob, report: Callable[[int, int], None] | None = None) -> None:
     """Produce worker ``job.worker``'s remaining records as chunk files (resuming from the last one).
 
     ``report(new_records, new_attempts)`` is called every few records.
     """
     folder = Path(job.folder)
-    spec = job.spec
-    grammar = load_grammar(spec.grammar)
-    if grammar.content_hash != job.grammar_hash:
-        raise GlsoError(f"grammar {spec.grammar or 'default'} changed during the collection")
-    vocab = vocabulary_for_grammar(grammar)
     progress = scan_worker(folder, job.worker)
-    rng = random.Random(worker_seed(spec.seed, job.worker))
-    if progress.rng_state is not None:
-        rng.setstate(progress.rng_state)
-    sim = None if spec.random_topology else RestSim(spec.contact)
-    topology = TopologySpec(vocab.size) if spec.random_topology else None
+    stream = _stream(job.spec, job.grammar_hash, job.worker, progress.rng_state)
     done, chunk = progress.done, progress.chunks
     parent = os.getppid()
     while done < job.quota:
         size = min(job.chunk_size, job.quota - done)
-        stats = ChunkStats()
-        records: list[Record] = []
-        reported_attempts = 0
-        for _ in range(size):
-            if topology is not None:
-                records.append(random_record(vocab, topology, rng, stats))
-            else:
-                records.append(grammar_record(grammar, vocab, sim, rng, spec, stats))  # type: ignore[arg-type]
-            if report is not None and len(records) % _PROGRESS_EVERY == 0:
-                report(_PROGRESS_EVERY, stats.attempts - reported_attempts)
-                reported_attempts = stats.attempts
+        dataset = _chunk(stream, job.worker, chunk, done + size, size, report)
         if job.orphan_check and os.getppid() != parent:  # the collector was killed: stop, write nothing
             return
         done += size
-        meta = {
-            "kind": spec.kind,
-            "vocabulary": vocab.to_dict(),
-            "chunk": {
-                "worker": job.worker,
-                "index": chunk,
-                "done_after": done,
-                "attempts": stats.attempts,
-                "rejections": stats.rejections,
-                "rng_state": _state_to_json(rng.getstate()),
-            },
-        }
-        save_dataset(records_to_dataset(records, meta), chunk_path(folder, job.worker, chunk))
+        save_dataset(dataset, chunk_path(folder, job.worker, chunk))
         chunk += 1
-        if report is not None:
-            report(len(records) % _PROGRESS_EVERY, stats.attempts - reported_attempts)
 
 
 def _die_with_parent() -> None:
@@ -365,6 +439,9 @@ def _worker_process(job: WorkerJob, messages: Any) -> None:
 
 
 ProgressFn = Callable[[int, int, int], None]  # (designs done, total, attempts so far)
+#: Runs the unfinished workers' streams to their quotas, writing their chunk files (``jobs``, and
+#: ``report(new_records, new_attempts)``); ``collect``'s default runs them in local processes.
+ChunkRunner = Callable[[list[WorkerJob], Callable[[int, int], None]], None]
 
 
 @contextlib.contextmanager
@@ -396,11 +473,13 @@ def collect(
     progress: ProgressFn | None = None,
     chunk_size: int = CHUNK_SIZE,
     in_process: bool | None = None,
+    runner: ChunkRunner | None = None,
 ) -> Dataset:
     """Collect (or resume collecting) ``spec`` into the dataset file ``output``; returns the dataset.
 
     Workers run as processes unless ``in_process`` (default: only when ``spec.workers == 1``), in which
-    case the streams run one after another in this process; both give the same file.
+    case the streams run one after another in this process, or ``runner`` runs them (a Ray cluster's
+    tasks, ``glso.exec.ray_collect``); all give the same file.
     """
     output = Path(output)
     grammar = load_grammar(spec.grammar)
@@ -441,8 +520,10 @@ def collect(
             progress(counters["done"], spec.n, 0)
         pending = [job for job, d in zip(jobs, done, strict=True) if d < job.quota]
         if in_process is None:
-            in_process = spec.workers == 1
-        if in_process:
+            in_process = spec.workers == 1 and runner is None
+        if runner is not None and pending:
+            runner(pending, report)
+        elif in_process:
             for job in pending:
                 run_worker(job, report)
         elif pending:
@@ -534,14 +615,18 @@ def default_workers() -> int:
 __all__ = [
     "CHUNK_SIZE",
     "MIN_LINKS",
+    "ChunkRunner",
     "ChunkStats",
+    "ChunkTask",
     "CollectSpec",
     "Record",
     "collect",
     "default_workers",
     "grammar_record",
+    "next_chunk",
     "parts_dir",
     "random_record",
+    "run_chunk",
     "run_worker",
     "scan_worker",
     "worker_quota",

@@ -17,7 +17,7 @@ import contextlib
 import os
 import socket
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from .base import EvalOutcome, EvalRequest, Executor, ExecutorConfig, ExecutorError, Submission, run_request
@@ -102,9 +102,21 @@ class RayExecutor(Executor):
         self._remote = ray.remote(num_cpus=int(config.threads), max_retries=int(config.max_retries))(
             run_request
         )
+        self._calls: dict[Callable[[Any], Any], Any] = {}
 
     def submit(self, request: EvalRequest) -> Submission:
         return Submission(request, self._remote.remote(request))
+
+    def submit_call(self, function: Callable[[Any], Any], request: Any) -> Submission:
+        """``function(request)`` as a Ray task with this executor's CPUs and retries (another kind of
+        stateless work than an evaluation: a dataset chunk, ``glso.exec.ray_collect``); ``request.key``
+        names it. ``wait``, ``outcome`` and ``cancel`` take its submission as any other."""
+        remote = self._calls.get(function)
+        if remote is None:
+            ray = _ray()
+            remote = ray.remote(num_cpus=int(self.config.threads), max_retries=int(self.config.max_retries))
+            remote = self._calls[function] = remote(function)
+        return Submission(request, remote.remote(request))
 
     def _check_cluster(self) -> None:
         """``ExecutorError`` when the head's GCS has not accepted a connection for ``LOST_SECONDS``
