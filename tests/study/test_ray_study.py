@@ -74,3 +74,22 @@ def test_address_without_ray_is_refused(tmp_path: Path, capsys) -> None:
         "error: --address goes with --backend ray (a Ray cluster's address)"
     ]
     assert not db.exists()
+
+
+def test_a_study_takes_a_stand_in_evaluator_locally_and_on_ray(tmp_path: Path, local_ray) -> None:
+    """``run_study(..., evaluator=...)`` (what benchmarks/scaling.py times): every run evaluates with
+    it, in this process, in worker processes and on Ray, and all three give the same records."""
+    from glso.exec.standin import StandInEvaluator
+
+    grid = {"tasks": ["flat"], "methods": ["random"], "seeds": [0, 1], "budget": 3}
+    evaluator = StandInEvaluator()
+    dbs = {}
+    for name, workers, backend in [("here", 1, "local"), ("processes", 2, "local"), ("ray", 2, "ray")]:
+        dbs[name] = tmp_path / f"{name}.sqlite"
+        jobs = build_jobs(**grid, fidelity="smoke", db=dbs[name], threads=1)
+        outcomes = run_study(jobs, workers, backend=backend, evaluator=evaluator)
+        assert {o["status"] for o in outcomes} == {"done"}
+    assert records_of(dbs["here"]) == records_of(dbs["processes"]) == records_of(dbs["ray"])
+    with Store(dbs["ray"]) as store:
+        records = [r for run in store.list_runs() for r in store.records(run.id)]
+    assert all(r.physics_steps == 0 and 3.0 <= r.reward <= 6.001 for r in records)  # the stand-in's

@@ -85,10 +85,17 @@ def check_jobs(jobs: list[Job]) -> None:
 
 
 def run_job(
-    job: Job, events: Any = None, parent_pid: int | None = None, stop: Any = None, executor: Any = None
+    job: Job,
+    events: Any = None,
+    parent_pid: int | None = None,
+    stop: Any = None,
+    executor: Any = None,
+    evaluator: Any = None,
 ) -> dict[str, Any]:
     """Run (or resume, or skip) one job; ``events`` (a queue) receives progress tuples; ``executor``
-    (``glso.exec``, a study on Ray): where the run's evaluations go, one at a time, as in a local run.
+    (``glso.exec``, a study on Ray): where the run's evaluations go, one at a time, as in a local run;
+    ``evaluator``: replaces MPPI's evaluation (a picklable stand-in, ``glso.exec.standin``, for tests
+    and benchmarks; ``Runner``'s argument of that name).
 
     With ``parent_pid`` (set for worker processes) the job stops, right after writing its latest
     record, once its parent is no longer that process: a killed study leaves no worker running on
@@ -120,7 +127,7 @@ def run_job(
         return _outcome(job, NOT_STARTED, 0, None, 0.0, True)
     try:
         with Store(job.db) as store:
-            runner = Runner(store, config, max_stall=job.max_stall, executor=executor)
+            runner = Runner(store, config, max_stall=job.max_stall, executor=executor, evaluator=evaluator)
             existing = store.find_run(runner.run_spec)
             if existing is not None and existing.status != "running":
                 emit("skip", existing.n_counted, existing.best_reward, existing.status)
@@ -191,8 +198,8 @@ def _worker_init(events: Any, stop: Any = None) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def _worker_run_job(job: Job, parent_pid: int) -> dict[str, Any]:
-    return run_job(job, _worker_events, parent_pid, _worker_stop)
+def _worker_run_job(job: Job, parent_pid: int, evaluator: Any = None) -> dict[str, Any]:
+    return run_job(job, _worker_events, parent_pid, _worker_stop, evaluator=evaluator)
 
 
 class StudyStop:
@@ -239,7 +246,12 @@ class StudyStop:
 
 
 def _run_on_ray(
-    jobs: list[Job], workers: int, notify: Callable[..., None], stop: StudyStop, address: str | None
+    jobs: list[Job],
+    workers: int,
+    notify: Callable[..., None],
+    stop: StudyStop,
+    address: str | None,
+    evaluator: Any = None,
 ) -> dict[int, dict[str, Any]]:
     """``run_study`` with ``backend="ray"``: ``workers`` runs at once, each a thread of this process
     (the driver, the only writer of the database) whose evaluations are Ray tasks of ``threads``
@@ -254,7 +266,9 @@ def _run_on_ray(
     outcomes: dict[int, dict[str, Any]] = {}
     try:
         with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="glso-run") as pool:
-            futures = {pool.submit(run_job, job, events, None, stop.event, executor): job for job in jobs}
+            futures = {
+                pool.submit(run_job, job, events, None, stop.event, executor, evaluator): job for job in jobs
+            }
             pending = set(futures)
             while pending:
                 try:
@@ -283,6 +297,7 @@ def run_study(
     stop: StudyStop | None = None,
     backend: str = "local",
     address: str | None = None,
+    evaluator: Any = None,
 ) -> list[dict[str, Any]]:
     """Run every job (``workers`` at a time; 1: in this process) and return their outcomes in grid
     order; ``on_event(index, kind, *values)`` receives every job's progress events (module
@@ -290,14 +305,15 @@ def run_study(
     ``StudyStop.on_sigterm``), running jobs end after their current record and jobs not started are
     left out of the outcomes. A worker process that dies gives its job an ``error`` outcome.
     ``backend="ray"`` (``address``: a cluster to join): the runs are threads of this process and
-    their evaluations Ray tasks (``_run_on_ray``); the records are those of a local study."""
+    their evaluations Ray tasks (``_run_on_ray``); the records are those of a local study.
+    ``evaluator``: a picklable stand-in for MPPI's evaluation (``run_job``), for tests and benchmarks."""
 
     check_backend(backend, address)
     notify = on_event if on_event is not None else (lambda *event: None)
     outcomes: dict[int, dict[str, Any]] = {}
     stop = stop if stop is not None else StudyStop()
     if backend == "ray":
-        outcomes = _run_on_ray(jobs, workers, notify, stop, address)
+        outcomes = _run_on_ray(jobs, workers, notify, stop, address, evaluator)
     elif workers <= 1:
 
         class _Direct:
@@ -307,7 +323,7 @@ def run_study(
         for job in jobs:
             if stop.is_set():
                 break
-            outcomes[job.index] = run_job(job, _Direct(), stop=stop.event)
+            outcomes[job.index] = run_job(job, _Direct(), stop=stop.event, evaluator=evaluator)
             if outcomes[job.index]["status"] == NOT_STARTED:
                 del outcomes[job.index]
     else:
@@ -322,7 +338,7 @@ def run_study(
             max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(events, worker_stop)
         ) as pool:
             me = os.getpid()
-            futures = {pool.submit(_worker_run_job, job, me): job for job in jobs}
+            futures = {pool.submit(_worker_run_job, job, me, evaluator): job for job in jobs}
             pending = set(futures)
             while pending:
                 until = time.monotonic() + 0.2  # a busy queue must not delay a stop or a result
