@@ -1,11 +1,21 @@
-"""Scaling of parallel runs (issue 23): parallel efficiency and dispatch overhead of ``--parallel Q``
-on a local Ray cluster, and the BO proposal time with Q points pending.
+"""Scaling of parallel runs and studies (issue 23): parallel efficiency and dispatch overhead of
+``--parallel Q`` and of a study on a local Ray cluster, and the BO proposal time with Q points pending.
 
-(a) ``--parallel Q`` at Q = 1, 2, 4, 8, 16 workers with a stand-in evaluator that sleeps (``--sleep``,
-    5 s) and uses no CPU (``glso.exec.standin``), ``--per-worker`` evaluations per worker, method
-    ``latent-random`` (proposals cost microseconds, so what is measured is dispatch: the runner, the
-    store and Ray). Efficiency = ideal / wall, ideal = ceil(n / Q) * sleep; overhead per evaluation
-    = (wall - ideal) / n, the driver's serial cost per evaluation.
+(a) At Q = 1, 2, 4, 8, 16 workers, with a stand-in evaluator that sleeps (``--sleep``, 5 s) and uses
+    no CPU (``glso.exec.standin``), ``--per-worker`` evaluations per worker, method ``latent-random``
+    (toy decoder: proposals cost milliseconds, so what is measured is dispatch: the runner, the store
+    and Ray):
+    * ``parallel``: one ``--parallel Q`` run of Q x per-worker evaluations; ideal = ceil(n / Q) x sleep,
+      timed from the first ask to the last record (``Runner.wall_seconds``);
+    * ``study``: a study of Q runs of per-worker evaluations each, Q at once
+      (``run_study(..., backend="ray")``, what ``glso study --backend ray`` calls); ideal = per-worker
+      x sleep, timed around the whole call (the runs' rows, locks and searchers included).
+    Efficiency = ideal / wall; overhead per evaluation = (wall - ideal) / n; the driver's CPU time
+    per evaluation beside it. Ray starts worker processes on demand, as many at once as the machine
+    has cores, so a warm-up first runs rounds of Q stand-in evaluations until one round ran on Q
+    processes (``warm_up_s``: what a fresh instance takes to have them; a fixed cost of the instance,
+    not of an evaluation). With several ``--per-worker`` values (``4,8``), the overhead of each
+    (kind, Q) is also fitted as fixed + n x per-evaluation (``split``).
 (c) glso's proposal (one ``ask`` of an EI step: the GP fit, the kriging-believer conditioning on the
     pending points, EI maximisation, decoding) at 100/300/500 told points with 0..16 points pending,
     glso's default options, the toy decoder (a VAE's decode adds its own ~10 ms).
@@ -13,6 +23,7 @@ on a local Ray cluster, and the BO proposal time with Q points pending.
     ``--parallel`` 1, 4, 8, real MPPI): hours on a small machine, run separately.
 
     python benchmarks/scaling.py                          # (a) and (c)
+    python benchmarks/scaling.py --per-worker 4,8         # (a) with the fixed / per-evaluation split
     python benchmarks/scaling.py --proposals-only         # (c)
     python benchmarks/scaling.py --sample-efficiency      # (b)
 """
@@ -29,7 +40,10 @@ import time
 from pathlib import Path
 
 
-def efficiency(workers: list[int], sleep: float, per_worker: int) -> list[dict]:
+def efficiency(workers: list[int], sleep: float, per_worker: list[int]) -> list[dict]:
+    """(a): each Q of ``workers`` at each ``per_worker``, a ``--parallel Q`` run and a study of Q runs
+    on one local Ray instance (its worker processes started by a warm-up first); with two or more
+    ``per_worker`` values, the overhead split into a fixed and a per-evaluation part (``split``)."""
     import ray
 
     from glso.exec import ExecutorConfig, make_executor
@@ -43,36 +57,127 @@ def efficiency(workers: list[int], sleep: float, per_worker: int) -> list[dict]:
     try:
         executor = make_executor(ExecutorConfig(backend="ray", workers=max(workers)))
         with tempfile.TemporaryDirectory() as tmp:
-            # warm-up: start Ray's worker processes (and their imports) before timing
-            warm = RunConfig(
-                "latent-random", "flat", max(workers), 99, "smoke", "toy:4", threads=1, parallel=max(workers)
-            )
-            with Store(Path(tmp) / "warm.sqlite") as store:
-                Runner(store, warm, evaluator=StandInEvaluator(1.0), executor=executor).run()
-            for q in workers:
-                n = q * per_worker
-                # Q = 1: one evaluation in flight, the sequential run's records, on Ray
-                config = RunConfig(
-                    "latent-random", "flat", n, q, "smoke", "toy:4", threads=1, parallel=q, backend="ray"
-                )
-                with Store(Path(tmp) / f"q{q}.sqlite") as store:
-                    runner = Runner(store, config, evaluator=StandInEvaluator(sleep), executor=executor)
-                    result = runner.run()
-                wall = runner.wall_seconds
-                counted = sum(r.counted for r in result.records)
-                ideal = math.ceil(counted / q) * sleep
-                row = {
-                    "workers": q,
-                    "evaluations": counted,
-                    "wall_s": round(wall, 2),
-                    "ideal_s": ideal,
-                    "efficiency": round(ideal / wall, 3),
-                    "overhead_ms_per_eval": round(1000 * (wall - ideal) / counted, 1),
-                }
-                print(json.dumps(row), flush=True)
-                out.append(row)
+            # warm-up: Ray starts worker processes on demand, at most as many at once as the machine
+            # has cores (2 here); until max(workers) run, some evaluations wait for one to start
+            started = warm_up(executor, max(workers))
+            out.append({"warm_up_s": round(started, 2), "workers": max(workers)})
+            print(json.dumps(out[-1]), flush=True)
+            for p in per_worker:
+                for q in workers:
+                    warm_up(executor, max(workers))  # one round if no worker process was ended since
+                    n = q * p
+                    # Q = 1: one evaluation in flight, the sequential run's records, on Ray
+                    config = RunConfig(
+                        "latent-random", "flat", n, q, "smoke", "toy:4", threads=1, parallel=q, backend="ray"
+                    )
+                    with Store(Path(tmp) / f"q{q}-p{p}.sqlite") as store:
+                        runner = Runner(store, config, evaluator=StandInEvaluator(sleep), executor=executor)
+                        cpu = time.process_time()
+                        result = runner.run()
+                        cpu = time.process_time() - cpu
+                    counted = sum(r.counted for r in result.records)
+                    ideal = math.ceil(counted / q) * sleep
+                    out.append(_row("parallel", q, p, counted, runner.wall_seconds, ideal, cpu))
+                    out.append(study_efficiency(Path(tmp) / f"study-q{q}-p{p}.sqlite", q, p, sleep))
     finally:
         ray.shutdown()
+    if len(set(per_worker)) > 1:
+        out += split(out)
+    return out
+
+
+def warm_up(executor, workers: int, sleep: float = 2.0, rounds: int = 30) -> float:
+    """Rounds of ``workers`` stand-in evaluations at once (``sleep`` s each) until one round ran on
+    ``workers`` different processes: the seconds a fresh Ray instance took to have them all."""
+    import random
+
+    from glso.control.task import get_task
+    from glso.exec import EvalRequest
+    from glso.exec.standin import StandInEvaluator
+    from glso.grammar.derive import random_derivation
+    from glso.grammar.loader import load_grammar
+    from glso.sim.version import sim_version
+
+    graph = random_derivation(load_grammar(None), random.Random(0)).graph
+    task, evaluator = get_task("flat"), StandInEvaluator(sleep)
+    start = time.perf_counter()
+    for _ in range(rounds):
+        left = [
+            executor.submit(EvalRequest(k, graph, task, "smoke", k, 1, "reject", sim_version(), evaluator))
+            for k in range(workers)
+        ]
+        processes = set()
+        while left:
+            done = executor.wait(left)
+            processes |= {executor.outcome(s).worker for s in done}
+            left = [s for s in left if s not in done]
+        if len(processes) == workers:
+            return time.perf_counter() - start
+    raise SystemExit(f"Ray did not run {workers} evaluations at once in {rounds} rounds")
+
+
+def study_efficiency(db: Path, workers: int, per_worker: int, sleep: float) -> dict:
+    """A study of ``workers`` runs of ``per_worker`` evaluations each, ``workers`` at once on Ray
+    (``run_study(..., backend="ray")``, what ``glso study --backend ray`` calls): ideal wall =
+    ``per_worker * sleep``, every run's evaluations one at a time. Timed around the whole call: the
+    runs' store rows and locks, their searchers and the study's threads are in it."""
+    from glso.exec.standin import StandInEvaluator
+    from glso.study import build_jobs
+    from glso.study.execute import run_study
+
+    jobs = build_jobs(["flat"], ["latent-random"], list(range(workers)), per_worker, "smoke", db, "toy:4", 1)
+    start, cpu = time.perf_counter(), time.process_time()
+    outcomes = run_study(jobs, workers, backend="ray", evaluator=StandInEvaluator(sleep))
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    if {o["status"] for o in outcomes} != {"done"}:
+        raise SystemExit(f"study at {workers} workers: {[o.get('error') for o in outcomes]}")
+    return _row(
+        "study", workers, per_worker, sum(o["evaluations"] for o in outcomes), wall, per_worker * sleep, cpu
+    )
+
+
+def _row(kind: str, q: int, per_worker: int, n: int, wall: float, ideal: float, cpu: float) -> dict:
+    row = {
+        "kind": kind,
+        "workers": q,
+        "per_worker": per_worker,
+        "evaluations": n,
+        "wall_s": round(wall, 2),
+        "ideal_s": ideal,
+        "efficiency": round(ideal / wall, 3),
+        "overhead_ms_per_eval": round(1000 * (wall - ideal) / n, 1),
+        "driver_cpu_ms_per_eval": round(1000 * cpu / n, 1),
+    }
+    print(json.dumps(row), flush=True)
+    return row
+
+
+def split(rows: list[dict]) -> list[dict]:
+    """The overhead (wall - ideal) of each (kind, Q) fitted as ``fixed + n * per_eval`` over its
+    ``per_worker`` values (least squares; exact with two): what does not grow with the evaluations
+    (starting the run, its first dispatch) apart from what each evaluation costs."""
+    out = []
+    for kind, q in sorted({(r["kind"], r["workers"]) for r in rows if "kind" in r}):
+        points = [
+            (r["evaluations"], r["wall_s"] - r["ideal_s"])
+            for r in rows
+            if (r.get("kind"), r.get("workers")) == (kind, q)
+        ]
+        if len({n for n, _ in points}) < 2:
+            continue
+        mean_n = sum(n for n, _ in points) / len(points)
+        mean_o = sum(o for _, o in points) / len(points)
+        slope = sum((n - mean_n) * (o - mean_o) for n, o in points) / sum(
+            (n - mean_n) ** 2 for n, _ in points
+        )
+        row = {
+            "split": kind,
+            "workers": q,
+            "fixed_s": round(mean_o - slope * mean_n, 3),
+            "per_eval_ms": round(1000 * slope, 2),
+        }
+        print(json.dumps(row), flush=True)
+        out.append(row)
     return out
 
 
@@ -170,7 +275,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--workers", default="1,2,4,8,16")
     parser.add_argument("--sleep", type=float, default=5.0)
-    parser.add_argument("--per-worker", type=int, default=4)
+    parser.add_argument(
+        "--per-worker", default="4", help="(a)'s evaluations per worker; several (4,8): overhead split"
+    )
     parser.add_argument("--gp-points", default="100,300,500")
     parser.add_argument("--pending", default="0,4,8,16")
     parser.add_argument("--repeats", type=int, default=3)
@@ -196,7 +303,11 @@ def main() -> None:
         )
         return
     if not args.proposals_only:
-        efficiency([int(w) for w in args.workers.split(",")], args.sleep, args.per_worker)
+        efficiency(
+            [int(w) for w in args.workers.split(",")],
+            args.sleep,
+            [int(p) for p in args.per_worker.split(",")],
+        )
     proposal_times(
         [int(n) for n in args.gp_points.split(",")], [int(q) for q in args.pending.split(",")], args.repeats
     )
