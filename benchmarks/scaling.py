@@ -40,6 +40,52 @@ import time
 from pathlib import Path
 
 
+class ProposalClock:
+    """CPU seconds (of the thread that asks: a study's runs are threads) spent proposing: the
+    searcher's ``ask`` and describing its candidate (design record, canonical hash), patched in
+    around ``LatentRandom.ask`` and the parallel runner's ``describe_candidate``."""
+
+    def __init__(self) -> None:
+        import threading
+
+        import glso.search.parallel as parallel
+        from glso.search.latent_random import LatentRandom
+
+        self.seconds = 0.0
+        self.asks = 0
+        self._lock = threading.Lock()
+        ask, describe = LatentRandom.ask, parallel.describe_candidate
+
+        def timed_ask(searcher):
+            start = time.thread_time()
+            try:
+                return ask(searcher)
+            finally:
+                self._add(time.thread_time() - start, 1)
+
+        def timed_describe(candidate, grammar):
+            start = time.thread_time()
+            try:
+                return describe(candidate, grammar)
+            finally:
+                self._add(time.thread_time() - start, 0)
+
+        LatentRandom.ask = timed_ask
+        parallel.describe_candidate = timed_describe
+
+    def _add(self, seconds: float, asks: int) -> None:
+        with self._lock:
+            self.seconds += seconds
+            self.asks += asks
+
+    def take(self) -> tuple[float, int]:
+        """The seconds and asks since the last ``take``."""
+        with self._lock:
+            out = (self.seconds, self.asks)
+            self.seconds, self.asks = 0.0, 0
+        return out
+
+
 def efficiency(workers: list[int], sleep: float, per_worker: list[int]) -> list[dict]:
     """(a): each Q of ``workers`` at each ``per_worker``, a ``--parallel Q`` run and a study of Q runs
     on one local Ray instance (its worker processes started by a warm-up first); with two or more
@@ -53,6 +99,7 @@ def efficiency(workers: list[int], sleep: float, per_worker: list[int]) -> list[
     from glso.search.runner import RunConfig, Runner
 
     start_local_ray(max(workers))  # localhost only, no dashboard
+    clock = ProposalClock()
     out = []
     try:
         executor = make_executor(ExecutorConfig(backend="ray", workers=max(workers)))
@@ -72,13 +119,16 @@ def efficiency(workers: list[int], sleep: float, per_worker: list[int]) -> list[
                     )
                     with Store(Path(tmp) / f"q{q}-p{p}.sqlite") as store:
                         runner = Runner(store, config, evaluator=StandInEvaluator(sleep), executor=executor)
+                        clock.take()
                         cpu = time.process_time()
                         result = runner.run()
                         cpu = time.process_time() - cpu
                     counted = sum(r.counted for r in result.records)
                     ideal = math.ceil(counted / q) * sleep
-                    out.append(_row("parallel", q, p, counted, runner.wall_seconds, ideal, cpu))
-                    out.append(study_efficiency(Path(tmp) / f"study-q{q}-p{p}.sqlite", q, p, sleep))
+                    row = _row("parallel", q, p, counted, runner.wall_seconds, ideal, cpu, clock.take())
+                    out.append(row)
+                    clock.take()
+                    out.append(study_efficiency(Path(tmp) / f"study-q{q}-p{p}.sqlite", q, p, sleep, clock))
     finally:
         ray.shutdown()
     if len(set(per_worker)) > 1:
@@ -116,7 +166,7 @@ def warm_up(executor, workers: int, sleep: float = 2.0, rounds: int = 30) -> flo
     raise SystemExit(f"Ray did not run {workers} evaluations at once in {rounds} rounds")
 
 
-def study_efficiency(db: Path, workers: int, per_worker: int, sleep: float) -> dict:
+def study_efficiency(db: Path, workers: int, per_worker: int, sleep: float, clock: ProposalClock) -> dict:
     """A study of ``workers`` runs of ``per_worker`` evaluations each, ``workers`` at once on Ray
     (``run_study(..., backend="ray")``, what ``glso study --backend ray`` calls): ideal wall =
     ``per_worker * sleep``, every run's evaluations one at a time. Timed around the whole call: the
@@ -131,12 +181,16 @@ def study_efficiency(db: Path, workers: int, per_worker: int, sleep: float) -> d
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     if {o["status"] for o in outcomes} != {"done"}:
         raise SystemExit(f"study at {workers} workers: {[o.get('error') for o in outcomes]}")
-    return _row(
-        "study", workers, per_worker, sum(o["evaluations"] for o in outcomes), wall, per_worker * sleep, cpu
-    )
+    n = sum(o["evaluations"] for o in outcomes)
+    return _row("study", workers, per_worker, n, wall, per_worker * sleep, cpu, clock.take())
 
 
-def _row(kind: str, q: int, per_worker: int, n: int, wall: float, ideal: float, cpu: float) -> dict:
+def _row(
+    kind: str, q: int, per_worker: int, n: int, wall: float, ideal: float, cpu: float, proposals: tuple
+) -> dict:
+    """One (kind, Q, per-worker) result; ``cpu``: the driver process's CPU seconds (its threads,
+    Ray's included); ``proposals``: (CPU seconds, asks) of ``ProposalClock``."""
+    proposing, asks = proposals
     row = {
         "kind": kind,
         "workers": q,
@@ -147,6 +201,9 @@ def _row(kind: str, q: int, per_worker: int, n: int, wall: float, ideal: float, 
         "efficiency": round(ideal / wall, 3),
         "overhead_ms_per_eval": round(1000 * (wall - ideal) / n, 1),
         "driver_cpu_ms_per_eval": round(1000 * cpu / n, 1),
+        "proposal_cpu_ms_per_eval": round(1000 * proposing / n, 1),
+        "dispatch_cpu_ms_per_eval": round(1000 * (cpu - proposing) / n, 1),
+        "asks_per_eval": round(asks / n, 2),  # repeats: asked and recorded, not evaluated
     }
     print(json.dumps(row), flush=True)
     return row
