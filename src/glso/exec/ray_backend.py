@@ -162,9 +162,9 @@ class RayExecutor(Executor):
             raise
         except (rex.WorkerCrashedError, rex.NodeDiedError, rex.ObjectLostError) as exc:
             message = " ".join(str(exc).split())[:200]
+            what = "evaluation" if isinstance(submission.request, EvalRequest) else "task"
             raise ExecutorError(
-                f"evaluation {submission.key}: its worker died "
-                f"{self.config.max_retries + 1} times ({message})"
+                f"{what} {submission.key}: its worker died {self.config.max_retries + 1} times ({message})"
             ) from None
 
     def cancel(self, submission: Submission) -> None:
