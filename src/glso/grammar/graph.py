@@ -9,7 +9,8 @@ it. Nodes and edges are immutable values so graphs can share them after a rewrit
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+import operator
+from dataclasses import dataclass, field, fields
 from enum import Enum
 from typing import Any, NamedTuple
 
@@ -69,7 +70,8 @@ class NodeAttrs:
     require_label: str = ""
 
     def replace(self, **changes: object) -> NodeAttrs:
-        return replace(self, **changes)
+        """A copy with ``changes`` (field name -> value), as ``dataclasses.replace`` makes it."""
+        return _replaced(self, changes)
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,7 +95,8 @@ class EdgeAttrs:
     require_label: str = ""
 
     def replace(self, **changes: object) -> EdgeAttrs:
-        return replace(self, **changes)
+        """A copy with ``changes`` (field name -> value), as ``dataclasses.replace`` makes it."""
+        return _replaced(self, changes)
 
 
 #: Attributes that must be positive, and those that must not be negative (nodes and edges).
@@ -154,6 +157,20 @@ DEFAULT_NODE_ATTRS = NodeAttrs()
 DEFAULT_EDGE_ATTRS = EdgeAttrs()
 NODE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(NodeAttrs))
 EDGE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EdgeAttrs))
+#: Each attribute class's field names and a getter of all their values at once (for ``_replaced``).
+_FIELDS = {
+    cls: (names, operator.attrgetter(*names))
+    for cls, names in ((NodeAttrs, NODE_ATTR_NAMES), (EdgeAttrs, EDGE_ATTR_NAMES))
+}
+
+
+def _replaced(attrs: Any, changes: dict[str, object]) -> Any:
+    """``dataclasses.replace(attrs, **changes)`` for the attribute classes, with the field values read
+    in one call (a grammar reader makes many; ``dataclasses.replace`` visits each field in Python)."""
+    names, values = _FIELDS[type(attrs)]
+    new = dict(zip(names, values(attrs), strict=True))
+    new.update(changes)
+    return type(attrs)(**new)
 
 
 class Node(NamedTuple):

@@ -8,6 +8,7 @@ follow RoboGrammar's ``createRuleFromGraph``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from glso.errors import GrammarError
@@ -56,19 +57,17 @@ class Rule:
         return tuple(i for i in range(len(self.lhs.nodes)) if i not in common)
 
 
-class _EdgeWhere:
-    """``rule 'NAME': edge TAIL -> HEAD`` for messages, formatted when one is written."""
-
-    __slots__ = ("edge", "name")
-
-    def __init__(self, name: str, edge: RuleEdge) -> None:
-        self.name, self.edge = name, edge
-
-    def __format__(self, spec: str) -> str:
-        return f"rule {self.name!r}: edge {self.edge.tail} -> {self.edge.head}"
+def _edge_where(name: str, edge: RuleEdge) -> str:
+    """``rule 'NAME': edge TAIL -> HEAD``, for messages."""
+    return f"rule {name!r}: edge {edge.tail} -> {edge.head}"
 
 
-def make_rule(name: str, nodes: list[RuleNode], edges: list[RuleEdge]) -> Rule:
+#: ``Node(name, attrs)`` and ``Edge(tail, head, attrs)`` without the named tuples' Python-level
+#: ``__new__`` (a large grammar has hundreds of thousands).
+_new_tuple = tuple.__new__
+
+
+def make_rule(name: str, nodes: Iterable[RuleNode], edges: Iterable[RuleEdge]) -> Rule:
     """Build a rule from its tagged nodes and edges (in file order).
 
     Raises GrammarError for the invalid cases: a node on neither side, an edge on both or neither
@@ -76,48 +75,61 @@ def make_rule(name: str, nodes: list[RuleNode], edges: list[RuleEdge]) -> Rule:
     """
     lhs_index: dict[str, int] = {}
     rhs_index: dict[str, int] = {}
-    lhs = Graph(name=name)
-    rhs = Graph(name=name)
+    lhs_nodes: list[Node] = []
+    rhs_nodes: list[Node] = []
     common_nodes: list[tuple[int, int]] = []
-    seen: set[str] = set()
+    new = _new_tuple
     for node in nodes:
-        if node.name in seen:
-            raise GrammarError(f"rule {name!r}: node {node.name!r} is declared twice")
-        seen.add(node.name)
-        if not node.in_lhs and not node.in_rhs:
-            raise GrammarError(f"rule {name!r}: node {node.name!r} is in neither L nor R")
-        if node.in_lhs:
-            lhs_index[node.name] = len(lhs.nodes)
-            lhs.nodes.append(Node(node.name, node.attrs))
-        if node.in_rhs:
-            rhs_index[node.name] = len(rhs.nodes)
-            rhs.nodes.append(Node(node.name, node.attrs))
-        if node.in_lhs and node.in_rhs:
-            common_nodes.append((lhs_index[node.name], rhs_index[node.name]))
-    if not lhs.nodes:
+        node_name, in_lhs, in_rhs = node.name, node.in_lhs, node.in_rhs
+        # (every node before this one is on a side, or making the rule has failed)
+        if node_name in lhs_index or node_name in rhs_index:
+            raise GrammarError(f"rule {name!r}: node {node_name!r} is declared twice")
+        if in_lhs:
+            lhs_index[node_name] = len(lhs_nodes)
+            lhs_nodes.append(new(Node, (node_name, node.attrs)))
+            if in_rhs:
+                common_nodes.append((len(lhs_nodes) - 1, len(rhs_nodes)))
+        elif not in_rhs:
+            raise GrammarError(f"rule {name!r}: node {node_name!r} is in neither L nor R")
+        if in_rhs:
+            rhs_index[node_name] = len(rhs_nodes)
+            rhs_nodes.append(new(Node, (node_name, node.attrs)))
+    if not lhs_nodes:
         raise GrammarError(f"rule {name!r}: L has no nodes")
 
+    lhs_edges: list[Edge] = []
+    rhs_edges: list[Edge] = []
     lhs_ids: dict[str, int] = {}
     rhs_ids: dict[str, int] = {}
     for edge in edges:
-        where = _EdgeWhere(name, edge)  # formatted only in a message
-        if edge.in_lhs and edge.in_rhs:
-            raise GrammarError(f"{where} is in both L and R; use two edges with the same id instead")
-        if not edge.in_lhs and not edge.in_rhs:
-            raise GrammarError(f"{where} is in neither L nor R")
-        side, index, ids, label = (
-            (lhs, lhs_index, lhs_ids, "L") if edge.in_lhs else (rhs, rhs_index, rhs_ids, "R")
-        )
-        for end in (edge.tail, edge.head):
-            if end not in index:
-                raise GrammarError(f"{where}: node {end!r} is not in {label}")
-        if edge.attrs.id:
-            if edge.attrs.id in ids:
-                raise GrammarError(f"{where}: edge id {edge.attrs.id!r} is used twice in {label}")
-            ids[edge.attrs.id] = len(side.edges)
-        side.edges.append(Edge(index[edge.tail], index[edge.head], edge.attrs))
+        if edge.in_lhs:
+            if edge.in_rhs:
+                raise GrammarError(
+                    f"{_edge_where(name, edge)} is in both L and R; use two edges with the same id instead"
+                )
+            side, index, ids, label = lhs_edges, lhs_index, lhs_ids, "L"
+        elif edge.in_rhs:
+            side, index, ids, label = rhs_edges, rhs_index, rhs_ids, "R"
+        else:
+            raise GrammarError(f"{_edge_where(name, edge)} is in neither L nor R")
+        tail, head, attrs = edge.tail, edge.head, edge.attrs
+        if tail not in index or head not in index:
+            end = tail if tail not in index else head
+            raise GrammarError(f"{_edge_where(name, edge)}: node {end!r} is not in {label}")
+        edge_id = attrs.id
+        if edge_id:
+            if edge_id in ids:
+                raise GrammarError(f"{_edge_where(name, edge)}: edge id {edge_id!r} is used twice in {label}")
+            ids[edge_id] = len(side)
+        side.append(new(Edge, (index[tail], index[head], attrs)))
 
     common_edges = tuple(
         (lhs_edge, rhs_ids[edge_id]) for edge_id, lhs_edge in lhs_ids.items() if edge_id in rhs_ids
     )
-    return Rule(name, lhs, rhs, tuple(common_nodes), common_edges)
+    return Rule(
+        name,
+        Graph(lhs_nodes, lhs_edges, name),
+        Graph(rhs_nodes, rhs_edges, name),
+        tuple(common_nodes),
+        common_edges,
+    )
