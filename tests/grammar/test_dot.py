@@ -6,6 +6,7 @@ import contextlib
 import math
 import re
 import warnings
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -484,6 +485,117 @@ def test_attribute_lists_read_whole_as_token_by_token(node, edge, defaults, more
         f"digraph r {{\n subgraph L {{ node {defaults} a {node}{more} }}\n"
         f" subgraph R {{ a -> b {edge}; b {node} }}\n}}\n"
     )
+    whole = _outcome(text)
+    with _token_by_token():
+        by_token = _outcome(text)
+    assert whole == by_token
+
+
+# --------------------------------------------------------------------------------------------------
+# Statements read whole (one token each) as token by token: a differential test of the fast path
+
+# Mostly what reads (so that most files give rules), now and then what does not or what is odd.
+_IDS = ["a", "b", "c", "x_1", '"q r"', '"node"', '""', "1", "-2.5", "é", '"a\\"b"', "dİgraph"] * 8 + [
+    ".5", "Node", "1abc", "a:p"]  # fmt: skip
+_LISTS = ["", "[label=x]", "[length=0.1, radius=0.02]", '[type=hinge; joint_axis="0 0 1"]', "[id=e1]",
+          "[require_label=robot]", "[shape=capsule]", '[label="a\\"b"]', "[ /* c */ label=y ]",
+          "[id=e1][label=z]", "[]"] * 8 + ["[label=edge]",
+          "[foo=1]", "[length=abc]", "[node=1]", "[x=1", "[label=<b>]"]  # fmt: skip
+_SEPS = ["", ";", " ", "\n", " // c\n", " /* c */ ", "#c\n"] * 8 + [";;", ",", "\n/* open", '"']
+_ids = st.sampled_from(_IDS)
+_lists = st.sampled_from(_LISTS)
+_seps = st.sampled_from(_SEPS)
+
+
+@st.composite
+def _statement(draw, depth: int = 0) -> str:
+    a, b, c = draw(_ids), draw(_ids), draw(_ids)
+    common = [f"{a} {draw(_lists)}", f"{a} -> {b} {draw(_lists)}", f"{a}--{b}{draw(_lists)}"]
+    forms = common * 4 + [
+        f"{a}",
+        f"{a} -> {b} -> {c} {draw(_lists)}",
+        f"{a} -> {{ {b} {c} }} {draw(_lists)}",
+        f"{{ {a} }} -> {b}",
+        f"node {draw(_lists)}",
+        f"edge {draw(_lists)}",
+        f"graph {draw(_lists)}",
+        f"{a} = {b}",
+        f"{a} {draw(_lists)} {draw(_lists)}",
+        f"{a} -> subgraph {b} {{ {c} }}",
+        f"{a} -> subgraph {{ {c} }}",
+        f"digraph {a} {{",
+        f"subgraph {a}",
+    ]
+    if depth < 2:
+        inner = "".join(draw(_statement(depth + 1)) + draw(_seps) for _ in range(draw(st.integers(0, 3))))
+        name = draw(st.sampled_from(["L", "R", "S", "", '"L"', "1"]))
+        forms.append(f"subgraph {name} {{ {inner} }}")
+    return draw(st.sampled_from(forms))
+
+
+def _statements(draw, least: int, most: int) -> str:
+    return "".join(draw(_statement()) + draw(_seps) for _ in range(draw(st.integers(least, most))))
+
+
+@st.composite
+def _dot_file(draw) -> str:
+    rules = []
+    top = st.sampled_from(["", "", "node [shape=capsule]\n", "edge [type=hinge] ", "graph [r=1]", "x = y;"])
+    for k in range(draw(st.integers(1, 2))):
+        head = draw(st.sampled_from(["digraph", "digraph", "digraph", "strict digraph", "graph", "DiGraph"]))
+        lhs, rhs = _statements(draw, 1, 3), _statements(draw, 0, 4)
+        body = draw(top) if draw(st.booleans()) else _statements(draw, 0, 2)
+        lhs = f"{draw(top)}subgraph L {{ {lhs} }}"
+        rules.append(f"{head} r{k} {{\n {lhs}\n subgraph R {{ {rhs} }}\n {body}\n}}\n")
+    return "".join(rules)
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=_dot_file())
+def test_statements_read_whole_as_token_by_token(text):
+    """The scanner takes a common node or edge statement as one token and ``subgraph ID {`` or
+    ``digraph ID {`` as one (``dot._STMT``, ``dot._OPEN``); read token by token, every file gives the
+    same rules, the same error at the same place and the same warnings."""
+    whole = _outcome(text)
+    with _token_by_token():
+        by_token = _outcome(text)
+    assert whole == by_token
+
+
+_EDITS = ["", "[", "]", "{", "}", ";", "-", ">", '"', "=", ":", "#", "/", "*", " ", "a", "1", "\n", "node ",
+          "subgraph ", "->", "[x=1]", "<"]  # fmt: skip
+
+
+def _fixture_texts() -> list[str]:
+    """The committed grammars as ``.dot`` text (written by the project's writer), and RoboGrammar's
+    originals where they lie beside the project."""
+    from glso.grammar.loader import load_grammar
+    from glso.grammar.native import read_native
+    from tests.conftest import APR30
+
+    segments = read_native(Path(__file__).parent / "data" / "segments.toml")
+    texts = [write_dot(load_grammar(None)), write_dot(segments)]
+    return texts + [p.read_text() for p in (APR30, APR24) if p.exists()]
+
+
+def test_fixture_grammars_read_whole_as_token_by_token():
+    for text in _fixture_texts():
+        whole = _outcome(text)
+        with _token_by_token():
+            by_token = _outcome(text)
+        assert whole == by_token and whole[0] == "rules"
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_edited_fixture_grammars_read_whole_as_token_by_token(data):
+    """A committed grammar with a few characters deleted, inserted or replaced (most edits are
+    errors): the same outcome, read whole or token by token."""
+    text = data.draw(st.sampled_from(_fixture_texts()[:2]))
+    for _ in range(data.draw(st.integers(1, 3))):
+        i = data.draw(st.integers(0, len(text)))
+        cut = data.draw(st.integers(0, 2))
+        text = text[:i] + data.draw(st.sampled_from(_EDITS)) + text[i + cut :]
     whole = _outcome(text)
     with _token_by_token():
         by_token = _outcome(text)

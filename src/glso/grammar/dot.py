@@ -40,12 +40,12 @@ import math
 import re
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, TypeVar
 
 from glso.errors import GrammarError, GrammarWarning, located
-from glso.grammar.grammar import Grammar, read_grammar_text
+from glso.grammar.grammar import Grammar, collection_paused, read_grammar_text
 from glso.grammar.graph import (
     ControlMode,
     EdgeAttrs,
@@ -56,7 +56,7 @@ from glso.grammar.graph import (
     axis_angle_to_quat,
 )
 from glso.grammar.native import _axis_angle_for, _degrees_for, _rule_nodes, _same
-from glso.grammar.rules import Rule, RuleEdge, RuleNode, make_rule
+from glso.grammar.rules import Rule, RuleEdge, make_rule
 
 __all__ = ["GrammarWarning", "parse_dot", "read_dot", "write_dot"]
 
@@ -71,10 +71,13 @@ def read_dot(path: str | Path) -> Grammar:
 
 def parse_dot(text: str, path: str = "<string>") -> Grammar:
     """Parse the text of a ``.dot`` grammar; ``path`` is used in messages and for the grammar name."""
-    parser = _Parser(text, path)
-    rules = parser.parse_file()
-    if parser.unknown:
-        listed = ", ".join(f"{key!r} (line {line})" for key, line in parser.unknown.items())
+    with collection_paused():
+        parser = _Parser(text, path)
+        rules = parser.parse_file()
+        unknown = parser.unknown
+        del parser  # its tokens are freed before the collector is back (it would scan them)
+    if unknown:
+        listed = ", ".join(f"{key!r} (line {line})" for key, line in unknown.items())
         warnings.warn(f"{path}: ignored unknown attribute key(s): {listed}", GrammarWarning, stacklevel=2)
     name = Path(path).stem if path and not path.startswith("<") else path.strip("<>")
     return Grammar(name, tuple(rules), source=path)
@@ -83,16 +86,23 @@ def parse_dot(text: str, path: str = "<string>") -> Grammar:
 # --------------------------------------------------------------------------------------------------
 # Tokenizer
 
-_NUMERAL = re.compile(r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)")
+
+#: A statement token's parts: tail, head (None for a node), attribute list (None if none) and the
+#: offset of the list.
+_Stmt = tuple[str, str | None, str | None, int]
 
 
 class _Tok(NamedTuple):
-    kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "attrs" (a list), "eof"
-    text: str  # for "str": the content between the quotes, escapes kept as written
+    kind: str  # "id", "num", "str", "op" (punctuation and edge operators), "attrs" (a list),
+    # "stmt" (a whole node or edge statement), "open" (``subgraph ID {`` or ``digraph ID {``), "eof"
+    text: str  # for "str": the content between the quotes, escapes kept as written; for "stmt" and
+    # "open": the text of its first token (an id; the keyword as written)
     pos: int  # offset of the token's first character in ``src``
     src: str  # the whole text (shared): line and column are computed from it only when asked
     is_id: bool  # an id (identifier, numeral or quoted string) and not a keyword
-    tag: str  # what the parser compares: an operator's text, a keyword in lower case, else ``kind``
+    tag: str  # what the parser compares: an operator's text, a keyword in lower case, for "open" the
+    # keyword in lower case and "{", else ``kind``
+    parts: _Stmt | str | None  # for "stmt": the statement; for "open": the graph's or subgraph's name
 
     @property
     def line(self) -> int:
@@ -106,34 +116,52 @@ class _Tok(NamedTuple):
         return self.tag == word
 
     def describe(self) -> str:
-        if self.kind == "eof":
+        """The token as messages name it; a statement or open token is named by its first token, the
+        token that reading token by token finds at the same place."""
+        kind = self.kind
+        if kind == "eof":
             return "end of file"
-        if self.kind == "str":
+        if kind == "str" or (kind == "stmt" and self.src[self.pos] == '"'):
             return f'string "{self.text}"'
-        if self.kind == "attrs":
+        if kind == "attrs":
             return "'['"
         return f"'{self.text}'"
 
 
-def _is_id_start(ch: str) -> bool:
-    return ch == "_" or ("a" <= ch <= "z") or ("A" <= ch <= "Z") or ord(ch) >= 0x80
+#: A token (``_Tok(...)`` without the named tuple's Python-level ``__new__``: a tokenizer makes many).
+_new_tok = tuple.__new__
 
 
-def _is_id_char(ch: str) -> bool:
-    return _is_id_start(ch) or "0" <= ch <= "9"
+_ID_CHAR = r"A-Za-z0-9_\u0080-\U0010ffff"
+_ID = rf"[A-Za-z_\u0080-\U0010ffff][{_ID_CHAR}]*+"
 
 
-_ID = r"[A-Za-z_\u0080-\U0010ffff][A-Za-z0-9_\u0080-\U0010ffff]*"
+def _keyword(word: str) -> str:
+    """A pattern of keyword ``word`` in any ASCII case, not followed by an id character. (Only the
+    ASCII letters have a lower case among the keywords' letters: ``str.lower`` maps no other
+    character, or characters, to one of these words.)"""
+    return "".join(f"[{c}{c.upper()}]" for c in word) + rf"(?![{_ID_CHAR}])"
+
+
+#: Any keyword (what the tokenizer takes for one: its lower case is one).
+_KEYWORD = "(?:" + "|".join(_keyword(word) for word in sorted(KEYWORDS)) + ")"
+#: An identifier that is not a keyword.
+_NAME = rf"(?!{_KEYWORD}){_ID}"
 _STR = r'"(?:\\"|[^"])*+"'
+#: A quoted string, its content in group ``NAME``.
+_STR_IN = r'"(?P<{}>(?:\\"|[^"])*+)"'
 #: A numeral not followed by what would make it a bad one (``_tokenize`` reports those).
-_NUM_ALONE = r"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?![A-Za-z0-9_.\u0080-\U0010ffff])"
+_NUM_ALONE = rf"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?![{_ID_CHAR}.])"
 _WS = r"[ \t\r\f\v\n]*+"
-_VALUE = rf"{_ID}|{_NUM_ALONE}"
+_VALUE = rf"{_NAME}|{_NUM_ALONE}"
 #: One ``key = value`` of a well-formed attribute list, with its optional separator; groups: the key,
-#: an unquoted value or a quoted one (with its quotes).
-_ITEMS = re.compile(rf"({_ID}){_WS}={_WS}(?:({_VALUE})|({_STR})){_WS}(?:[;,]{_WS})?")
-_ITEM_PLAIN = rf"{_ID}{_WS}={_WS}(?:{_VALUE}|{_STR}){_WS}(?:[;,]{_WS})?"
-_LAYOUT = r"(?:[ \t\r\f\v\n]++|(?:#|//)[^\n]*+|/\*(?s:.*?)\*/)*+"
+#: an unquoted value or a quoted one (with its quotes). A keyword is no key or value: a list with one
+#: is not well-formed (reading it token by token reports it).
+_ITEMS = re.compile(rf"({_NAME}){_WS}={_WS}(?:({_VALUE})|({_STR})){_WS}(?:[;,]{_WS})?")
+_ITEM_PLAIN = rf"{_NAME}{_WS}={_WS}(?:{_VALUE}|{_STR}){_WS}(?:[;,]{_WS})?"
+_LIST = rf"\[{_WS}(?:{_ITEM_PLAIN})*+\]"
+#: Layout: white space and comments (``# ...`` and ``// ...`` to the end of the line, ``/* ... */``).
+_LAYOUT = r"[ \t\r\f\v\n]*+(?:(?:(?:#|//)[^\n]*+|/\*(?s:.*?)\*/)[ \t\r\f\v\n]*+)*+"
 _TOKEN = (
     rf"(?P<id>{_ID})"
     r"|(?P<op>[{}\[\]=;,:]|->|--)"
@@ -144,26 +172,59 @@ _TOKEN = (
     r"|(?P<end>\Z)"
     r"|(?P<other>(?s:.))"
 )
+#: A node or edge statement in its most common form: a node id with one well-formed attribute list,
+#: or one edge ``tail -> head`` with at most one, and the layout after it; groups: the tail
+#: (unquoted, or a quoted string's content), the head (likewise, none for a node), the list of a
+#: node or of an edge. What follows may not extend it (an edge operator, a port, another list): a
+#: statement that is followed by one of those is read token by token.
+_STMT = (
+    rf"(?P<stmt>(?:(?P<tail>{_VALUE})|{_STR_IN.format('tail_q')}){_LAYOUT}"
+    rf"(?:(?:->|--){_LAYOUT}(?:(?P<head>{_VALUE})|{_STR_IN.format('head_q')})"
+    rf"{_LAYOUT}(?P<edge_list>{_LIST})?+|(?P<node_list>{_LIST})){_LAYOUT})"
+    r"(?!->|--|[:\[])"
+)
+_STMT_GROUPS = ("tail", "tail_q", "head", "head_q", "edge_list", "node_list")
+#: ``subgraph ID {`` or ``digraph ID {``; groups: the keyword as written, the id (unquoted, or a quoted
+#: string's content).
+_OPEN = (
+    rf"(?P<open>(?P<open_kw>{_keyword('subgraph')}|{_keyword('digraph')}){_LAYOUT}"
+    rf"(?:(?P<open_name>{_VALUE})|{_STR_IN.format('open_q')}){_LAYOUT}\{{)"
+)
 
 # One scanner for the whole file: each match skips layout and comments, then takes one token: a whole
-# attribute list when it is well-formed and has no comment inside (most of a grammar's tokens, kept
-# as one ``attrs`` token and converted once per distinct text, see ``_Parser.apply_list``), an
-# identifier, punctuation or edge operator, numeral, quoted string, what is malformed (an
-# unterminated comment or string, any other character), or the end of the text. An attribute list
-# that is not well-formed fails its alternative and is scanned token by token. Repetitions are
-# possessive, so nothing is scanned twice (an unterminated string never backtracks onto an escaped
-# quote) and the scan is one linear pass over the text.
-_SCAN = re.compile(rf"{_LAYOUT}(?:(?P<attrs>\[{_WS}(?:{_ITEM_PLAIN})*+\])|{_TOKEN})")
-#: The same scanner without the ``attrs`` alternative: an attribute list token by token.
+# statement (above: most of a grammar's statements, one token instead of up to ten, its list
+# converted once per distinct text, see ``_Parser.apply_list``), the opening of a named subgraph or
+# graph (one token instead of three), a whole attribute list when it is well-formed and has no
+# comment inside (a ``node`` or ``edge`` default list, or one of a statement that is not in the
+# common form), an identifier, punctuation or edge operator, numeral, quoted string, what is
+# malformed (an unterminated comment or string, any other character), or the end of the text. What
+# fails an alternative is scanned by the next ones, so a list that is not well-formed is read token
+# by token. Repetitions are possessive, so nothing is scanned more than a fixed number of times (an
+# unterminated string never backtracks onto an escaped quote, an identifier is never cut short) and
+# the scan is one linear pass over the text.
+_SCAN = re.compile(rf"{_LAYOUT}(?:{_STMT}|{_OPEN}|(?P<attrs>{_LIST})|{_TOKEN})")
+#: The scanner without the statement and opening alternatives: what a statement that is not where
+#: a statement may begin (see ``_STMT_AFTER``) is read with.
+_SCAN_LISTS = re.compile(rf"{_LAYOUT}(?:(?P<attrs>{_LIST})|{_TOKEN})")
+#: The scanner without the compound alternatives: everything token by token.
 _SCAN_TOKENS = re.compile(rf"{_LAYOUT}(?:{_TOKEN})")
+#: The tags of the tokens after which a statement token may be taken. A statement begins after
+#: ``{``, ``}``, ``;`` or the end of a statement (an id, a list, a statement); after an id that does
+#: not end a statement (a graph, subgraph or attribute name) the parser finds an error at the
+#: statement token where it would at its first id, with the same message. After anything else
+#: (``->``, ``=``, ``[``, ``,``, a keyword, nothing) the parser would take the id as an operand,
+#: name or value, so the statement is read token by token there. (An opening token needs no such
+#: care: where the parser does not open a subgraph or graph it finds an error at the keyword.)
+_STMT_AFTER = frozenset({"{", "}", ";", "id", "num", "str", "attrs", "]", "stmt", "subgraph{", "digraph{"})
 
 
 def _tokenize(text: str, path: str, span: tuple[int, int] | None = None) -> list[_Tok]:
-    """The tokens of ``text``, in time linear in its length, then two end-of-file tokens; with
-    ``span`` (start, end), the tokens of that part of it, without attribute-list tokens or end."""
+    """The tokens of ``text``, in time linear in its length, then three end-of-file tokens; with
+    ``span`` (start, end), the tokens of that part of it one by one, without end-of-file tokens."""
     toks: list[_Tok] = []
     append = toks.append
     n = len(text)
+    new = _new_tok
 
     def fail(i: int, message: str) -> GrammarError:
         line = text.count("\n", 0, i) + 1
@@ -172,26 +233,43 @@ def _tokenize(text: str, path: str, span: tuple[int, int] | None = None) -> list
     def scan(matches: Iterator[re.Match[str]]) -> None:
         for m in matches:
             kind = m.lastgroup
-            if kind == "attrs":
-                append(_Tok("attrs", m.group(kind), m.start(kind), text, False, "attrs"))
+            if kind == "stmt":
+                if not toks or toks[-1].tag not in _STMT_AFTER:
+                    scan(_SCAN_LISTS.finditer(text, m.start(kind), m.end(kind)))
+                    continue
+                tail, tail_q, head, head_q, edge_list, node_list = m.group(*_STMT_GROUPS)
+                if tail is None:
+                    tail = tail_q
+                if node_list is not None:
+                    stmt = (tail, None, node_list, m.start("node_list"))
+                else:
+                    stmt = (tail, head_q if head is None else head, edge_list, m.start("edge_list"))
+                append(new(_Tok, ("stmt", tail, m.start(kind), text, False, "stmt", stmt)))
+            elif kind == "open":
+                word, name, name_q = m.group("open_kw", "open_name", "open_q")
+                tag = word.lower() + "{"
+                name = name_q if name is None else name
+                append(new(_Tok, ("open", word, m.start(kind), text, False, tag, name)))
+            elif kind == "op":
+                word = m.group(kind)
+                append(new(_Tok, ("op", word, m.start(kind), text, False, word, None)))
+            elif kind == "attrs":
+                append(new(_Tok, ("attrs", m.group(kind), m.start(kind), text, False, "attrs", None)))
             elif kind == "id":
                 word = m.group(kind)
                 lower = word.lower()
                 if lower in KEYWORDS:
-                    append(_Tok("id", word, m.start(kind), text, False, lower))
+                    append(new(_Tok, ("id", word, m.start(kind), text, False, lower, None)))
                 else:
-                    append(_Tok("id", word, m.start(kind), text, True, "id"))
-            elif kind == "op":
-                word = m.group(kind)
-                append(_Tok("op", word, m.start(kind), text, False, word))
+                    append(new(_Tok, ("id", word, m.start(kind), text, True, "id", None)))
             elif kind == "str":
                 i = m.start(kind)
-                append(_Tok("str", text[i + 1 : m.end() - 1], i, text, True, "str"))
+                append(new(_Tok, ("str", text[i + 1 : m.end() - 1], i, text, True, "str", None)))
             elif kind == "num":
                 i, j = m.start(kind), m.end()
-                if j < n and (_is_id_char(text[j]) or text[j] == "."):
+                if j < n and (_ID_CHAR_RE.match(text, j) or text[j] == "."):
                     raise fail(i, f"bad numeral {text[i : j + 1]!r}")
-                append(_Tok("num", m.group(kind), i, text, True, "num"))
+                append(new(_Tok, ("num", m.group(kind), i, text, True, "num", None)))
             elif kind == "end":
                 return
             elif kind == "open_block":
@@ -208,9 +286,12 @@ def _tokenize(text: str, path: str, span: tuple[int, int] | None = None) -> list
         scan(_SCAN_TOKENS.finditer(text, *span))
         return toks
     scan(_SCAN.finditer(text))
-    eof = _Tok("eof", "", n, text, False, "eof")
+    eof = new(_Tok, ("eof", "", n, text, False, "eof", None))
     toks += [eof, eof, eof]  # looking two tokens ahead at the end needs no bounds check
     return toks
+
+
+_ID_CHAR_RE = re.compile(f"[{_ID_CHAR}]")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -347,32 +428,30 @@ class _Scope:
 
 @dataclass(slots=True)
 class _NodeState:
+    """A node being read: a ``RuleNode`` whose attributes and sides may still change (``make_rule``
+    reads the same four fields)."""
+
+    name: str
     attrs: NodeAttrs
     in_lhs: bool = False
     in_rhs: bool = False
 
 
-@dataclass(slots=True)
-class _EdgeState:
-    tail: str
-    head: str
-    attrs: EdgeAttrs
-    in_lhs: bool
-    in_rhs: bool
-
-
 class _Parser:
     def __init__(self, text: str, path: str) -> None:
         self.path = path
+        self.src = text
         self.toks = _tokenize(text, path)
         self.pos = 0
         self.unknown: dict[str, int] = {}  # unknown attribute key -> first line
-        # (node?, id(attrs), list text) -> (attrs, attrs with the list applied): see apply_list
-        self.converted: dict[tuple[bool, int, str], tuple[Any, Any]] = {}
+        # (node?, id(attrs), list text) -> attrs with the list applied: see apply_list
+        self.converted: dict[tuple[bool, int, str], Any] = {}
+        self.kept: list[Any] = []
         # per-graph state
         self.nodes: dict[str, _NodeState] = {}
-        self.edges: list[_EdgeState] = []
+        self.edges: list[RuleEdge] = []  # made once: an edge is never changed after its statement
         self.scopes: list[_Scope] = []
+        self.members: list[dict[str, None]] = []  # the ``members`` of the open subgraphs
         self.subgraph_names: set[str] = set()
         self.in_lhs = self.in_rhs = False
 
@@ -420,28 +499,31 @@ class _Parser:
         kw = first
         if kw.is_kw("strict"):
             kw = self.next()
-        if not (kw.is_kw("digraph") or kw.is_kw("graph")):
-            raise self.error(kw, f"expected 'digraph', found {kw.describe()}")
-        name_tok = self.peek()
-        if not name_tok.is_id:
-            raise self.error(name_tok, f"expected a rule name after '{kw.text}'")
-        self.next()
+        if kw.tag == "digraph{":  # the keyword, name and '{' in one token
+            name: str = kw.parts  # type: ignore[assignment]
+        else:
+            if not (kw.is_kw("digraph") or kw.is_kw("graph")):
+                raise self.error(kw, f"expected 'digraph', found {kw.describe()}")
+            name_tok = self.peek()
+            if not name_tok.is_id:
+                raise self.error(name_tok, f"expected a rule name after '{kw.text}'")
+            self.next()
+            name = name_tok.text
+            self.expect_op("{", f"after graph name {name!r}")
         self.nodes, self.edges, self.subgraph_names = {}, [], set()
         self.scopes = [_Scope(None, _NODE_DEFAULTS, _EDGE_DEFAULTS)]  # shared: see apply_list
+        self.members = []
         self.in_lhs = self.in_rhs = False  # inside a subgraph named L (R), at any depth
-        self.expect_op("{", f"after graph name {name_tok.text!r}")
         self.parse_stmt_list()
         self.expect_op("}", "to close the graph")  # parse_stmt_list stops only at '}' or errors
-        return self.build_rule(name_tok.text, first)
+        return self.build_rule(name, first)
 
     def build_rule(self, name: str, at: _Tok) -> Rule:
         for side in ("L", "R"):
             if side not in self.subgraph_names:
                 raise self.error(at, f"rule {name!r} has no subgraph {side}")
-        nodes = [RuleNode(n, s.attrs, s.in_lhs, s.in_rhs) for n, s in self.nodes.items()]
-        edges = [RuleEdge(e.tail, e.head, e.attrs, e.in_lhs, e.in_rhs) for e in self.edges]
         try:
-            return make_rule(name, nodes, edges)
+            return make_rule(name, self.nodes.values(), self.edges)  # type: ignore[arg-type]
         except GrammarError as exc:
             raise self.error(at, str(exc)) from None
 
@@ -450,14 +532,32 @@ class _Parser:
     def parse_stmt_list(self) -> None:
         toks = self.toks
         while True:
-            tag = toks[self.pos].tag
-            if tag == "}":
+            tok = toks[self.pos]
+            tag = tok.tag
+            if tag == "stmt":
+                self.pos += 1
+                self.read_stmt(tok.parts)  # type: ignore[arg-type]
+            elif tag == "}":
                 return
-            if tag == "eof":
-                raise self.error(toks[self.pos], "unexpected end of file, expected '}'")
-            self.parse_stmt()
+            elif tag == "eof":
+                raise self.error(tok, "unexpected end of file, expected '}'")
+            else:
+                self.parse_stmt()
             if toks[self.pos].tag == ";":
                 self.pos += 1
+
+    def read_stmt(self, stmt: _Stmt) -> None:
+        """A statement token (see ``_STMT``): what ``parse_stmt`` does with the same statement."""
+        tail, head, text, at = stmt
+        state = self.mention(tail)
+        if head is None:  # a node and its list
+            state.attrs = self.apply_list(state.attrs, text, at, True)  # type: ignore[arg-type]
+            return
+        self.mention(head)
+        attrs = self.scopes[-1].edge_defaults
+        if text is not None:
+            attrs = self.apply_list(attrs, text, at, False)
+        self.edges.append(RuleEdge(tail, head, attrs, self.in_lhs, self.in_rhs))
 
     def parse_stmt(self) -> None:
         tok = self.toks[self.pos]
@@ -474,7 +574,7 @@ class _Parser:
             else:
                 self.parse_attrs(NodeAttrs(), None)  # graph attributes are discarded
             return
-        if kind in ("subgraph", "{"):
+        if kind in ("subgraph{", "subgraph", "{"):
             operand = self.parse_subgraph()
             if self.at_edge_op():
                 self.parse_edge_rest(operand)
@@ -507,36 +607,49 @@ class _Parser:
         self.pos += 1
         if self.toks[self.pos].tag == ":":
             raise self.error(self.peek(), "ports (node:port) are not supported")
+        self.mention(name)
+        return name
+
+    def mention(self, name: str) -> _NodeState:
+        """Node ``name`` mentioned: made with the scope's defaults if new, added to every open
+        subgraph and to L or R when one of them is L or R; returns its state."""
         state = self.nodes.get(name)
-        scopes = self.scopes
         if state is None:
-            state = self.nodes[name] = _NodeState(scopes[-1].node_defaults)
-        for k in range(1, len(scopes)):
-            scopes[k].members.setdefault(name, None)
+            state = self.nodes[name] = _NodeState(name, self.scopes[-1].node_defaults)
+        for members in self.members:
+            members[name] = None  # (a node already there keeps its place)
         if self.in_lhs:
             state.in_lhs = True
         if self.in_rhs:
             state.in_rhs = True
-        return name
+        return state
 
     def parse_subgraph(self) -> list[str]:
         """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order."""
         name: str | None = None
-        if self.peek().is_kw("subgraph"):
-            self.next()
-            if self.peek().is_id:
-                name = self.next().text
-                self.subgraph_names.add(name)
+        tok = self.toks[self.pos]
+        if tok.tag == "subgraph{":  # the keyword, name and '{' in one token
+            self.pos += 1
+            name = tok.parts  # type: ignore[assignment]
+            self.subgraph_names.add(name)  # type: ignore[arg-type]
+        else:
+            if tok.is_kw("subgraph"):
+                self.next()
+                if self.peek().is_id:
+                    name = self.next().text
+                    self.subgraph_names.add(name)
+            self.expect_op("{", "to open the subgraph")
         parent = self.scopes[-1]
-        self.expect_op("{", "to open the subgraph")
         scope = _Scope(name, parent.node_defaults, parent.edge_defaults)
         self.scopes.append(scope)
+        self.members.append(scope.members)
         outer = self.in_lhs, self.in_rhs
         self.in_lhs = self.in_lhs or name == "L"
         self.in_rhs = self.in_rhs or name == "R"
         self.parse_stmt_list()
         self.expect_op("}", "to close the subgraph")
         self.scopes.pop()
+        self.members.pop()
         self.in_lhs, self.in_rhs = outer
         return list(scope.members)
 
@@ -545,7 +658,7 @@ class _Parser:
         while self.at_edge_op():
             self.next()
             tok = self.peek()
-            if tok.tag in ("subgraph", "{"):
+            if tok.tag in ("subgraph{", "subgraph", "{"):
                 operands.append(self.parse_subgraph())
             elif tok.is_id:
                 operands.append([self.parse_node_id()])
@@ -556,7 +669,7 @@ class _Parser:
         for tails, heads in itertools.pairwise(operands):
             for tail in tails:
                 for head in heads:
-                    self.edges.append(_EdgeState(tail, head, attrs, in_lhs, in_rhs))
+                    self.edges.append(RuleEdge(tail, head, attrs, in_lhs, in_rhs))
 
     # -- attributes ------------------------------------------------------------------------------
 
@@ -567,7 +680,7 @@ class _Parser:
             tok = self.toks[self.pos]
             if tok.tag == "attrs":
                 self.pos += 1
-                attrs = self.apply_list(attrs, tok, node)
+                attrs = self.apply_list(attrs, tok.text, tok.pos, node)
             elif tok.tag == "[":
                 items = self.parse_attr_list()
                 if node is not None:
@@ -575,38 +688,54 @@ class _Parser:
             else:
                 return attrs
 
-    def apply_list(self, attrs: _Attrs, tok: _Tok, node: bool | None) -> _Attrs:
-        """``attrs`` with the well-formed attribute list ``tok`` applied. A grammar repeats its lists
-        (the same link or joint, the same defaults), so each distinct (``attrs``, list text) pair is
-        converted once per file; the first conversion also records unknown keys and raises on bad
-        values, with the positions of the key and value."""
+    def apply_list(self, attrs: _Attrs, text: str, at: int, node: bool | None) -> _Attrs:
+        """``attrs`` with the well-formed attribute list ``text`` (at offset ``at``) applied. A grammar
+        repeats its lists (the same link or joint, the same defaults), so each distinct (``attrs``,
+        list text) pair is converted once per file; the first conversion also records unknown keys
+        and raises on bad values, with the positions of the key and value."""
         if node is None:
             return attrs
-        key = (node, id(attrs), tok.text)
+        key = (node, id(attrs), text)
         found = self.converted.get(key)
         if found is not None:
-            return found[1]
-        src, items = tok.src, []
-        for m in _ITEMS.finditer(src, tok.pos + 1, tok.pos + len(tok.text) - 1):
-            name = _Tok("id", m.group(1), m.start(1), src, True, "id")
-            if m.group(3) is None:
-                value = _Tok("id", m.group(2), m.start(2), src, True, "id")
-                if value.text.lower() in KEYWORDS:
-                    name = value  # a keyword value: not an id
-            else:
-                value = _Tok("str", m.group(3)[1:-1], m.start(3), src, True, "str")
-            if name.text.lower() in KEYWORDS:
-                # A keyword where an id must be: the list is read token by token (which reports it).
-                self.pos -= 1
-                self.toks[self.pos : self.pos + 1] = _tokenize(
-                    src, self.path, (tok.pos, tok.pos + len(tok.text))
-                )
-                items = self.parse_attr_list()
-                break
-            items.append(_Item(name.text, value.text, name, value))
-        result = self.apply_node(attrs, items) if node else self.apply_edge(attrs, items)  # type: ignore[arg-type]
-        self.converted[key] = (attrs, result)  # (attrs kept alive: its id stays unique)
+            return found
+        changes = self.quick_changes(text, node)
+        if changes is not None:
+            result = attrs.replace(**changes) if changes else attrs
+        else:
+            items = self.list_items(text, at)
+            result = self.apply_node(attrs, items) if node else self.apply_edge(attrs, items)  # type: ignore[arg-type]
+        self.converted[key] = result
+        self.kept.append(attrs)  # alive, so that no other attribute set takes its id
         return result
+
+    def quick_changes(self, text: str, node: bool) -> dict[str, object] | None:
+        """The changes the well-formed list ``text`` makes, read without positions; None if a value is
+        bad or a key unknown and not yet recorded (``apply_node``/``apply_edge`` say where)."""
+        changes: dict[str, object] = {}  # later items win, as if applied one by one
+        keys, change = (NODE_KEYS, _node_change) if node else (EDGE_KEYS, _edge_change)
+        unknown = self.unknown
+        for name, plain, quoted in _ITEMS.findall(text, 1, len(text) - 1):
+            if name in keys:
+                try:
+                    changes.update(change(name, plain or quoted[1:-1]))
+                except _BadValue:
+                    return None
+            elif name not in unknown:
+                return None
+        return changes
+
+    def list_items(self, text: str, at: int) -> list[_Item]:
+        """The items of the well-formed attribute list ``text`` at offset ``at``, with positions."""
+        src, items, new = self.src, [], _new_tok
+        for m in _ITEMS.finditer(src, at + 1, at + len(text) - 1):
+            name = new(_Tok, ("id", m.group(1), m.start(1), src, True, "id", None))
+            if m.group(3) is None:
+                value = new(_Tok, ("id", m.group(2), m.start(2), src, True, "id", None))
+            else:
+                value = new(_Tok, ("str", m.group(3)[1:-1], m.start(3), src, True, "str", None))
+            items.append(_Item(name.text, value.text, name, value))
+        return items
 
     def parse_attr_list(self) -> list[_Item]:
         """The items of one attribute list ``[ ... ]`` read token by token."""
@@ -662,7 +791,7 @@ class _Parser:
                 changes.update(_node_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"node attribute {item.key!r}: {exc}") from None
-        return replace(attrs, **changes) if changes else attrs
+        return attrs.replace(**changes) if changes else attrs
 
     def apply_edge(self, attrs: EdgeAttrs, items: list[_Item]) -> EdgeAttrs:
         changes: dict[str, object] = {}  # later items win, as if applied one by one
@@ -675,7 +804,7 @@ class _Parser:
                 changes.update(_edge_change(item.key, item.value))
             except _BadValue as exc:
                 raise self.error(item.value_tok, f"edge attribute {item.key!r}: {exc}") from None
-        return replace(attrs, **changes) if changes else attrs
+        return attrs.replace(**changes) if changes else attrs
 
 
 # --------------------------------------------------------------------------------------------------

@@ -7,7 +7,10 @@ grammar's semantics (rules, attributes, order), independent of the file format i
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import hashlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,3 +73,21 @@ def read_grammar_text(path: str | Path) -> str:
         raise GrammarError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     except OSError as exc:
         raise GrammarError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+@contextlib.contextmanager
+def collection_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while a reader builds a grammar, then restore it.
+
+    A reader makes many small objects (tokens, attribute sets, nodes) and none of them form cycles,
+    so collections during a read find nothing: they only scan the objects made so far, again and
+    again as the read goes on (a third of a large ``.dot`` file's read time, more the larger the
+    file). Paused, the tokens are freed unscanned and the grammar's objects are scanned by the
+    collections after the read, as any new objects are. The collector stays off if it was off."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
