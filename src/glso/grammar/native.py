@@ -26,12 +26,11 @@ import re
 import tomllib
 import warnings
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from glso.errors import GrammarError, GrammarWarning, located
-from glso.grammar.grammar import Grammar, read_grammar_text
+from glso.grammar.grammar import Grammar, collection_paused, read_grammar_text
 from glso.grammar.graph import (
     DEFAULT_EDGE_ATTRS,
     DEFAULT_NODE_ATTRS,
@@ -67,7 +66,11 @@ def read_native(path: str | Path) -> Grammar:
 
 def parse_native(text: str, path: str = "<string>") -> Grammar:
     """Parse the text of a native grammar; ``path`` is used in messages and as the default name."""
-    return _Reader(text, path).grammar(load_toml(text, path))
+    with collection_paused():
+        data = load_toml(text, path)
+        grammar = _Reader(text, path).grammar(data)
+        del data  # freed before the collector is back (it would scan it)
+    return grammar
 
 
 def load_toml(text: str, path: str, error: type[Exception] = GrammarError) -> dict[str, Any]:
@@ -99,8 +102,10 @@ class _Positions:
 
     _BARE = re.compile(r"[A-Za-z0-9_-]+")
 
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, top_only: bool = False) -> None:
+        """Scan ``text``; with ``top_only``, only its top-level keys (those before the first table)."""
         self.text = text
+        self.top_only = top_only
         self.starts = [0] + [m.end() for m in re.finditer("\n", text)]
         self.lines: dict[Path_, int] = {}
         self.aot: dict[Path_, int] = {}  # array-of-tables path -> number of tables so far
@@ -256,6 +261,8 @@ class _Positions:
             if self.i >= len(self.text):
                 return
             if self._peek() == "[":
+                if self.top_only:
+                    return
                 table = self._header()
             else:
                 self._keyval(table)
@@ -517,7 +524,10 @@ class _Reader:
             len(r.lhs.nodes) == 1 and not r.lhs.edges and r.lhs.nodes[0].attrs.require_label in ("", start)
             for r in rules
         ):
-            where = located(self.path, self.positions.line(("start",)) if "start" in data else None, None, "")
+            # (the top-level keys' lines are enough: a scan of the whole text would cost as much as
+            # reading it, for one line number)
+            line = _Positions(self.text, top_only=True).line(("start",)) if "start" in data else None
+            where = located(self.path, line, None, "")
             warnings.warn(
                 f"{where}start: no rule applies to the start graph (no rule's left-hand side is one node "
                 f"labelled {start!r}); nothing can be derived from this grammar",
@@ -625,8 +635,8 @@ class _Reader:
                     (*path, "component"),
                     f"unknown {kind} component {cname!r} (components.{kind}s: {known})",
                 )
-            attrs = replace(attrs, **components[cname])
-        return replace(attrs, **convert(table, path))
+            return attrs.replace(**{**components[cname], **convert(table, path)})  # the table's win
+        return attrs.replace(**convert(table, path))
 
 
 # --------------------------------------------------------------------------------------------------
