@@ -83,7 +83,9 @@ def collection_paused() -> Iterator[None]:
     so collections during a read find nothing: they only scan the objects made so far, again and
     again as the read goes on (a third of a large ``.dot`` file's read time, more the larger the
     file). Paused, the tokens are freed unscanned and the grammar's objects are scanned by the
-    collections after the read, as any new objects are. The collector stays off if it was off."""
+    collections after the read, as any new objects are. The collector stays off if it was off. (The
+    switch is process-wide: reads in two threads at once may end each other's pause early, and the
+    collector is on after both if it was on before.)"""
     enabled = gc.isenabled()
     gc.disable()
     try:
