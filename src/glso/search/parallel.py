@@ -30,7 +30,7 @@ import functools
 import time
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -44,9 +44,31 @@ from .base import Candidate, Pending, Record, Searcher, ask_index
 from .step import RunResult, default_evaluator, describe_candidate, mppi_seed, step_record
 
 if TYPE_CHECKING:
-    from glso.exec import Executor, Submission
+    from collections.abc import Callable
 
-    from .runner import Runner
+    from glso.control.task import Task
+    from glso.exec import Executor, Submission
+    from glso.grammar.grammar import Grammar
+    from glso.records.store import Store
+
+    from .registry import MethodSpec
+
+
+class RunHost(Protocol):
+    """What the parallel loop uses of the run it serves (``glso.search.runner.Runner``, which calls
+    ``run_parallel``; named by shape here so that this module does not import the runner)."""
+
+    config: Any  # the run's RunConfig: parallel, synchronous, threads, seed, backend, address
+    spec: MethodSpec
+    task: Task
+    fidelity: str
+    grammar: Grammar
+    store: Store | None
+    evaluator: Callable[..., Any]
+    executor: Any
+    on_record: Callable[..., None] | None
+    max_stall: int
+    wall_seconds: float | None
 
 
 @dataclass
@@ -90,7 +112,7 @@ def candidate_of(payload: dict[str, Any], grammar: Any) -> Candidate:
 class ParallelLoop:
     """One call of ``Runner.run`` with ``parallel`` > 1 or an executor (module docstring)."""
 
-    def __init__(self, runner: Runner, run: Any, records: list[Record], executor: Executor) -> None:
+    def __init__(self, runner: RunHost, run: Any, records: list[Record], executor: Executor) -> None:
 
         self.runner = runner
         self.run = run
@@ -332,12 +354,13 @@ class ParallelLoop:
                 self._write(searcher, item, outcomes.get(item.ask))
 
 
-def run_parallel(runner: Runner, run: Any, records: list[Record], max_new: int | None) -> Any:
-    """``Runner._run_records`` for a parallel run (module docstring): the ``RunResult``."""
+def run_parallel(
+    runner: RunHost, searcher: Searcher, run: Any, records: list[Record], max_new: int | None
+) -> Any:
+    """``Runner._run_records`` for a parallel run (module docstring) with the run's ``searcher``, not
+    yet restored: the ``RunResult``."""
 
     resumed_from = len(records)
-    searcher = runner._fresh if runner._fresh is not None else runner.spec.build(runner.context())
-    runner._fresh = None
     executor = runner.executor
     owned = executor is None
     loop_start = time.perf_counter()

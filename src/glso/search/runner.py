@@ -281,12 +281,12 @@ class Runner:
             return self._run_records(run, records, max_new)
 
     def _run_records(self, run: RunInfo, records: list[Record], max_new: int | None) -> RunResult:
-        if self.uses_executor:
-            return run_parallel(self, run, records, max_new)
-        store = self._store()
-        resumed_from = len(records)
         searcher = self._fresh if self._fresh is not None else self.spec.build(self.context())
         self._fresh = None
+        if self.uses_executor:
+            return run_parallel(self, searcher, run, records, max_new)
+        store = self._store()
+        resumed_from = len(records)
         searcher.restore(records)
         cache: dict[str, Record] = {}
         for r in records:
