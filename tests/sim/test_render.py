@@ -113,3 +113,28 @@ def test_works_when_mujoco_was_imported_without_mujoco_gl(tmp_path):
     subprocess.run([sys.executable, "-c", script], env=env, check=True, cwd=tmp_path, timeout=60)
     assert (tmp_path / "a.png").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png"]  # and no MUJOCO_LOG.TXT
+
+
+@needs_gl
+def test_films_mark_the_start_and_say_how_far_the_robot_came(sim):
+    import mujoco
+
+    def red(image):
+        return int(np.sum((image[..., 0] > 150) & (image[..., 1] < 70) & (image[..., 2] < 70)))
+
+    data = sim.make_data()
+    mujoco.mj_forward(sim.model, data)
+    with render.Frames(sim, 160, 120, marks=True) as film, render.Frames(sim, 160, 120) as still:
+        marked, bare = film.render(data), still.render(data)
+        assert still.start is None and film.start.caption(data) == "+0.00 m from the start, 0.0 s"
+        assert red(marked) > red(bare) + 20  # the start line on the ground
+        assert marked[:4, :40].mean() < 60 < bare[:4, :40].mean()  # the caption's dark band over the sky
+        assert film.start.ground < film.start.start[2]  # the line lies below the robot's root
+        data.qpos[0] += 2.0  # 2 m forward, 1.5 s later
+        data.time += 1.5
+        mujoco.mj_forward(sim.model, data)
+        film.render(data)
+        assert film.start.caption(data) == "+2.00 m from the start, 1.5 s"
+        film.restart()  # a new episode starts where the robot is
+        film.render(data)
+        assert film.start.caption(data) == "+0.00 m from the start, 0.0 s"

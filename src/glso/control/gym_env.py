@@ -29,8 +29,9 @@ replay of the same inputs records.
   (the mean per-physics-step reward of the episode so far: at the last step, the task's score).
 
 ``render_mode="rgb_array"`` films the robot from a camera that follows it (``glso.sim.render``), one
-frame per control step (``render_fps`` 15). A self-colliding design has no simulation (RoboGrammar
-scores it invalid) and is refused when the environment is made.
+frame per control step (``render_fps`` 15), with a line on the ground where the episode started and
+how far the robot has come along x (from the first frame rendered after ``reset``). A self-colliding
+design has no simulation (RoboGrammar scores it invalid) and is refused when the environment is made.
 """
 
 from __future__ import annotations
@@ -112,6 +113,8 @@ class LocomotionEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.unstable = False
         self._bad_before = bad_state_count(self.data)
         self.episodes = getattr(self, "episodes", -1) + 1
+        if self._frames is not None:
+            self._frames.restart()  # the film's start line and distance: from this episode's start
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -166,7 +169,7 @@ class LocomotionEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self.render_mode is None:
             return None
         if self._frames is None:
-            self._frames = Frames(self.sim, *self._size)
+            self._frames = Frames(self.sim, *self._size, marks=True)
         return self._frames.render(self.data)
 
     def close(self) -> None:

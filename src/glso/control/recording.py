@@ -2,9 +2,10 @@
 row per hinge, one column per control step), read back with their checks, and films of them.
 
 A film replays the inputs open-loop (``replay_episode_of``, the exact replay, so the filmed episode
-is the evaluated one) with the tracking camera and takes one frame per control step (16 physics
-steps), written at the control rate so that it plays in real time (15 frames/s on the built-in
-tasks); the best-design videos of a search use the same rate (``glso.search.runner``).
+is the evaluated one) with the tracking camera, the start line and the distance come so far
+(``render.StartMark``), and takes one frame per control step (16 physics steps), written at the
+control rate so that it plays in real time (15 frames/s on the built-in tasks); the best-design
+videos of a search use the same rate (``glso.search.runner``).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def film_inputs(robot: Any, task: Any, inputs: Any, path: str | Path) -> Episode
 
     def on_step(model: Any, data: Any, j: int) -> None:
         if not frames:
-            frames.append(render.Frames(model))
+            frames.append(render.Frames(model, marks=True))
             frames.append(render.VideoWriter(path, fps=control_rate(task)))
         frames[1].append(frames[0].render(data))
 

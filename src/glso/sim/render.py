@@ -1,5 +1,11 @@
 """Headless rendering: stills of a design on its terrain and videos with a camera that follows it.
 
+A film's camera follows the robot, so the ground moving past is all that shows it going; films
+(``Frames(marks=True)``: ``record_controls``, the replays of ``glso evaluate --video`` and the
+Gymnasium environment's ``rgb_array`` frames) also mark where it started, with a red line across its
+path on the ground, and print in the frame's corner how far its root has come along x (the built-in
+tasks' forward direction) and the episode's time (``StartMark``).
+
 Rendering needs an offscreen OpenGL backend. MuJoCo picks its backend from ``MUJOCO_GL`` when
 ``mujoco`` is first imported; this module sets ``MUJOCO_GL=egl`` if nothing chose one yet, and when a
 renderer is needed it probes EGL, then OSMesa (or only the backend ``MUJOCO_GL`` names, if it names
@@ -121,8 +127,85 @@ def subject_size(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> float
     return float(np.linalg.norm(upper - lower))
 
 
+#: The start line of a film (``StartMark``): RGBA, and its width along x in metres.
+START_RGBA = (0.85, 0.1, 0.05, 1.0)
+START_WIDTH = 0.03
+
+
+class StartMark:
+    """Where a filmed robot started and how far it has come: a line across its path on the ground at
+    its root's first position, drawn into each frame's scene (not the model: the physics is
+    untouched), and a caption with the distance along x and the time since the first frame."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, root: int, size: float) -> None:
+        self.root = root
+        self.start = np.array(data.xpos[root], dtype=float)
+        self.time = float(data.time)
+        self.half_length = max(0.5, 0.6 * size)  # across the path, wider than the robot
+        self.ground = ground_below(model, data, root, self.start)
+
+    def distance(self, data: mujoco.MjData) -> float:
+        """How far the root is from where it started, along x (metres; negative: behind the start)."""
+        return float(data.xpos[self.root][0] - self.start[0])
+
+    def caption(self, data: mujoco.MjData) -> str:
+        """E.g. ``+1.23 m from the start, 4.2 s``."""
+        return f"{self.distance(data):+.2f} m from the start, {data.time - self.time:.1f} s"
+
+    def draw(self, scene: mujoco.MjvScene) -> None:
+        """Add the start line to ``scene`` (after ``update_scene``), if it has room for one more geom."""
+        if scene.ngeom >= scene.maxgeom:
+            return
+        pos = np.array([self.start[0], self.start[1], self.ground + 0.002])
+        mujoco.mjv_initGeom(
+            scene.geoms[scene.ngeom],
+            int(mujoco.mjtGeom.mjGEOM_BOX),
+            np.array([START_WIDTH / 2, self.half_length, 0.002]),
+            pos,
+            np.eye(3).ravel(),
+            np.array(START_RGBA, dtype=np.float32),
+        )
+        scene.ngeom += 1
+
+    def print_on(self, image: np.ndarray, data: mujoco.MjData) -> np.ndarray:
+        """``image`` with the caption in its top-left corner (white on a dark band)."""
+        from PIL import Image, ImageDraw, ImageFont  # Pillow comes with imageio
+
+        height = image.shape[0]
+        picture = Image.fromarray(np.ascontiguousarray(image))
+        draw = ImageDraw.Draw(picture)
+        font = ImageFont.load_default(size=max(8, height // 24))
+        text = self.caption(data)
+        _, top, right, bottom = draw.textbbox((0, 0), text, font=font)
+        pad = max(2, height // 120)
+        draw.rectangle((0, 0, right + 3 * pad, bottom + 2 * pad), fill=(20, 20, 20))
+        draw.text((pad, pad - top // 2), text, fill=(255, 255, 255), font=font)
+        return np.asarray(picture)
+
+
+def ground_below(model: mujoco.MjModel, data: mujoco.MjData, root: int, point: np.ndarray) -> float:
+    """Height of the first surface below ``point`` that is not part of the robot under body ``root``
+    (a ray cast; the lowest point of the robot's geoms if none is found)."""
+    origin = np.array(point, dtype=float)
+    down = np.array([0.0, 0.0, -1.0])
+    geom = np.zeros(1, dtype=np.int32)
+    for _ in range(64):  # step past the robot's own geoms
+        distance = mujoco.mj_ray(model, data, origin, down, None, 1, -1, geom)
+        if distance < 0:
+            break
+        hit = origin + distance * down
+        if model.body_rootid[model.geom_bodyid[geom[0]]] != root:
+            return float(hit[2])
+        origin = hit + 1e-4 * down
+    robot = [g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == root]
+    return float(min(geom_aabb(model, data, g)[0][2] for g in robot)) if robot else 0.0
+
+
 class Frames:
-    """Renders frames of one model from a tracking camera; use as a context manager or ``close()``."""
+    """Renders frames of one model from a tracking camera; use as a context manager or ``close()``.
+
+    ``marks``: a film's frames, with where the robot started and how far it has come (``StartMark``,
+    set on the first frame, and again on the first after ``restart``)."""
 
     def __init__(
         self,
@@ -130,20 +213,32 @@ class Frames:
         width: int = 640,
         height: int = 480,
         view: CameraView | None = None,
+        *,
+        marks: bool = False,
     ) -> None:
         self.model, self.root = _model_of(sim)
         self.view = view or CameraView()
         self.renderer = make_renderer(self.model, width, height)
         self.camera: mujoco.MjvCamera | None = None
+        self.marks = marks and self.root > 0
+        self.start: StartMark | None = None
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """The frame of ``data``'s current state, (height, width, 3) uint8."""
         if self.camera is None:  # sized on the first frame
-            self.camera = tracking_camera(
-                self.model, self.root, self.view, subject_size(self.model, data, self.root)
-            )
+            size = subject_size(self.model, data, self.root)
+            self.camera = tracking_camera(self.model, self.root, self.view, size)
+        if self.marks and self.start is None:
+            self.start = StartMark(self.model, data, self.root, subject_size(self.model, data, self.root))
         self.renderer.update_scene(data, camera=self.camera)
-        return self.renderer.render()
+        if self.start is None:
+            return self.renderer.render()
+        self.start.draw(self.renderer.scene)
+        return self.start.print_on(self.renderer.render(), data)
+
+    def restart(self) -> None:
+        """A new episode: its first frame sets the start mark again."""
+        self.start = None
 
     def close(self) -> None:
         self.renderer.close()
@@ -237,7 +332,7 @@ def record_controls(
     frame_dt = 1.0 / fps
     next_frame = data.time
     rewards = []
-    with Frames(sim, width, height, view) as frames, VideoWriter(path, fps) as video:
+    with Frames(sim, width, height, view, marks=True) as frames, VideoWriter(path, fps) as video:
         for row in controls:
             data.ctrl[:] = row
             for _ in range(steps_per_control):
