@@ -1,11 +1,12 @@
 """The README's pictures: a run's best design walking (GIF) and the run's reward curve (PNG).
 
-    glso demo
+    glso demo --init 20 --budget 40      # the README's run (the default demo: 25 evaluations)
     python benchmarks/readme_media.py [--db runs/glso.sqlite] [--run RUN] [-o docs/images]
 
 RUN defaults to the database's latest run on ``flat`` (what ``glso demo`` leaves there). The gait is
 the best record's stored MPPI inputs replayed, step by step, in the Gymnasium environment
-``glso/Locomotion-v0`` and filmed by its ``rgb_array`` renderer (a camera that follows the robot), one
+``glso/Locomotion-v0`` and filmed by its ``rgb_array`` renderer (a camera that follows the robot, a
+red line where it started and, top left, how far it has come), one
 frame every ``--every`` control steps (default 2: 7.5 frames per second, played in real time), small
 enough for a README (``--width``, ``--height``, default 320 x 240; under 2 MB). The script checks
 that the replay scores what the run recorded.

@@ -77,8 +77,8 @@ def test_study_defaults_are_study_configs_and_fidelities_agree():
     assert "RoboGrammar's MPPI schedule" in params("evaluate")["fidelity"].help
     assert (
         "GLSO's" in params("optimize")["init"].help
-        and "BO phase" in params("demo")["init"].help
-        and params("demo")["init"].default == 20
+        and "the BO's" in params("demo")["init"].help
+        and params("demo")["init"].default == 10
     )
 
 

@@ -133,7 +133,10 @@ def test_demo_runs_and_says_where_things_are(tmp_path, capsys, monkeypatch):
     assert "best design:" in out and "the curve:" in out
     assert list((tmp_path / "runs").glob("run1-*/curve.png"))
     # progress from the first evaluation, with the time left at the recent pace
-    assert "  evaluation 1/2: reward " in out and "left (" in out
+    first = (
+        "  evaluation 1/2 (random initial point): reward " if shipped_model_path() else "  evaluation 1/2: "
+    )
+    assert first in out and "left (" in out
     assert "s per evaluation over the last 1)" in out
     # the closing lines say what their numbers are
     assert "2/2 evaluations (designs simulated and counted against the budget)" in out
@@ -143,6 +146,24 @@ def test_demo_runs_and_says_where_things_are(tmp_path, capsys, monkeypatch):
     listing = json.loads(cli(capsys, "runs", "list", "--json"))
     assert [r["evaluations"] for r in listing] == [2]
     assert "wrote report/report.md" in cli(capsys, "report", "-o", "report", "--no-video")
+
+
+def test_plain_progress_lines_follow_every_evaluation_of_a_short_run(capsys):
+    from types import SimpleNamespace
+
+    from glso.cli.search import EVERY_LINE_UP_TO, _Progress
+
+    for budget, shown in ((40, list(range(1, 41))), (200, [1, 2, 3, *range(10, 201, 10)])):
+        progress = _Progress(SimpleNamespace(id=1, label="r", best_reward=None), 0, budget, live=False)
+        for done in range(1, budget + 1):
+            phase = "init" if done <= budget // 2 else "ei"
+            for counted in (False, True):  # a repeat (no line), then an evaluation
+                record = SimpleNamespace(counted=counted, info={"phase": phase}, reward=4.0, valid=True)
+                progress(record, done, record)
+        lines = capsys.readouterr().out.splitlines()
+        assert [int(line.split()[1].split("/")[0]) for line in lines] == shown
+        assert "(random initial point)" in lines[0] and "(BO: EI maximum)" in lines[-1]
+    assert 40 <= EVERY_LINE_UP_TO < 200
 
 
 def test_every_command_reads_and_writes_one_default_database():

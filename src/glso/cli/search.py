@@ -12,6 +12,7 @@ import typer
 
 from glso.errors import GlsoError
 from glso.search.options import DEFAULT_MAX_STALL, parse_value
+from glso.search.pace import phase_of
 
 from .app import app
 from .engine_option import EngineOpt
@@ -37,6 +38,19 @@ def _parse_sets(values: list[str] | None) -> dict[str, Any]:
     return options
 
 
+#: Runs of at most this many evaluations print a progress line after every one (plain lines).
+EVERY_LINE_UP_TO = 50
+#: How a progress line names a BO searcher's phases (``info["phase"]`` of glso's and glso-turbo's records).
+PHASES = {
+    "init": " (random initial point)",
+    "ei": " (BO: EI maximum)",
+    "explore": " (BO: uniform in the window)",
+    "bo": " (BO)",
+    "random": " (random point)",
+    "replicate": " (BO: the incumbent again)",
+}
+
+
 class _Progress:
     """Live progress of a run from its first evaluation: evaluations, best reward and the time left
     at the recent pace (``glso.search.pace``), as a rich bar or as plain lines."""
@@ -51,8 +65,8 @@ class _Progress:
         self.records = 0
         self.live = live
         self.bar = None
-        # plain lines: every evaluation of a short run, about 20 lines of a long one
-        self.every = max(1, budget // 20)
+        # plain lines: every evaluation of a short run (the demo's), about 20 lines of a long one
+        self.every = 1 if budget <= EVERY_LINE_UP_TO else budget // 20
         if live:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
@@ -71,8 +85,6 @@ class _Progress:
         return "-" if self.best is None else f"{self.best:.4f}"
 
     def __call__(self, record: Any, done: int, best: Any) -> None:
-        from glso.search.pace import phase_of
-
         self.records += 1
         if best is not None and best.reward is not None:
             self.best = best.reward
@@ -87,8 +99,10 @@ class _Progress:
             reward = "-" if record.reward is None else f"{record.reward:.4f}"
             if not record.valid:
                 reward += f" (invalid: {record.reason})"
+            what = PHASES.get((record.info or {}).get("phase"), "")
+            so_far = self._best()
             print(
-                f"  evaluation {done}/{self.budget}: reward {reward}, best so far {self._best()}; {eta}",
+                f"  evaluation {done}/{self.budget}{what}: reward {reward}, best so far {so_far}; {eta}",
                 flush=True,
             )
 
@@ -170,10 +184,20 @@ def _print_outcome(outcome: Any) -> None:
     best = files.get("record")
     if best is not None:
         validity = "" if best.valid else f" (invalid: {best.reason})"
+        phases = _phase_rewards(result.records)
+        where = ""
+        if phases:
+            where = ", a random initial point" if phase_of(best.info) == "init" else ", in the BO phase"
         print(
             f"best reward {best.reward:.4f}{validity}, found at evaluation {best.eval_index} of "
-            f"{run.n_counted} (proposal {best.step + 1} of {len(result.records)})"
+            f"{run.n_counted} (proposal {best.step + 1} of {len(result.records)}){where}"
         )
+        if phases:
+            (n0, mean0, best0), (n1, mean1, best1) = phases
+            print(
+                f"  the {n0} random initial points scored {mean0:.4f} on average (best {best0:.4f}), "
+                f"the BO's {n1} evaluations {mean1:.4f} (best {best1:.4f})"
+            )
         if _builtin_task(run.task):
             print(
                 "  the reward is RoboGrammar's score, the episode's mean per-step reward: 4.0 is standing "
@@ -184,6 +208,18 @@ def _print_outcome(outcome: Any) -> None:
             print(f"  {what}: {files[key]}")
     for warning in files.get("warnings", []):
         print(f"warning: {warning}")
+
+
+def _phase_rewards(records: list[Any]) -> tuple[tuple[int, float, float], ...] | None:
+    """(count, mean, best) of the rewards of a BO run's counted random initial points and of its BO
+    evaluations (``glso.search.pace.phase_of``); None unless the run has both."""
+    groups: dict[str, list[float]] = {"init": [], "search": []}
+    for r in records:
+        if r.counted and r.reward is not None:
+            groups[phase_of(r.info)].append(float(r.reward))
+    if not all(groups.values()):
+        return None
+    return tuple((len(v), sum(v) / len(v), max(v)) for v in groups.values())
 
 
 def _builtin_task(name: str) -> bool:
@@ -249,7 +285,7 @@ def optimize_cmd(
         typer.Option(
             "--init",
             help="glso, glso-turbo: random initial points before the BO (default 50, GLSO's; the demo "
-            "uses 20 so that its short run reaches the BO phase).",
+            "uses 10 so that most of its short run is the BO's).",
         ),
     ] = None,
     sets: Annotated[
@@ -631,18 +667,25 @@ def _evaluation_counts(text: str) -> tuple[int, ...]:
     return counts
 
 
-#: Demo budgets: about 5 minutes on 2 cores at fast fidelity (docs/search.md has the measurement).
-DEMO_BUDGET = {"glso": 40, "random": 80}
-DEMO_GLSO_INIT = 20
-#: What the demo's default budget took (docs/search.md, "The demo"): said before it starts.
-DEMO_MINUTES = "about 4 minutes"
+#: Demo budgets at fast fidelity: glso's 10 random initial points and 15 BO evaluations took 370
+#: CPU-seconds, about 3.5 minutes on two idle cores (docs/search.md, "Demo", has the measurement);
+#: random search's (without a shipped model) is sized alike, not measured.
+DEMO_BUDGET = {"glso": 25, "random": 25}
+DEMO_GLSO_INIT = 10
+#: What the demo's default budget takes on two idle cores (docs/search.md, "Demo"): said before it starts.
+DEMO_MINUTES = "about 3.5 minutes"
 
 
 @app.command("demo")
 def demo_cmd(
     db: DbOpt = DEFAULT_DB,
     budget: Annotated[
-        int | None, typer.Option("--budget", "-n", help="Evaluations (default: about 5 minutes).")
+        int | None,
+        typer.Option(
+            "--budget",
+            "-n",
+            help=f"Evaluations (default {DEMO_BUDGET['glso']}: {DEMO_MINUTES} on two idle cores).",
+        ),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
     threads: Annotated[int | None, typer.Option("--threads", "-j", help="MPPI threads.")] = None,
@@ -651,12 +694,12 @@ def demo_cmd(
         typer.Option(
             "--init",
             help="Random initial points before the BO: fewer than GLSO's 50 (glso optimize's "
-            "default), so that the demo's short run reaches the BO phase.",
+            "default), so that most of the demo's short run is the BO's.",
         ),
     ] = DEMO_GLSO_INIT,
     fidelity: Annotated[str, typer.Option("--fidelity", hidden=True)] = "fast",
 ) -> None:
-    """Optimise a design for flat ground with the shipped model (fast fidelity, about 5 minutes).
+    """Optimise a design for flat ground with the shipped model (fast fidelity, a few minutes).
 
     fast, not paper as glso optimize: a quarter of the cost, so that the demo ends in minutes."""
     from glso.report.plots import best_so_far, plot_best_so_far
@@ -669,7 +712,7 @@ def demo_cmd(
         print(
             "demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, "
             f"{fidelity} fidelity; {init} initial random points instead of GLSO's 50, "
-            "so the BO phase shows"
+            "so that most of the run is the BO's"
         )
     else:
         method = "random"
