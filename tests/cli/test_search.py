@@ -166,6 +166,21 @@ def test_plain_progress_lines_follow_every_evaluation_of_a_short_run(capsys):
     assert 40 <= EVERY_LINE_UP_TO < 200
 
 
+def test_closing_lines_compare_the_bo_with_its_random_initial_points():
+    from types import SimpleNamespace
+
+    from glso.cli.search import _phase_rewards
+
+    def record(phase, reward, counted=True):
+        return SimpleNamespace(counted=counted, reward=reward, info={"phase": phase})
+
+    records = [record("init", 3.8), record("init", 4.2), record("ei", 4.3), record("ei", 9.0, counted=False)]
+    records += [record("explore", 4.1), record("ei", None)]  # a repeat and a rejected design: not counted
+    assert _phase_rewards(records) == ((2, pytest.approx(4.0), 4.2), (2, pytest.approx(4.2), 4.3))
+    assert _phase_rewards(records[:2]) is None  # no BO phase yet
+    assert _phase_rewards([record(None, 4.0)]) is None  # a method without phases
+
+
 def test_every_command_reads_and_writes_one_default_database():
     import inspect
 

@@ -58,3 +58,24 @@ def test_durations_and_phases():
     assert phase_of({"phase": "init"}) == "init"
     assert phase_of({"phase": "ei"}) == phase_of({"phase": "bo"}) == "search"
     assert phase_of({}) == phase_of(None) == "search"
+
+
+def test_during_the_initial_points_the_bo_ahead_counts_at_its_higher_cost():
+    from glso.search.pace import BO_COST
+
+    clock = Clock()
+    pace = Pace(budget=25, clock=clock, init=10)
+    for done in range(1, 6):
+        clock.now += 10.0
+        pace.add(done, "init")
+    early = pace.estimate()
+    assert early.seconds_left == pytest.approx((5 + 15 * BO_COST) * 10.0) and early.bo_cost == BO_COST
+    assert early.describe().endswith(f"over the last 5; the BO's at {BO_COST:g}x)")
+    for done in range(6, 12):
+        clock.now += 10.0
+        pace.add(done, "init" if done <= 10 else "search")
+    assert pace.estimate().bo_cost is None  # the BO's own pace from its first evaluation on
+    plain = Pace(budget=25, clock=clock)  # not a BO run: the pace alone
+    clock.now += 10.0
+    plain.add(1, "init")
+    assert plain.estimate().seconds_left == 240.0 and plain.estimate().bo_cost is None

@@ -60,7 +60,8 @@ class _Progress:
 
         self.run_id = run.id
         self.budget = budget
-        self.pace = Pace(budget, done)
+        init = (getattr(run, "resolved_options", None) or {}).get("init", 0)  # a BO run's initial points
+        self.pace = Pace(budget, done, init=init if isinstance(init, int) else 0)
         self.best: float | None = run.best_reward
         self.records = 0
         self.live = live

@@ -9,6 +9,10 @@ estimates the time left from the mean of the last ``window`` of them *in the cur
 (``phase_of``: a BO searcher's random initial points, ``info["phase"] == "init"``, or the rest): it
 follows a change of pace within a few evaluations. Before a phase has two evaluations the last ones of the
 previous phase stand in, and the estimate says so (``Estimate.provisional``).
+
+During a BO run's initial points (``init`` of them) the BO's evaluations still ahead are counted at
+``BO_COST`` times the initial points' pace: the BO's designs cost more to simulate (docs/search.md,
+"Demo"), and an estimate at the initial points' pace alone came out about half of the truth.
 """
 
 from __future__ import annotations
@@ -19,6 +23,9 @@ from dataclasses import dataclass
 
 #: Evaluations whose mean gives the pace.
 WINDOW = 5
+#: A BO evaluation's time over an initial point's, on the demo's runs: 1.7 (CPU seconds, 10 initial
+#: points and 15 BO evaluations) and 2.0 (wall seconds on idle cores, 20 and 20); docs/search.md.
+BO_COST = 1.8
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,12 +36,15 @@ class Estimate:
     seconds_left: float
     evaluations: int  # how many evaluation times the mean is over
     provisional: bool  # the current phase has too few evaluations: the previous phase's stand in
+    bo_cost: float | None = None  # the BO's evaluations ahead counted at this many times the pace
 
     def describe(self) -> str:
         """E.g. ``about 4 min left (24 s per evaluation over the last 5)``."""
         basis = f"{self.seconds_per_evaluation:.0f} s per evaluation over the last {self.evaluations}"
         if self.provisional:
             basis += ", of the previous phase"
+        if self.bo_cost is not None:
+            basis += f"; the BO's at {self.bo_cost:g}x"
         return f"about {duration(self.seconds_left)} left ({basis})"
 
 
@@ -53,12 +63,21 @@ def phase_of(info: dict | None) -> str:
 
 
 class Pace:
-    """Feed it every counted evaluation (``add``); ``estimate()`` is None until one has been timed."""
+    """Feed it every counted evaluation (``add``); ``estimate()`` is None until one has been timed.
+    ``init``: the run's random initial points, if it is a BO run (module docstring)."""
 
     def __init__(
-        self, budget: int, done: int = 0, window: int = WINDOW, clock: Callable[[], float] = time.monotonic
+        self,
+        budget: int,
+        done: int = 0,
+        window: int = WINDOW,
+        clock: Callable[[], float] = time.monotonic,
+        init: int = 0,
+        bo_cost: float = BO_COST,
     ) -> None:
         self.budget = int(budget)
+        self.init = int(init)
+        self.bo_cost = float(bo_cost)
         self.done = int(done)
         self.window = max(1, int(window))
         self.clock = clock
@@ -81,7 +100,11 @@ class Pace:
         chosen = [s for s, _ in self.times][-self.window :] if provisional else current
         per = sum(chosen) / len(chosen)
         left = max(0, self.budget - self.done) * per
+        bo_ahead = self.budget - max(self.done, self.init)
+        if phase == "init" and self.init > 0 and bo_ahead > 0:
+            left = (max(0, self.init - self.done) + bo_ahead * self.bo_cost) * per
+            return Estimate(per, left, len(chosen), provisional, self.bo_cost)
         return Estimate(per, left, len(chosen), provisional)
 
 
-__all__ = ["WINDOW", "Estimate", "Pace", "duration", "phase_of"]
+__all__ = ["BO_COST", "WINDOW", "Estimate", "Pace", "duration", "phase_of"]
