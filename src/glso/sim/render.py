@@ -29,6 +29,7 @@ from types import TracebackType
 
 import mujoco
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from glso.errors import SimulationError
 from glso.sim.model import SimModel, dot_product_reward, geom_aabb
@@ -169,8 +170,6 @@ class StartMark:
 
     def print_on(self, image: np.ndarray, data: mujoco.MjData) -> np.ndarray:
         """``image`` with the caption in its top-left corner (white on a dark band)."""
-        from PIL import Image, ImageDraw, ImageFont  # Pillow comes with imageio
-
         height = image.shape[0]
         picture = Image.fromarray(np.ascontiguousarray(image))
         draw = ImageDraw.Draw(picture)
