@@ -668,10 +668,10 @@ def _evaluation_counts(text: str) -> tuple[int, ...]:
     return counts
 
 
-#: Demo budgets at fast fidelity: glso's 10 random initial points and 15 BO evaluations took 370
-#: CPU-seconds, about 3.5 minutes on two idle cores (docs/search.md, "Demo", has the measurement);
-#: random search's (without a shipped model) is sized alike, not measured.
-DEMO_BUDGET = {"glso": 25, "random": 25}
+#: Demo budgets at fast fidelity: glso's 10 random initial points and 10 BO evaluations took 211 s
+#: wall on two idle cores (docs/search.md, "Demo", has the measurement); random search's (without a
+#: shipped model) is sized alike, not measured.
+DEMO_BUDGET = {"glso": 20, "random": 20}
 DEMO_GLSO_INIT = 10
 #: What the demo's default budget takes on two idle cores (docs/search.md, "Demo"): said before it starts.
 DEMO_MINUTES = "about 3.5 minutes"
