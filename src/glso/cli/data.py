@@ -24,6 +24,7 @@ from rich.text import Text
 
 from glso.errors import GlsoError
 
+from .address_option import AddressOpt
 from .app import app
 
 dataset_app = typer.Typer(help="Design datasets: summary statistics, records back to design files.")
@@ -84,12 +85,7 @@ def collect(
         str,
         typer.Option("--backend", help="local (worker processes) or ray (each chunk a Ray task; same file)."),
     ] = "local",
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
-        ),
-    ] = None,
+    address: AddressOpt = None,
 ) -> None:
     """Collect N designs (grammar-guided with contact features, or random topologies) into FILE.
 

@@ -14,6 +14,7 @@ from glso.errors import GlsoError
 from glso.search.options import DEFAULT_MAX_STALL, parse_value
 from glso.search.pace import phase_of
 
+from .address_option import AddressOpt
 from .app import app
 from .engine_option import EngineOpt
 from .evaluate import FIDELITY_REASON
@@ -312,12 +313,7 @@ def optimize_cmd(
     backend: Annotated[
         str, typer.Option("--backend", help="Where evaluations run: local (processes) or ray.")
     ] = "local",
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
-        ),
-    ] = None,
+    address: AddressOpt = None,
     engine: EngineOpt = "mujoco",
 ) -> None:
     """Search for a high-scoring design; rerun the same command to resume an interrupted run."""

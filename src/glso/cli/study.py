@@ -59,6 +59,7 @@ from glso.study.conduct import (
     study_jobs,
 )
 
+from .address_option import AddressOpt
 from .app import app
 from .engine_option import EngineOpt
 from .evaluate import FIDELITY_REASON
@@ -269,12 +270,7 @@ def study_cmd(
         str,
         typer.Option("--backend", help="local (worker processes) or ray (evaluations as Ray tasks)."),
     ] = "local",
-    address: Annotated[
-        str | None,
-        typer.Option(
-            "--address", help="With --backend ray: the cluster's HOST:PORT or auto (docs/cluster.md)."
-        ),
-    ] = None,
+    address: AddressOpt = None,
     engine: EngineOpt = "mujoco",
 ) -> None:
     """Run a grid of searches (tasks x methods x seeds) into one database; rerun to resume."""
