@@ -691,7 +691,7 @@ def demo_cmd(
         typer.Option(
             "--init",
             help="Random initial points before the BO: fewer than GLSO's 50 (glso optimize's "
-            "default), so that most of the demo's short run is the BO's.",
+            "default), so that half of the demo's short run is the BO's.",
         ),
     ] = DEMO_GLSO_INIT,
     fidelity: Annotated[str, typer.Option("--fidelity", hidden=True)] = "fast",
@@ -709,7 +709,7 @@ def demo_cmd(
         print(
             "demo: GLSO (Bayesian optimisation in the shipped VAE's latent space) on flat, "
             f"{fidelity} fidelity; {init} initial random points instead of GLSO's 50, "
-            "so that most of the run is the BO's"
+            "so that the run reaches the BO phase"
         )
     else:
         method = "random"
