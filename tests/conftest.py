@@ -123,3 +123,16 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A real local Ray instance (2 CPUs, bound to 127.0.0.1, no dashboard) for one test module, shut
+    down after it; the module skips without Ray (the ``ray`` extra)."""
+    ray = pytest.importorskip("ray")
+    from glso.exec.ray_backend import start_local_ray
+
+    start_local_ray(2)
+    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
+    yield
+    ray.shutdown()

@@ -16,16 +16,6 @@ from tests.exec.test_local import DieOnce, drain, requests  # noqa: E402
 from tests.search.test_parallel import rows, stand_in_run  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    from glso.exec.ray_backend import start_local_ray
-
-    start_local_ray(2)  # localhost only, no dashboard
-    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
-    yield
-    ray.shutdown()
-
-
 def test_batches_on_ray_equal_local_ones(tmp_path: Path, local_ray) -> None:
     executor = make_executor(ExecutorConfig(backend="ray", workers=2))
     assert executor.backend == "ray"

@@ -19,16 +19,6 @@ from glso.exec.ray_backend import RayExecutor  # noqa: E402
 from glso.exec.ray_collect import run_chunks_on_ray  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    from glso.exec.ray_backend import start_local_ray
-
-    start_local_ray(2)  # localhost only, no dashboard
-    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
-    yield
-    ray.shutdown()
-
-
 def glso(*args: str) -> None:
     try:
         main([*args, "-q"])

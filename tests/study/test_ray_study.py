@@ -18,16 +18,6 @@ from glso.study.execute import StudyStop, run_study  # noqa: E402
 SETS = {"glso": {"init": 2, "n_warmup": 200, "n_starts": 2, "gp_restarts": 1, "gp_scan": 8}}
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    from glso.exec.ray_backend import start_local_ray
-
-    start_local_ray(2)  # localhost only, no dashboard
-    assert ray.get_runtime_context().gcs_address.startswith("127.0.0.1:")
-    yield
-    ray.shutdown()
-
-
 def records_of(db: Path) -> dict[str, list[tuple]]:
     # Keyed by the label without its "run<id>-" prefix: run ids are given in the order runs start,
     # which on two workers is the order the scheduler happens to pick, not the job order.
