@@ -62,6 +62,65 @@ def test_schema_wal_and_version(tmp_path):
         Store(db)
 
 
+class _LockedAtFirst:
+    """A connection whose first ``fails`` statements SQLite answers with "database is locked"."""
+
+    def __init__(self, fails: int, message: str = "database is locked") -> None:
+        self.fails, self.message, self.calls = fails, message, []
+
+    def execute(self, sql: str) -> None:
+        self.calls.append(sql)
+        if len(self.calls) <= self.fails:
+            raise sqlite3.OperationalError(self.message)
+
+
+def test_the_switch_to_wal_waits_out_another_connections_lock():
+    """SQLite answers the switch to WAL "database is locked" at once, without its busy timeout, when
+    another connection is setting up the same new file (two study workers opening a fresh database):
+    the store retries it (``_use_wal``) until its own busy timeout; other errors are not retried."""
+    from glso.records.store import _use_wal
+
+    conn = _LockedAtFirst(3)
+    _use_wal(conn)  # type: ignore[arg-type]
+    assert conn.calls == ["PRAGMA journal_mode=WAL"] * 4
+    with pytest.raises(sqlite3.OperationalError, match="locked"):
+        _use_wal(_LockedAtFirst(10**6), seconds=0.05)  # type: ignore[arg-type]
+    other = _LockedAtFirst(1, "disk I/O error")
+    with pytest.raises(sqlite3.OperationalError, match="disk I/O"):
+        _use_wal(other)  # type: ignore[arg-type]
+    assert len(other.calls) == 1
+
+
+def _open_fresh_databases(folder: str, rounds: int, barrier) -> list[str]:
+    from glso.records.store import Store
+
+    errors = []
+    for k in range(rounds):
+        barrier.wait()  # every process opens database k at the same moment
+        try:
+            with Store(f"{folder}/{k}.sqlite") as store:
+                store.list_runs()
+        except Exception as exc:  # what the test reports
+            errors.append(f"{type(exc).__name__}: {exc}")
+    return errors
+
+
+def test_processes_opening_one_new_database_at_once_all_succeed(tmp_path):
+    """Four processes open each of 40 new databases at the same moment (a study's workers starting on
+    a fresh file): every open succeeds. (Before ``_use_wal``, a few rounds in a few hundred failed with
+    "database is locked".)"""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as manager:
+        barrier = manager.Barrier(4, timeout=120)
+        with ProcessPoolExecutor(4, mp_context=ctx) as pool:
+            futures = [pool.submit(_open_fresh_databases, str(tmp_path), 40, barrier) for _ in range(4)]
+            errors = [e for f in futures for e in f.result(timeout=300)]
+    assert errors == []
+
+
 def test_rejects_foreign_databases(tmp_path):
     other = tmp_path / "other.sqlite"
     conn = sqlite3.connect(other)

@@ -78,7 +78,7 @@ def test_a_study_takes_a_stand_in_evaluator_locally_and_on_ray(tmp_path: Path, l
         dbs[name] = tmp_path / f"{name}.sqlite"
         jobs = build_jobs(**grid, fidelity="smoke", db=dbs[name], threads=1)
         outcomes = run_study(jobs, workers, backend=backend, evaluator=evaluator)
-        assert {o["status"] for o in outcomes} == {"done"}
+        assert {o["status"] for o in outcomes} == {"done"}, (name, [o.get("error") for o in outcomes])
     assert records_of(dbs["here"]) == records_of(dbs["processes"]) == records_of(dbs["ray"])
     with Store(dbs["ray"]) as store:
         records = [r for run in store.list_runs() for r in store.records(run.id)]

@@ -216,11 +216,35 @@ class _Connection(sqlite3.Connection):
             raise (_damaged(self.glso_path, exc) if _is_damage(exc) else exc) from None
 
 
+#: How long a connection waits for another's lock on the database (SQLite's busy timeout, and the
+#: retries of ``_use_wal``).
+BUSY_SECONDS = 30.0
+
+
 def _connect(path: Path, target: str, **kwargs: Any) -> _Connection:
-    conn = sqlite3.connect(target, timeout=30.0, isolation_level=None, factory=_Connection, **kwargs)
+    conn = sqlite3.connect(target, timeout=BUSY_SECONDS, isolation_level=None, factory=_Connection, **kwargs)
     conn.glso_path = path
     conn.row_factory = sqlite3.Row
     return conn
+
+
+def _use_wal(conn: sqlite3.Connection, seconds: float = BUSY_SECONDS) -> None:
+    """``PRAGMA journal_mode=WAL``, retried for up to ``seconds`` while SQLite answers "database is
+    locked". Where two connections set up the same new database at once (a study's workers, or its
+    runs on Ray, opening one fresh file), one may hold a read lock it must promote while the other
+    holds the lock it waits for: SQLite then answers "locked" at once instead of waiting out its
+    busy timeout (waiting could deadlock), so the wait is here."""
+    deadline = time.monotonic() + seconds
+    pause = 0.005
+    while True:
+        try:
+            conn.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or time.monotonic() >= deadline:
+                raise
+        time.sleep(pause)
+        pause = min(2 * pause, 0.1)
 
 
 class LockWaitStopped(Exception):
@@ -407,7 +431,7 @@ class Store:
                 return
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.conn = _connect(self.path, str(self.path))
-            self.conn.execute("PRAGMA journal_mode=WAL")
+            _use_wal(self.conn)
             self.conn.execute("PRAGMA synchronous=NORMAL")
             self.conn.execute("PRAGMA foreign_keys=ON")
             self._init_schema()
