@@ -2,13 +2,16 @@
 
 Usage:
     python benchmarks/collect_speed.py [--n 200] [--seed 0]          # CPU split of one worker
+    python benchmarks/collect_speed.py --profile [--n 100]            # cProfile of the compiled-walk split
     python benchmarks/collect_speed.py --collect [--n 300] [--workers 1 2] [--seed 0]
     python benchmarks/collect_speed.py --load [--designs 500000]      # load time of a synthetic dataset
 
 The split runs ``glso.data.collect.grammar_record``'s work in this process until ``--n`` designs are
-accepted, once with the reference walk (``random_walk_reference``: a new ``Graph`` per rule) and once
-with the compact walk that ``glso collect`` uses (the same seed gives the same designs, checked), and
-reports process CPU time per accepted design in two halves:
+accepted, once with each walk: the reference walk (``random_walk_reference``: a new ``Graph`` per
+rule), the compact walk (``glso.grammar.walk``, pure Python: ``glso collect``'s walk without numba or
+with ``GLSO_JIT=0``) and the compiled walk that ``glso collect`` uses (``glso.grammar.walk_jit``:
+the walks up to the next candidate in one numba call; skipped when numba is missing). The same seed
+gives the same designs (checked). It reports process CPU time per accepted design in two halves:
 
 * derivation: random walks with the terminal and size filters, then building, encoding and hashing
   the designs that reach the physics (the part the walk implementation changes);
@@ -92,7 +95,40 @@ class _TimedMujoco:
         return getattr(self._module, name)
 
 
-def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, list[tuple[int, ...]]]:
+WALKS = ("reference walk", "compact walk", "compiled walk")
+
+
+def _walker(name: str, grammar: Any) -> Callable[[random.Random, int, int], tuple[list[Any], int]]:
+    """``search(rng, max_depth, min_links) -> (walks' derivations, walk count)``: the walks up to the
+    next one passing the terminal and size filters; the candidate is the last derivation."""
+    from glso.design.robot import link_count
+    from glso.grammar.derive import Derivation, compiled_walker, random_walk, random_walk_reference
+
+    if name == "compiled walk":
+        compiled = compiled_walker(grammar)
+        if compiled is None:
+            raise RuntimeError("the compiled walk is off (numba missing or GLSO_JIT=0)")
+
+        def search(rng: random.Random, max_depth: int, min_links: int) -> tuple[list[Any], int]:
+            found = compiled.search(rng, max_depth, min_links, 10**9)
+            return [Derivation(found.rules, found.graph)], 1 + found.nonterminal + found.too_small
+
+        return search
+    walk = random_walk_reference if name == "reference walk" else random_walk
+
+    def one_by_one(rng: random.Random, max_depth: int, min_links: int) -> tuple[list[Any], int]:
+        walks = 0
+        while True:
+            derivation = walk(grammar, rng, max_depth)
+            walks += 1
+            graph = derivation.graph
+            if graph.is_terminal() and link_count(graph, min_links) >= min_links:
+                return [derivation], walks
+
+    return one_by_one
+
+
+def split(n: int, seed: int, name: str) -> tuple[dict[str, float], int, list[tuple[int, ...]]]:
     """CPU seconds per category for ``n`` accepted designs, the walk count, and the rule sequences."""
     import mujoco
 
@@ -101,12 +137,12 @@ def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, li
     from glso.data.contacts import RestSim
     from glso.design.canonical import robot_hash
     from glso.design.encoding import encode_robot, vocabulary_for_grammar
-    from glso.design.robot import build_robot, link_count
-    from glso.grammar.derive import MAX_DEPTH, random_walk, random_walk_reference
+    from glso.design.robot import build_robot
+    from glso.grammar.derive import MAX_DEPTH
     from glso.grammar.loader import load_grammar
 
-    walk = random_walk_reference if reference else random_walk
     grammar = load_grammar(None)
+    search = _walker(name, grammar)
     vocab = vocabulary_for_grammar(grammar)
     sim = RestSim()
     clock = _Clock()
@@ -116,21 +152,20 @@ def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, li
     contacts.clearly_self_colliding = clock.wrap("precheck", contacts.clearly_self_colliding)
     sim.model_xml = clock.wrap("xml", sim.model_xml)  # type: ignore[method-assign]
     rng = random.Random(seed)
-    for _ in range(20):  # warm-up: compiled patterns, caches
-        walk(grammar, random.Random(-1))
+    warm = random.Random(-1)
+    for _ in range(5):  # warm-up: compiled patterns, caches
+        search(warm, MAX_DEPTH, MIN_LINKS)
     accepted: list[tuple[int, ...]] = []
     walks = 0
     pt = time.process_time
     try:
         while len(accepted) < n:
             a = pt()
-            derivation = walk(grammar, rng, MAX_DEPTH)
-            walks += 1
-            ok = derivation.graph.is_terminal() and link_count(derivation.graph, MIN_LINKS) >= MIN_LINKS
+            derivations, count = search(rng, MAX_DEPTH, MIN_LINKS)
+            walks += count
+            derivation = derivations[-1]
             b = pt()
             clock.add("walk", b - a)
-            if not ok:
-                continue
             robot = build_robot(derivation.graph)
             a = pt()
             clock.add("build", a - b)
@@ -150,13 +185,17 @@ def split(n: int, seed: int, reference: bool) -> tuple[dict[str, float], int, li
     return s, walks, accepted
 
 
-def bench_split(n: int, seed: int) -> None:
+def bench_split(n: int, seed: int, walks_to_run: tuple[str, ...] = WALKS) -> None:
     print(f"CPU split, {n} accepted designs (default grammar, seed {seed}), one process:")
     rows: dict[str, dict[str, float]] = {}
     sequences = {}
-    for name, reference in (("reference walk", True), ("compact walk", False)):
+    for name in walks_to_run:
         load_before = load()
-        s, walks, sequences[name] = split(n, seed, reference)
+        try:
+            s, walks, sequences[name] = split(n, seed, name)
+        except RuntimeError as exc:
+            print(f"  {name}: skipped ({exc})")
+            continue
         ms = {k: v / n * 1e3 for k, v in s.items()}
         ms["derivation"] = ms["walk"] + ms["build"]
         ms["python rest"] = ms["physics python"] - ms.get("precheck", 0.0) - ms.get("xml", 0.0)
@@ -176,16 +215,33 @@ def bench_split(n: int, seed: int) -> None:
             f"    total      {total:6.2f} CPU-ms/design = {1e3 / total:5.1f} accepted/s per core, "
             f"{2e3 / total:5.1f}/s on two cores"
         )
-    if sequences["reference walk"] != sequences["compact walk"]:
-        raise SystemExit("the two walks accepted different designs: the compact walk is not exact")
-    new, old = rows["compact walk"], rows["reference walk"]
+    if len({tuple(v) for v in sequences.values()}) > 1:
+        raise SystemExit(f"the walks accepted different designs ({', '.join(sequences)}): one is not exact")
+    best = [name for name in WALKS if name in rows][-1]
+    new = rows[best]
     print(
-        f"  the two halves on two cores (compact walk): derivation alone {2e3 / new['derivation']:.0f}/s, "
+        f"  the two halves on two cores ({best}): derivation alone {2e3 / new['derivation']:.0f}/s, "
         f"physics alone {2e3 / new['evaluate']:.0f}/s, against MuJoCo's floor {2e3 / new['mujoco']:.0f}/s "
-        f"(MuJoCo's calls alone); the goal, 100/s, is 20 CPU-ms per design in all. Derivation "
-        f"{old['derivation'] / new['derivation']:.2f}x faster than the reference walk "
-        f"({old['derivation']:.1f} -> {new['derivation']:.1f} CPU-ms/design)"
+        f"(MuJoCo's calls alone); the goal, 100/s, is 20 CPU-ms per design in all."
     )
+    for name in WALKS[:-1]:
+        if name in rows and name != best:
+            old = rows[name]
+            print(
+                f"  derivation {old['derivation'] / new['derivation']:.2f}x faster than the {name} "
+                f"({old['derivation']:.1f} -> {new['derivation']:.1f} CPU-ms/design)"
+            )
+
+
+def bench_profile(n: int, seed: int) -> None:
+    """cProfile of the compiled-walk split: the functions with the most CPU time of their own."""
+    import cProfile
+    import pstats
+
+    profile = cProfile.Profile()
+    profile.runcall(split, n, seed, WALKS[-1])
+    print(f"cProfile, {n} accepted designs (compiled walk, seed {seed}); timings inflated by profiling:")
+    pstats.Stats(profile).sort_stats("tottime").print_stats(25)
 
 
 def bench_collect(n: int, workers: list[int], seed: int) -> None:
@@ -253,14 +309,18 @@ def main() -> None:
     parser.add_argument("--collect", action="store_true", help="whole collections, wall and CPU time")
     parser.add_argument("--load", action="store_true", help="load time of a synthetic dataset")
     parser.add_argument("--designs", type=int, default=500_000, help="size of the synthetic dataset")
+    parser.add_argument("--walks", nargs="+", choices=WALKS, default=list(WALKS), help="the split's walks")
+    parser.add_argument("--profile", action="store_true", help="cProfile the compiled-walk split")
     args = parser.parse_args()
     print(f"machine: {machine()}")
-    if args.load:
+    if args.profile:
+        bench_profile(args.n or 100, args.seed)
+    elif args.load:
         bench_load(args.designs)
     elif args.collect:
         bench_collect(args.n or 300, args.workers, args.seed)
     else:
-        bench_split(args.n or 200, args.seed)
+        bench_split(args.n or 200, args.seed, tuple(args.walks))
 
 
 if __name__ == "__main__":

@@ -56,6 +56,7 @@ LAZY = (
     "torch", "botorch", "gpytorch", "scipy", "matplotlib", "imageio", "mujoco.rendering", "fcntl",
     # optional extras (glso[ray], glso[gpu], glso[view]) and the browser viewer
     "ray", "jax", "warp", "mujoco_warp", "mujoco.mjx", "mujoco.studio", "gymnasium",
+    "numba",  # the compiled walk (glso.grammar.walk_jit), collections only
 )  # fmt: skip
 
 

@@ -1,8 +1,9 @@
 """The compact random walk equals the reference walk: same rules, same graph, same random numbers.
 
-And a collection made with it is byte-identical to one made through the reference paths (the walk on
-``Graph`` objects and the settle model built as an ElementTree), for RoboGrammar's grammar, with one
-or two workers (in process and as processes), and in random-topology mode.
+And a collection made with it (and with the compiled walk, where numba is installed) is
+byte-identical to one made through the reference paths (the walk on ``Graph`` objects and the settle
+model built as an ElementTree), for RoboGrammar's grammar, with one or two workers (in process and as
+processes), and in random-topology mode.
 """
 
 from __future__ import annotations
@@ -189,6 +190,7 @@ def _reference_collection(path, spec: CollectSpec) -> bytes:
     built as an ElementTree."""
     with (
         mock.patch.object(collect_module, "random_walk", random_walk_reference),
+        mock.patch.object(collect_module, "compiled_walker", lambda grammar: None),
         mock.patch.object(RestSim, "model_xml", RestSim.model_xml_tree),
     ):
         collect(path, spec, chunk_size=2, in_process=True)

@@ -43,7 +43,7 @@ import random
 import re
 import shutil
 import signal
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -65,7 +65,7 @@ from glso.design.canonical import robot_hash
 from glso.design.encoding import Vocabulary, decode_tree, encode_robot, vocabulary_for_grammar
 from glso.design.robot import build_robot, link_count
 from glso.errors import GlsoError
-from glso.grammar.derive import MAX_DEPTH, random_walk
+from glso.grammar.derive import MAX_DEPTH, Derivation, compiled_walker, random_walk
 from glso.grammar.grammar import Grammar
 from glso.grammar.loader import load_grammar
 from glso.limits import check_seed
@@ -144,6 +144,13 @@ class ChunkStats:
         self.attempts += 1
         self.rejections[reason] = self.rejections.get(reason, 0) + 1
 
+    def reject_many(self, counts: Iterable[tuple[str, int]]) -> None:
+        """``reject(reason)`` ``count`` times for each pair, in order (reasons first seen first)."""
+        for reason, count in counts:
+            if count:
+                self.attempts += count
+                self.rejections[reason] = self.rejections.get(reason, 0) + count
+
 
 @dataclass(frozen=True, slots=True)
 class Record:
@@ -190,10 +197,26 @@ def grammar_record(
     default grammar needs about 36 per design), naming the filter that rejected most of them."""
     first = stats.attempts
     before = dict(stats.rejections)
+    compiled = compiled_walker(grammar)
     while True:
         if stats.attempts - first >= MAX_CONSECUTIVE_REJECTIONS:
             raise _hopeless(stats, before, spec)
-        derivation = random_walk(grammar, rng, spec.max_depth)
+        if compiled is not None:
+            # The walks up to the next one that passes the first two filters, in one compiled call
+            # (the same walks, random numbers and counts as the loop below).
+            found = compiled.search(
+                rng, spec.max_depth, spec.min_links, MAX_CONSECUTIVE_REJECTIONS - (stats.attempts - first)
+            )
+            stats.reject_many(
+                (("nonterminal", found.nonterminal), ("too_few_links", found.too_small))
+                if found.first_rejection != "too_small"
+                else (("too_few_links", found.too_small), ("nonterminal", found.nonterminal))
+            )
+            if found.graph is None:
+                continue
+            derivation = Derivation(found.rules, found.graph)  # type: ignore[arg-type]
+        else:
+            derivation = random_walk(grammar, rng, spec.max_depth)
         if not derivation.graph.is_terminal():
             stats.reject("nonterminal")
             continue
@@ -527,6 +550,8 @@ def collect(
             for job in pending:
                 run_worker(job, report)
         elif pending:
+            if not spec.random_topology:
+                compiled_walker(grammar)  # compile the walk once here; the workers load numba's cache
             _run_processes(pending, report)
         save_dataset(_merge(folder, spec, grammar, vocab, spec_dict), output)
     shutil.rmtree(folder, ignore_errors=True)

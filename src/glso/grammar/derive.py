@@ -6,15 +6,21 @@ RoboGrammar's and GLSO's search code.
 
 from __future__ import annotations
 
+import os
 import random
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from glso.errors import DerivationError
 from glso.grammar.grammar import Grammar
 from glso.grammar.graph import Graph
 from glso.grammar.rewrite import Match, TargetIndex, apply_rule, first_applicable_match, rule_set
 from glso.grammar.walk import compact_walker
+
+if TYPE_CHECKING:
+    from glso.grammar.walk_jit import CompiledWalker
 
 #: RoboGrammar's and GLSO's maximum rule-sequence length (``-d 40``).
 MAX_DEPTH = 40
@@ -79,6 +85,37 @@ def random_walk(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH
         return random_walk_reference(grammar, rng, max_depth)
     rules, graph = walker.walk(rng, max_depth)
     return Derivation(rules, graph)
+
+
+#: Set to ``0`` to keep ``compiled_walker`` off (the Python walk; the same walks, more slowly).
+JIT_ENV = "GLSO_JIT"
+
+_compiled: dict[tuple, tuple[Grammar, CompiledWalker | None]] = {}
+
+
+def compiled_walker(grammar: Grammar) -> CompiledWalker | None:
+    """The numba-compiled walk of ``grammar`` (``glso.grammar.walk_jit``), built once per process and
+    grammar; None when the compact walk does not cover the grammar, when ``GLSO_JIT=0``, or when numba
+    is missing or fails (a warning says why; the Python walk gives the same walks)."""
+    key = (grammar.start_label, *(id(rule) for rule in grammar.rules))
+    entry = _compiled.get(key)
+    if entry is None:
+        walker = compact_walker(grammar)
+        compiled = None
+        if walker is not None and os.environ.get(JIT_ENV, "1") != "0":
+            try:
+                # numba: slow to load (~1 s), needed by collections only
+                from glso.grammar.walk_jit import build_compiled_walker
+
+                compiled = build_compiled_walker(walker)
+            except ModuleNotFoundError as exc:
+                if exc.name not in ("numba", "llvmlite"):
+                    raise
+            except Exception as exc:  # numba's own failures: the Python walk is exact too
+                message = f"the compiled walk is off ({type(exc).__name__}: {exc})"
+                warnings.warn(message, RuntimeWarning, stacklevel=2)
+        entry = _compiled[key] = (grammar, compiled)
+    return entry[1]
 
 
 def random_walk_reference(grammar: Grammar, rng: random.Random, max_depth: int = MAX_DEPTH) -> Derivation:
