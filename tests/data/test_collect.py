@@ -216,6 +216,22 @@ def test_a_hopeless_collection_stops_with_the_reason(tmp_path, monkeypatch):
     assert flag_message(exc.value).endswith("lower --min-links (now 500)")  # as the command line shows it
 
 
+def test_the_compiled_walk_gives_up_as_the_python_walk(tmp_path, monkeypatch):
+    """The compiled walk's budget ends the search after the same walks, with the same counts."""
+    import glso.data.collect as collect_module
+
+    monkeypatch.setattr(collect_module, "MAX_CONSECUTIVE_REJECTIONS", 250)
+    messages = []
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(collect_module, "compiled_walker", lambda grammar: None)
+        spec = CollectSpec(n=2, seed=3, workers=1, min_links=19)
+        with pytest.raises(GlsoError, match=r"250 attempts in a row") as exc:
+            collect(tmp_path / f"none-{compiled}.npz", spec, in_process=True)
+        messages.append(str(exc.value))
+    assert messages[0] == messages[1]
+
+
 def test_collection_xml_is_elementtrees_text(grammar):
     import xml.etree.ElementTree as ET
 

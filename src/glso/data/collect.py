@@ -550,8 +550,6 @@ def collect(
             for job in pending:
                 run_worker(job, report)
         elif pending:
-            if not spec.random_topology:
-                compiled_walker(grammar)  # compile the walk once here; the workers load numba's cache
             _run_processes(pending, report)
         save_dataset(_merge(folder, spec, grammar, vocab, spec_dict), output)
     shutil.rmtree(folder, ignore_errors=True)
