@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import random
+import sys
 import warnings
 
 import numpy as np
@@ -120,3 +121,12 @@ def test_a_failing_numba_falls_back_with_a_warning(default, monkeypatch):
         warnings.simplefilter("always")
         assert compiled_walker(default) is None
     assert any("compiled walk is off" in str(w.message) for w in caught)
+
+
+def test_without_numba_the_python_walk_runs_silently(default, monkeypatch):
+    monkeypatch.setattr(derive, "_compiled", {})
+    monkeypatch.setitem(sys.modules, "numba", None)  # `import numba` fails as if it were not installed
+    monkeypatch.delitem(sys.modules, "glso.grammar.walk_jit")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert compiled_walker(default) is None
