@@ -22,7 +22,11 @@ def test_replace_is_dataclasses_replace(data):
         keys = data.draw(st.lists(st.sampled_from(names), unique=True, max_size=4))
         changes = {key: data.draw(_VALUES) for key in keys}
         new = attrs.replace(**changes)
-        assert new == dataclasses.replace(attrs, **changes) and type(new) is type(attrs)
+        made = dataclasses.replace(attrs, **changes)
+        assert new == made and type(new) is type(attrs) and repr(new) == repr(made)
+        assert hash(new) == hash(made)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            new.label = "x"  # (the copy's slots are set directly: it is as frozen as any)
         assert attrs.replace() == attrs
 
 

@@ -157,20 +157,29 @@ DEFAULT_NODE_ATTRS = NodeAttrs()
 DEFAULT_EDGE_ATTRS = EdgeAttrs()
 NODE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(NodeAttrs))
 EDGE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EdgeAttrs))
-#: Each attribute class's field names and a getter of all their values at once (for ``_replaced``).
+#: Each attribute class's field names, a getter of all their values at once, and the setters of its
+#: slots in field order (for ``_replaced``).
 _FIELDS = {
-    cls: (names, operator.attrgetter(*names))
+    cls: (names, operator.attrgetter(*names), tuple(cls.__dict__[name].__set__ for name in names))
     for cls, names in ((NodeAttrs, NODE_ATTR_NAMES), (EdgeAttrs, EDGE_ATTR_NAMES))
 }
+_new_object = object.__new__
 
 
 def _replaced(attrs: Any, changes: dict[str, object]) -> Any:
     """``dataclasses.replace(attrs, **changes)`` for the attribute classes, with the field values read
-    in one call (a grammar reader makes many; ``dataclasses.replace`` visits each field in Python)."""
-    names, values = _FIELDS[type(attrs)]
+    in one call and the copy's slots set directly (a grammar reader makes many; ``dataclasses.replace``
+    visits each field in Python and the frozen ``__init__`` sets each through ``object.__setattr__``).
+    The classes have no ``__post_init__``: their ``__init__`` only sets the fields."""
+    names, values, setters = _FIELDS[type(attrs)]
     new = dict(zip(names, values(attrs), strict=True))
     new.update(changes)
-    return type(attrs)(**new)
+    if len(new) != len(names):  # a key that is no field: the error ``dataclasses.replace`` raises
+        return type(attrs)(**new)
+    copy = _new_object(type(attrs))
+    for setter, value in zip(setters, new.values(), strict=True):  # (an updated key keeps its place)
+        setter(copy, value)
+    return copy
 
 
 class Node(NamedTuple):
