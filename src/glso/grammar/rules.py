@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from glso.errors import GrammarError
 from glso.grammar.graph import Edge, EdgeAttrs, Graph, Node, NodeAttrs
@@ -67,12 +68,25 @@ def _edge_where(name: str, edge: RuleEdge) -> str:
 _new_tuple = tuple.__new__
 
 
-def make_rule(name: str, nodes: Iterable[RuleNode], edges: Iterable[RuleEdge]) -> Rule:
+def make_rule(
+    name: str,
+    nodes: Iterable[RuleNode],
+    edges: Iterable[RuleEdge],
+    shared: dict[tuple[Any, ...], Any] | None = None,
+) -> Rule:
     """Build a rule from its tagged nodes and edges (in file order).
 
     Raises GrammarError for the invalid cases: a node on neither side, an edge on both or neither
     side, an edge naming an unknown node, an edge id used twice on one side, or an empty LHS.
+
+    Equal ``Node`` and ``Edge`` values (the same name or ends and the same attribute set object) and
+    equal tuples of common nodes or edges are made once and shared, within the rule and across the
+    rules that pass the same ``shared`` dict (a reader's, for one grammar): they are immutable, and a
+    large grammar repeats most of them, so sharing saves making them and the garbage collector's
+    scanning them.
     """
+    if shared is None:
+        shared = {}
     lhs_index: dict[str, int] = {}
     rhs_index: dict[str, int] = {}
     lhs_nodes: list[Node] = []
@@ -84,16 +98,20 @@ def make_rule(name: str, nodes: Iterable[RuleNode], edges: Iterable[RuleEdge]) -
         # (every node before this one is on a side, or making the rule has failed)
         if node_name in lhs_index or node_name in rhs_index:
             raise GrammarError(f"rule {name!r}: node {node_name!r} is declared twice")
+        key = (node_name, id(node.attrs))  # (the shared Node keeps the attribute set, and its id)
+        made = shared.get(key)
+        if made is None:
+            made = shared[key] = new(Node, (node_name, node.attrs))
         if in_lhs:
             lhs_index[node_name] = len(lhs_nodes)
-            lhs_nodes.append(new(Node, (node_name, node.attrs)))
+            lhs_nodes.append(made)
             if in_rhs:
                 common_nodes.append((len(lhs_nodes) - 1, len(rhs_nodes)))
         elif not in_rhs:
             raise GrammarError(f"rule {name!r}: node {node_name!r} is in neither L nor R")
         if in_rhs:
             rhs_index[node_name] = len(rhs_nodes)
-            rhs_nodes.append(new(Node, (node_name, node.attrs)))
+            rhs_nodes.append(made)
     if not lhs_nodes:
         raise GrammarError(f"rule {name!r}: L has no nodes")
 
@@ -121,15 +139,24 @@ def make_rule(name: str, nodes: Iterable[RuleNode], edges: Iterable[RuleEdge]) -
             if edge_id in ids:
                 raise GrammarError(f"{_edge_where(name, edge)}: edge id {edge_id!r} is used twice in {label}")
             ids[edge_id] = len(side)
-        side.append(new(Edge, (index[tail], index[head], attrs)))
+        key = (index[tail], index[head], id(attrs))
+        made = shared.get(key)
+        if made is None:
+            made = shared[key] = new(Edge, (key[0], key[1], attrs))
+        side.append(made)
 
     common_edges = tuple(
         (lhs_edge, rhs_ids[edge_id]) for edge_id, lhs_edge in lhs_ids.items() if edge_id in rhs_ids
     )
+    # The index pairs are shared by value (a key of pairs is never equal to a node's or edge's key:
+    # those hold a name or an index where these hold a pair).
+    common = tuple(common_nodes)
+    common = shared.setdefault(common, common)
+    common_edges = shared.setdefault(common_edges, common_edges)
     return Rule(
         name,
         Graph(lhs_nodes, lhs_edges, name),
         Graph(rhs_nodes, rhs_edges, name),
-        tuple(common_nodes),
+        common,
         common_edges,
     )
