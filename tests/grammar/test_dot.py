@@ -562,6 +562,33 @@ def test_statements_read_whole_as_token_by_token(text):
     assert whole == by_token
 
 
+# The scanner's patterns written for speed, against their plain forms: the same match at every place
+_PLAIN_STR = r'"(?:\\"|[^"])*+"'
+_PLAIN_LAYOUT = r"[ \t\r\f\v\n]*+(?:(?:(?:#|//)[^\n]*+|/\*(?s:.*?)\*/)[ \t\r\f\v\n]*+)*+"
+_PLAIN_NAME = "(?!(?:" + "|".join(dot._keyword(word) for word in sorted(dot.KEYWORDS)) + "))" + dot._ID
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    strings=st.text('"\\a *\n', max_size=12),
+    layout=st.text(" \n*/#a\t", max_size=12),
+    names=st.text("dDiIgGrRaApPhHeEnNoOsStTuUbBcC_1é -", max_size=12),
+)
+def test_scanner_patterns_match_as_their_plain_forms(strings, layout, names):
+    """Quoted strings and comments are written as runs of plain characters, and the keyword check
+    at an id begins with a check of its first letter (``dot._STR``, ``dot._LAYOUT``, ``dot._NAME``):
+    each matches what its plain form matches, from every place in the text."""
+    for fast, plain, text in (
+        (dot._STR, _PLAIN_STR, strings),
+        (dot._LAYOUT, _PLAIN_LAYOUT, layout),
+        (dot._NAME, _PLAIN_NAME, names),
+    ):
+        fast_re, plain_re = re.compile(fast), re.compile(plain)
+        for i in range(len(text) + 1):
+            got, want = fast_re.match(text, i), plain_re.match(text, i)
+            assert (got and got.span()) == (want and want.span()), (fast, text, i)
+
+
 _EDITS = ["", "[", "]", "{", "}", ";", "-", ">", '"', "=", ":", "#", "/", "*", " ", "a", "1", "\n", "node ",
           "subgraph ", "->", "[x=1]", "<"]  # fmt: skip
 

@@ -39,7 +39,7 @@ import itertools
 import math
 import re
 import warnings
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, TypeVar
@@ -56,7 +56,7 @@ from glso.grammar.graph import (
     axis_angle_to_quat,
 )
 from glso.grammar.native import _axis_angle_for, _degrees_for, _rule_nodes, _same
-from glso.grammar.rules import Rule, RuleEdge, make_rule
+from glso.grammar.rules import Rule, make_rule
 
 __all__ = ["GrammarWarning", "parse_dot", "read_dot", "write_dot"]
 
@@ -143,13 +143,21 @@ def _keyword(word: str) -> str:
     return "".join(f"[{c}{c.upper()}]" for c in word) + rf"(?![{_ID_CHAR}])"
 
 
-#: Any keyword (what the tokenizer takes for one: its lower case is one).
-_KEYWORD = "(?:" + "|".join(_keyword(word) for word in sorted(KEYWORDS)) + ")"
+#: Any keyword (what the tokenizer takes for one: its lower case is one). The lookahead for the first
+#: letters of the keywords fails at once at most ids, which are then tried against no keyword.
+_KEYWORD = (
+    "(?=[" + "".join(sorted({c for word in KEYWORDS for c in word[0] + word[0].upper()})) + "])"
+    "(?:" + "|".join(_keyword(word) for word in sorted(KEYWORDS)) + ")"
+)
 #: An identifier that is not a keyword.
 _NAME = rf"(?!{_KEYWORD}){_ID}"
-_STR = r'"(?:\\"|[^"])*+"'
+#: The content of a quoted string: any characters but a double quote, which a backslash before it
+#: keeps in (as ``(?:\\"|[^"])*+``, written as runs of plain characters: the regex engine takes a run
+#: at once, where it would try two alternatives at every character).
+_STR_CONTENT = r'[^"\\]*+(?:\\"?[^"\\]*+)*+'
+_STR = rf'"{_STR_CONTENT}"'
 #: A quoted string, its content in group ``NAME``.
-_STR_IN = r'"(?P<{}>(?:\\"|[^"])*+)"'
+_STR_IN = '"(?P<{}>' + _STR_CONTENT + ')"'
 #: A numeral not followed by what would make it a bad one (``_tokenize`` reports those).
 _NUM_ALONE = rf"-?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?![{_ID_CHAR}.])"
 _WS = r"[ \t\r\f\v\n]*+"
@@ -160,8 +168,9 @@ _VALUE = rf"{_NAME}|{_NUM_ALONE}"
 _ITEMS = re.compile(rf"({_NAME}){_WS}={_WS}(?:({_VALUE})|({_STR})){_WS}(?:[;,]{_WS})?")
 _ITEM_PLAIN = rf"{_NAME}{_WS}={_WS}(?:{_VALUE}|{_STR}){_WS}(?:[;,]{_WS})?"
 _LIST = rf"\[{_WS}(?:{_ITEM_PLAIN})*+\]"
-#: Layout: white space and comments (``# ...`` and ``// ...`` to the end of the line, ``/* ... */``).
-_LAYOUT = r"[ \t\r\f\v\n]*+(?:(?:(?:#|//)[^\n]*+|/\*(?s:.*?)\*/)[ \t\r\f\v\n]*+)*+"
+#: Layout: white space and comments (``# ...`` and ``// ...`` to the end of the line, ``/* ... */``
+#: to the first ``*/``, written as runs of characters other than ``*`` and runs of ``*``).
+_LAYOUT = r"[ \t\r\f\v\n]*+(?:(?:(?:#|//)[^\n]*+|/\*[^*]*+\*++(?:[^/*][^*]*+\*++)*+/)[ \t\r\f\v\n]*+)*+"
 _TOKEN = (
     rf"(?P<id>{_ID})"
     r"|(?P<op>[{}\[\]=;,:]|->|--)"
@@ -437,6 +446,17 @@ class _NodeState:
     in_rhs: bool = False
 
 
+class _EdgeState(NamedTuple):
+    """An edge read: the five fields of a ``RuleEdge`` that ``make_rule`` reads, as a tuple (a grammar
+    has many; made by ``_new_tok``, without the frozen dataclass's per-field ``__init__``)."""
+
+    tail: str
+    head: str
+    attrs: EdgeAttrs
+    in_lhs: bool
+    in_rhs: bool
+
+
 class _Parser:
     def __init__(self, text: str, path: str) -> None:
         self.path = path
@@ -447,9 +467,12 @@ class _Parser:
         # (node?, id(attrs), list text) -> attrs with the list applied: see apply_list
         self.converted: dict[tuple[bool, int, str], Any] = {}
         self.kept: list[Any] = []
+        # node? -> item of ``_ITEMS`` -> its changes: see quick_changes
+        self.item_changes: dict[bool, dict[tuple[str, str, str], dict[str, object]]] = {True: {}, False: {}}
         # per-graph state
         self.nodes: dict[str, _NodeState] = {}
-        self.edges: list[RuleEdge] = []  # made once: an edge is never changed after its statement
+        self.edges: list[_EdgeState] = []  # made once: an edge is never changed after its statement
+        self.shared: dict[tuple[Any, ...], Any] = {}  # equal nodes and edges of the rules: make_rule
         self.scopes: list[_Scope] = []
         self.members: list[dict[str, None]] = []  # the ``members`` of the open subgraphs
         self.subgraph_names: set[str] = set()
@@ -523,7 +546,7 @@ class _Parser:
             if side not in self.subgraph_names:
                 raise self.error(at, f"rule {name!r} has no subgraph {side}")
         try:
-            return make_rule(name, self.nodes.values(), self.edges)  # type: ignore[arg-type]
+            return make_rule(name, self.nodes.values(), self.edges, self.shared)  # type: ignore[arg-type]
         except GrammarError as exc:
             raise self.error(at, str(exc)) from None
 
@@ -547,17 +570,35 @@ class _Parser:
                 self.pos += 1
 
     def read_stmt(self, stmt: _Stmt) -> None:
-        """A statement token (see ``_STMT``): what ``parse_stmt`` does with the same statement."""
+        """A statement token (see ``_STMT``): what ``parse_stmt`` does with the same statement (with
+        ``mention`` written out, for the tail and the head: most of a grammar is statements)."""
         tail, head, text, at = stmt
-        state = self.mention(tail)
+        nodes, members, in_lhs, in_rhs = self.nodes, self.members, self.in_lhs, self.in_rhs
+        state = nodes.get(tail)
+        if state is None:
+            state = nodes[tail] = _NodeState(tail, self.scopes[-1].node_defaults)
+        for block in members:
+            block[tail] = None
+        if in_lhs:
+            state.in_lhs = True
+        if in_rhs:
+            state.in_rhs = True
         if head is None:  # a node and its list
             state.attrs = self.apply_list(state.attrs, text, at, True)  # type: ignore[arg-type]
             return
-        self.mention(head)
+        state = nodes.get(head)
+        if state is None:
+            state = nodes[head] = _NodeState(head, self.scopes[-1].node_defaults)
+        for block in members:
+            block[head] = None
+        if in_lhs:
+            state.in_lhs = True
+        if in_rhs:
+            state.in_rhs = True
         attrs = self.scopes[-1].edge_defaults
         if text is not None:
             attrs = self.apply_list(attrs, text, at, False)
-        self.edges.append(RuleEdge(tail, head, attrs, self.in_lhs, self.in_rhs))
+        self.edges.append(_new_tok(_EdgeState, (tail, head, attrs, in_lhs, in_rhs)))
 
     def parse_stmt(self) -> None:
         tok = self.toks[self.pos]
@@ -624,8 +665,9 @@ class _Parser:
             state.in_rhs = True
         return state
 
-    def parse_subgraph(self) -> list[str]:
-        """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order."""
+    def parse_subgraph(self) -> Collection[str]:
+        """Parse ``[subgraph [ID]] { stmts }``; returns the nodes mentioned inside, in order (the keys
+        of the block's ``members``, which nothing changes once the block is closed)."""
         name: str | None = None
         tok = self.toks[self.pos]
         if tok.tag == "subgraph{":  # the keyword, name and '{' in one token
@@ -651,9 +693,9 @@ class _Parser:
         self.scopes.pop()
         self.members.pop()
         self.in_lhs, self.in_rhs = outer
-        return list(scope.members)
+        return scope.members.keys()
 
-    def parse_edge_rest(self, first: list[str]) -> None:
+    def parse_edge_rest(self, first: Collection[str]) -> None:
         operands = [first]
         while self.at_edge_op():
             self.next()
@@ -669,7 +711,7 @@ class _Parser:
         for tails, heads in itertools.pairwise(operands):
             for tail in tails:
                 for head in heads:
-                    self.edges.append(RuleEdge(tail, head, attrs, in_lhs, in_rhs))
+                    self.edges.append(_new_tok(_EdgeState, (tail, head, attrs, in_lhs, in_rhs)))
 
     # -- attributes ------------------------------------------------------------------------------
 
@@ -711,19 +753,32 @@ class _Parser:
 
     def quick_changes(self, text: str, node: bool) -> dict[str, object] | None:
         """The changes the well-formed list ``text`` makes, read without positions; None if a value is
-        bad or a key unknown and not yet recorded (``apply_node``/``apply_edge`` say where)."""
+        bad or a key unknown and not yet recorded (``apply_node``/``apply_edge`` say where). The
+        changes of each distinct item (key, value as written) are converted once per file."""
         changes: dict[str, object] = {}  # later items win, as if applied one by one
-        keys, change = (NODE_KEYS, _node_change) if node else (EDGE_KEYS, _edge_change)
-        unknown = self.unknown
-        for name, plain, quoted in _ITEMS.findall(text, 1, len(text) - 1):
-            if name in keys:
-                try:
-                    changes.update(change(name, plain or quoted[1:-1]))
-                except _BadValue:
+        cache = self.item_changes[node]
+        for item in _ITEMS.findall(text, 1, len(text) - 1):
+            found = cache.get(item)
+            if found is None:
+                found = self.item_change(item, node)
+                if found is None:
                     return None
-            elif name not in unknown:
-                return None
+                cache[item] = found
+            changes.update(found)
         return changes
+
+    def item_change(self, item: tuple[str, str, str], node: bool) -> dict[str, object] | None:
+        """The changes of one item of ``_ITEMS`` (key, unquoted value, quoted value): none for a key
+        already recorded as unknown (it stays recorded); None if the value is bad or the key unknown
+        and not recorded."""
+        name, plain, quoted = item
+        keys, change = (NODE_KEYS, _node_change) if node else (EDGE_KEYS, _edge_change)
+        if name in keys:
+            try:
+                return change(name, plain or quoted[1:-1])
+            except _BadValue:
+                return None
+        return {} if name in self.unknown else None
 
     def list_items(self, text: str, at: int) -> list[_Item]:
         """The items of the well-formed attribute list ``text`` at offset ``at``, with positions."""
