@@ -157,10 +157,15 @@ DEFAULT_NODE_ATTRS = NodeAttrs()
 DEFAULT_EDGE_ATTRS = EdgeAttrs()
 NODE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(NodeAttrs))
 EDGE_ATTR_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EdgeAttrs))
-#: Each attribute class's field names, a getter of all their values at once, and the setters of its
-#: slots in field order (for ``_replaced``).
+#: Each attribute class's field names, a getter of all their values at once, each field's place, and
+#: the setters of its slots in field order (for ``_replaced``).
 _FIELDS = {
-    cls: (names, operator.attrgetter(*names), tuple(cls.__dict__[name].__set__ for name in names))
+    cls: (
+        names,
+        operator.attrgetter(*names),
+        {name: i for i, name in enumerate(names)},
+        tuple(cls.__dict__[name].__set__ for name in names),
+    )
     for cls, names in ((NodeAttrs, NODE_ATTR_NAMES), (EdgeAttrs, EDGE_ATTR_NAMES))
 }
 _new_object = object.__new__
@@ -171,13 +176,16 @@ def _replaced(attrs: Any, changes: dict[str, object]) -> Any:
     in one call and the copy's slots set directly (a grammar reader makes many; ``dataclasses.replace``
     visits each field in Python and the frozen ``__init__`` sets each through ``object.__setattr__``).
     The classes have no ``__post_init__``: their ``__init__`` only sets the fields."""
-    names, values, setters = _FIELDS[type(attrs)]
-    new = dict(zip(names, values(attrs), strict=True))
-    new.update(changes)
-    if len(new) != len(names):  # a key that is no field: the error ``dataclasses.replace`` raises
-        return type(attrs)(**new)
-    copy = _new_object(type(attrs))
-    for setter, value in zip(setters, new.values(), strict=True):  # (an updated key keeps its place)
+    cls = type(attrs)
+    names, values, place, setters = _FIELDS[cls]
+    new = list(values(attrs))
+    for key, value in changes.items():
+        i = place.get(key)
+        if i is None:  # no field: the error ``dataclasses.replace`` raises
+            return cls(**{**dict(zip(names, new, strict=True)), **changes})
+        new[i] = value
+    copy = _new_object(cls)
+    for setter, value in zip(setters, new, strict=True):
         setter(copy, value)
     return copy
 
