@@ -1,4 +1,4 @@
-"""Tests of glso.grammar.rules: ``make_rule`` sharing equal nodes, edges and index pairs."""
+"""Tests of glso.grammar.rules: ``make_rule`` sharing equal nodes and index pairs."""
 
 from __future__ import annotations
 
@@ -49,8 +49,6 @@ def test_rules_made_with_a_shared_dict_are_the_rules_made_alone(parts):
         for graph in (rule.lhs, rule.rhs):
             for node in graph.nodes:
                 assert made.setdefault((node.name, id(node.attrs)), node) is node
-            for edge in graph.edges:
-                assert made.setdefault((edge.tail, edge.head, id(edge.attrs)), edge) is edge
         assert made.setdefault(rule.common_nodes, rule.common_nodes) is rule.common_nodes
 
 

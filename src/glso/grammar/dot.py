@@ -467,12 +467,10 @@ class _Parser:
         # (node?, id(attrs), list text) -> attrs with the list applied: see apply_list
         self.converted: dict[tuple[bool, int, str], Any] = {}
         self.kept: list[Any] = []
-        # node? -> item of ``_ITEMS`` -> its changes: see quick_changes
-        self.item_changes: dict[bool, dict[tuple[str, str, str], dict[str, object]]] = {True: {}, False: {}}
         # per-graph state
         self.nodes: dict[str, _NodeState] = {}
         self.edges: list[_EdgeState] = []  # made once: an edge is never changed after its statement
-        self.shared: dict[tuple[Any, ...], Any] = {}  # equal nodes and edges of the rules: make_rule
+        self.shared: dict[tuple[Any, ...], Any] = {}  # equal nodes of the rules: see make_rule
         self.scopes: list[_Scope] = []
         self.members: list[dict[str, None]] = []  # the ``members`` of the open subgraphs
         self.subgraph_names: set[str] = set()
@@ -753,32 +751,19 @@ class _Parser:
 
     def quick_changes(self, text: str, node: bool) -> dict[str, object] | None:
         """The changes the well-formed list ``text`` makes, read without positions; None if a value is
-        bad or a key unknown and not yet recorded (``apply_node``/``apply_edge`` say where). The
-        changes of each distinct item (key, value as written) are converted once per file."""
+        bad or a key unknown and not yet recorded (``apply_node``/``apply_edge`` say where)."""
         changes: dict[str, object] = {}  # later items win, as if applied one by one
-        cache = self.item_changes[node]
-        for item in _ITEMS.findall(text, 1, len(text) - 1):
-            found = cache.get(item)
-            if found is None:
-                found = self.item_change(item, node)
-                if found is None:
-                    return None
-                cache[item] = found
-            changes.update(found)
-        return changes
-
-    def item_change(self, item: tuple[str, str, str], node: bool) -> dict[str, object] | None:
-        """The changes of one item of ``_ITEMS`` (key, unquoted value, quoted value): none for a key
-        already recorded as unknown (it stays recorded); None if the value is bad or the key unknown
-        and not recorded."""
-        name, plain, quoted = item
         keys, change = (NODE_KEYS, _node_change) if node else (EDGE_KEYS, _edge_change)
-        if name in keys:
-            try:
-                return change(name, plain or quoted[1:-1])
-            except _BadValue:
+        unknown = self.unknown
+        for name, plain, quoted in _ITEMS.findall(text, 1, len(text) - 1):
+            if name in keys:
+                try:
+                    changes.update(change(name, plain or quoted[1:-1]))
+                except _BadValue:
+                    return None
+            elif name not in unknown:
                 return None
-        return {} if name in self.unknown else None
+        return changes
 
     def list_items(self, text: str, at: int) -> list[_Item]:
         """The items of the well-formed attribute list ``text`` at offset ``at``, with positions."""

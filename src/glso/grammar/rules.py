@@ -79,11 +79,12 @@ def make_rule(
     Raises GrammarError for the invalid cases: a node on neither side, an edge on both or neither
     side, an edge naming an unknown node, an edge id used twice on one side, or an empty LHS.
 
-    Equal ``Node`` and ``Edge`` values (the same name or ends and the same attribute set object) and
-    equal tuples of common nodes or edges are made once and shared, within the rule and across the
-    rules that pass the same ``shared`` dict (a reader's, for one grammar): they are immutable, and a
-    large grammar repeats most of them, so sharing saves making them and the garbage collector's
-    scanning them.
+    Equal ``Node`` values (the same name and the same attribute set object) and equal tuples of
+    common nodes or edges are made once and shared, within the rule and across the rules that pass
+    the same ``shared`` dict (a reader's, for one grammar): they are immutable, and a large grammar
+    repeats most of them, so sharing saves making them and the garbage collector's scanning them.
+    (Edges are not shared: most carry an attribute set of their own, a joint id, and a dict entry
+    for each cost more than it saved on a 40 MB grammar.)
     """
     if shared is None:
         shared = {}
@@ -139,17 +140,13 @@ def make_rule(
             if edge_id in ids:
                 raise GrammarError(f"{_edge_where(name, edge)}: edge id {edge_id!r} is used twice in {label}")
             ids[edge_id] = len(side)
-        key = (index[tail], index[head], id(attrs))
-        made = shared.get(key)
-        if made is None:
-            made = shared[key] = new(Edge, (key[0], key[1], attrs))
-        side.append(made)
+        side.append(new(Edge, (index[tail], index[head], attrs)))
 
     common_edges = tuple(
         (lhs_edge, rhs_ids[edge_id]) for edge_id, lhs_edge in lhs_ids.items() if edge_id in rhs_ids
     )
-    # The index pairs are shared by value (a key of pairs is never equal to a node's or edge's key:
-    # those hold a name or an index where these hold a pair).
+    # The index pairs are shared by value (a key of pairs is never equal to a node's key: that holds
+    # a name where these hold a pair).
     common = tuple(common_nodes)
     common = shared.setdefault(common, common)
     common_edges = shared.setdefault(common_edges, common_edges)
