@@ -158,3 +158,36 @@ def test_merge_datasets(grammar_file, tmp_path, capsys):
     assert code != 0 and "exists" in err
     code, _, err = run(["dataset", "merge", str(grammar_file), "-o", str(tmp_path / "y.npz")], capsys)
     assert code != 0 and "at least two" in err
+
+
+def test_head_keeps_a_prefix(grammar_file, tmp_path, capsys):
+    out_file = tmp_path / "h.npz"
+    code, out, err = run(["dataset", "head", str(grammar_file), "--n", "4", "-o", str(out_file)], capsys)
+    assert code == 0, err
+    assert "the first 4 of 6 designs" in out
+    full, part = load_dataset(grammar_file), load_dataset(out_file)
+    assert len(part) == 4
+    for i in range(4):
+        assert np.array_equal(part.tree(i)[0], full.tree(i)[0])
+        assert np.array_equal(part.tree(i)[1], full.tree(i)[1])
+        assert part.rule_sequence(i) == full.rule_sequence(i) and part.hash_hex(i) == full.hash_hex(i)
+    assert np.array_equal(part.contacts, full.contacts[:4])
+    assert part.metadata["subset"] == {"file": grammar_file.name, "first": 4, "of": 6}
+    assert part.metadata["collection"] == full.metadata["collection"]
+    # the whole file is a prefix of itself; info shows which part a prefix is
+    whole = ["dataset", "head", str(grammar_file), "--n", "6", "-o", str(tmp_path / "all.npz")]
+    code, _, err = run(whole, capsys)
+    assert code == 0, err
+    assert len(load_dataset(tmp_path / "all.npz")) == 6
+    code, out, _ = run(["dataset", "info", str(out_file), "--json"], capsys)
+    assert code == 0 and json.loads(out)["subset"] == {"file": grammar_file.name, "first": 4, "of": 6}
+    # refused in one line, nothing written: too many, zero, an existing or non-.npz output
+    for n, target, message in (
+        ("7", tmp_path / "a.npz", "--n must be 1 to 6"),
+        ("0", tmp_path / "b.npz", "--n must be 1 to 6"),
+        ("2", out_file, "exists"),
+        ("2", tmp_path / "c.zip", "ending in .npz"),
+    ):
+        code, _, err = run(["dataset", "head", str(grammar_file), "--n", n, "-o", str(target)], capsys)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+        assert target == out_file or not target.exists()

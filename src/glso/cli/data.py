@@ -191,6 +191,11 @@ def dataset_info(
         f"grammar {grammar.get('name')} ({grammar.get('hash')}), seed {summary['seed']}, "
         f"workers {summary['workers']}, attempts {summary['attempts']}"
     )
+    if summary["subset"]:
+        sub = summary["subset"]
+        console.print(
+            f"the first {sub['first']} of {sub['of']} designs of {sub['file']} (counts: the whole source)"
+        )
     links = summary["links"]
     console.print(f"links per design: min {links['min']}, mean {links['mean']:.2f}, max {links['max']}")
     if summary["rejections"]:
@@ -230,6 +235,23 @@ def dataset_merge(
     merged = merge([_load(f) for f in files], [str(f) for f in files])
     save_dataset(merged, output)
     print(f"wrote {output} ({len(merged)} designs from {len(files)} files)")
+
+
+@dataset_app.command("head")
+def dataset_head(
+    file: Annotated[Path, typer.Argument(help="Dataset file.")],
+    n: Annotated[int, typer.Option("--n", help="Designs to keep: the file's first N.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="Dataset file to write (.npz).")],
+) -> None:
+    """Write the first N designs of a dataset as a dataset of their own (e.g. for data-size curves)."""
+    from glso.data.store import head, save_dataset
+
+    _check_output(output)
+    if output.exists():
+        raise GlsoError(f"-o: {output}: exists; choose another output file or remove it")
+    part = head(_load(file), n, str(file))
+    save_dataset(part, output)
+    print(f"wrote {output} (the first {len(part)} of {part.metadata['subset']['of']} designs of {file})")
 
 
 @dataset_app.command("sample")

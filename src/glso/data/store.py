@@ -18,7 +18,8 @@ member timestamps so the same content always gives the same bytes). ``numpy.load
 Metadata keys: ``format`` ("glso-dataset"), ``version`` (1), ``kind`` ("grammar" or "random"),
 ``designs``, ``has_contacts``, ``vocabulary`` (``Vocabulary.to_dict``), ``grammar`` ({name, hash,
 source}), ``collection`` (n, seed, workers, worker seeds, filters and feature settings, rejection counts
-by reason, attempts, glso version). Readers must ignore unknown keys.
+by reason, attempts, glso version), ``subset`` (only in a prefix of a collection made by ``head``: file,
+first, of). Readers must ignore unknown keys.
 """
 
 from __future__ import annotations
@@ -197,6 +198,7 @@ def dataset_summary(ds: Dataset, file: str | os.PathLike[str]) -> dict[str, Any]
         "grammar": ds.metadata.get("grammar"),
         "seed": collection.get("seed"),
         "workers": collection.get("workers"),
+        "subset": ds.metadata.get("subset"),
         "attempts": collection.get("attempts"),
         "rejections": rejections,
         "label_histogram": [int(c) for c in ds.label_histogram()],
@@ -316,6 +318,30 @@ def merge(parts: Sequence[Dataset], names: Sequence[str]) -> Dataset:
     metadata["collection"] = collection
     metadata["designs"] = n
     return concatenate(parts, metadata)
+
+
+def head(ds: Dataset, n: int, name: str) -> Dataset:
+    """The first ``n`` designs of ``ds`` (read from file ``name``) as a dataset of their own: a
+    prefix of a collection, for training on less data than was collected (data-size curves).
+
+    Its ``collection`` record is the source's (counts over the whole source); ``subset`` says which
+    part it is: ``{"file", "first", "of"}``. ``n`` must be 1 to ``len(ds)`` (else a DatasetError)."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= len(ds):
+        raise DatasetError(f"{name}: --n must be 1 to {len(ds)} (the designs it holds), not {n}")
+    a, r = int(ds.offsets[n]), int(ds.rule_offsets[n])
+    metadata = dict(ds.metadata)
+    metadata["designs"] = n
+    metadata["subset"] = {"file": Path(name).name, "first": n, "of": len(ds)}
+    return Dataset(
+        ds.offsets[: n + 1].copy(),
+        ds.flat_parents[:a].copy(),
+        ds.flat_labels[:a].copy(),
+        ds.rule_offsets[: n + 1].copy(),
+        ds.flat_rules[:r].copy(),
+        ds.hashes[:n].copy(),
+        None if ds.contacts is None else ds.contacts[:n].copy(),
+        metadata,
+    )
 
 
 # ----------------------------------------------------------------------------------------------
