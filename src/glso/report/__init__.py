@@ -1,5 +1,6 @@
 """Reports on stored runs: curves, tables and statistics (``glso.report.report``), the best designs
-scored again with other MPPI seeds (``glso.report.rescore``), figures (``glso.report.plots``),
+scored again with other MPPI seeds (``glso.report.rescore``), noise-aware runs' posterior-mean
+incumbents beside their recorded best (``glso.report.incumbents``), figures (``glso.report.plots``),
 bootstrap intervals and paired tests (``glso.report.statistics``) and a run's best design as files
 (``glso.report.best``).
 

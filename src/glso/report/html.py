@@ -6,9 +6,9 @@ can be moved or zipped): per task and fidelity the curve figures, the best-rewar
 head-to-head table (the report's own Markdown tables, turned into HTML tables cell by cell), the best
 design's gait video (``best.mp4``), its still and its files, the command that opens it in 3D in the
 browser (``glso view``, replaying its stored inputs), and the best design of each series; then every
-run, and the warnings. The statistics and re-scoring tables stay in ``report.md`` and their CSV
-files, which the page links. Without headless rendering there are no videos or stills, and the page
-says so where they would be.
+run, and the warnings. The statistics, re-scoring and incumbents tables stay in ``report.md`` and
+their CSV files (the page links the statistics'). Without headless rendering there are no videos or
+stills, and the page says so where they would be.
 """
 
 from __future__ import annotations

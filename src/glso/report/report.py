@@ -33,6 +33,9 @@
 * with re-scoring (``glso.report.rescore``): ``rescore.csv`` (each run's best design),
   ``rescore-episodes.csv`` (every episode of every re-scored design), ``rescore-summary.csv`` and
   their tables;
+* ``incumbents.csv`` (``glso.report.incumbents``): each run whose records carry a posterior-mean
+  incumbent (``glso-turbo``'s best estimate) with its recorded best beside it, re-scored with
+  re-scoring (the header alone when no run has one), and per task with such runs their table;
 
 and ``report.md`` tying them together (and listing every run; series names escaped for Markdown),
 also as ``index.html``, a page that opens from disk (``glso.report.html``);
@@ -64,6 +67,7 @@ from glso.search.runner import Evaluator
 from glso.sim.engines import engine_device, parse_engine
 
 from .html import write_index
+from .incumbents import RunIncumbent, incumbent_pick, rescored_of, run_incumbent, write_incumbents
 from .plots import best_so_far, plot_best_so_far, series_colors
 from .rescore import (
     CACHE_NAME,
@@ -145,6 +149,7 @@ class ReportResult:
     head_to_head: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
     series_best: dict[str, dict[str, dict[str, Any]]] = field(default_factory=dict)
     index: Path | None = None  # index.html (glso.report.html)
+    incumbents_csv: Path | None = None  # incumbents.csv (glso.report.incumbents)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -585,18 +590,47 @@ def _still_running(groups: list[Group], run_ids: frozenset[int]) -> list[str]:
     return [f"rescore: run(s) {', '.join(map(str, running))} still running: not re-scored"]
 
 
+def rescore_items(
+    rc: RunCurve, k: int, incumbent: RunIncumbent | None = None
+) -> tuple[list[tuple[RunInfo, int, Record]], dict[int, str]]:
+    """What re-scoring scores of a run: its ``k`` best distinct designs (``top_records``) and, for a
+    run with a posterior-mean incumbent, that design too (``incumbent_pick``) when it is not among
+    them, as (run, rank, record) items; and by rank why each was selected (``Rescored.selected``)."""
+    items = [(rc.run, rank, record) for rank, record in enumerate(top_records(rc.records, k), 1)]
+    why = {rank: "top" for _, rank, _ in items}
+    pick = None if incumbent is None else incumbent_pick(rc.records, incumbent.design_hash)
+    if pick is not None:
+        rank, record = pick
+        if rank in why:
+            why[rank] = "top+incumbent"
+        else:
+            items.append((rc.run, rank, record))
+            why[rank] = "incumbent"
+    return items, why
+
+
 def _rescore_group(
-    group: Group, out: Path, ref: str | None, how: _Rescoring, seed: int, warnings: list[str]
+    group: Group,
+    out: Path,
+    ref: str | None,
+    how: _Rescoring,
+    seed: int,
+    warnings: list[str],
+    incumbents: dict[int, RunIncumbent] | None = None,
 ) -> tuple[list[Any], list[dict[str, Any]], list[dict[str, Any]], dict[str, list[np.ndarray]]]:
     """Re-score ``group``'s finished runs' best designs (a running run's best design is still
-    moving): (the re-scored designs, their table rows, the summary rows, the re-scored curves)."""
-    items = [
-        (rc.run, rank, record)
-        for runs in group.series.values()
-        for rc in runs
-        if rc.run.status != "running" and (how.run_ids is None or rc.run.id in how.run_ids)
-        for rank, record in enumerate(top_records(rc.records, how.top.of(rc.run.method)), 1)
-    ]
+    moving), and the posterior-mean incumbents of ``incumbents`` (by run id; ``rescore_items``):
+    (the re-scored designs, their table rows, the summary rows over the top designs, the re-scored
+    curves)."""
+    items: list[tuple[RunInfo, int, Record]] = []
+    why: dict[tuple[int, int], str] = {}
+    for runs in group.series.values():
+        for rc in runs:
+            if rc.run.status == "running" or (how.run_ids is not None and rc.run.id not in how.run_ids):
+                continue
+            mine, reasons = rescore_items(rc, how.top.of(rc.run.method), (incumbents or {}).get(rc.run.id))
+            items += mine
+            why.update({(rc.run.id, rank): r for rank, r in reasons.items()})
     done = rescore_designs(
         items,
         how.seeds,
@@ -609,8 +643,10 @@ def _rescore_group(
         warnings=warnings,
         engine=how.engine,
     )
+    for r in done:
+        r.selected = why.get((r.run.id, r.rank), "top")
     rows = rescore_rows(group, [r for r in done if r.rank == 1], ref)
-    summary = rescore_summary(group, done, ref, seed)
+    summary = rescore_summary(group, [r for r in done if r.in_top], ref, seed)
     dashed = rescored_curves(
         group, out / CACHE_NAME, how.seeds, how.fidelity, how.threads, how.run_ids, how.engine
     )
@@ -805,7 +841,8 @@ def build_report(
     (default 1) on the rollout engine ``engine`` (``glso.sim.engines``; part of the episodes' cache
     key unless it is the default ``mujoco``), ``evaluator`` for tests, ``progress`` called with a
     line per new episode; adds its
-    tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure."""
+    tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure, and
+    scores the posterior-mean incumbents of ``incumbents.csv`` too (``rescore_items``)."""
     out = Path(out_dir)
     groups = collect(store)
     engine, rescore_fidelity, top_spec, run_ids = _check_report_options(
@@ -834,6 +871,13 @@ def build_report(
     again_rows: dict[str, list[dict[str, Any]]] = {}
     again_summary: dict[str, list[dict[str, Any]]] = {}
     stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]] = {}
+    incumbents = {
+        rc.run.id: found
+        for g in groups
+        for runs in g.series.values()
+        for rc in runs
+        if (found := run_incumbent(rc.run, rc.records)) is not None
+    }
     columns = {g.name: budgets if budgets is not None else auto_budgets(g) for g in groups}
     every = tuple(sorted({b for cols in columns.values() for b in cols}))  # summary.csv: all, everywhere
     kinds = series_kinds(groups, _default_model(groups, reference))
@@ -851,7 +895,7 @@ def build_report(
         stats[group.name] = statistics_rows(group, columns[group.name], ref, seed)
         dashed: dict[str, list[np.ndarray]] = {}
         if rescore:
-            done, rows, summary, dashed = _rescore_group(group, out, ref, how, seed, warnings)
+            done, rows, summary, dashed = _rescore_group(group, out, ref, how, seed, warnings, incumbents)
             rescored[group.name], again_rows[group.name], again_summary[group.name] = done, rows, summary
         figures.update(_group_figures(group, out, kinds, ref, colors, dashed, how))
         all_rows.extend(table_rows(group, every))
@@ -868,11 +912,15 @@ def build_report(
     _write_statistics(out, stats, seed)
     if rescore:
         _write_rescore_files(out, groups, rescored, again_summary, how.threads)
+    every_rescored = [r for g in groups for r in rescored.get(g.name, [])] if rescore else None
+    found = sorted(incumbents.values(), key=lambda f: (f.run.task, f.run.fidelity, f.run.series, f.run.id))
+    incumbents_csv = write_incumbents(out / "incumbents.csv", found, every_rescored)
     markdown = out / "report.md"
     text = _markdown(store, out, groups, all_rows, figures, best_files, columns, warnings, duels, series_best)
     text = _with_statistics(text, groups, stats, seed)
     if rescore:
         text = _with_rescore(text, groups, again_rows, rescore, rescore_fidelity, again_summary, top_spec)
+    text = _with_incumbents(text, groups, found, every_rescored, list(rescore or []), rescore_fidelity)
     markdown.write_text(text)
     tables = {}
     for group in groups:
@@ -882,8 +930,9 @@ def build_report(
         )
     index = write_index(store, out, groups, tables, figures, best_files, warnings, series_best)
     return ReportResult(
-        out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best, index
-    )
+        out, markdown, figures, summary_csv, best_files, groups, warnings, duels, series_best, index,
+        incumbents_csv,
+    )  # fmt: skip
 
 
 #: Columns of ``rescore-summary.csv``: per task and series, the re-scored designs over its runs.
@@ -1327,6 +1376,74 @@ def _with_rescore(
     return text
 
 
+def incumbents_markdown(
+    found: list[RunIncumbent], rescored: list[Any] | None, seeds: list[int], fidelity: str
+) -> list[str]:
+    """The lines of a group's incumbents table (``found``: its runs with a posterior-mean incumbent,
+    ``glso.report.incumbents``; ``rescored``: the report's re-scored designs, None without
+    re-scoring, at ``fidelity``); none without runs."""
+    if not found:
+        return []
+    again = rescored is not None
+    lines = [
+        "Incumbents by posterior mean: each run whose records carry one (a noise-aware method's best "
+        "estimate, e.g. glso-turbo's), its recorded best (the maximum of its noisy scores, one MPPI "
+        "episode each) beside its incumbent, the evaluated design with the highest GP posterior mean "
+        "as of the run's last record that carries one (mean and sd of its score; step of the design's "
+        "first evaluation)"
+        + (
+            f"; each design scored again with {len(seeds)} other MPPI seeds at {fidelity} (mean of the "
+            "valid new episodes (valid / all); '-': not scored, e.g. a running run)"
+            if again
+            else ""
+        )
+        + ". Also in incumbents.csv.",
+        "",
+        "| series | run (seed) | evaluations | best observed | its design | incumbent mean | sd "
+        "| its design (step) |" + (" best observed again | incumbent again |" if again else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if again else ""),
+    ]
+    for f in found:
+        best = f.best_observed
+        step = "-" if f.step is None else str(f.step)
+        line = (
+            f"| {md(f.run.series)} | {f.run.id} ({f.run.seed}) | {f.evaluations} "
+            f"| {_fmt(None if best is None else best.reward)} "
+            f"| {'-' if best is None else f'`{best.design_hash}`'} | {_fmt(f.mean)} | {_fmt(f.sd)} "
+            f"| `{f.design_hash}` ({step}) |"
+        )
+        if again:
+            cells = []
+            for item in rescored_of(f, rescored or []):
+                if item is None:
+                    cells.append("-")
+                else:
+                    cells.append(f"{_fmt(item.mean)} ({len(item.valid)}/{len(item.rewards)})")
+            line += f" {cells[0]} | {cells[1]} |"
+        lines.append(line)
+    return [*lines, ""]
+
+
+def _with_incumbents(
+    text: str,
+    groups: list[Group],
+    found: list[RunIncumbent],
+    rescored: list[Any] | None,
+    seeds: list[int],
+    fidelity: str | None,
+) -> str:
+    """``text`` with each task's incumbents table (``incumbents_markdown``) inserted before its best
+    design (after its other tables), for the tasks with such runs."""
+    for group in groups:
+        mine = [f for f in found if (f.run.task, f.run.fidelity) == (group.task, group.fidelity)]
+        lines = incumbents_markdown(mine, rescored, seeds, fidelity or group.fidelity)
+        if lines:
+            text = _insert_before(
+                text, group, "\n".join(lines) + "\n", ("Best design: ", "Best design of each")
+            )
+    return text
+
+
 def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -> list[str]:
     """The lines of a group's best-reward table (``table_rows``' rows of one group, columns at
     ``budgets``), with the note on its evals-to-random column; ends with a blank line."""
@@ -1506,7 +1623,9 @@ __all__ = [
     "evaluations_to_reach",
     "head_to_head",
     "head_to_head_markdown",
+    "incumbents_markdown",
     "random_level",
+    "rescore_items",
     "rescore_rows",
     "series_kind",
     "series_kinds",

@@ -9,7 +9,10 @@ are other episodes) under the run's task and invalid policy, at the run's fideli
 episodes beside the recorded best. Comparing methods on the re-scored value compares their designs
 rather than their luck. ``--rescore-top K`` scores each run's K best distinct designs (by recorded
 reward; rank 1 = the run's best), per method if asked (``glso=3,mcts=3,default=1``, ``parse_top``);
-``--rescore-runs`` restricts the re-scoring to some runs (``parse_run_ids``), to split the work.
+``--rescore-runs`` restricts the re-scoring to some runs (``parse_run_ids``), to split the work. A
+run with a posterior-mean incumbent (``glso.report.incumbents``, e.g. ``glso-turbo``'s) has that design
+scored too when it is not among its K (``Rescored.selected``: why a design was scored; its ``rank``
+stays its rank among the run's distinct designs by recorded reward).
 
 Episodes are cached in ``rescore.jsonl`` in the report directory, one line per episode, keyed by
 design, task, episode fidelity, invalid policy, seed, thread count and MuJoCo version (``KEY_FIELDS``;
@@ -69,6 +72,14 @@ class Rescored:
     reasons: tuple[str | None, ...] = ()  # why each invalid episode was (None: valid or not known)
     eval_index: int | None = None
     step: int | None = None
+    #: why the design was scored: ``top`` (among the run's K best), ``incumbent`` (the run's
+    #: posterior-mean incumbent, ``glso.report.incumbents``, outside them) or ``top+incumbent``
+    selected: str = "top"
+
+    @property
+    def in_top(self) -> bool:
+        """Whether the design is one of its run's ``--rescore-top`` K best."""
+        return "top" in self.selected.split("+")
 
     @property
     def valid(self) -> list[float]:
@@ -471,6 +482,7 @@ EPISODE_COLUMNS = (
     "reward",
     "valid",
     "reason",
+    "selected",
 )
 
 
@@ -497,6 +509,7 @@ def episode_rows(items: list[Rescored], threads: int) -> list[list[Any]]:
                     "" if reward is None else f"{reward:.6f}",
                     int(reward is not None),
                     "" if reward is not None else (reason or ""),
+                    r.selected,
                 ]
             )
     return rows
