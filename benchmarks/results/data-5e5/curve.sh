@@ -7,13 +7,15 @@
 # digests); SIZE defaults to 60000 125000 250000 500000. A size needs the first ceil(SIZE / 100000)
 # pieces. Resumable: a training continues its checkpoint (DATA_DIR/curve-SIZE.pt), a finished one is
 # left as it is, and a size whose evaluation is written is skipped. Evaluations go to curve/eval-SIZE.json.
-# STEPS (default 38684, the shipped model's), WORKERS (default 1) and OUT come from the environment.
+# STEPS (default 38684, the shipped model's), WORKERS (default 1), EVAL_N (designs and prior samples
+# measured, default 2000) and OUT come from the environment.
 set -e
 D=${1:?usage: curve.sh DATA_DIR [SIZE ...]}
 shift
 SIZES=${*:-60000 125000 250000 500000}
 STEPS=${STEPS:-38684}
 WORKERS=${WORKERS:-1}
+EVAL_N=${EVAL_N:-2000}
 OUT=${OUT:-benchmarks/results/data-5e5/curve}
 mkdir -p "$OUT"
 for n in $SIZES; do
@@ -37,7 +39,7 @@ for n in $SIZES; do
   glso model train --data "$prefix" -o "$model" $resume --hidden 128 --latent 28 --batch 64 --lr 1e-3 \
     --lr-every 4000 --beta-warmup 4000 --beta-every 1000 --beta-step 0.01 --beta-max 0.1 --gamma 5 \
     --threads 1 --seed 0 --steps "$STEPS" --workers "$WORKERS" -q
-  glso model eval --data "$D/heldout2k.npz" --model "$model" --n 2000 --seed 0 --json > "$OUT/eval-$n.json.tmp"
+  glso model eval --data "$D/heldout2k.npz" --model "$model" --n "$EVAL_N" --seed 0 --json > "$OUT/eval-$n.json.tmp"
   mv "$OUT/eval-$n.json.tmp" "$OUT/eval-$n.json"
-  echo "$n: $(cat "$OUT/eval-$n.json" | head -c 300)"
+  echo "$n: evaluated ($OUT/eval-$n.json)"
 done

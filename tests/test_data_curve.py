@@ -1,0 +1,64 @@
+"""benchmarks/results/data-5e5/curve.sh: the data-size curve's runner, at a tiny size."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from glso.data.collect import CollectSpec, collect
+from glso.data.store import load_dataset
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "benchmarks" / "results" / "data-5e5" / "curve.sh"
+
+pytestmark = pytest.mark.skipif(shutil.which("glso") is None, reason="the glso command is not installed")
+
+
+def run(data: Path, out: Path, *sizes: int) -> subprocess.CompletedProcess:
+    env = {**os.environ, "STEPS": "3", "EVAL_N": "4", "OUT": str(out)}
+    return subprocess.run(
+        ["sh", str(SCRIPT), str(data), *map(str, sizes)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_curve_trains_each_prefix_measures_it_and_skips_it_after(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    collect(data / "grammar-s100.npz", CollectSpec(n=12, seed=100))
+    collect(data / "heldout2k.npz", CollectSpec(n=4, seed=900))
+    out = tmp_path / "curve"
+    first = run(data, out, 8)
+    assert first.returncode == 0, first.stderr
+    prefix = load_dataset(data / "grammar-first8.npz")
+    whole = load_dataset(data / "grammar-s100.npz")
+    assert len(prefix) == 8
+    assert list(prefix.hashes) == list(whole.hashes[:8])
+    assert (data / "curve-8.pt").is_file()
+    result = json.loads((out / "eval-8.json").read_text())
+    assert 0.0 <= result["reconstruction"] <= 1.0
+    assert result["split"] == "all"  # the held-out file is measured whole
+    stamps = [(p, p.stat().st_mtime_ns) for p in (out / "eval-8.json", data / "curve-8.pt")]
+    again = run(data, out, 8)
+    assert again.returncode == 0, again.stderr
+    assert "8: evaluated" in again.stdout
+    assert [(p, p.stat().st_mtime_ns) for p, _ in stamps] == stamps  # nothing trained or measured again
+
+
+def test_curve_refuses_a_size_whose_pieces_are_missing(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    collect(data / "grammar-s100.npz", CollectSpec(n=4, seed=100))
+    done = run(data, tmp_path / "curve", 150000)
+    assert done.returncode != 0
+    assert "grammar-s101.npz" in done.stderr
+    assert not list((tmp_path / "curve").glob("eval-*"))
