@@ -62,3 +62,13 @@ def test_curve_refuses_a_size_whose_pieces_are_missing(tmp_path):
     assert done.returncode != 0
     assert "grammar-s101.npz" in done.stderr
     assert not list((tmp_path / "curve").glob("eval-*"))
+
+
+def test_curve_leaves_no_evaluation_behind_when_the_measurement_fails(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    collect(data / "grammar-s100.npz", CollectSpec(n=6, seed=100))  # no heldout2k.npz beside it
+    done = run(data, tmp_path / "curve", 6)
+    assert done.returncode != 0
+    assert "heldout2k.npz" in done.stderr
+    assert list((tmp_path / "curve").iterdir()) == []

@@ -39,7 +39,8 @@ for n in $SIZES; do
   glso model train --data "$prefix" -o "$model" $resume --hidden 128 --latent 28 --batch 64 --lr 1e-3 \
     --lr-every 4000 --beta-warmup 4000 --beta-every 1000 --beta-step 0.01 --beta-max 0.1 --gamma 5 \
     --threads 1 --seed 0 --steps "$STEPS" --workers "$WORKERS" -q
-  glso model eval --data "$D/heldout2k.npz" --model "$model" --n "$EVAL_N" --seed 0 --json > "$OUT/eval-$n.json.tmp"
+  glso model eval --data "$D/heldout2k.npz" --model "$model" --n "$EVAL_N" --seed 0 --json \
+    > "$OUT/eval-$n.json.tmp" || { rm -f "$OUT/eval-$n.json.tmp"; exit 1; }
   mv "$OUT/eval-$n.json.tmp" "$OUT/eval-$n.json"
   echo "$n: evaluated ($OUT/eval-$n.json)"
 done
