@@ -29,15 +29,13 @@ import numpy as np
 from glso.control import mppi as mppi_module
 from glso.control.evaluate import evaluate, prepare, quiet_mujoco_warnings
 from glso.design.robot import build_robot
-from glso.grammar.derive import derive
-from glso.grammar.loader import load_grammar
+from glso.grammar.showcase import showcase_graph
 
-RIDGED = [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8]
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 
 
 def design():
-    robot = build_robot(derive(load_grammar(None), RIDGED))
+    robot = build_robot(showcase_graph("ridged"))
     assert len(robot.links) == 17, len(robot.links)
     return robot
 

@@ -27,15 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-#: RoboGrammar's README designs (rule indices of grammar_apr30) and the terrain each was found for.
-SHOWCASE = {
-    "flat": [0, 12, 7, 1, 12, 3, 10, 1, 3, 1, 12, 12, 1, 3, 10, 2, 16, 8, 1, 3, 12, 4, 1, 3, 2, 12, 18, 9, 18,
-             8, 5, 5, 1, 12, 6, 3],
-    "ridged": [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8],
-    "frozen": [0, 1, 1, 1, 6, 7, 10, 11, 13, 2, 4, 3, 4, 16, 8, 14, 4, 8, 3, 15, 15, 5, 3, 9, 8],
-    "gap": [0, 1, 1, 7, 1, 6, 10, 3, 2, 4, 10, 10, 3, 16, 4, 16, 18, 2, 5, 16, 8, 4, 8, 8, 18, 4, 5, 15, 9, 8,
-            8],
-}  # fmt: skip
+from glso.grammar.showcase import SHOWCASE
+
 #: RoboGrammar's scores of its showcase designs on their terrains (Bullet, paper schedule), seeds 0, 1.
 ROBOGRAMMAR = {"flat": (5.79, 5.83), "ridged": (5.07, 5.17)}
 #: t quantiles (two-sided 95%) by degrees of freedom.
@@ -48,11 +41,9 @@ def episodes(seeds: list[int]) -> list[tuple[str, int]]:
 
 def run(args) -> None:
     from glso.control.evaluate import evaluate
-    from glso.grammar.derive import derive
-    from glso.grammar.loader import load_grammar
+    from glso.grammar.showcase import showcase_graph
     from glso.sim.version import sim_version
 
-    grammar = load_grammar(None)
     log = Path(args.log)
     version = sim_version()
     done = set()
@@ -66,7 +57,7 @@ def run(args) -> None:
     for i, (name, seed) in enumerate(episodes(seeds)):
         if i % n != k or (name, seed) in done:
             continue
-        graph = derive(grammar, SHOWCASE[name])
+        graph = showcase_graph(name)
         res = evaluate(graph, name, args.fidelity, seed=seed, threads=args.threads)
         row = {
             "design": name,

@@ -113,6 +113,10 @@ def test_vae_eval_json(trained):
     by_size = out["reconstruction_by_links"]
     assert sum(total for _, total in by_size.values()) == 8
     assert sum(hits for hits, _ in by_size.values()) == round(out["reconstruction"] * 8)
+    assert list(out["showcase"]) == ["flat", "ridged", "frozen", "gap"]
+    assert all(isinstance(v, bool) for v in out["showcase"].values())
+    text = run("eval", "--data", data, "--model", model, "--n", 5).output
+    assert f"showcase exact  {sum(out['showcase'].values())}/4  (flat " in text
     out = json.loads(
         run("eval", "--data", data, "--model", model, "--n", 50, "--split", "train", "--json").output
     )

@@ -192,6 +192,9 @@ def vae_eval_cmd(
     print(f"  prior novel     {res.prior_novel:.3f}")
     if res.ppn_mse is not None:
         print(f"  PPN MSE         {res.ppn_mse:.4f}")
+    if res.showcase is not None:
+        exact = ", ".join(f"{name} {'yes' if ok else 'no'}" for name, ok in res.showcase.items())
+        print(f"  showcase exact  {sum(res.showcase.values())}/{len(res.showcase)}  ({exact})")
 
 
 def _design_tree(loaded: Any, path: Path):

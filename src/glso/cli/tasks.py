@@ -101,12 +101,9 @@ def _still(task: Any, design: Path | None, output: Path) -> Path:
 
     if design is None:
         from glso.design.robot import build_robot
-        from glso.grammar.derive import derive
-        from glso.grammar.loader import load_grammar
+        from glso.grammar.showcase import showcase_graph
 
-        #: RoboGrammar's README "ridged" design in the default grammar (12 DOFs)
-        rules = [0, 7, 1, 13, 1, 2, 16, 12, 13, 6, 4, 19, 4, 17, 5, 3, 2, 16, 4, 5, 18, 9, 8, 9, 9, 8]
-        robot = build_robot(derive(load_grammar(None), rules))
+        robot = build_robot(showcase_graph("ridged"))  # RoboGrammar's ridged design (12 DOFs)
     else:
         robot = as_robot(design)
     prepared = prepare(robot, task, build_self_colliding=True)

@@ -7,7 +7,9 @@
 * ``prior_unique``: distinct canonical hashes among the valid prior decodes / valid prior decodes;
 * ``prior_novel``: the fraction of those distinct valid designs that are not in the training data;
 * ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors;
-* ``reconstruction_by_links``: (hits, designs) per size bucket of the measured designs (``LINK_BUCKETS``).
+* ``reconstruction_by_links``: (hits, designs) per size bucket of the measured designs (``LINK_BUCKETS``);
+* ``showcase``: for a model of the default grammar's vocabulary, whether each of RoboGrammar's four showcase
+  designs (``glso.grammar.showcase``) is reconstructed exactly, by name (None for other vocabularies).
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ import numpy as np
 import torch
 
 from glso.design.canonical import robot_hash
-from glso.design.encoding import decode_tree
+from glso.design.encoding import decode_tree, encode_robot
 from glso.design.robot import build_robot
 from glso.errors import GlsoError
+from glso.grammar.loader import default_grammar
+from glso.grammar.showcase import SHOWCASE, showcase_graph
 from glso.limits import check_seed
-from glso.model.batching import TreeInfo, make_batch
+from glso.model.batching import TreeInfo, make_batch, tree_info
 from glso.model.checkpoint import LoadedModel
 from glso.sim.model import presimulate
 
@@ -103,6 +107,7 @@ class EvalResult:
     split: str
     mean_nodes_prior: float
     reconstruction_by_links: dict[str, tuple[int, int]]
+    showcase: dict[str, bool] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -160,6 +165,25 @@ def evaluate(
     )
 
 
+def showcase_reconstruction(loaded: LoadedModel) -> dict[str, bool] | None:
+    """Whether the greedy decode of each showcase design's posterior mean builds the same robot (by
+    name, ``glso.grammar.showcase.SHOWCASE``'s order); None when the model was not trained for the
+    default grammar (another grammar, or a vocabulary that cannot encode them)."""
+    grammar = default_grammar()
+    if loaded.vocabulary is None or loaded.grammar_hash not in (None, grammar.content_hash):
+        return None
+    robots = [build_robot(showcase_graph(name, grammar)) for name in SHOWCASE]
+    try:
+        trees = [tree_info(*encode_robot(robot, loaded.vocabulary)) for robot in robots]
+    except GlsoError:
+        return None
+    decoded = decode_latents(loaded, encode_means(loaded, trees))
+    return {
+        name: tree_hash(loaded, p, lab) == robot_hash(robot)
+        for name, robot, (p, lab) in zip(SHOWCASE, robots, decoded, strict=True)
+    }
+
+
 SPLITS = ("held-out", "train", "all")
 
 
@@ -197,7 +221,7 @@ def evaluate_on_data(
         idx = np.arange(len(data))
     if len(idx) > n:
         idx = np.sort(np.random.default_rng(seed).choice(idx, n, replace=False))
-    return evaluate(
+    result = evaluate(
         loaded,
         [data.trees[i] for i in idx],
         hashes=[data.hashes[i] for i in idx] if data.hashes is not None else None,
@@ -207,6 +231,8 @@ def evaluate_on_data(
         seed=seed,
         split=split,
     )
+    result.showcase = showcase_reconstruction(loaded)
+    return result
 
 
 def _train_hashes(loaded: LoadedModel, data: Any, own: bool) -> set[str]:
