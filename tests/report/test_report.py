@@ -158,6 +158,31 @@ def test_evaluations_to_reach_random_search():
     assert n == 3 and level == pytest.approx((4.2 + 4.4) / 2)  # both random seeds at 3 evaluations
     rows = {r["series"]: r for r in table_rows(group, (2,))}
     assert rows["glso"]["to_random"] == [2, None] and rows["random"]["to_random"] == [None, 3]
+    assert rows["glso"]["to_reference"] == [] and rows["glso"]["reference_level"] is None
+
+
+def test_evaluations_to_reach_the_reference_series():
+    from glso.report.report import Group, RunCurve, curve_table_markdown, series_level, table_rows
+
+    group = Group("flat", "fast")
+    group.series["glso"] = [
+        RunCurve(SimpleNamespace(seed=0), np.array([4.0, 4.2, 4.6, 4.8]), None),
+        RunCurve(SimpleNamespace(seed=1), np.array([4.0, 4.4, 4.4, 4.4, 4.9]), None),
+    ]
+    group.series["glso-turbo"] = [
+        RunCurve(SimpleNamespace(seed=0), np.array([4.7, 4.7, 4.9]), None),
+        RunCurve(SimpleNamespace(seed=1), np.array([4.1, 4.3, 4.5, 4.55]), None),
+    ]
+    assert series_level(group, "nothing") is None and series_level(group, None) is None
+    level, n = series_level(group, "glso")
+    assert n == 4 and level == pytest.approx((4.8 + 4.4) / 2)  # both glso seeds at 4 evaluations
+    rows = {r["series"]: r for r in table_rows(group, (2,), reference="glso")}
+    assert rows["glso-turbo"]["to_reference"] == [1, None]  # 4.7 >= 4.6 at once; 4.55 never reaches it
+    assert rows["glso"]["to_reference"] == [] and rows["glso"]["reference"] == "glso"
+    lines = curve_table_markdown(list(rows.values()), (2,))
+    assert lines[0].endswith("| evals to glso's best |")
+    assert lines[2].endswith("| - |") and lines[3].endswith("| 1 (1/2) |")
+    assert any("4.6000, that series' best after 4 evaluations" in line for line in lines)
 
 
 def test_report_reference_option(tmp_path, capsys):

@@ -261,7 +261,13 @@ RANDOM_SERIES = "random"
 def random_level(group: Group) -> tuple[float, int] | None:
     """(level, n): random search's best reward after n evaluations, averaged over its seeds, n being
     the most evaluations every random seed reached; None without a ``random`` series."""
-    runs = [rc for rc in group.series.get(RANDOM_SERIES, []) if len(rc.curve)]
+    return series_level(group, RANDOM_SERIES)
+
+
+def series_level(group: Group, series: str | None) -> tuple[float, int] | None:
+    """(level, n): ``series``' best reward after n evaluations, averaged over its seeds, n being the
+    most evaluations every seed of it reached; None when the group has no such series (or no reward)."""
+    runs = [rc for rc in group.series.get(series, []) if len(rc.curve)] if series is not None else []
     if not runs:
         return None
     n = min(len(rc.curve) for rc in runs)
@@ -281,13 +287,18 @@ def auto_budgets(group: Group) -> tuple[int, ...]:
     return tuple(sorted({max(1, top // 4), max(1, top // 2), top}))
 
 
-def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list[dict[str, Any]]:
+def table_rows(
+    group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS, reference: str | None = None
+) -> list[dict[str, Any]]:
     """One row per series: best reward at each budget over the seeds that reached it, the anytime
     score over evaluations 1..``anytime_budget`` of the seeds that reached that many, and how many
-    evaluations each seed needed to match random search (``random_level``; None: not within its run)."""
+    evaluations each seed needed to match random search (``random_level``; None: not within its run)
+    and to match the ``reference`` series' final best (``series_level``: e.g. whether a method reaches
+    glso's 200-evaluation result in fewer evaluations; the reference's own row has none)."""
     rows = []
     horizon = anytime_budget(group)
     target = random_level(group)
+    bar = series_level(group, reference)
     for name, runs in group.series.items():
         row: dict[str, Any] = {
             "task": group.task,
@@ -308,6 +319,10 @@ def table_rows(group: Group, budgets: tuple[int, ...] = DEFAULT_BUDGETS) -> list
         row["anytime"] = [v for v in scores if np.isfinite(v)]
         row["random_level"] = target
         row["to_random"] = [evaluations_to_reach(rc.curve, target[0]) for rc in runs] if target else []
+        row["reference"] = reference if bar else None
+        row["reference_level"] = bar
+        mine = bar is not None and name != reference
+        row["to_reference"] = [evaluations_to_reach(rc.curve, bar[0]) for rc in runs] if mine else []
         rows.append(row)
     return rows
 
@@ -769,6 +784,9 @@ def _write_summary(path: Path, all_rows: list[dict[str, Any]], every: tuple[int,
                 "anytime_mean",
                 "evals_to_random_median",
                 "seeds_reaching_random",
+                "reference",
+                "evals_to_reference_median",
+                "seeds_reaching_reference",
             ]
         )
         for row in all_rows:
@@ -778,6 +796,8 @@ def _write_summary(path: Path, all_rows: list[dict[str, Any]], every: tuple[int,
                 + [_fmt(float(np.mean(row["final"])), 6) if row["final"] else ""]
                 + [row["anytime_at"] or "", _fmt(float(np.mean(row["anytime"])), 6) if row["anytime"] else ""]
                 + _reach_csv(row)
+                + [row["reference"] or ""]
+                + _reach_csv(row, "to_reference")
             )
 
 
@@ -898,7 +918,7 @@ def build_report(
             done, rows, summary, dashed = _rescore_group(group, out, ref, how, seed, warnings, incumbents)
             rescored[group.name], again_rows[group.name], again_summary[group.name] = done, rows, summary
         figures.update(_group_figures(group, out, kinds, ref, colors, dashed, how))
-        all_rows.extend(table_rows(group, every))
+        all_rows.extend(table_rows(group, every, ref))
         files = _best_files(store, group, out, video, image)
         if files is not None:
             best_files[group.name] = files
@@ -1143,21 +1163,23 @@ def _write_statistics(
     )
 
 
-def _reached(row: dict[str, Any]) -> list[int]:
-    return [v for v in row["to_random"] if v is not None]
+def _reached(row: dict[str, Any], key: str = "to_random") -> list[int]:
+    return [v for v in row[key] if v is not None]
 
 
-def _reach_csv(row: dict[str, Any]) -> list[Any]:
-    if not row["to_random"]:
+def _reach_csv(row: dict[str, Any], key: str = "to_random") -> list[Any]:
+    if not row[key]:
         return ["", ""]
-    hits = _reached(row)
+    hits = _reached(row, key)
     return [f"{np.median(hits):g}" if hits else "", len(hits)]
 
 
-def _reach_cell(row: dict[str, Any]) -> str:
-    hits = _reached(row)
+def _reach_cell(row: dict[str, Any], key: str = "to_random") -> str:
+    if not row[key]:
+        return "-"
+    hits = _reached(row, key)
     median = f"{np.median(hits):g}" if hits else "-"
-    return f"{median} ({len(hits)}/{len(row['to_random'])})"
+    return f"{median} ({len(hits)}/{len(row[key])})"
 
 
 def _csv(x: float | None) -> str:
@@ -1452,7 +1474,9 @@ def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -
     header = "| series | seeds | " + " | ".join(f"{b} evals" for b in budgets) + " | final (evals) |"
     header += f" anytime, 1-{horizon} |" if horizon else ""
     header += " evals to random's best |" if target else ""
-    extra = (1 if horizon else 0) + (1 if target else 0)
+    bar = rows[0]["reference_level"] if rows else None
+    header += f" evals to {md(rows[0]['reference'])}'s best |" if bar else ""
+    extra = (1 if horizon else 0) + (1 if target else 0) + (1 if bar else 0)
     lines = [header, "|" + "---|" * (len(budgets) + 3 + extra)]
     for row in rows:
         evals = "/".join(str(e) for e in row["evaluations"])
@@ -1460,6 +1484,7 @@ def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -
         line = f"| {md(row['series'])} | {row['seeds']} | {cells} | {_cell(row['final'])} ({evals}) |"
         line += f" {_cell(row['anytime'])} |" if horizon else ""
         line += f" {_reach_cell(row)} |" if target else ""
+        line += f" {_reach_cell(row, 'to_reference')} |" if bar else ""
         lines.append(line)
     if target:
         lines += [
@@ -1467,6 +1492,12 @@ def curve_table_markdown(rows: list[dict[str, Any]], budgets: tuple[int, ...]) -
             f"Evals to random's best: the evaluations each seed needed to reach {target[0]:.4f}, random "
             f"search's best after {target[1]} evaluations (mean over its seeds; it moves while a random "
             "run is unfinished): the median over the seeds that reached it (seeds that did / all seeds).",
+        ]
+    if bar:
+        lines += [
+            "",
+            f"Evals to {md(rows[0]['reference'])}'s best: the same against {bar[0]:.4f}, that series' best "
+            f"after {bar[1]} evaluations (recorded rewards, mean over its seeds).",
         ]
     return [*lines, ""]
 
@@ -1629,6 +1660,7 @@ __all__ = [
     "rescore_rows",
     "series_kind",
     "series_kinds",
+    "series_level",
     "series_slug",
     "statistics_rows",
     "table_rows",
