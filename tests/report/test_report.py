@@ -46,7 +46,8 @@ def test_report_files(tmp_path):
     assert result.markdown == out / "report.md" and (out / "flat-smoke.png").stat().st_size > 1000
     md = result.markdown.read_text()
     assert "## flat (smoke fidelity)" in md and "![best so far on flat](flat-smoke.png)" in md
-    assert "| random | 3 |" in md and "## Runs" in md and "anytime, 1-55 |" in md
+    # seed 0 ran twice (52 and 4 evaluations): the table counts seeds, with each seed's longest run
+    assert "| random | 2 |" in md and "## Runs" in md and "anytime, 1-55 |" in md
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert rows[0]["anytime_evals"] == "55" and float(rows[0]["anytime_mean"]) > 4.0
     assert "evals to random's best |" in md and rows[0]["seeds_reaching_random"] != ""
@@ -751,3 +752,53 @@ def test_report_killed_with_sigkill_resumes_its_rescoring(tmp_path):
     distinct = {(r["design_hash"], r["mppi_seed"]) for r in rows}
     assert len(after) == len(distinct) > len(before)
     assert done.stderr.count("rescore:") == len(distinct) - len(before)  # only the missing episodes
+
+
+def test_tables_count_one_run_per_seed():
+    # a seed run twice (a short and a full run) counts once, with its longest run, in every table
+    from glso.report.report import Group, RunCurve, head_to_head, series_level, statistics_rows, table_rows
+
+    def rc(seed, run_id, curve):
+        return RunCurve(SimpleNamespace(seed=seed, id=run_id), np.array(curve), None)
+
+    group = Group("flat", "fast")
+    group.series["glso"] = [rc(0, 1, [4.0, 5.0, 5.0, 5.0]), rc(1, 2, [4.0, 4.5, 4.6, 4.6]), rc(1, 9, [3.0])]
+    group.series["ga"] = [rc(0, 3, [4.0, 4.2, 4.2, 4.4]), rc(0, 4, [4.0, 4.0]), rc(1, 5, [4.0, 4.1, 4.1, 4.2])]
+    level, n = series_level(group, "glso")
+    assert n == 4 and level == pytest.approx(4.8)  # not cut to the 1-evaluation duplicate of seed 1
+    rows = {r["series"]: r for r in table_rows(group, (4,), reference="glso")}
+    assert rows["ga"]["seeds"] == 2 and rows["ga"]["at_4"] == pytest.approx([4.4, 4.2])
+    assert rows["glso"]["seeds"] == 2 and rows["glso"]["final"] == pytest.approx([5.0, 4.6])
+    (duel,) = head_to_head(group, "glso")
+    assert duel["seeds"] == 2 and (duel["wins"], duel["losses"]) == (2, 0)
+    assert duel["mean_difference"] == pytest.approx(((5.0 - 4.4) + (4.6 - 4.2)) / 2)
+    _, pairs = statistics_rows(group, (4,), "glso")
+    stats = next(p for p in pairs if p["accounting"] == "evaluations")
+    assert stats["pairs"] == 2 and stats["mean_difference"] == pytest.approx(duel["mean_difference"])
+
+
+def test_rescore_summary_pairs_runs_of_equal_length_only():
+    from glso.report.report import Group, RunCurve, rescore_summary
+    from glso.report.rescore import Rescored
+
+    def run(run_id, seed, n):
+        return SimpleNamespace(id=run_id, seed=seed, n_counted=n)
+
+    runs = {
+        "glso": [run(1, 0, 200), run(2, 1, 200), run(3, 2, 200)],
+        "ga": [run(4, 0, 200), run(5, 1, 100), run(6, 2, 200)],  # seed 1 stopped at 100 evaluations
+    }
+    group = Group("flat", "fast")
+    for name, mine in runs.items():
+        group.series[name] = [RunCurve(r, np.full(r.n_counted, 5.0), None) for r in mine]
+    again = {1: 5.0, 2: 5.2, 3: 5.4, 4: 4.5, 5: 4.0, 6: 4.9}
+    rescored = [
+        Rescored(r, f"h{r.id}", recorded=again[r.id] + 0.1, rewards=[again[r.id]] * 2)
+        for mine in runs.values()
+        for r in mine
+    ]
+    rows = {r["series"]: r for r in rescore_summary(group, rescored, "glso")}
+    ga = rows["ga"]
+    assert ga["runs"] == 3 and ga["pairs"] == 2  # seeds 0 and 2; seed 1's runs differ in length
+    assert ga["mean_difference"] == pytest.approx(((5.0 - 4.5) + (5.4 - 4.9)) / 2)
+    assert ga["sign_p"] == pytest.approx(0.25) and ga["sign_p_other"] == pytest.approx(1.0)

@@ -79,3 +79,15 @@ def test_paired_uses_the_seeds_both_have():
     assert d["pairs"] == 3 and d["permutation_exact"] is True and math.isclose(d["mean_difference"], 1.4 / 3)
     empty = paired(ref, {9: 1.0}, rng_for(0, "p"))
     assert empty.n == 0 and empty.mean is None and empty.sign_p is None and empty.permutation_p is None
+
+
+def test_paired_reports_both_directions():
+    ref = {0: 4.0, 1: 4.1, 2: 4.2}
+    other = {0: 5.0, 1: 5.1, 2: 5.2}  # the other series is higher on every seed
+    result = paired(ref, other, rng_for(0, "p"))
+    assert result.sign_p == pytest.approx(1.0) and result.permutation_p == pytest.approx(1.0)
+    assert result.sign_p_other == pytest.approx(0.125) and result.permutation_p_other == pytest.approx(0.125)
+    d = result.to_dict()
+    assert d["sign_p_other"] == pytest.approx(0.125) and d["permutation_p_other"] == pytest.approx(0.125)
+    # the interval is drawn as before the second direction was added: same seed, same interval
+    assert result.interval == bootstrap_interval(result.differences, rng_for(0, "p"))

@@ -266,8 +266,10 @@ def random_level(group: Group) -> tuple[float, int] | None:
 
 def series_level(group: Group, series: str | None) -> tuple[float, int] | None:
     """(level, n): ``series``' best reward after n evaluations, averaged over its seeds, n being the
-    most evaluations every seed of it reached; None when the group has no such series (or no reward)."""
-    runs = [rc for rc in group.series.get(series, []) if len(rc.curve)] if series is not None else []
+    most evaluations every seed of it reached (one run per seed, ``per_seed``); None when the group has
+    no such series (or no reward)."""
+    chosen = per_seed(group.series.get(series, [])) if series is not None else {}
+    runs = [rc for rc in chosen.values() if len(rc.curve)]
     if not runs:
         return None
     n = min(len(rc.curve) for rc in runs)
@@ -294,12 +296,14 @@ def table_rows(
     score over evaluations 1..``anytime_budget`` of the seeds that reached that many, and how many
     evaluations each seed needed to match random search (``random_level``; None: not within its run)
     and to match the ``reference`` series' final best (``series_level``: e.g. whether a method reaches
-    glso's 200-evaluation result in fewer evaluations; the reference's own row has none)."""
+    glso's 200-evaluation result in fewer evaluations; the reference's own row has none). One run per
+    seed (``per_seed``), as in the statistics."""
     rows = []
     horizon = anytime_budget(group)
     target = random_level(group)
     bar = series_level(group, reference)
-    for name, runs in group.series.items():
+    for name, every_run in group.series.items():
+        runs = sorted(per_seed(every_run).values(), key=lambda rc: rc.run.seed)
         row: dict[str, Any] = {
             "task": group.task,
             "fidelity": group.fidelity,
@@ -348,16 +352,16 @@ def head_to_head(group: Group, reference: str) -> list[dict[str, Any]]:
     smaller of the two), so an unfinished run is never compared with a longer one. Per series:
     the seeds paired, the smallest count compared at, wins / ties / losses of the reference, and the
     mean of (reference best - other best); the same on the anytime score over that count
-    (``anytime_wins`` ... ``anytime_mean_difference``)."""
+    (``anytime_wins`` ... ``anytime_mean_difference``). One run per seed on each side (``per_seed``)."""
     if reference not in group.series:
         return []
-    ref_by_seed = {rc.run.seed: rc for rc in group.series[reference]}
+    ref_by_seed = per_seed(group.series[reference])
     rows = []
     for name in sorted(group.series):
         if name == reference:
             continue
         diffs, anytime, counts = [], [], []
-        for rc in group.series[name]:
+        for rc in per_seed(group.series[name]).values():
             mine = ref_by_seed.get(rc.run.seed)
             if mine is None:
                 continue
@@ -984,6 +988,8 @@ RESCORE_SUMMARY_COLUMNS = (
     "losses",
     "sign_p",
     "permutation_p",
+    "sign_p_other",
+    "permutation_p_other",
 )
 
 
@@ -995,16 +1001,19 @@ def rescore_summary(
     re-scored mean among each run's re-scored designs (``best_of_top``; the same as ``again`` when
     one design per run was scored), each with its bootstrap 95% interval over the runs; the series'
     order (1 = highest mean) on the recorded bests and on ``again``; and, against ``reference``,
-    ``again`` paired by seed (``glso.report.statistics.paired``)."""
+    ``again`` paired by seed (``glso.report.statistics.paired``; a pair needs both runs to have made
+    the same number of counted evaluations, as in ``rescore_rows``)."""
     by_run: dict[int, list[Any]] = {}
     for r in rescored:
         by_run.setdefault(r.run.id, []).append(r)
     rows: list[dict[str, Any]] = []
     values: dict[str, dict[int, float]] = {}
+    counted: dict[str, dict[int, int]] = {}
     for name, runs in sorted(group.series.items()):
         recorded, again, best_of = {}, {}, {}
         top = 0
         for s, rc in per_seed([rc for rc in runs if rc.run.id in by_run]).items():
+            counted.setdefault(name, {})[s] = rc.run.n_counted
             mine = sorted(by_run[rc.run.id], key=lambda r: r.rank)
             if mine[0].rank != 1 or mine[0].mean is None:
                 continue
@@ -1034,13 +1043,22 @@ def rescore_summary(
         row["reference"] = reference
         if reference is None or reference not in values or row["series"] == reference:
             continue
+        name = row["series"]
+        same = {s for s, n in counted[name].items() if counted[reference].get(s) == n}
         result = paired(
-            values[reference], values[row["series"]], rng_for(seed, f"{group.name}/rescore/{row['series']}")
+            {s: v for s, v in values[reference].items() if s in same},
+            {s: v for s, v in values[name].items() if s in same},
+            rng_for(seed, f"{group.name}/rescore/{name}"),
         ).to_dict()
         row["pairs"] = result["pairs"]
         row["mean_difference"] = result["mean_difference"]
         row["difference_ci_low"], row["difference_ci_high"] = result["ci_low"], result["ci_high"]
-        for key in ("wins", "ties", "losses", "sign_p", "permutation_p"):
+        for key in (
+            "wins",
+            "ties",
+            "losses",
+            *(f"{t}_p{o}" for t in ("sign", "permutation") for o in ("", "_other")),
+        ):
             row[key] = result[key]
     return rows
 
@@ -1115,6 +1133,8 @@ PAIRED_COLUMNS = (
     "sign_p",
     "permutation_p",
     "permutation_exact",
+    "sign_p_other",
+    "permutation_p_other",
 )
 
 
@@ -1238,7 +1258,8 @@ def statistics_markdown(
     lines = [
         "Statistics: the mean best reward after n evaluations over the seeds that reached n (one run "
         f"per seed), with a percentile bootstrap 95% interval ({RESAMPLES} resamples, seed {seed}; "
-        "none for one seed; with 3 seeds it describes the seeds more than it bounds the method) and "
+        "none for one seed; with 2 or 3 seeds it is the range of the seeds, which covers the method's mean "
+        "far less often than 95%) and "
         "the seeds counted in (parentheses), under both budget accountings: evaluations with repeats "
         "free (the budget these runs were given) and every proposal counted, repeats included (the "
         "originals' accounting; resampled invalid designs count in neither). Also in statistics.csv, "
@@ -1266,20 +1287,24 @@ def statistics_markdown(
         if mine:
             ref = mine[0]["reference"]
             lines += [
-                f"Paired by seed, {what}: {md(ref)} - series after n, the mean difference with its "
-                "bootstrap 95% interval, wins / ties / losses of the reference, the exact one-sided "
-                "sign test p and the one-sided paired permutation p (exact; with n pairs neither can "
-                "be below 2^-n: 0.125 for 3).",
+                f"Paired by seed, {what}: {md(ref)} - series after the evaluations shown, the mean "
+                "difference with its bootstrap 95% interval, wins / ties / losses of the reference, and "
+                "the exact one-sided sign test p and paired permutation p of each direction (reference "
+                "higher / series higher; exact; with n pairs none can be below 2^-n: 0.125 for 3; per "
+                "comparison, not corrected for the many in this report).",
                 "",
-                "| series | n | pairs | mean difference [95% CI] | w/t/l | sign p | permutation p |",
+                "| series | at evals | pairs | mean difference [95% CI] | w/t/l "
+                "| sign p (ref / series higher) | permutation p (ref / series higher) |",
                 "|---|---|---|---|---|---|---|",
             ]
             for r in mine:
-                perm = _p(r["permutation_p"]) + ("" if r["permutation_exact"] else " (sampled)")
+                sampled = "" if r["permutation_exact"] else " (sampled)"
+                perm = f"{_p(r['permutation_p'])} / {_p(r['permutation_p_other'])}{sampled}"
                 lines.append(
                     f"| {md(r['series'])} | {r['at']} | {r['pairs']} "
                     f"| {_ci(r['mean_difference'], r['ci_low'], r['ci_high'])} "
-                    f"| {r['wins']}/{r['ties']}/{r['losses']} | {_p(r['sign_p'])} | {perm} |"
+                    f"| {r['wins']}/{r['ties']}/{r['losses']} | {_p(r['sign_p'])} / {_p(r['sign_p_other'])} "
+                    f"| {perm} |"
                 )
             lines.append("")
     return lines
@@ -1368,8 +1393,11 @@ def _with_rescore(
                 f"over the {len(seeds)} new episodes (again) and the best such mean among each run's "
                 "re-scored designs (best of top), each as the mean over the runs with a percentile "
                 "bootstrap 95% interval; the series' order on each (1 = highest); against the "
-                "reference, again paired by seed (reference - series, exact one-sided sign and "
-                "permutation p). The order of the series on the recorded bests "
+                "reference, again paired by seed at equal evaluation counts (reference - series, exact "
+                "one-sided sign and permutation p, reference higher / series higher). Best of top is "
+                "the highest of a run's re-scored means, so it grows with the designs scored per run: "
+                "compare it only between series with the same --rescore-top. The order of the series "
+                "on the recorded bests "
                 + ("holds" if order_holds else "does not hold")
                 + f" on the re-scored means at {fid}.",
                 "",
@@ -1383,7 +1411,8 @@ def _with_rescore(
                     diff = _ci(r["mean_difference"], r["difference_ci_low"], r["difference_ci_high"])
                     wtl = f"{r['wins']}/{r['ties']}/{r['losses']}"
                     paired_cells = (
-                        f"{r['pairs']} | {diff} | {wtl} | {_p(r['sign_p'])} | {_p(r['permutation_p'])}"
+                        f"{r['pairs']} | {diff} | {wtl} | {_p(r['sign_p'])} / {_p(r['sign_p_other'])} "
+                        f"| {_p(r['permutation_p'])} / {_p(r['permutation_p_other'])}"
                     )
                 table.append(
                     f"| {md(r['series'])} | {r['runs']} "

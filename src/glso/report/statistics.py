@@ -15,9 +15,14 @@ A report compares search methods over a handful of seeds (3-6), so it says how s
   assignment included, so p >= 2^-n). Above ``EXACT_LIMIT`` differences it samples
   ``PERMUTATION_SAMPLES`` assignments instead (and says so);
 * ``paired`` -- a reference's values against another series' by seed: the mean difference, its
-  bootstrap interval, wins / ties / losses, and both p values.
+  bootstrap interval, wins / ties / losses, and both p values in each direction (``sign_p`` and
+  ``permutation_p`` for "the reference is higher", ``*_other`` for "the other series is higher").
 
-With n pairs neither test can go below 2^-n: 3 seeds give at best p = 0.125, 6 seeds 0.016. Every
+With n pairs neither test can go below 2^-n: 3 seeds give at best p = 0.125, 6 seeds 0.016. With 2 seeds
+the percentile interval of a mean is exactly the seeds' range, and with 3 almost always (a resample of
+three equal values has probability 1/27 > 2.5%); its coverage is then far below 95% (about 75% for 3
+seeds from a normal population), so it says where the seeds lie, not where the method's mean is. The
+p values are per comparison, not corrected for the many a report makes. Every
 random draw comes from a generator seeded by (``seed``, a name of the cell), so a report is
 reproducible with its ``--seed`` and a cell's interval does not depend on which other cells exist.
 """
@@ -125,6 +130,8 @@ class Paired:
     sign_p: float | None
     permutation_p: float | None
     exact: bool = True
+    sign_p_other: float | None = None
+    permutation_p_other: float | None = None
 
     @property
     def n(self) -> int:
@@ -160,6 +167,8 @@ class Paired:
             "sign_p": self.sign_p,
             "permutation_p": self.permutation_p,
             "permutation_exact": self.exact,
+            "sign_p_other": self.sign_p_other,
+            "permutation_p_other": self.permutation_p_other,
         }
 
 
@@ -169,13 +178,18 @@ def paired(reference: Mapping[int, float], other: Mapping[int, float], rng: np.r
                          if math.isfinite(reference[s]) and math.isfinite(other[s])))  # fmt: skip
     diffs = tuple(float(reference[s] - other[s]) for s in seeds)
     perm = permutation_test(diffs, rng)
+    interval = bootstrap_interval(diffs, rng)
+    flipped = [-d for d in diffs]
+    other_perm = permutation_test(flipped, rng)
     return Paired(
         seeds,
         diffs,
-        bootstrap_interval(diffs, rng),
+        interval,
         sign_test(diffs),
         None if perm is None else perm.p,
         True if perm is None else perm.exact,
+        sign_test(flipped),
+        None if other_perm is None else other_perm.p,
     )
 
 
