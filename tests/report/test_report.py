@@ -763,7 +763,11 @@ def test_tables_count_one_run_per_seed():
 
     group = Group("flat", "fast")
     group.series["glso"] = [rc(0, 1, [4.0, 5.0, 5.0, 5.0]), rc(1, 2, [4.0, 4.5, 4.6, 4.6]), rc(1, 9, [3.0])]
-    group.series["ga"] = [rc(0, 3, [4.0, 4.2, 4.2, 4.4]), rc(0, 4, [4.0, 4.0]), rc(1, 5, [4.0, 4.1, 4.1, 4.2])]
+    group.series["ga"] = [
+        rc(0, 3, [4.0, 4.2, 4.2, 4.4]),
+        rc(0, 4, [4.0, 4.0]),
+        rc(1, 5, [4.0, 4.1, 4.1, 4.2]),
+    ]
     level, n = series_level(group, "glso")
     assert n == 4 and level == pytest.approx(4.8)  # not cut to the 1-evaluation duplicate of seed 1
     rows = {r["series"]: r for r in table_rows(group, (4,), reference="glso")}
