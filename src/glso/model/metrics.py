@@ -8,8 +8,8 @@
 * ``prior_novel``: the fraction of those distinct valid designs that are not in the training data;
 * ``ppn_mse``: mean squared error of the property predictor on the measured designs' contact vectors;
 * ``reconstruction_by_links``: (hits, designs) per size bucket of the measured designs (``LINK_BUCKETS``);
-* ``showcase``: for a model of the default grammar's vocabulary, whether each of RoboGrammar's four showcase
-  designs (``glso.grammar.showcase``) is reconstructed exactly, by name (None for other vocabularies).
+* ``showcase``: for a model of the default grammar, whether each of RoboGrammar's four showcase designs
+  (``glso.grammar.showcase``) is reconstructed exactly, by name (None for a model of another grammar).
 """
 
 from __future__ import annotations

@@ -1053,12 +1053,8 @@ def rescore_summary(
         row["pairs"] = result["pairs"]
         row["mean_difference"] = result["mean_difference"]
         row["difference_ci_low"], row["difference_ci_high"] = result["ci_low"], result["ci_high"]
-        for key in (
-            "wins",
-            "ties",
-            "losses",
-            *(f"{t}_p{o}" for t in ("sign", "permutation") for o in ("", "_other")),
-        ):
+        tests = ("sign_p", "permutation_p", "sign_p_other", "permutation_p_other")
+        for key in ("wins", "ties", "losses", *tests):
             row[key] = result[key]
     return rows
 
