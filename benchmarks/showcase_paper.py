@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from glso.grammar.showcase import SHOWCASE
+from glso.grammar.showcase import SHOWCASE, showcase_graph
 
 #: RoboGrammar's scores of its showcase designs on their terrains (Bullet, paper schedule), seeds 0, 1.
 ROBOGRAMMAR = {"flat": (5.79, 5.83), "ridged": (5.07, 5.17)}
@@ -41,7 +41,6 @@ def episodes(seeds: list[int]) -> list[tuple[str, int]]:
 
 def run(args) -> None:
     from glso.control.evaluate import evaluate
-    from glso.grammar.showcase import showcase_graph
     from glso.sim.version import sim_version
 
     log = Path(args.log)
