@@ -244,9 +244,10 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
     from glso.control.task import get_task
     from glso.grammar.loader import load_grammar
     from glso.search.base import Record, SearchContext
-    from glso.search.latent_bo import ToyDecoder, torch_threads
+    from glso.search.latent_bo import ToyDecoder
     from glso.search.registry import get_method
     from glso.search.runner import describe_candidate
+    from glso.search.threads import single_threaded
 
     grammar = load_grammar(None)
     spec = get_method("glso")
@@ -285,7 +286,7 @@ def proposal_times(points: list[int], pending: list[int], repeats: int) -> list[
                 searcher.add_pending(c, describe_candidate(c, grammar)[1])
             times, cpu = [], []
             for _ in range(repeats):
-                with torch_threads(1):
+                with single_threaded():
                     start, start_cpu = time.perf_counter(), time.process_time()
                     searcher.ask()
                     times.append(time.perf_counter() - start)

@@ -36,10 +36,9 @@ trained on like fresh evaluations (the original re-simulated them). Resuming rep
 
 from __future__ import annotations
 
-import contextlib
 import math
 import random
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,24 +57,12 @@ from .base import Candidate, SearchContext, SearchError
 from .ghs_net import StateFeatures, StateFeaturizer, ValueNet, collate
 from .mcts import ReplaySearcher, layout_key, record_result
 from .methods import GHSOptions
+from .threads import single_threaded
 
 #: Options of the ``ghs`` method and their defaults (``args_list`` of RoboGrammar's
 #: ``heuristic_search_algo_mpc.py``).
 
 _FEATURE_CACHE = 50_000
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Run the block on ``n`` torch threads, restoring the previous setting after."""
-    before = torch.get_num_threads()
-    if before != n:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        if before != n:
-            torch.set_num_threads(before)
 
 
 def epsilon(
@@ -224,7 +211,7 @@ class GHSSearcher(ReplaySearcher):
         n = 1 if rng.random() < eps else o.num_samples
         redraws = 0
         memo: dict[Any, Any] = {}
-        with torch_threads(1):
+        with single_threaded():
             while True:
                 drawn = [self._draw(rng, eps, memo) for _ in range(n)]
                 predicted = self.values([d.graphs[-1] for d in drawn], [d.keys[-1] for d in drawn])
@@ -267,7 +254,7 @@ class GHSSearcher(ReplaySearcher):
             live = set(self.targets.pool)
             for key in [k for k in self._features if k not in live]:
                 del self._features[key]
-        with torch_threads(1):
+        with single_threaded():
             self._train(self.context.rng(step, stream=2))
 
     def _train(self, rng: np.random.Generator) -> None:
@@ -294,4 +281,4 @@ def make_searcher(context: SearchContext) -> GHSSearcher:
     return GHSSearcher(context)
 
 
-__all__ = ["GHSSearcher", "TargetTable", "epsilon", "make_searcher", "torch_threads"]
+__all__ = ["GHSSearcher", "TargetTable", "epsilon", "make_searcher"]

@@ -55,12 +55,10 @@ stored history continues exactly as it would have.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import hashlib
 import math
 import random
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,6 +93,7 @@ from .base import (
 )
 from .domain_reduction import SequentialDomainReduction
 from .methods import GlsoOptions
+from .threads import single_threaded
 
 #: scikit-learn's default length-scale bounds of ``Matern``.
 LENGTHSCALE_BOUNDS = (1e-5, 1e5)
@@ -114,19 +113,6 @@ PARALLEL_NOVEL_TRIES = 16
 
 
 # -- the GP ------------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def torch_threads(n: int = 1) -> Iterator[None]:
-    """Run torch on ``n`` intra-op threads. The GP uses one: small matrices are much faster without
-    thread synchronisation (especially next to MPPI's threads), and results do not depend on the
-    machine's core count."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 @dataclass
@@ -571,7 +557,7 @@ class LatentBO(Searcher):
         return ranked[0][0], ranked[0][1], -1
 
     def ask(self) -> Candidate:
-        with torch_threads(1):
+        with single_threaded():
             self._decoded = None
             z, info = self.suggest(self.n_asked)
             return decode_candidate(self.decoder, z, info, decoded=self._decoded)  # novel_tries decoded it?

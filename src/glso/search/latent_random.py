@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Candidate, LatentDecoder, SearchContext, Searcher, SearchError, decode_candidate
-from .latent_bo import torch_threads
 from .methods import LatentRandomOptions
+from .threads import single_threaded
 
 
 class LatentRandom(Searcher):
@@ -42,7 +42,7 @@ class LatentRandom(Searcher):
     def ask(self) -> Candidate:
         z = self.point(self.n_asked)
         info: dict[str, object] = {"phase": "random"}
-        with torch_threads(1):
+        with single_threaded():
             return decode_candidate(self.decoder, z, info)
 
 

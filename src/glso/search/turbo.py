@@ -592,10 +592,9 @@ class TurboBO(Searcher):
         return math.floor(share * (self.n_post + 1)) > math.floor(share * self.n_post)
 
     def ask(self) -> Candidate:
-        # glso.search.latent_bo loads torch and scipy at import
-        from .latent_bo import torch_threads
+        from .threads import single_threaded  # torch: seconds to load; only a step needs it
 
-        with torch_threads(1):
+        with single_threaded():
             return self._ask(self.n_asked)
 
     def add_pending(self, candidate: Candidate, design_hash: str, ask: int | None = None) -> None:
@@ -757,14 +756,13 @@ def make_searcher(context: SearchContext) -> TurboBO:
 def final_incumbent(context: SearchContext, records: Sequence[Record]) -> Incumbent | None:
     """The incumbent by posterior mean after ``records`` (a run's stored records), from a full GP fit;
     None before two points. What a report shows beside the run's best score."""
-    # glso.search.latent_bo loads torch and scipy at import
-    from .latent_bo import torch_threads
-
     searcher = TurboBO(context)
     searcher.restore(records)
     if len(searcher.points) < 2:
         return None
-    with torch_threads(1):
+    from .threads import single_threaded  # torch: seconds to load
+
+    with single_threaded():
         return searcher.incumbent(searcher.fit(full=True))
 
 
