@@ -5,8 +5,8 @@ numpy and scipy each load their own OpenBLAS, whose pools start with a thread pe
 pools to one thread (torch was on one thread before and stays so). This script replays a stored run
 of a results database: for each ``--at`` K it restores the run's searcher from its first K records and
 times ``ask()``, the whole step a study's worker takes between two evaluations (for ``glso``: the GP
-fit over every point so far, the EI maximisation and the decoding of the point), both ways
-alternated in one process:
+fit over every point so far, the EI maximisation and the decoding of the point; for ``glso-turbo``:
+its GP fit, incumbent, log-NEI maximisation and decoding), both ways alternated in one process:
 
 * ``default``: the previous code's context (one torch thread; the BLAS pools as the process has them);
 * ``one``: ``single_threaded`` (one thread in every BLAS pool too).
@@ -15,8 +15,8 @@ It prints CPU seconds of the process (all its threads: what the step takes away 
 other workers) and wall seconds, medians over ``--repeats``, and checks that both ways propose the
 same latent point and design, bit for bit, and that they equal the step the run recorded.
 
-Usage (a database with a ``glso`` run; the run's model file must be where its record says, or be
-the shipped model)::
+Usage (a database with a ``glso`` or ``glso-turbo`` run; the run's model file must be where its
+record says, or be the shipped model)::
 
     python benchmarks/blas_threads.py --db benchmarks/results/study-v2/study.sqlite --run 8 --at 200,400
 """
@@ -47,15 +47,17 @@ def torch_only() -> Iterator[None]:
 
 def main() -> None:
     import glso.search.latent_bo as latent_bo
+    import glso.search.threads as threads_module
     from glso.control.task import get_task
     from glso.grammar.loader import load_grammar
     from glso.records.store import open_readonly
     from glso.search.base import SearchContext
+    from glso.search.registry import get_method
     from glso.search.threads import blas_controller, single_threaded
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--db", required=True)
-    ap.add_argument("--run", type=int, required=True, help="a glso run's id (glso runs list)")
+    ap.add_argument("--run", type=int, required=True, help="a glso or glso-turbo run (glso runs list)")
     ap.add_argument("--at", default="200,400", help="records restored before the timed step")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
@@ -63,8 +65,8 @@ def main() -> None:
     with open_readonly(args.db) as store:
         run = store.get_run(args.run)
         records = store.records(run.id)
-    if run.method != "glso":
-        raise SystemExit(f"run {run.id} is a {run.method} run; this replays glso runs")
+    if run.method not in ("glso", "glso-turbo"):
+        raise SystemExit(f"run {run.id} is a {run.method} run; this replays glso and glso-turbo runs")
     grammar = load_grammar(None)
     decoder, _, _ = latent_bo.resolve_decoder(run.model_path or run.model.partition("@")[0], grammar)
     blas = [p for p in blas_controller().info() if p["user_api"] == "blas"]
@@ -86,25 +88,19 @@ def main() -> None:
         for _ in range(args.repeats):
             latents = {}
             for way, threads in ways.items():
-                latent_bo.single_threaded = threads  # what LatentBO.ask enters
-                searcher = latent_bo.LatentBO(
-                    SearchContext(
-                        "glso",
-                        get_task(run.task),
-                        run.seed,
-                        run.budget,
-                        grammar,
-                        run.resolved_options,
-                        decoder,
-                    )
-                )
+                # what LatentBO.ask enters (bound at import), and what TurboBO.ask imports
+                latent_bo.single_threaded = threads_module.single_threaded = threads
+                task = get_task(run.task)
+                options = run.resolved_options
+                context = SearchContext(run.method, task, run.seed, run.budget, grammar, options, decoder)
+                searcher = get_method(run.method).build(context)
                 searcher.restore(records[:k])
                 c0, w0 = time.process_time(), time.perf_counter()
                 candidate = searcher.ask()
                 times[way].append((time.process_time() - c0, time.perf_counter() - w0))
                 latents[way] = candidate.latent
             same = same and all(np.array_equal(z, records[k].latent) for z in latents.values())
-        latent_bo.single_threaded = single_threaded
+        latent_bo.single_threaded = threads_module.single_threaded = single_threaded
         d, o = (tuple(float(v) for v in np.median(times[w], axis=0)) for w in ways)
         phase = records[k].info.get("phase")
         cells = f"{d[0]:.2f} ({d[1]:.2f}) | {o[0]:.2f} ({o[1]:.2f}) | {d[0] / o[0]:.2f}"
