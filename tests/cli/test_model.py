@@ -115,8 +115,13 @@ def test_vae_eval_json(trained):
     assert sum(hits for hits, _ in by_size.values()) == round(out["reconstruction"] * 8)
     assert list(out["showcase"]) == ["flat", "ridged", "frozen", "gap"]
     assert all(isinstance(v, bool) for v in out["showcase"].values())
-    text = run("eval", "--data", data, "--model", model, "--n", 5).output
+    m = out["misses"]  # every miss is of exactly one kind
+    assert m["size"] + m["labels"] + m["structure"] == 8 - sum(hits for hits, _ in by_size.values())
+    assert 0 <= m["invalid"] <= 8
+    text = run("eval", "--data", data, "--model", model, "--n", 20).output
     assert f"showcase exact  {sum(out['showcase'].values())}/4  (flat " in text
+    if m["size"] + m["labels"] + m["structure"]:
+        assert f"misses        size {m['size']}, labels {m['labels']}, structure {m['structure']}" in text
     out = json.loads(
         run("eval", "--data", data, "--model", model, "--n", 50, "--split", "train", "--json").output
     )

@@ -186,6 +186,12 @@ def vae_eval_cmd(
     print(f"  reconstruction  {res.reconstruction:.3f}")
     for size, (hits, total) in res.reconstruction_by_links.items():
         print(f"    {size:>5} links  {hits / total:.3f}  ({hits}/{total})")
+    m = res.misses
+    if m is not None and m["size"] + m["labels"] + m["structure"] > 0:
+        print(
+            f"    misses        size {m['size']}, labels {m['labels']}, structure {m['structure']}"
+            f" (decodes invalid: {m['invalid']})"
+        )
     print(f"  prior valid     {res.prior_valid:.3f}  ({res.n_prior} samples)")
     print(f"  prior mean size {res.mean_nodes_prior:.1f} links")
     print(f"  prior unique    {res.prior_unique:.3f}")

@@ -83,6 +83,17 @@ LINK_BUCKETS = ((0, 10), (11, 12), (13, 15), (16, 19), (20, 10**9))
 """Size buckets (inclusive link counts) of ``reconstruction_by_links``; empty buckets are left out."""
 
 
+def miss_kind(target: TreeInfo, parents: np.ndarray, labels: np.ndarray) -> str:
+    """How a decoded tree that is not its target differs from it: ``size`` (another number of links),
+    ``labels`` (the same number, another multiset of link labels) or ``structure`` (the same labels,
+    arranged in another tree)."""
+    if len(parents) != target.size:
+        return "size"
+    if sorted(np.asarray(labels).tolist()) != sorted(np.asarray(target.labels).tolist()):
+        return "labels"
+    return "structure"
+
+
 def link_bucket(n_links: int) -> str:
     for lo, hi in LINK_BUCKETS:
         if lo <= n_links <= hi:
@@ -108,6 +119,10 @@ class EvalResult:
     mean_nodes_prior: float
     reconstruction_by_links: dict[str, tuple[int, int]]
     showcase: dict[str, bool] | None = None
+    #: How the designs that do not come back differ from their decode (``miss_kind``): ``size``,
+    #: ``labels``, ``structure``, each a count; ``invalid``: how many of the decodes do not build or
+    #: collide with themselves at rest (``is_valid``), whatever their kind.
+    misses: dict[str, int] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -129,10 +144,14 @@ def evaluate(
     decoded = decode_latents(loaded, mu)
     hits = 0
     buckets: dict[str, list[int]] = {}
+    misses = {"size": 0, "labels": 0, "structure": 0, "invalid": 0}
     for i, ((p, lab), t) in enumerate(zip(decoded, trees, strict=True)):
         target = hashes[i] if hashes is not None else tree_hash(loaded, t.parents, t.labels)
         hit = tree_hash(loaded, p, lab) == target
         hits += hit
+        if not hit:
+            misses[miss_kind(t, p, lab)] += 1
+            misses["invalid"] += not is_valid(loaded, p, lab)[0]
         b = buckets.setdefault(link_bucket(t.size), [0, 0])
         b[0] += hit
         b[1] += 1
@@ -162,6 +181,7 @@ def evaluate(
         split=split,
         mean_nodes_prior=float(np.mean([len(p) for p, _ in prior])) if prior else 0.0,
         reconstruction_by_links={k: (buckets[k][0], buckets[k][1]) for k in _BUCKET_NAMES if k in buckets},
+        misses=misses,
     )
 
 
