@@ -46,18 +46,22 @@ def test_study_v2_runs_what_its_readme_says(tmp_path):
             "novel_tries",
         }:
             return "turbo ablation"
+        if job.method == "latent-random" and job.task in ("ridged", "wall"):
+            return "control elsewhere"
         return "extra seed" if job.seed >= 3 else "comparison"
 
     kinds = [kind(job) for job in jobs]
-    # the comparison on all four terrains first, then glso-turbo's ablations, the extra seeds, and
-    # the paper's ablations last (the README's order)
+    # the comparison on all four terrains first, then glso-turbo's ablations, the extra seeds, the
+    # paper's ablations, and the prior-only control on ridged and wall last (the README's order)
     order = [k for i, k in enumerate(kinds) if i == 0 or kinds[i - 1] != k]
-    assert order == ["comparison", "turbo ablation", "extra seed", "paper ablation"]
+    assert order == ["comparison", "turbo ablation", "extra seed", "paper ablation", "control elsewhere"]
     comparison = [job for job, k in zip(jobs, kinds, strict=True) if k == "comparison"]
-    assert Counter((job.task, job.method) for job in comparison) == {
-        (task, method): 3 for task in ("flat", "frozen", "ridged", "wall") for method in main
-    }
+    expected = {(task, method): 3 for task in ("flat", "frozen") for method in main}
+    expected |= {(task, m): 3 for task in ("ridged", "wall") for m in main if m != "latent-random"}
+    assert Counter((job.task, job.method) for job in comparison) == expected
     assert {job.task for job in comparison[:42]} == {"flat", "frozen"}
+    control = [job for job, k in zip(jobs, kinds, strict=True) if k == "control elsewhere"]
+    assert Counter(job.task for job in control) == {"ridged": 3, "wall": 3}
     turbo = [job for job, k in zip(jobs, kinds, strict=True) if k == "turbo ablation"]
     assert {job.task for job in turbo} == {"flat"}
     assert Counter(next(iter(job.options)) for job in turbo if job.method == "glso-turbo") == {
