@@ -80,6 +80,7 @@ def main() -> None:
           "| CPU ratio | same point, = recorded |")  # fmt: skip
     print("|---|---|---|---|---|---|")
     ways = {"default": torch_only, "one": single_threaded}
+    task, options = get_task(run.task), run.resolved_options
     for k in [int(s) for s in args.at.split(",")]:
         if not 0 < k < len(records):
             raise SystemExit(f"--at {k}: the run has {len(records)} records")
@@ -90,8 +91,6 @@ def main() -> None:
             for way, threads in ways.items():
                 # what LatentBO.ask enters (bound at import), and what TurboBO.ask imports
                 latent_bo.single_threaded = threads_module.single_threaded = threads
-                task = get_task(run.task)
-                options = run.resolved_options
                 context = SearchContext(run.method, task, run.seed, run.budget, grammar, options, decoder)
                 searcher = get_method(run.method).build(context)
                 searcher.restore(records[:k])

@@ -24,7 +24,7 @@ def test_the_blas_pools_of_numpy_and_scipy_are_found():
     assert len(found) >= 1  # numpy's and scipy's OpenBLAS (one library where both share it)
 
 
-def test_single_threaded_sets_one_thread_everywhere_and_restores(monkeypatch):
+def test_single_threaded_sets_one_thread_everywhere_and_restores():
     before_torch = torch.get_num_threads()
     torch.set_num_threads(2)
     before = blas_threads()
