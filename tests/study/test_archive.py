@@ -268,3 +268,47 @@ def test_archives_keep_only_the_best_records_inputs_unless_asked(tmp_path, capsy
     assert contents(restored) == contents(db)
     with Store(restored, readonly=True) as store:
         assert [a.action for a in archive_runs(store, tmp_path / "full")] == ["up to date"]
+
+
+def _ids(db):
+    with Store(db, create=False) as store:
+        return {run.key: run.id for run in store.list_runs()}
+
+
+def test_runs_keep_their_ids_through_an_archive_and_back(tmp_path):
+    db, out = tmp_path / "study.sqlite", tmp_path / "archive"
+    run_into(db, seeds=(0, 1, 2, 3), budget=3)
+    with Store(db) as store:  # a gap: run 2 deleted, so the ids are 1, 3, 4
+        store.conn.execute("DELETE FROM runs WHERE id = 2")
+        archive_runs(store, out)
+    files = sorted(out.iterdir())
+    for path in files:  # each file holds its run under the run's own id
+        with open_readonly(path) as single:
+            assert [r.id for r in single.list_runs()] == [_ids(db)[single.list_runs()[0].key]]
+    for order in (files, files[::-1]):  # restored in any order, the runs come back under their ids
+        restored = tmp_path / f"restored-{len(order)}-{order[0].name}.sqlite"
+        with Store(restored) as dest:
+            merge_databases(dest, order)
+        assert _ids(restored) == _ids(db) and contents(restored) == contents(db)
+    with Store(restored) as store:  # a run started after a restore gets a new id
+        config = RunConfig("random", "flat", 3, seed=9, fidelity="smoke", threads=1)
+        Runner(store, config, evaluator=fake_evaluator).run()
+        assert max(r.id for r in store.list_runs()) == 5
+
+
+def test_colliding_ids_take_the_lowest_free_ones(tmp_path):
+    # archive files made before runs kept their ids hold every run as run 1: restored in file order
+    # they fill 1, 2, ... (the numbering the database they came from had, if it was restored that way)
+    a, b = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
+    run_into(a, seeds=(0, 1), budget=3)
+    run_into(b, seeds=(2, 3, 4), budget=3)
+    with Store(a) as store:
+        store.conn.execute("DELETE FROM runs WHERE id = 1")  # a holds run 2 only
+    merged = tmp_path / "m.sqlite"
+    with Store(merged) as dest:
+        merge_databases(dest, [a, b])
+    ids = _ids(merged)
+    assert sorted(ids.values()) == [1, 2, 3, 4]
+    with Store(a, create=False) as sa, Store(b, create=False) as sb:
+        assert ids[sa.list_runs()[0].key] == 2  # kept
+        assert [ids[r.key] for r in sb.list_runs()] == [1, 3, 4]  # 1 kept; 2 and 3 taken, so 3 and 4

@@ -7,7 +7,8 @@ database, where ``glso report`` sees the whole grid.
 A run is identified by its key (method, task, seed, fidelity, model, budget, changed options), as in
 the store. For each run of a source database:
 
-* the destination has no run with that key: the run and all its records are copied (``new``);
+* the destination has no run with that key: the run and all its records are copied (``new``), under
+  its own id where the destination has no run with that id, else the lowest free one (``free_run_id``);
 * the destination has it with fewer records and the same records up to there: the missing records
   are appended and the longer run's status is taken (``extended``);
 * the destination has it with at least as many records, the same up to the source's last: nothing to

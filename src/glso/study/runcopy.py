@@ -61,10 +61,23 @@ def first_difference(a: list[tuple[Any, ...]], b: list[tuple[Any, ...]]) -> int 
     return None
 
 
+def free_run_id(conn: Any, wanted: int) -> int:
+    """The id a run copied into a database gets: ``wanted`` (its id where it comes from) when no run
+    there has it, else the lowest id no run there has. So a run keeps its id through an archive file
+    and back (``glso runs archive``, then ``glso runs merge`` into a new database), and a study restored
+    from its archives numbers its runs as the database they came from did: the ids a report, a note or
+    ``--rescore-runs`` names stay valid. Runs merged from shards whose ids collide are numbered after."""
+    taken = {int(r[0]) for r in conn.execute("SELECT id FROM runs")}
+    if wanted not in taken:
+        return int(wanted)
+    return next(i for i in range(1, len(taken) + 2) if i not in taken)
+
+
 def copy_run(dest: Store, source: Store, run: RunInfo, into: RunInfo | None, status: str) -> None:
     """Copy ``run`` of ``source`` into ``dest`` in one transaction: the whole run when ``into`` is
-    None, else the records ``into`` (``dest``'s copy of it, a prefix) lacks; ``dest``'s copy then has
-    ``status``. Raises ``StoreError`` when the table layouts differ or ``into`` changed meanwhile."""
+    None (under its own id where ``dest`` has no run with it: ``free_run_id``), else the records
+    ``into`` (``dest``'s copy of it, a prefix) lacks; ``dest``'s copy then has ``status``. Raises
+    ``StoreError`` when the table layouts differ or ``into`` changed meanwhile."""
     run_cols = [c for c in _columns(source, "runs") if c != "id"]
     eval_cols = _columns(source, "evaluations")
     if run_cols != [c for c in _columns(dest, "runs") if c != "id"] or eval_cols != _columns(
@@ -76,9 +89,10 @@ def copy_run(dest: Store, source: Store, run: RunInfo, into: RunInfo | None, sta
             row = source.conn.execute(
                 f"SELECT {', '.join(run_cols)} FROM runs WHERE id = ?", (run.id,)
             ).fetchone()
-            marks = ", ".join("?" for _ in run_cols)
-            cursor = conn.execute(f"INSERT INTO runs ({', '.join(run_cols)}) VALUES ({marks})", tuple(row))
-            run_id, start = int(cursor.lastrowid), 0
+            run_id, start = free_run_id(conn, run.id), 0
+            cols = ["id", *run_cols]
+            marks = ", ".join("?" for _ in cols)
+            conn.execute(f"INSERT INTO runs ({', '.join(cols)}) VALUES ({marks})", (run_id, *row))
         else:
             run_id, start = into.id, into.n_records
             if (
@@ -102,4 +116,11 @@ def copy_run(dest: Store, source: Store, run: RunInfo, into: RunInfo | None, sta
         )
 
 
-__all__ = ["COMPARED_COLUMNS", "compared_records", "copy_run", "first_difference", "run_settings"]
+__all__ = [
+    "COMPARED_COLUMNS",
+    "compared_records",
+    "copy_run",
+    "first_difference",
+    "free_run_id",
+    "run_settings",
+]
