@@ -601,6 +601,14 @@ def report_cmd(
         str | None,
         typer.Option("--rescore-runs", help="Score again only these runs: ids, e.g. 3,5,7-12."),
     ] = None,
+    rescore_at: Annotated[
+        str | None,
+        typer.Option(
+            "--rescore-at",
+            help="Also score each run's best design after K evaluations: K, or METHOD=K,... "
+            "(e.g. glso=100,glso-turbo=100; default=K for the other methods).",
+        ),
+    ] = None,
     workers: Annotated[
         int,
         typer.Option("--workers", "-w", help="--rescore episodes at a time (processes, each --threads)."),
@@ -637,6 +645,7 @@ def report_cmd(
                 rescore_fidelity=rescore_fidelity,
                 rescore_top=rescore_top,
                 rescore_runs=rescore_runs,
+                rescore_at=rescore_at,
                 workers=workers,
                 seed=seed,
                 engine=engine,

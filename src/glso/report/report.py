@@ -66,6 +66,7 @@ from glso.search.best import best_design_files
 from glso.search.runner import Evaluator
 from glso.sim.engines import engine_device, parse_engine
 
+from .checkpoints import AT_TAG, CHECKPOINT_COLUMNS, AtSpec, RunScores, best_at, checkpoint_rows, parse_at
 from .html import write_index
 from .incumbents import RunIncumbent, incumbent_pick, rescored_of, run_incumbent, write_incumbents
 from .plots import best_so_far, plot_best_so_far, series_colors
@@ -509,8 +510,10 @@ def _check_rescore_options(
     top: Any,
     runs: Any,
     workers: int,
-) -> tuple[str | None, TopSpec, frozenset[int] | None]:
-    """The re-scoring options checked before anything is written: (fidelity, TopSpec, run ids)."""
+    at: Any = None,
+) -> tuple[str | None, TopSpec, frozenset[int] | None, AtSpec]:
+    """The re-scoring options checked before anything is written: (fidelity, TopSpec, run ids,
+    checkpoints)."""
     if not rescore:
         named = [
             name
@@ -518,6 +521,7 @@ def _check_rescore_options(
                 ("rescore_fidelity", fidelity),
                 ("rescore_top", top),
                 ("rescore_runs", runs),
+                ("rescore_at", at),
                 ("workers", None if workers == 1 else workers),
             )
             if value is not None
@@ -526,7 +530,7 @@ def _check_rescore_options(
             raise GlsoError(
                 f"{', '.join(named)}: apply only with rescore N (N > 0)", field=(*named, "rescore")
             )
-        return None, TopSpec(), None
+        return None, TopSpec(), None, AtSpec()
     if workers < 1:
         raise GlsoError(f"workers {workers}: expected at least 1", field="workers")
     if fidelity is not None:
@@ -535,6 +539,7 @@ def _check_rescore_options(
         except GlsoError as exc:
             raise GlsoError(f"rescore_fidelity: {exc}", field="rescore_fidelity") from None
     spec = top if isinstance(top, TopSpec) else parse_top(top)
+    at_spec = at if isinstance(at, AtSpec) else parse_at(at)
     ids = parse_run_ids(runs) if isinstance(runs, str) else (None if runs is None else frozenset(runs))
     if ids is not None:
         known = {r.id for r in store.list_runs()}
@@ -545,7 +550,7 @@ def _check_rescore_options(
                 f"{' ...' if len(missing) > 5 else ''} in {store.path} (see `glso runs list`)",
                 field="rescore_runs",
             )
-    return fidelity, spec, ids
+    return fidelity, spec, ids, at_spec
 
 
 @dataclass(frozen=True)
@@ -563,6 +568,7 @@ class _Rescoring:
     engine: str
     evaluator: Evaluator | None
     progress: Callable[[str], None] | None
+    at: AtSpec = field(default_factory=AtSpec)  # checkpoints scored too (glso.report.checkpoints)
 
 
 def _check_report_options(
@@ -576,9 +582,10 @@ def _check_report_options(
     runs: Any,
     workers: int,
     engine: str,
-) -> tuple[str, str | None, TopSpec, frozenset[int] | None]:
+    at: Any = None,
+) -> tuple[str, str | None, TopSpec, frozenset[int] | None, AtSpec]:
     """Every option checked before the report directory exists: (engine label, re-scoring
-    fidelity, TopSpec, run ids)."""
+    fidelity, TopSpec, run ids, checkpoints)."""
     if reference is not None:
         known = sorted({name for g in groups for name in g.series})
         if reference not in known:
@@ -588,11 +595,13 @@ def _check_report_options(
             )
     if threads is not None:
         check_threads(threads)
-    fidelity, top_spec, run_ids = _check_rescore_options(store, rescore, fidelity, top, runs, workers)
+    fidelity, top_spec, run_ids, at_spec = _check_rescore_options(
+        store, rescore, fidelity, top, runs, workers, at
+    )
     label = parse_engine(engine).label
     if rescore and label != "mujoco":
         engine_device(label)  # a missing engine or device: refused before the report directory exists
-    return label, fidelity, top_spec, run_ids
+    return label, fidelity, top_spec, run_ids, at_spec
 
 
 def _still_running(groups: list[Group], run_ids: frozenset[int]) -> list[str]:
@@ -610,21 +619,30 @@ def _still_running(groups: list[Group], run_ids: frozenset[int]) -> list[str]:
 
 
 def rescore_items(
-    rc: RunCurve, k: int, incumbent: RunIncumbent | None = None
+    rc: RunCurve, k: int, incumbent: RunIncumbent | None = None, at: int | None = None
 ) -> tuple[list[tuple[RunInfo, int, Record]], dict[int, str]]:
-    """What re-scoring scores of a run: its ``k`` best distinct designs (``top_records``) and, for a
-    run with a posterior-mean incumbent, that design too (``incumbent_pick``) when it is not among
-    them, as (run, rank, record) items; and by rank why each was selected (``Rescored.selected``)."""
+    """What re-scoring scores of a run: its ``k`` best distinct designs (``top_records``), for a run
+    with a posterior-mean incumbent that design too (``incumbent_pick``), and with ``at`` K its best
+    design after K evaluations (``glso.report.checkpoints.best_at``), each when it is not among the
+    others, as (run, rank, record) items (rank: the design's among the run's distinct designs by
+    recorded reward); and by rank why each was selected (``Rescored.selected``: ``top``,
+    ``incumbent``, ``atK``, joined by ``+``)."""
     items = [(rc.run, rank, record) for rank, record in enumerate(top_records(rc.records, k), 1)]
     why = {rank: "top" for _, rank, _ in items}
-    pick = None if incumbent is None else incumbent_pick(rc.records, incumbent.design_hash)
-    if pick is not None:
+    picks = []
+    if incumbent is not None:
+        picks.append(("incumbent", incumbent_pick(rc.records, incumbent.design_hash)))
+    if at is not None and (then := best_at(rc.records, at)) is not None:
+        picks.append((f"{AT_TAG}{at}", incumbent_pick(rc.records, then.design_hash)))
+    for tag, pick in picks:
+        if pick is None:
+            continue
         rank, record = pick
         if rank in why:
-            why[rank] = "top+incumbent"
+            why[rank] += f"+{tag}"
         else:
             items.append((rc.run, rank, record))
-            why[rank] = "incumbent"
+            why[rank] = tag
     return items, why
 
 
@@ -636,18 +654,22 @@ def _rescore_group(
     seed: int,
     warnings: list[str],
     incumbents: dict[int, RunIncumbent] | None = None,
-) -> tuple[list[Any], list[dict[str, Any]], list[dict[str, Any]], dict[str, list[np.ndarray]]]:
+) -> tuple[
+    list[Any], list[dict[str, Any]], list[dict[str, Any]], dict[str, list[np.ndarray]], list[dict[str, Any]]
+]:
     """Re-score ``group``'s finished runs' best designs (a running run's best design is still
-    moving), and the posterior-mean incumbents of ``incumbents`` (by run id; ``rescore_items``):
-    (the re-scored designs, their table rows, the summary rows over the top designs, the re-scored
-    curves)."""
+    moving), the posterior-mean incumbents of ``incumbents`` (by run id) and the bests after
+    ``how.at``'s checkpoints (``rescore_items``): (the re-scored designs, their table rows, the
+    summary rows over the top designs, the re-scored curves, the checkpoints' rows)."""
     items: list[tuple[RunInfo, int, Record]] = []
     why: dict[tuple[int, int], str] = {}
     for runs in group.series.values():
         for rc in runs:
             if rc.run.status == "running" or (how.run_ids is not None and rc.run.id not in how.run_ids):
                 continue
-            mine, reasons = rescore_items(rc, how.top.of(rc.run.method), (incumbents or {}).get(rc.run.id))
+            mine, reasons = rescore_items(
+                rc, how.top.of(rc.run.method), (incumbents or {}).get(rc.run.id), how.at.of(rc.run.method)
+            )
             items += mine
             why.update({(rc.run.id, rank): r for rank, r in reasons.items()})
     done = rescore_designs(
@@ -669,7 +691,30 @@ def _rescore_group(
     dashed = rescored_curves(
         group, out / CACHE_NAME, how.seeds, how.fidelity, how.threads, how.run_ids, how.engine
     )
-    return done, rows, summary, dashed
+    return done, rows, summary, dashed, checkpoint_table(group, done, how, ref, seed)
+
+
+def checkpoint_table(
+    group: Group, done: list[Any], how: _Rescoring, reference: str | None, seed: int = 0
+) -> list[dict[str, Any]]:
+    """The rows of ``rescore-at.csv`` for ``group`` (``glso.report.checkpoints.checkpoint_rows``):
+    from the re-scored designs ``done``, per series and one run per seed, each run's best design's
+    re-scored mean and its checkpoint's (the re-scored mean of its best design after K evaluations)."""
+    if not how.at:
+        return []
+    means = {(r.run.id, r.design_hash): r.mean for r in done}
+    finals = {r.run.id: r.mean for r in done if r.rank == 1}
+    scores: dict[str, dict[int, RunScores]] = {}
+    for name, runs in sorted(group.series.items()):
+        for s, rc in per_seed([rc for rc in runs if rc.run.id in finals]).items():
+            k = how.at.of(rc.run.method)
+            then = None if k is None else best_at(rc.records, k)
+            value = None if then is None else means.get((rc.run.id, then.design_hash))
+            at = {} if value is None else {k: value}
+            scores.setdefault(name, {})[s] = RunScores(rc.run.n_counted, finals[rc.run.id], at)
+    fid = how.fidelity or group.fidelity
+    where = {"task": group.task, "run_fidelity": group.fidelity, "fidelity": fid}
+    return checkpoint_rows(where, scores, reference, seed)
 
 
 def _group_figures(
@@ -853,6 +898,7 @@ def build_report(
     workers: int = 1,
     seed: int = 0,
     engine: str = "mujoco",
+    rescore_at: Any = None,
 ) -> ReportResult:
     """Write the report (module docstring) into ``out_dir``; ``reference`` names the series of the
     head-to-head tables and paired statistics (default: ``default_reference``); ``budgets`` None
@@ -866,12 +912,14 @@ def build_report(
     key unless it is the default ``mujoco``), ``evaluator`` for tests, ``progress`` called with a
     line per new episode; adds its
     tables, ``rescore.csv``, ``rescore-episodes.csv``, ``rescore-summary.csv`` and a figure, and
-    scores the posterior-mean incumbents of ``incumbents.csv`` too (``rescore_items``)."""
+    scores the posterior-mean incumbents of ``incumbents.csv`` too (``rescore_items``); with
+    ``rescore_at`` (K, or ``METHOD=K,...``: ``glso.report.checkpoints``) each run's best design after
+    K evaluations too, summarised in ``rescore-at.csv`` and its table."""
     out = Path(out_dir)
     groups = collect(store)
-    engine, rescore_fidelity, top_spec, run_ids = _check_report_options(
+    engine, rescore_fidelity, top_spec, run_ids, at_spec = _check_report_options(
         store, groups, reference, threads, rescore, rescore_fidelity, rescore_top, rescore_runs, workers,
-        engine,
+        engine, rescore_at,
     )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     how = _Rescoring(
@@ -884,6 +932,7 @@ def build_report(
         engine,
         evaluator,
         progress,
+        at_spec,
     )
     figures: dict[str, Path] = {}
     best_files: dict[str, dict[str, Any]] = {}
@@ -894,6 +943,7 @@ def build_report(
     rescored: dict[str, list[Any]] = {}
     again_rows: dict[str, list[dict[str, Any]]] = {}
     again_summary: dict[str, list[dict[str, Any]]] = {}
+    at_rows: dict[str, list[dict[str, Any]]] = {}
     stats: dict[str, tuple[list[dict[str, Any]], list[dict[str, Any]]]] = {}
     incumbents = {
         rc.run.id: found
@@ -919,7 +969,9 @@ def build_report(
         stats[group.name] = statistics_rows(group, columns[group.name], ref, seed)
         dashed: dict[str, list[np.ndarray]] = {}
         if rescore:
-            done, rows, summary, dashed = _rescore_group(group, out, ref, how, seed, warnings, incumbents)
+            done, rows, summary, dashed, at_rows[group.name] = _rescore_group(
+                group, out, ref, how, seed, warnings, incumbents
+            )
             rescored[group.name], again_rows[group.name], again_summary[group.name] = done, rows, summary
         figures.update(_group_figures(group, out, kinds, ref, colors, dashed, how))
         all_rows.extend(table_rows(group, every, ref))
@@ -936,6 +988,13 @@ def build_report(
     _write_statistics(out, stats, seed)
     if rescore:
         _write_rescore_files(out, groups, rescored, again_summary, how.threads)
+    if rescore and at_spec:
+        every_at = [row for g in groups for row in at_rows.get(g.name, [])]
+        _write_csv(
+            out / "rescore-at.csv",
+            CHECKPOINT_COLUMNS,
+            [[_csv_cell(row.get(c)) for c in CHECKPOINT_COLUMNS] for row in every_at],
+        )
     every_rescored = [r for g in groups for r in rescored.get(g.name, [])] if rescore else None
     found = sorted(incumbents.values(), key=lambda f: (f.run.task, f.run.fidelity, f.run.series, f.run.id))
     incumbents_csv = write_incumbents(out / "incumbents.csv", found, every_rescored)
@@ -944,6 +1003,7 @@ def build_report(
     text = _with_statistics(text, groups, stats, seed)
     if rescore:
         text = _with_rescore(text, groups, again_rows, rescore, rescore_fidelity, again_summary, top_spec)
+        text = _with_checkpoints(text, groups, at_rows, rescore, at_spec)
     text = _with_incumbents(text, groups, found, every_rescored, list(rescore or []), rescore_fidelity)
     markdown.write_text(text)
     tables = {}
@@ -1419,6 +1479,66 @@ def _with_rescore(
                 )
             table.append("")
         block = "\n".join(table) + "\n"
+        text = _insert_before(text, group, block, ("Head to head: ", "Statistics: ", "Best design: "))
+    return text
+
+
+def _with_checkpoints(
+    text: str,
+    groups: list[Group],
+    at_rows: dict[str, list[dict[str, Any]]],
+    seeds: list[int],
+    spec: AtSpec,
+) -> str:
+    """``text`` with each task's table of re-scored bests after K evaluations (``checkpoint_table``)
+    inserted before its head-to-head table (or its statistics, or at the end of its section)."""
+    for group in groups:
+        rows = at_rows.get(group.name, [])
+        if not rows:
+            continue
+        fid, ref = rows[0]["fidelity"], rows[0]["reference"]
+        if ref is not None and not any(r.get("same_pairs") is not None for r in rows):
+            ref = None  # no series was paired with it
+        table = [
+            f"Best designs after K evaluations, scored again (--rescore-at {spec}): each finished run's "
+            "best design among its first K evaluations (what it would have returned with a budget of K) "
+            f"evaluated with the same {len(seeds)} MPPI seeds at {fid}; the mean over the runs (one per "
+            "seed) with a percentile bootstrap 95% interval."
+            + (
+                f" Against {md(ref)}, paired by seed: {md(ref)} after K minus the series after K, and "
+                f"{md(ref)}'s final best (its best design, re-scored) minus the series after K; at or "
+                f"below 0, the series reached {md(ref)}'s final result within K evaluations (w/t/l of "
+                f"{md(ref)}; exact one-sided sign and permutation p, {md(ref)} higher / series higher)."
+                if ref
+                else ""
+            ),
+            "",
+            "| series | K | runs | re-scored best after K [95% CI] |"
+            + (
+                f" {md(ref)} after K - series [95% CI] | w/t/l | sign p | permutation p "
+                f"| {md(ref)} final - series after K [95% CI] | w/t/l | sign p | permutation p |"
+                if ref
+                else ""
+            ),
+            "|---|---|---|---|" + ("---|---|---|---|---|---|---|---|" if ref else ""),
+        ]
+        for r in sorted(rows, key=lambda r: (r["at"], -(r["mean"] if r["mean"] is not None else -np.inf))):
+            mean = _ci(r["mean"], r["ci_low"], r["ci_high"])
+            line = f"| {md(r['series'])} | {r['at']} | {r['runs']} | {mean} |"
+            if ref:
+                for kind in ("same", "final"):
+                    if not r.get(f"{kind}_pairs"):
+                        line += " - | - | - | - |"
+                        continue
+                    diff = _ci(r[f"{kind}_mean_difference"], r[f"{kind}_ci_low"], r[f"{kind}_ci_high"])
+                    wtl = f"{r[f'{kind}_wins']}/{r[f'{kind}_ties']}/{r[f'{kind}_losses']}"
+                    line += (
+                        f" {diff} ({r[f'{kind}_pairs']}) | {wtl} "
+                        f"| {_p(r[f'{kind}_sign_p'])} / {_p(r[f'{kind}_sign_p_other'])} "
+                        f"| {_p(r[f'{kind}_permutation_p'])} / {_p(r[f'{kind}_permutation_p_other'])} |"
+                    )
+            table.append(line)
+        block = "\n".join(table) + "\n\n"
         text = _insert_before(text, group, block, ("Head to head: ", "Statistics: ", "Best design: "))
     return text
 
