@@ -31,7 +31,7 @@ from glso.records.record import Record
 from glso.search import method_names
 
 from .rescore import DEFAULT_TOP_KEY
-from .statistics import paired, rng_for, summarise
+from .statistics import PAIRED_FIELDS, paired, rng_for, summarise
 
 #: ``Rescored.selected``'s tag of a design scored as a run's best after K evaluations: ``atK``.
 AT_TAG = "at"
@@ -140,23 +140,7 @@ CHECKPOINT_COLUMNS = (
     "ci_low",
     "ci_high",
     "reference",
-    *(
-        f"{kind}_{c}"
-        for kind in ("same", "final")
-        for c in (
-            "pairs",
-            "mean_difference",
-            "ci_low",
-            "ci_high",
-            "wins",
-            "ties",
-            "losses",
-            "sign_p",
-            "permutation_p",
-            "sign_p_other",
-            "permutation_p_other",
-        )
-    ),
+    *(f"{kind}_{c}" for kind in ("same", "final") for c in PAIRED_FIELDS),
 )
 
 
@@ -189,13 +173,7 @@ def checkpoint_rows(
                 for kind, theirs in comparisons:
                     result = paired(theirs, values, rng_for(seed, f"{cell}/{reference}-{name}/{k}/{kind}"))
                     got = result.to_dict()
-                    row[f"{kind}_pairs"] = got["pairs"]
-                    row[f"{kind}_mean_difference"] = got["mean_difference"]
-                    row[f"{kind}_ci_low"], row[f"{kind}_ci_high"] = got["ci_low"], got["ci_high"]
-                    for key in ("wins", "ties", "losses", "sign_p", "permutation_p"):
-                        row[f"{kind}_{key}"] = got[key]
-                    row[f"{kind}_sign_p_other"] = got["sign_p_other"]
-                    row[f"{kind}_permutation_p_other"] = got["permutation_p_other"]
+                    row.update({f"{kind}_{key}": got[key] for key in PAIRED_FIELDS})
             rows.append(row)
     return rows
 

@@ -84,7 +84,7 @@ from .rescore import (
     run_sim_version,
     top_records,
 )
-from .statistics import EXACT_LIMIT, RESAMPLES, paired, rng_for, summarise
+from .statistics import EXACT_LIMIT, PAIRED_FIELDS, RESAMPLES, paired, rng_for, summarise
 
 DEFAULT_BUDGETS = (50, 100, 250, 500)
 #: Columns of ``rescore.csv`` (``--rescore``): each run's best design, recorded and scored again.
@@ -1172,26 +1172,7 @@ STATISTICS_COLUMNS = (
     "ci_high",
 )
 #: Columns of ``paired.csv``: the reference against each series at each checkpoint, by seed.
-PAIRED_COLUMNS = (
-    "task",
-    "fidelity",
-    "accounting",
-    "at",
-    "reference",
-    "series",
-    "pairs",
-    "mean_difference",
-    "ci_low",
-    "ci_high",
-    "wins",
-    "ties",
-    "losses",
-    "sign_p",
-    "permutation_p",
-    "permutation_exact",
-    "sign_p_other",
-    "permutation_p_other",
-)
+PAIRED_COLUMNS = ("task", "fidelity", "accounting", "at", "reference", "series", *PAIRED_FIELDS)
 
 
 def _csv_cell(value: Any) -> Any:

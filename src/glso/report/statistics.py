@@ -172,6 +172,23 @@ class Paired:
         }
 
 
+#: The ``Paired.to_dict`` fields a CSV row of a paired comparison carries, in order.
+PAIRED_FIELDS = (
+    "pairs",
+    "mean_difference",
+    "ci_low",
+    "ci_high",
+    "wins",
+    "ties",
+    "losses",
+    "sign_p",
+    "permutation_p",
+    "permutation_exact",
+    "sign_p_other",
+    "permutation_p_other",
+)
+
+
 def paired(reference: Mapping[int, float], other: Mapping[int, float], rng: np.random.Generator) -> Paired:
     """``reference`` against ``other`` (values by seed) over the seeds both have (module docstring)."""
     seeds = tuple(sorted(s for s in set(reference) & set(other)
@@ -195,6 +212,7 @@ def paired(reference: Mapping[int, float], other: Mapping[int, float], rng: np.r
 
 __all__ = [
     "EXACT_LIMIT",
+    "PAIRED_FIELDS",
     "RESAMPLES",
     "Paired",
     "PermutationResult",
