@@ -72,3 +72,46 @@ def test_curve_leaves_no_evaluation_behind_when_the_measurement_fails(tmp_path):
     assert done.returncode != 0
     assert "heldout2k.npz" in done.stderr
     assert list((tmp_path / "curve").iterdir()) == []
+
+
+PIECES = ROOT / "benchmarks" / "results" / "data-5e5" / "pieces.sh"
+
+
+def test_pieces_makes_each_missing_file_with_its_own_command_and_checks_digests(tmp_path):
+    # a stand-in glso that writes its arguments into the output file: every command is seen, quickly
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    stub = bin_dir / "glso"
+    stub.write_text('#!/bin/sh\nout=""\nprev=""\nfor a; do [ "$prev" = "-o" ] && out=$a; prev=$a; done\n'
+                    'echo "$@" > "$out"\n')  # fmt: skip
+    stub.chmod(0o755)
+    data = tmp_path / "data"
+    data.mkdir()
+    heldout = data / "heldout2k.npz"  # present: checked, not made again
+    heldout.write_text("not the collection\n")
+    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}"}
+    names = ["grammar-s103.npz", "random-s100.npz", "heldout2k.npz"]
+    done = subprocess.run(["sh", str(PIECES), str(data), *names], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 1  # every digest differs from the recorded one
+    assert (data / "grammar-s103.npz").read_text().split()[:6] == [
+        "collect", "--n", "100000", "--seed", "103", "--workers"
+    ]  # fmt: skip
+    assert "--random-topology --workers 2" in (data / "random-s100.npz").read_text()
+    assert heldout.read_text() == "not the collection\n"
+    for name in names:
+        assert f"{name}: digest " in done.stdout
+    sums = (PIECES.parent / "SHA256SUMS").read_text().split()
+    assert sums[1::2] == [f"grammar-s{s}.npz" for s in range(100, 105)] + ["heldout2k.npz", "random-s100.npz"]
+    bad = subprocess.run(["sh", str(PIECES), str(data), "nosuch.npz"], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert bad.returncode != 0 and "nosuch.npz: not a file of SHA256SUMS" in bad.stderr
+
+
+def test_pieces_digests_are_the_readme_s():
+    import re
+
+    readme = (PIECES.parent / "README.md").read_text()
+    recorded = dict(re.findall(r"\| `([\w-]+\.npz)`[^\n]*`([0-9a-f]{64})` \|", readme))
+    sums = dict(line.split()[::-1] for line in (PIECES.parent / "SHA256SUMS").read_text().splitlines())
+    assert recorded == sums
