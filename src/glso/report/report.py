@@ -32,7 +32,8 @@
   still), shown side by side in a table, to see what each method ends up building;
 * with re-scoring (``glso.report.rescore``): ``rescore.csv`` (each run's best design),
   ``rescore-episodes.csv`` (every episode of every re-scored design), ``rescore-summary.csv`` and
-  their tables;
+  their tables, and with ``rescore_at`` ``rescore-at.csv`` (each run's best design after K
+  evaluations, re-scored: ``glso.report.checkpoints``) and its table;
 * ``incumbents.csv`` (``glso.report.incumbents``): each run whose records carry a posterior-mean
   incumbent (``glso-turbo``'s best estimate) with its recorded best beside it, re-scored with
   re-scoring (the header alone when no run has one), and per task with such runs their table;
