@@ -15,11 +15,16 @@ It prints each model's negative log marginal likelihood (lower is better; the se
 parameter), the fitted noise, signal and design sds in reward units, the pooled within-design sd of
 the run's replicated designs (an estimate of the MPPI noise that needs no model), and a
 leave-one-design-out error: each distinct design's mean score predicted from the other designs'
-points. Nothing is simulated.
+points. It also names each model's incumbent: the evaluated valid design with the highest posterior
+mean of its score (f, or f plus its design's effect), as ``glso-turbo`` picks one. Nothing is
+simulated unless ``--rescore N`` asks for those incumbents to be scored with MPPI seeds 0..N-1 at
+``--fidelity`` (default ``paper``), through the report's episode cache ``--cache`` (episodes already
+there are not run again; new ones are added to it).
 
 Usage::
 
-    python benchmarks/turbo_design_effect.py --db benchmarks/results/study-v2/study.sqlite --runs 5,6
+    python benchmarks/turbo_design_effect.py --db benchmarks/results/study-v2/study.sqlite --runs 5,6 \
+        --rescore 4 --cache benchmarks/results/study-v2/report/rescore.jsonl
 """
 
 from __future__ import annotations
@@ -97,6 +102,18 @@ def predict_design(theta: torch.Tensor, x: torch.Tensor, y: torch.Tensor, hashes
     return float(theta[-1] + (cross @ alpha).squeeze())
 
 
+def incumbent(theta: torch.Tensor, x: torch.Tensor, y: torch.Tensor, same: torch.Tensor, design: bool,
+              points: list) -> int:  # fmt: skip
+    """The index of the point of the valid design with the highest posterior mean at its own points
+    (y - noise alpha: f, plus the design's effect with ``design``), the last point of that design."""
+    d = x.shape[1]
+    k = covariance(theta, x, same, design)
+    alpha = torch.linalg.solve(k, (y - theta[-1]).unsqueeze(-1)).squeeze(-1)
+    means = y - (torch.exp(theta[d + 1]) + 1e-8) * alpha
+    valid = [i for i, p in enumerate(points) if p.valid] or list(range(len(points)))
+    return max(valid, key=lambda i: float(means[i]))
+
+
 def main() -> None:
     import glso.search.latent_bo as latent_bo
     from glso.control.task import get_task
@@ -108,12 +125,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--db", required=True)
     ap.add_argument("--runs", required=True, help="glso-turbo run ids, comma-separated (glso runs list)")
+    ap.add_argument("--rescore", type=int, default=0, help="score each model's incumbent with N MPPI seeds")
+    ap.add_argument("--fidelity", default="paper")
+    ap.add_argument("--cache", default="rescore.jsonl", help="episode cache (glso report's rescore.jsonl)")
+    ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args()
+    from pathlib import Path
+
+    from glso.report.rescore import rescore_designs
+
     torch.set_num_threads(1)
     grammar = load_grammar(None)
     print("| run | model | -log ML | noise sd | signal sd | design sd | replicates' within-design sd "
-          "| leave-one-design-out RMSE |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|")
+          "| leave-one-design-out RMSE | incumbent: design, evaluations, mean recorded score "
+          f"| incumbent at {args.fidelity} |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for rid in (int(r) for r in args.runs.split(",")):
         with open_readonly(args.db) as store:
             run = store.get_run(rid)
@@ -146,12 +172,22 @@ def main() -> None:
                 errors = [predict_design(theta, x, y, hashes, design, h) * sd + mean - np.mean(v)
                           for h, v in groups.items()]  # fmt: skip
             tau = f"{math.sqrt(math.exp(res.x[d + 2])) * sd:.3f}" if design else "-"
+            with torch.no_grad():
+                pick = points[incumbent(theta, x, y, same, design, points)].design_hash
+            scored = "-"
+            if args.rescore:
+                record = max((r for r in records if r.design_hash == pick and r.counted and r.valid),
+                             key=lambda r: r.reward)  # fmt: skip
+                (done,) = rescore_designs([(run, 1, record)], list(range(args.rescore)), Path(args.cache),
+                                          fidelity=args.fidelity, workers=args.workers)  # fmt: skip
+                scored = f"{done.mean:.3f} (sd {done.std:.3f})" if done.mean is not None else "invalid"
             print(
                 f"| {rid} ({run.task}, seed {run.seed}, {len(points)} points, {len(groups)} designs, "
                 f"{len(reps)} replicated) | {'gp + design' if design else 'gp'} | {res.fun:.2f} "
                 f"| {math.sqrt(math.exp(res.x[d + 1])) * sd:.3f} | {math.sqrt(math.exp(res.x[d])) * sd:.3f} "
                 f"| {tau} | {'-' if within is None else f'{within:.3f}'} "
-                f"| {math.sqrt(np.mean(np.square(errors))):.3f} |"
+                f"| {math.sqrt(np.mean(np.square(errors))):.3f} "
+                f"| {pick}, {len(groups[pick])}, {np.mean(groups[pick]):.3f} | {scored} |"
             )
 
 
